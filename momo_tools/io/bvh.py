@@ -1,0 +1,198 @@
+"""BVH files in: the hierarchy parsed by bvhio, the motion channels read and animated vectorised in numpy.
+
+bvhio hangs on a file that declares more frames than it holds (and on a hierarchy cut short), so the text is checked
+first and bvhio only ever sees a complete header. `.bvh.gz` is read transparently.
+"""
+
+from __future__ import annotations
+
+import gzip
+import re
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from momo_tools.errors import InputError
+
+END_SITE_SUFFIX = "/end"
+_ROTATION_CHANNELS = ("Xrotation", "Yrotation", "Zrotation")
+_POSITION_CHANNELS = ("Xposition", "Yposition", "Zposition")
+
+
+@dataclass(frozen=True)
+class BvhMotion:
+    """A BVH file as arrays. Joints are in file order (parents first); end sites are named `<joint>/end`."""
+
+    path: Path
+    names: tuple[str, ...]
+    parents: np.ndarray  # (J,), -1 for the root
+    offsets: np.ndarray  # (J, 3) rest offsets in file units
+    channels: tuple[tuple[str, ...], ...]
+    end_sites: dict[int, np.ndarray]  # joint index -> end-site offset
+    frame_time: float
+    values: np.ndarray  # (F, total channels), degrees and file units
+
+    @property
+    def frame_count(self) -> int:
+        return len(self.values)
+
+    @property
+    def fps(self) -> float:
+        """Frames per second; a rate within 0.02 % of a whole number is that number (`Frame Time: 0.0083333`)."""
+        fps = 1.0 / self.frame_time
+        return float(round(fps)) if abs(fps - round(fps)) < 2e-4 * fps else fps
+
+    @property
+    def point_names(self) -> tuple[str, ...]:
+        """Joints followed by end sites: the points `world_positions` returns."""
+        return self.names + tuple(self.names[j] + END_SITE_SUFFIX for j in self.end_sites)
+
+
+def _read_text(path: Path) -> str:
+    try:
+        raw = path.read_bytes()
+    except OSError as error:
+        raise InputError(path, f"cannot read: {error.strerror or error}") from None
+    if raw[:2] == b"\x1f\x8b":
+        try:
+            raw = gzip.decompress(raw)
+        except (OSError, EOFError) as error:
+            raise InputError(path, f"corrupt gzip data: {error}") from None
+    try:
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError:
+        return raw.decode("latin-1")
+
+
+def _split_header(path: Path, text: str) -> tuple[str, int, float, str]:
+    """Check the overall structure and return (hierarchy text, frame count, frame time, motion text)."""
+    if not text.lstrip().startswith("HIERARCHY"):
+        raise InputError(path, "not a BVH file (it does not start with HIERARCHY)")
+    match = re.search(r"^\s*MOTION\s*$", text, flags=re.MULTILINE)
+    if match is None:
+        raise InputError(path, "truncated or malformed BVH: no MOTION section after the hierarchy")
+    hierarchy = text[: match.start()]
+    opened, closed = hierarchy.count("{"), hierarchy.count("}")
+    if opened != closed or opened == 0:
+        raise InputError(path, f"malformed BVH hierarchy: {opened} '{{' but {closed} '}}'")
+    rest = text[match.end():]
+    frames = re.match(r"\s*Frames:\s*(\S+)\s*\n\s*Frame\s+Time:\s*(\S+)[ \t]*\r?\n?", rest)
+    if frames is None:
+        raise InputError(path, "malformed BVH: MOTION must be followed by 'Frames: N' and 'Frame Time: T'")
+    try:
+        frame_count, frame_time = int(frames.group(1)), float(frames.group(2))
+    except ValueError:
+        raise InputError(path, f"malformed BVH: bad frame count or frame time {frames.group(0).split()}") from None
+    if frame_count < 0 or not np.isfinite(frame_time) or frame_time <= 0:
+        raise InputError(path, f"malformed BVH: frame count {frame_count}, frame time {frame_time}")
+    return hierarchy, frame_count, frame_time, rest[frames.end():]
+
+
+def _parse_hierarchy(path: Path, hierarchy: str):
+    """Run bvhio on the checked header alone (it never reaches the motion lines, so it cannot hang on them)."""
+    import bvhio
+
+    with tempfile.TemporaryDirectory(prefix="momo-bvh-") as folder:
+        header = Path(folder) / "header.bvh"
+        header.write_text(hierarchy + "MOTION\nFrames: 0\nFrame Time: 1\n")
+        try:
+            return bvhio.readAsBvh(str(header), loadKeyFrames=False).Root
+        except (SyntaxError, ValueError, IndexError) as error:
+            line = error.args[1][3].strip() if len(error.args) > 1 and len(error.args[1]) > 3 else ""
+            raise InputError(path, f"malformed BVH hierarchy: {error.args[0]} (at '{line}')") from None
+
+
+def read_bvh(path: str | Path) -> BvhMotion:
+    """Read a `.bvh` or `.bvh.gz` file; any problem raises `InputError` naming the file."""
+    path = Path(path)
+    hierarchy, frame_count, frame_time, motion_text = _split_header(path, _read_text(path))
+    root = _parse_hierarchy(path, hierarchy)
+
+    names, parents, offsets, channels, end_sites = [], [], [], [], {}
+    stack = [(root, -1)]
+    while stack:
+        joint, parent = stack.pop()
+        index = len(names)
+        names.append(joint.Name)
+        parents.append(parent)
+        offsets.append(tuple(joint.Offset))
+        channels.append(tuple(joint.Channels))
+        if not joint.Children:
+            end_sites[index] = np.array(tuple(joint.EndSite), dtype=np.float64)
+        stack.extend((child, index) for child in reversed(joint.Children))
+    if len(set(names)) != len(names):
+        duplicates = sorted({n for n in names if names.count(n) > 1})
+        raise InputError(path, f"joint names are not unique: {', '.join(duplicates)}")
+
+    width = sum(len(c) for c in channels)
+    try:
+        numbers = np.array(motion_text.split(), dtype=np.float64)
+    except ValueError as error:
+        raise InputError(path, f"malformed BVH motion data: {error}") from None
+    held = len(numbers) // width if width else frame_count
+    if held < frame_count:
+        raise InputError(path, f"truncated BVH: the header declares {frame_count} frames but the file holds {held}")
+    values = numbers[: frame_count * width].reshape(frame_count, width)
+    if not np.all(np.isfinite(values)):
+        raise InputError(path, "BVH motion data contain NaN or inf")
+    return BvhMotion(
+        path=path,
+        names=tuple(names),
+        parents=np.array(parents),
+        offsets=np.array(offsets, dtype=np.float64),
+        channels=tuple(channels),
+        end_sites=end_sites,
+        frame_time=frame_time,
+        values=values,
+    )
+
+
+def _local_transforms(bvh: BvhMotion) -> tuple[np.ndarray, np.ndarray]:
+    """Per-frame local rotations (F, J, 3, 3) and translations (F, J, 3) from the channels.
+
+    Euler channels compose in the order listed (intrinsic): `Zrotation Xrotation Yrotation` is Rz @ Rx @ Ry.
+    Position channels replace the joint's offset (the usual BVH meaning, also for non-root joints).
+    """
+    frames, joints = bvh.frame_count, len(bvh.names)
+    rotations = np.broadcast_to(np.eye(3), (frames, joints, 3, 3)).copy()
+    translations = np.broadcast_to(bvh.offsets, (frames, joints, 3)).copy()
+    column = 0
+    for j, joint_channels in enumerate(bvh.channels):
+        order, angles = "", []
+        for channel in joint_channels:
+            if channel in _ROTATION_CHANNELS:
+                order += channel[0]
+                angles.append(bvh.values[:, column])
+            elif channel in _POSITION_CHANNELS:
+                translations[:, j, _POSITION_CHANNELS.index(channel)] = bvh.values[:, column]
+            else:
+                raise InputError(bvh.path, f"unknown channel {channel!r} on joint {bvh.names[j]}")
+            column += 1
+        if order and frames:
+            euler = np.stack(angles, axis=-1)
+            rotations[:, j] = Rotation.from_euler(order.upper(), euler, degrees=True).as_matrix()
+    return rotations, translations
+
+
+def world_positions(bvh: BvhMotion) -> np.ndarray:
+    """World positions (F, P, 3) of every joint and then every end site (see `point_names`), in file units."""
+    local_rotations, local_translations = _local_transforms(bvh)
+    frames, joints = bvh.frame_count, len(bvh.names)
+    world_rotations = np.empty_like(local_rotations)
+    positions = np.empty((frames, joints, 3))
+    for j, parent in enumerate(bvh.parents):
+        if parent < 0:
+            world_rotations[:, j] = local_rotations[:, j]
+            positions[:, j] = local_translations[:, j]
+        else:
+            world_rotations[:, j] = world_rotations[:, parent] @ local_rotations[:, j]
+            positions[:, j] = positions[:, parent] + np.einsum(
+                "fab,fb->fa", world_rotations[:, parent], local_translations[:, j]
+            )
+    ends = [
+        positions[:, j] + world_rotations[:, j] @ offset for j, offset in bvh.end_sites.items()
+    ]
+    return np.concatenate([positions, np.stack(ends, axis=1)], axis=1) if ends else positions

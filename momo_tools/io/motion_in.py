@@ -1,0 +1,146 @@
+"""Any supported motion file -> SMPL-22 joints in metres, Y up, at 20 fps, with a report of what was done."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from momo_tools.errors import InputError
+from momo_tools.io.bvh import read_bvh, world_positions
+from momo_tools.motion.cleanup import leading_glitch_frames
+from momo_tools.motion.joint_map import apply_joint_map, detect_joint_map, load_joint_map
+from momo_tools.motion.resample import resample_linear
+from momo_tools.motion.units import detect_unit
+
+TARGET_FPS = 20.0
+BVH_SUFFIXES = (".bvh", ".bvh.gz")
+JOINTS_SUFFIX = ".npy"
+AMASS_SUFFIX = ".npz"
+
+
+@dataclass(frozen=True)
+class LoadOptions:
+    """How to read a source file; None means: detect it, or use the file's own value."""
+
+    joint_map: Path | None = None
+    scale: float | None = None  # metres per file unit
+    up: str = "y"
+    fps: float | None = None
+    trim: tuple[int | None, int | None] | None = None
+    body_models: Path | None = None
+
+
+@dataclass
+class LoadedMotion:
+    joints: np.ndarray  # (T, 22, 3) metres, Y up, 20 fps
+    notes: list[str] = field(default_factory=list)  # what was detected or done, for the user
+
+
+def motion_kind(path: Path) -> str:
+    name = path.name.lower()
+    if name.endswith(BVH_SUFFIXES):
+        return "bvh"
+    if name.endswith(JOINTS_SUFFIX):
+        return "joints"
+    if name.endswith(AMASS_SUFFIX):
+        return "amass"
+    raise InputError(path, "unsupported file type (expected .bvh, .bvh.gz, an AMASS .npz or a joints .npy)")
+
+
+def parse_trim(text: str) -> tuple[int | None, int | None]:
+    """'START:END' in source frames, either side optional, Python slice semantics."""
+    start, sep, end = text.partition(":")
+    if not sep:
+        raise ValueError(f"--trim takes START:END (source frames), got {text!r}")
+    try:
+        return (int(start) if start.strip() else None, int(end) if end.strip() else None)
+    except ValueError:
+        raise ValueError(f"--trim takes integer frames START:END, got {text!r}") from None
+
+
+def _to_y_up(joints: np.ndarray, up: str) -> np.ndarray:
+    if up == "y":
+        return joints
+    if up == "z":  # a proper rotation (x, y, z) -> (x, z, -y), never a reflection
+        return np.stack([joints[..., 0], joints[..., 2], -joints[..., 1]], axis=-1)
+    raise ValueError(f"--up must be y or z, got {up!r}")
+
+
+def _finish(path: Path, joints: np.ndarray, fps: float, options: LoadOptions, notes: list[str],
+            drop_glitches: bool = True) -> LoadedMotion:
+    """Shared tail: trim, units, leading glitches (mocap sources only), resampling to 20 fps, checks."""
+    source_frames = len(joints)
+    joints = _to_y_up(joints, options.up)
+    if options.trim is not None:
+        joints = joints[slice(*options.trim)]
+        notes.append(f"kept source frames {options.trim[0] or 0}:{options.trim[1] if options.trim[1] is not None else source_frames}")
+    if options.scale is not None:
+        scale = options.scale
+        notes.append(f"scale {scale:g} m per unit (given)")
+    else:
+        unit, scale = detect_unit(joints)
+        notes.append(f"units: {unit} ({scale:g} m per unit, from the leg length)")
+    joints = joints * scale
+    if drop_glitches and options.trim is None:
+        dropped = leading_glitch_frames(joints, fps)
+        if dropped:
+            joints = joints[dropped:]
+            notes.append(f"dropped {dropped} leading frame(s): reference pose or a jump into the clip")
+    if len(joints) < 2 or (len(joints) - 1) / fps < 1.0 / TARGET_FPS - 1e-9:
+        raise InputError(
+            path,
+            f"too short: {len(joints)} frame(s) at {fps:g} fps = {max(len(joints) - 1, 0) / fps:.3f} s; "
+            f"a motion needs at least two 20 fps frames ({1.0 / TARGET_FPS:.2f} s)",
+        )
+    joints = resample_linear(joints, fps, TARGET_FPS)
+    if abs(fps - TARGET_FPS) > 1e-9:
+        notes.append(f"resampled {fps:g} -> 20 fps")
+    if not np.all(np.isfinite(joints)):
+        raise InputError(path, "the motion contains NaN or inf")
+    return LoadedMotion(joints=joints, notes=notes)
+
+
+def load_bvh(path: Path, options: LoadOptions) -> LoadedMotion:
+    bvh = read_bvh(path)
+    if bvh.frame_count == 0:
+        raise InputError(path, "the BVH file holds no frames")
+    joint_map = load_joint_map(options.joint_map) if options.joint_map else detect_joint_map(bvh.point_names, path)
+    joints = apply_joint_map(world_positions(bvh), bvh.point_names, joint_map, path)
+    fps = options.fps or bvh.fps
+    notes = [f"skeleton: {joint_map.name} ({len(bvh.names)} joints), {bvh.frame_count} frames at {fps:g} fps"
+             + (" (given)" if options.fps else "")]
+    return _finish(path, joints, fps, options, notes)
+
+
+def load_joints_file(path: Path, options: LoadOptions) -> LoadedMotion:
+    try:
+        joints = np.load(path, allow_pickle=False)
+    except (OSError, ValueError) as error:
+        raise InputError(path, f"cannot read the array: {error}") from None
+    if joints.ndim != 3 or joints.shape[1:] != (22, 3):
+        hint = " (that is a features file, already converted)" if joints.ndim == 2 and joints.shape[1] == 263 else ""
+        raise InputError(path, f"expected joints of shape (T, 22, 3) in SMPL order, got {joints.shape}{hint}")
+    if not np.all(np.isfinite(joints)):
+        raise InputError(path, "the joints contain NaN or inf")
+    fps = options.fps or TARGET_FPS
+    scaled = LoadOptions(**{**options.__dict__, "scale": options.scale or 1.0})
+    notes = [f"joints: {len(joints)} frames at {fps:g} fps"]
+    return _finish(path, joints.astype(np.float64), fps, scaled, notes, drop_glitches=False)
+
+
+def load_motion(path: str | Path, options: LoadOptions | None = None) -> LoadedMotion:
+    """Read a BVH, joints .npy or AMASS .npz as SMPL-22 joints (metres, Y up, 20 fps)."""
+    path = Path(path)
+    options = options or LoadOptions()
+    if not path.is_file():
+        raise InputError(path, "no such file")
+    kind = motion_kind(path)
+    if kind == "bvh":
+        return load_bvh(path, options)
+    if kind == "joints":
+        return load_joints_file(path, options)
+    from momo_tools.io.amass import load_amass
+
+    return load_amass(path, options, _finish)
