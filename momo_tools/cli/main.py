@@ -1,0 +1,26 @@
+"""The `momo` command. Subcommands parse arguments and call library functions; nothing else lives here."""
+
+from __future__ import annotations
+
+import typer
+
+from momo_tools.cli.convert import convert
+
+app = typer.Typer(
+    name="momo",
+    help="Zero-shot motion transfer with pre-trained motion diffusion models, as file-based commands.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+
+@app.callback()
+def main() -> None:
+    """momo: convert, invert, transfer and export motions (HumanML3D features, BVH, SMPL)."""
+
+
+app.command(no_args_is_help=True)(convert)
+
+if __name__ == "__main__":
+    app()
