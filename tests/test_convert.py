@@ -1,0 +1,215 @@
+"""`momo convert` end to end: reference features from BVH, plausibility on every corpus file, the command."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from momo_tools.convert import convert_file
+from momo_tools.errors import InputError
+from momo_tools.io.bvh import read_bvh
+from momo_tools.io.motion_in import LoadOptions, load_motion
+from momo_tools.motion.humanml3d import recover_from_ric
+from momo_tools.motion.rotations import qrot, yaw_quat
+
+
+def test_bandai_bvh_reproduces_the_reference_features(humanml3d_ref, bandai1):
+    cases = json.loads((humanml3d_ref / "bandai_cases" / "cases.json").read_text())
+    for name, case in cases.items():
+        features, notes = convert_file(bandai1 / case["source"])
+        reference = np.load(humanml3d_ref / "bandai_cases" / f"{name}.vecs.npy")
+        assert features.shape == reference.shape == (case["frames_out"], 263)
+        assert np.abs(features - reference).max() < 1e-3
+        assert np.array_equal(features[:, 259:], reference[:, 259:])
+        assert any("bandai-namco" in n for n in notes) and any("cm" in n for n in notes)
+
+
+def _plausible(path, features, kept_frames, fps):
+    assert np.all(np.isfinite(features)), path
+    assert abs(len(features) - (kept_frames - 1) / fps * 20) <= 1, path
+    joints = recover_from_ric(features)
+    # facing +Z at frame 0: hips and shoulders point across -X (the body's left is +X)
+    across = (joints[0, 2] - joints[0, 1]) + (joints[0, 17] - joints[0, 16])
+    assert across[0] < 0 and abs(across[2]) < 0.2 * abs(across[0]), path
+    lowest_foot = joints[:, [7, 8, 10, 11], 1].min(axis=1)
+    assert abs(lowest_foot.min()) < 0.02, path  # on the floor
+    starts = list(range(0, max(len(lowest_foot) - 20, 0) + 1, 20)) + [max(len(lowest_foot) - 20, 0)]
+    for start in starts:  # ... in every second of the clip: no glitch frame set the floor
+        assert lowest_foot[start:start + 20].min() < 0.05, (path, start)
+
+
+def _corpus(zoo, bandai1):
+    files = sorted(zoo.glob("*.bvh")) + sorted(bandai1.glob("*.bvh"))
+    return [f for f in files if "first6frames" not in f.name]
+
+
+def test_every_corpus_file_converts_to_plausible_motion(zoo, bandai1):
+    files = _corpus(zoo, bandai1)
+    assert len(files) >= 26 + 174
+    for path in files:
+        motion = load_motion(path)
+        dropped = sum(int(n.split()[1]) for n in motion.notes if n.startswith("dropped"))
+        features, _ = convert_file(path)
+        fps = read_bvh(path).fps
+        _plausible(path, features, read_bvh(path).frame_count - dropped, fps)
+
+
+def test_leading_reference_pose_and_jump_are_dropped(zoo):
+    for name, least in (("cmu_daz_02_01.bvh", 1), ("cmu_daz_07_12.bvh", 2)):
+        notes = load_motion(zoo / name).notes
+        dropped = [int(n.split()[1]) for n in notes if n.startswith("dropped")]
+        assert dropped and least <= dropped[0] <= 12, (name, notes)
+    assert not any(n.startswith("dropped") for n in load_motion(zoo / "m21_walk.bvh").notes)
+
+
+def test_too_short_clip_fails_clearly(zoo):
+    with pytest.raises(InputError, match="too short.*two 20 fps frames"):
+        convert_file(zoo / "cmu_mb_45_01_first6frames.bvh")
+
+
+def test_fps_override_resamples_by_the_true_rate(zoo):
+    path = zoo / "cmu_daz_16_01.bvh"  # captured at 120 fps, the header says 30
+    header, true = load_motion(path), load_motion(path, LoadOptions(fps=120))
+    assert abs(len(header.joints) - 4 * (len(true.joints) - 1) - 1) <= 4
+    assert len(true.joints) == int((322 - 1) / 120 * 20) + 1
+
+
+def test_units_are_detected_and_scale_overrides(zoo):
+    assert "units: cmu" in " ".join(load_motion(zoo / "cmu_max_131_03.bvh").notes)
+    assert "units: m " in " ".join(load_motion(zoo / "cmu_max_scaled_m_131_03.bvh").notes)
+    assert "units: cm" in " ".join(load_motion(zoo / "m21_walk.bvh").notes)
+    detected = load_motion(zoo / "m21_walk.bvh").joints
+    given = load_motion(zoo / "m21_walk.bvh", LoadOptions(scale=0.02)).joints
+    assert np.allclose(given, 2 * detected)
+
+
+def test_units_and_axes_change_positions_not_features(zoo, tmp_path):
+    path = zoo / "m21_walk.bvh"
+    reference, _ = convert_file(path)
+    bvh_joints = load_motion(path).joints
+    # the same motion as joints in mm, turned about the vertical, moved on the floor, and Z up
+    moved = qrot(yaw_quat(np.array(1.1)), bvh_joints) + [5.0, 0.0, -2.0]
+    z_up = np.stack([moved[..., 0], -moved[..., 2], moved[..., 1]], axis=-1) * 1000
+    np.save(tmp_path / "walk.npy", z_up)
+    features, _ = convert_file(tmp_path / "walk.npy", LoadOptions(up="z", scale=0.001))
+    assert np.abs(features - reference).max() < 1e-3
+
+
+def test_trim_selects_source_frames(zoo):
+    motion = load_motion(zoo / "m21_walk.bvh", LoadOptions(trim=(30, 90)))
+    assert len(motion.joints) == int(59 / 60 * 20) + 1
+
+
+def test_user_joint_map_and_interpolated_joints(zoo, tmp_path):
+    """A map that leaves spine2 and the collars out gets them interpolated along their chains."""
+    from momo_tools.motion.joint_map import preset_maps
+
+    joints = {k: v for k, v in next(m for m in preset_maps() if m.name == "cmu-mb").joints.items()}
+    joints["spine2"] = None
+    user_map = tmp_path / "map.json"
+    user_map.write_text(json.dumps({"name": "mine", "joints": joints}))
+    mine = load_motion(zoo / "xia_angry_13_000.bvh", LoadOptions(joint_map=user_map))
+    preset_motion = load_motion(zoo / "xia_angry_13_000.bvh")
+    assert "skeleton: mine" in mine.notes[0]
+    assert np.allclose(mine.joints, preset_motion.joints)  # the preset's spine2 is the same midpoint
+
+
+def test_unmappable_skeleton_lists_missing_joints(tmp_path, zoo):
+    text = (zoo / "m21_walk.bvh").read_text().replace("LeftHand", "Paw_L").replace("Head", "Skull")
+    path = tmp_path / "odd.bvh"
+    path.write_text(text)
+    with pytest.raises(InputError, match="head, left_wrist.*--joint-map"):
+        convert_file(path)
+
+
+def _momo(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "momo_tools.cli.main", *map(str, args)],
+                          capture_output=True, text=True, cwd=cwd, timeout=300)
+
+
+def test_command_writes_a_humanml3d_folder_and_skips_fresh_outputs(zoo, tmp_path):
+    inputs = tmp_path / "in"
+    inputs.mkdir()
+    for name in ("m21_walk.bvh", "xia_angry_13_000.bvh", "cmu_mb_45_01_first6frames.bvh"):
+        (inputs / name).write_bytes((zoo / name).read_bytes())
+    (inputs / "m21_walk.txt").write_text("a person walks to the left\n")
+    out = tmp_path / "out"
+    run = _momo("convert", inputs, "-o", out, "--mirror", "--jobs", "2")
+    assert run.returncode == 1  # the 6-frame clip failed, the others are written
+    assert "cmu_mb_45_01_first6frames" in run.stderr and "too short" in run.stderr
+    assert run.stdout.strip() == str(out)
+    for name in ("m21_walk", "Mm21_walk", "xia_angry_13_000", "Mxia_angry_13_000"):
+        vecs = np.load(out / "new_joint_vecs" / f"{name}.npy")
+        assert vecs.shape[1] == 263
+        assert np.abs(np.load(out / "new_joints" / f"{name}.npy") - recover_from_ric(vecs)).max() < 1e-5
+    assert (out / "texts" / "m21_walk.txt").read_text().strip() == "a person walks to the left"
+    assert (out / "texts" / "Mm21_walk.txt").read_text().strip() == "a person walks to the right"
+    assert not (out / "Mean.npy").exists()
+    assert not list(out.rglob("*.part"))
+    mtime = (out / "new_joint_vecs" / "m21_walk.npy").stat().st_mtime_ns
+    again = _momo("convert", inputs / "m21_walk.bvh", inputs / "xia_angry_13_000.bvh", "-o", out, "--mirror")
+    assert again.returncode == 0 and "up to date 2" in again.stderr
+    assert (out / "new_joint_vecs" / "m21_walk.npy").stat().st_mtime_ns == mtime
+    forced = _momo("convert", inputs / "m21_walk.bvh", "-o", out, "--force")
+    assert forced.returncode == 0 and "converted 1" in forced.stderr
+
+
+def test_mirrored_features_mirror_the_motion(zoo):
+    from momo_tools.motion.humanml3d import joints_to_features
+    from momo_tools.motion.mirror import mirror_joints
+
+    joints = load_motion(zoo / "m21_walk.bvh").joints
+    twice = joints_to_features(mirror_joints(mirror_joints(joints)))
+    assert np.array_equal(twice, joints_to_features(joints))
+    mirrored = joints_to_features(mirror_joints(joints))
+    assert np.allclose(mirrored[1:, 0], -joints_to_features(joints)[1:, 0], atol=1e-4)  # turning flips
+
+
+def test_command_single_file_and_errors(zoo, tmp_path):
+    out = tmp_path / "walk.npy"
+    run = _momo("convert", zoo / "m21_walk.bvh", "-o", out)
+    assert run.returncode == 0 and run.stdout.strip() == str(out)
+    assert np.load(out).shape == (53, 263)
+    bad = _momo("convert", zoo / "cmu_mb_45_01_first6frames.bvh", "-o", tmp_path / "short.npy")
+    assert bad.returncode == 1 and not (tmp_path / "short.npy").exists()
+    lines = bad.stderr.strip().splitlines()
+    assert len(lines) == 1 and "cmu_mb_45_01_first6frames.bvh" in lines[0]
+    missing = _momo("convert", tmp_path / "nope.bvh", "-o", tmp_path / "x.npy")
+    assert missing.returncode == 1 and "no such file" in missing.stderr
+    usage = _momo("convert", zoo / "m21_walk.bvh", "-o", out, "--up", "w")
+    assert usage.returncode == 2
+    features = tmp_path / "features.npy"
+    np.save(features, np.zeros((10, 263), np.float32))
+    shaped = _momo("convert", features, "-o", tmp_path / "y.npy")
+    assert shaped.returncode == 1 and "features file" in shaped.stderr
+
+
+def test_convert_never_imports_torch(zoo, tmp_path):
+    code = ("import sys; from momo_tools.cli.main import app\n"
+            "try:\n app(['convert', sys.argv[1], '-o', sys.argv[2]])\n"
+            "except SystemExit as e:\n assert not e.code, e.code\n"
+            "assert 'torch' not in sys.modules, 'torch was imported'\n")
+    run = subprocess.run([sys.executable, "-c", code, str(zoo / "m21_walk.bvh"), str(tmp_path / "w.npy")],
+                         capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+
+
+def test_interrupted_write_leaves_no_output(tmp_path, monkeypatch):
+    from momo_tools.io import atomic
+
+    target = tmp_path / "x.npy"
+
+    def explode(handle, array):
+        handle.write(b"partial")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(atomic.np, "save", explode)
+    with pytest.raises(KeyboardInterrupt):
+        atomic.save_npy(target, np.zeros(3))
+    assert os.listdir(tmp_path) == []
