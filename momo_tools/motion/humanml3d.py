@@ -23,11 +23,12 @@ from scipy.ndimage import gaussian_filter1d
 
 from momo_tools.motion.rotations import (
     cont6d_to_matrix,
-    matrix_to_cont6d,
     normalize,
     qbetween,
     qinv,
+    qmul,
     qrot,
+    quat_to_cont6d,
     quat_to_matrix,
     yaw_quat,
 )
@@ -44,6 +45,7 @@ _HIP_R, _HIP_L, _SHOULDER_R, _SHOULDER_L = 2, 1, 17, 16
 _LEG_BONES = (5, 8)  # right knee and right ankle: the right thigh and shin set the root's scale
 
 _CHAIN_START_JOINTS = (1, 2, 3, 13, 14)
+_CHUNK_FRAMES = 2048  # frames encoded at a time: large batches of small arrays run faster when they fit the cache
 
 
 class CodecError(ValueError):
@@ -75,22 +77,26 @@ def uniform_skeleton(joints: np.ndarray, skeleton: Skeleton | None = None) -> np
     same map without the float32 round trip.
     """
     skeleton = skeleton or humanml3d_skeleton()
-    bones = _bone_vectors(joints, skeleton)
-    lengths = np.linalg.norm(bones, axis=-1)
-    if np.any(lengths < 1e-9):
-        t, b = np.argwhere(lengths < 1e-9)[0]
-        raise CodecError(
-            f"joints {skeleton.joints[b + 1]} and {skeleton.joints[skeleton.parents[b + 1]]} coincide at frame {t}: "
-            "a zero-length bone has no direction (map a different source joint)"
-        )
-    source_leg = lengths[0, _LEG_BONES[0] - 1] + lengths[0, _LEG_BONES[1] - 1]
+    first = np.linalg.norm(_bone_vectors(joints[:1], skeleton)[0], axis=-1)
+    source_leg = first[_LEG_BONES[0] - 1] + first[_LEG_BONES[1] - 1]
     target_leg = skeleton.bone_lengths[_LEG_BONES[0]] + skeleton.bone_lengths[_LEG_BONES[1]]
-    scale = target_leg / source_leg
-    directions = bones / lengths[..., None]
+    scale = target_leg / source_leg if source_leg > 0 else np.nan
     out = np.empty_like(joints)
-    out[:, 0] = joints[:, 0] * scale
-    for j in range(1, NUM_JOINTS):
-        out[:, j] = out[:, skeleton.parents[j]] + directions[:, j - 1] * skeleton.bone_lengths[j]
+    for start in range(0, len(joints), _CHUNK_FRAMES):
+        chunk = slice(start, start + _CHUNK_FRAMES)
+        bones = _bone_vectors(joints[chunk], skeleton)
+        lengths = np.linalg.norm(bones, axis=-1)
+        if np.any(lengths < 1e-9):
+            t, b = np.argwhere(lengths < 1e-9)[0]
+            raise CodecError(
+                f"joints {skeleton.joints[b + 1]} and {skeleton.joints[skeleton.parents[b + 1]]} coincide at frame "
+                f"{start + t}: a zero-length bone has no direction (map a different source joint)"
+            )
+        directions = bones / lengths[..., None]
+        block = out[chunk]
+        block[:, 0] = joints[chunk, 0] * scale
+        for j in range(1, NUM_JOINTS):
+            block[:, j] = block[:, skeleton.parents[j]] + directions[:, j - 1] * skeleton.bone_lengths[j]
     return out
 
 
@@ -124,8 +130,8 @@ def heading_rotations(joints: np.ndarray) -> np.ndarray:
     return rotations
 
 
-def ik_rotation_matrices(joints: np.ndarray, root_rotations: np.ndarray) -> np.ndarray:
-    """HumanML3D's IK local rotations (T, 22, 3, 3); index 0 holds the root (heading) rotation.
+def ik_local_rotations(joints: np.ndarray, root_rotations: np.ndarray) -> np.ndarray:
+    """HumanML3D's IK local rotations as quaternions (T, 22, 4); index 0 holds the root (heading) rotation.
 
     Each bone's world rotation is the shortest arc from its raw rest direction to its direction: a swing with no
     twist. QUIRK: every chain, the two arm chains that branch at spine3 included, starts from the root rotation, so a
@@ -133,12 +139,12 @@ def ik_rotation_matrices(joints: np.ndarray, root_rotations: np.ndarray) -> np.n
     """
     skeleton = humanml3d_skeleton()
     directions = normalize(_bone_vectors(joints, skeleton))
-    swings = quat_to_matrix(qbetween(skeleton.raw_offsets[1:], directions))  # (T, 21, 3, 3)
-    world = np.concatenate([quat_to_matrix(root_rotations)[:, None], swings], axis=1)
+    swings = qbetween(skeleton.raw_offsets[1:], directions)  # (T, 21, 4)
+    world = np.concatenate([root_rotations[:, None], swings], axis=1)
     previous = skeleton.parents.copy()
     previous[0] = 0
     previous[list(_CHAIN_START_JOINTS)] = 0
-    local = np.swapaxes(world[:, previous], -1, -2) @ world
+    local = qmul(qinv(world[:, previous]), world)
     local[:, 0] = world[:, 0]
     return local
 
@@ -156,23 +162,36 @@ def canonicalize(joints: np.ndarray) -> np.ndarray:
     QUIRK: the floor is the lowest point of ANY joint over ALL frames, not the feet.
     """
     positions = uniform_skeleton(joints)
-    positions[:, :, 1] -= positions[:, :, 1].min()
-    positions -= positions[0, 0] * np.array([1.0, 0.0, 1.0])
-    return qrot(face_z_rotation(positions), positions)
+    floor = positions[:, :, 1].min()
+    origin = positions[0, 0] * np.array([1.0, 0.0, 1.0]) + np.array([0.0, floor, 0.0])
+    facing = face_z_rotation(positions - origin)
+    for start in range(0, len(positions), _CHUNK_FRAMES):
+        chunk = positions[start:start + _CHUNK_FRAMES]
+        chunk[:] = qrot(facing, chunk - origin)
+    return positions
 
 
 def joints_to_features(joints: np.ndarray, foot_threshold: float = FOOT_THRESHOLD) -> np.ndarray:
     """Encode joints (T, 22, 3) in SMPL order, metres, Y up, 20 fps into HumanML3D features (T-1, 263) float32.
 
     T frames give T-1 rows: every channel is truncated to the first T-1 frames or is a difference to the next.
+    Only the floor and the heading need the whole clip; the rows are then encoded in chunks that fit the cache.
     """
     positions = canonicalize(_check_joints(joints))
-    frames = len(positions)
-    contacts = foot_contacts(positions, foot_threshold)
-
     heading = heading_rotations(positions)
-    rotations = ik_rotation_matrices(positions, heading)
-    cont6d = matrix_to_cont6d(rotations[:, 1:]).reshape(frames, -1)
+    features = np.empty((len(positions) - 1, FEATURE_DIM), dtype=np.float32)
+    for start in range(0, len(features), _CHUNK_FRAMES):
+        stop = min(start + _CHUNK_FRAMES, len(features))
+        features[start:stop] = _encode_rows(positions[start:stop + 1], heading[start:stop + 1], foot_threshold)
+    return features
+
+
+
+def _encode_rows(positions: np.ndarray, heading: np.ndarray, foot_threshold: float) -> np.ndarray:
+    """Feature rows for frames 0..n-2 of canonical positions (n, 22, 3) with their headings (n, 4)."""
+    rows = len(positions) - 1
+    contacts = foot_contacts(positions, foot_threshold)
+    cont6d = quat_to_cont6d(ik_local_rotations(positions[:-1], heading[:-1])[:, 1:]).reshape(rows, -1)
 
     # QUIRK: the root's velocity is expressed in the NEXT frame's heading, the joints' velocities in the CURRENT one.
     root_velocity = qrot(heading[1:], positions[1:, 0] - positions[:-1, 0])
@@ -180,24 +199,23 @@ def joints_to_features(joints: np.ndarray, foot_threshold: float = FOOT_THRESHOL
     turn = heading[1:, 0] * -heading[:-1, 2] + heading[1:, 2] * heading[:-1, 0]
     root_turn = np.arcsin(np.clip(turn, -1.0, 1.0))
 
-    relative = positions.copy()
-    relative[..., [0, 2]] -= positions[:, :1, [0, 2]]  # QUIRK: x and z only, height stays absolute
-    relative = qrot(heading[:, None], relative)
+    relative = positions[:-1].copy()
+    relative[..., [0, 2]] -= positions[:-1, :1, [0, 2]]  # QUIRK: x and z only, height stays absolute
+    relative = qrot(heading[:-1, None], relative)
     local_velocity = qrot(heading[:-1, None], positions[1:] - positions[:-1])
 
-    features = np.concatenate(
+    return np.concatenate(
         [
             root_turn[:, None],
             root_velocity[:, [0, 2]],
-            relative[:-1, 0, 1:2],
-            relative[:-1, 1:].reshape(frames - 1, -1),
-            cont6d[:-1],
-            local_velocity.reshape(frames - 1, -1),
+            relative[:, 0, 1:2],
+            relative[:, 1:].reshape(rows, -1),
+            cont6d,
+            local_velocity.reshape(rows, -1),
             contacts,
         ],
         axis=-1,
     )
-    return features.astype(np.float32)
 
 
 def _check_features(features: np.ndarray) -> np.ndarray:

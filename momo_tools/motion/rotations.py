@@ -18,6 +18,13 @@ def normalize(v: np.ndarray) -> np.ndarray:
     return v / np.linalg.norm(v, axis=-1, keepdims=True)
 
 
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross product along the last axis (elementwise, several times faster than np.cross on large batches)."""
+    ax, ay, az = a[..., 0], a[..., 1], a[..., 2]
+    bx, by, bz = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx], axis=-1)
+
+
 def qmul(q: np.ndarray, r: np.ndarray) -> np.ndarray:
     """Hamilton product q ⊗ r, so that rotating by the result rotates by r first, then by q."""
     w1, x1, y1, z1 = np.moveaxis(q, -1, 0)
@@ -42,8 +49,8 @@ def qrot(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Rotate vectors v (..., 3) by unit quaternions q (..., 4); shapes broadcast."""
     u = q[..., 1:]
     w = q[..., :1]
-    uv = np.cross(u, v)
-    return v + 2.0 * (w * uv + np.cross(u, uv))
+    uv = cross(u, v)
+    return v + 2.0 * (w * uv + cross(u, uv))
 
 
 def yaw_quat(angle: np.ndarray) -> np.ndarray:
@@ -60,9 +67,8 @@ def qbetween(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     half turn about an axis perpendicular to a, so a degenerate frame never poisons a whole clip.
     """
     a, b = np.broadcast_arrays(a, b)
-    cross = np.cross(a, b)
     w = np.linalg.norm(a, axis=-1) * np.linalg.norm(b, axis=-1) + np.sum(a * b, axis=-1)
-    q = np.concatenate([w[..., None], cross], axis=-1)
+    q = np.concatenate([w[..., None], cross(a, b)], axis=-1)
     norm = np.linalg.norm(q, axis=-1, keepdims=True)
     opposite = norm[..., 0] < _EPS
     if np.any(opposite):
@@ -97,6 +103,16 @@ def matrix_to_quat(m: np.ndarray) -> np.ndarray:
     return q.reshape(m.shape[:-2] + (4,))
 
 
+def quat_to_cont6d(q: np.ndarray) -> np.ndarray:
+    """HumanML3D's 6-D rotation (first two matrix columns) straight from unit quaternions."""
+    w, x, y, z = np.moveaxis(q, -1, 0)
+    return np.stack(
+        [1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y),
+         2 * (x * y - w * z), 1 - 2 * (x * x + z * z), 2 * (y * z + w * x)],
+        axis=-1,
+    )
+
+
 def matrix_to_cont6d(m: np.ndarray) -> np.ndarray:
     """HumanML3D's 6-D rotation: the first two columns of the matrix."""
     return np.concatenate([m[..., :, 0], m[..., :, 1]], axis=-1)
@@ -105,6 +121,6 @@ def matrix_to_cont6d(m: np.ndarray) -> np.ndarray:
 def cont6d_to_matrix(d: np.ndarray) -> np.ndarray:
     """Inverse of `matrix_to_cont6d` (Gram-Schmidt on the two stored columns)."""
     x = normalize(d[..., 0:3])
-    z = normalize(np.cross(x, d[..., 3:6]))
-    y = np.cross(z, x)
+    z = normalize(cross(x, d[..., 3:6]))
+    y = cross(z, x)
     return np.stack([x, y, z], axis=-1)

@@ -1,0 +1,54 @@
+"""Speed figures, printed (run with `python -m pytest -m benchmark -s`); never asserted against the clock."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from momo_tools.convert import convert_file
+from momo_tools.io.bvh import read_bvh
+
+pytestmark = pytest.mark.benchmark
+
+
+def _long_joints(humanml3d_ref, frames: int) -> np.ndarray:
+    """About `frames` frames of real motion: the Bandai reference walks, played back and forth, end to end."""
+    clips = [np.load(p) for p in sorted((humanml3d_ref / "bandai_cases").glob("*.joints.npy"))]
+    pieces, total = [], 0
+    while total < frames:
+        for clip in clips:
+            clip = clip - clip[0, 0] * [1, 0, 1] + (pieces[-1][-1, 0] * [1, 0, 1] if pieces else 0)
+            pieces.append(clip)
+            total += len(clip)
+    return np.concatenate(pieces)[:frames]
+
+
+def test_joints_to_features_command_throughput(humanml3d_ref, tmp_path):
+    frames = 100_000
+    source = tmp_path / "long.npy"
+    np.save(source, _long_joints(humanml3d_ref, frames))
+    timings = []
+    for _ in range(3):
+        start = time.perf_counter()
+        run = subprocess.run([sys.executable, "-m", "momo_tools.cli.main", "convert", str(source), "-o",
+                              str(tmp_path / "out.npy"), "--force"], capture_output=True, text=True, timeout=600)
+        timings.append(time.perf_counter() - start)
+        assert run.returncode == 0, run.stderr
+    best = min(timings)
+    print(f"\nmomo convert joints.npy ({frames} frames) -> features: best of 3 {best:.2f} s = {frames / best:,.0f} frames/s"
+          f" (target > 28,000; published code ~3,700 as a command)")
+
+
+def test_zoo_conversion_throughput(zoo):
+    files = [f for f in sorted(zoo.glob("*.bvh")) if "first6frames" not in f.name]
+    frames = sum(read_bvh(f).frame_count for f in files)
+    start = time.perf_counter()
+    for path in files:
+        convert_file(path)
+    elapsed = time.perf_counter() - start
+    print(f"\nzoo BVH -> features in-process: {len(files)} files, {frames} source frames in {elapsed:.2f} s"
+          f" = {frames / elapsed:,.0f} source frames/s")
