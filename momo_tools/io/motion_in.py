@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -125,7 +125,7 @@ def load_joints_file(path: Path, options: LoadOptions) -> LoadedMotion:
     if not np.all(np.isfinite(joints)):
         raise InputError(path, "the joints contain NaN or inf")
     fps = options.fps or TARGET_FPS
-    scaled = LoadOptions(**{**options.__dict__, "scale": options.scale or 1.0})
+    scaled = replace(options, scale=options.scale or 1.0)
     notes = [f"joints: {len(joints)} frames at {fps:g} fps"]
     return _finish(path, joints.astype(np.float64), fps, scaled, notes, drop_glitches=False)
 

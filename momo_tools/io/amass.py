@@ -1,0 +1,139 @@
+"""AMASS / SMPL `.npz` motions -> SMPL-22 joints, through smplx (the optional extra `smpl`) and a body model.
+
+Body models cannot be shipped (their licences forbid it): the user points `--body-models DIR` at a folder holding
+either AMASS's layout (`[smplh/]{neutral,male,female}/model.npz`) or smplx's own names
+(`[smplh/]SMPLH_MALE.pkl`, `smpl/SMPL_NEUTRAL.pkl`, `smplx/SMPLX_FEMALE.npz`, ...).
+"""
+
+from __future__ import annotations
+
+import pickle
+from collections.abc import Callable
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from momo_tools.errors import InputError
+
+# The published axis change: (x, y, z)_AMASS -> (-x, z, y). HumanML3D applies a y/z swap (a reflection) and later
+# negates x; together they make this proper rotation (det +1), never a mirror.
+AMASS_TO_Y_UP = np.array([[-1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, 1.0, 0.0]])
+_MODEL_SOURCES = {
+    "smpl": "https://smpl.is.tue.mpg.de",
+    "smplh": "https://mano.is.tue.mpg.de (extended SMPL+H) or AMASS's body-model download",
+    "smplx": "https://smpl-x.is.tue.mpg.de",
+}
+
+
+def _field(data, path: Path, *names: str):
+    for name in names:
+        if name in data:
+            return data[name]
+    raise InputError(path, f"not an AMASS motion: no {' or '.join(names)} array")
+
+
+def _text(value) -> str:
+    value = np.asarray(value).item() if np.ndim(value) == 0 else value
+    return value.decode() if isinstance(value, bytes) else str(value)
+
+
+def read_amass(path: Path) -> dict:
+    """The arrays of an AMASS file: poses (T, D), trans (T, 3), betas, gender, fps, model type."""
+    try:
+        data = np.load(path, allow_pickle=False)
+    except (OSError, ValueError) as error:
+        raise InputError(path, f"cannot read the npz: {error}") from None
+    poses = np.asarray(_field(data, path, "poses"), dtype=np.float64)
+    trans = np.asarray(_field(data, path, "trans"), dtype=np.float64)
+    fps = float(_field(data, path, "mocap_framerate", "mocap_frame_rate"))  # both spellings exist
+    if poses.ndim != 2 or trans.shape != (len(poses), 3):
+        raise InputError(path, f"poses {poses.shape} and trans {trans.shape} do not describe the same frames")
+    surface = _text(data["surface_model_type"]).lower() if "surface_model_type" in data else ""
+    kinds = {72: "smpl", 156: "smplh", 165: "smplx"}
+    kind = "smplx" if surface.startswith("smplx") else kinds.get(poses.shape[1])
+    if kind is None:
+        raise InputError(path, f"poses of width {poses.shape[1]}: expected 72 (SMPL), 156 (SMPL-H) or 165 (SMPL-X)")
+    gender = _text(data["gender"]).lower() if "gender" in data else "neutral"
+    betas = np.asarray(data["betas"], dtype=np.float64).reshape(-1) if "betas" in data else np.zeros(10)
+    return {"poses": poses, "trans": trans, "fps": fps, "kind": kind, "gender": gender, "betas": betas}
+
+
+def find_body_model(folder: Path | None, kind: str, gender: str, source: Path) -> Path:
+    """The body-model file for this model type and gender, in AMASS's or smplx's layout."""
+    need = f"the {kind.upper()} {gender} body model"
+    if folder is None:
+        raise InputError(source, f"needs {need}: give --body-models DIR (from {_MODEL_SOURCES[kind]})")
+    stem = f"{kind.upper()}_{gender.upper()}"
+    candidates = []
+    for base in (folder / kind, folder):
+        candidates += [base / gender / "model.npz", base / f"{stem}.npz", base / f"{stem}.pkl"]
+    for candidate in candidates:
+        if candidate.is_file():
+            return candidate
+    raise InputError(
+        source,
+        f"needs {need}, not found in {folder}: expected {candidates[0]} or {candidates[2]} "
+        f"(from {_MODEL_SOURCES[kind]})",
+    )
+
+
+def _load_model_data(path: Path) -> dict:
+    if path.suffix == ".pkl":
+        with open(path, "rb") as handle:
+            return dict(pickle.load(handle, encoding="latin1"))
+    with np.load(path, allow_pickle=True) as data:
+        return {key: data[key] for key in data.files}
+
+
+def body_joints(motion: dict, model_path: Path) -> np.ndarray:
+    """The first 22 joints (T, 22, 3) of the posed body in AMASS coordinates (Z up), translation included."""
+    import smplx
+    import torch
+    from smplx.utils import Struct
+
+    data = _load_model_data(model_path)
+    for side in ("l", "r"):  # SMPL-H files without the MANO PCA basis: unused here (full hand poses), but required
+        data.setdefault(f"hands_components{side}", np.eye(45))
+        data.setdefault(f"hands_mean{side}", np.zeros(45))
+    num_betas = min(len(motion["betas"]), np.asarray(data["shapedirs"]).shape[-1])
+    frames = len(motion["poses"])
+    common = dict(data_struct=Struct(**data), batch_size=frames, num_betas=num_betas, gender=motion["gender"])
+    poses = torch.as_tensor(motion["poses"], dtype=torch.float64)
+    kind = motion["kind"]
+    if kind == "smpl":
+        model = smplx.SMPL(model_path=str(model_path), dtype=torch.float64, **common)
+        pose_args = {"body_pose": poses[:, 3:72]}
+    elif kind == "smplh":
+        model = smplx.SMPLH(model_path=str(model_path), use_pca=False, flat_hand_mean=True, dtype=torch.float64,
+                            **common)
+        pose_args = {"body_pose": poses[:, 3:66], "left_hand_pose": poses[:, 66:111],
+                     "right_hand_pose": poses[:, 111:156]}
+    else:
+        model = smplx.SMPLX(model_path=str(model_path), use_pca=False, flat_hand_mean=True, dtype=torch.float64,
+                            **common)
+        pose_args = {"body_pose": poses[:, 3:66], "jaw_pose": poses[:, 66:69], "leye_pose": poses[:, 69:72],
+                     "reye_pose": poses[:, 72:75], "left_hand_pose": poses[:, 75:120],
+                     "right_hand_pose": poses[:, 120:165]}
+    betas = torch.as_tensor(motion["betas"][:num_betas], dtype=torch.float64).expand(frames, -1)
+    with torch.no_grad():
+        output = model(betas=betas, global_orient=poses[:, :3],
+                       transl=torch.as_tensor(motion["trans"], dtype=torch.float64), **pose_args)
+    return output.joints[:, :22].numpy()
+
+
+def load_amass(path: Path, options, finish: Callable):
+    """Read an AMASS file as SMPL-22 joints in HumanML3D's axes; `finish` trims, resamples and checks."""
+    try:
+        import smplx  # noqa: F401
+    except ImportError:
+        raise InputError(path, "AMASS/SMPL input needs the optional extra: pip install 'momo-tools[smpl]'") from None
+    motion = read_amass(path)
+    if len(motion["poses"]) == 0:
+        raise InputError(path, "the motion holds no frames")
+    model_path = find_body_model(options.body_models, motion["kind"], motion["gender"], path)
+    joints = body_joints(motion, model_path) @ AMASS_TO_Y_UP.T
+    fps = options.fps or motion["fps"]
+    notes = [f"{motion['kind'].upper()} {motion['gender']} ({model_path.name}), {len(joints)} frames at {fps:g} fps"]
+    return finish(path, joints, fps, replace(options, scale=options.scale or 1.0, up="y"), notes,
+                  drop_glitches=False)
