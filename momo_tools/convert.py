@@ -77,6 +77,22 @@ def collect_jobs(inputs: list[Path], text: str | None) -> list[ConvertJob]:
     return jobs
 
 
+def parse_shard(text: str) -> tuple[int, int]:
+    """'i/n' (0 <= i < n): this process takes every n-th input starting at the i-th."""
+    index, sep, count = text.partition("/")
+    try:
+        shard = (int(index), int(count))
+    except ValueError:
+        shard = (-1, 0)
+    if not sep or not 0 <= shard[0] < shard[1]:
+        raise ValueError(f"--shard takes i/n with 0 <= i < n, got {text!r}")
+    return shard
+
+
+def select_shard(jobs: list[ConvertJob], shard: tuple[int, int] | None) -> list[ConvertJob]:
+    return jobs if shard is None else jobs[shard[0]::shard[1]]
+
+
 def _outputs(out: Path, name: str) -> list[Path]:
     return [out / "new_joint_vecs" / f"{name}.npy", out / "new_joints" / f"{name}.npy"]
 

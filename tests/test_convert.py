@@ -160,6 +160,20 @@ def test_command_writes_a_humanml3d_folder_and_skips_fresh_outputs(zoo, tmp_path
     assert forced.returncode == 0 and "converted 1" in forced.stderr
 
 
+def test_shards_split_the_inputs_between_processes(zoo, tmp_path):
+    inputs = tmp_path / "in"
+    inputs.mkdir()
+    names = ("m21_walk", "m21_kick", "xia_angry_13_000")
+    for name in names:
+        (inputs / f"{name}.bvh").write_bytes((zoo / f"{name}.bvh").read_bytes())
+    for shard in ("0/2", "1/2"):
+        assert _momo("convert", inputs, "-o", tmp_path / shard[0], "--shard", shard).returncode == 0
+    first = {p.stem for p in (tmp_path / "0" / "new_joint_vecs").glob("*.npy")}
+    second = {p.stem for p in (tmp_path / "1" / "new_joint_vecs").glob("*.npy")}
+    assert first | second == set(names) and not first & second
+    assert _momo("convert", inputs, "-o", tmp_path / "x", "--shard", "2/2").returncode == 2
+
+
 def test_mirrored_features_mirror_the_motion(zoo):
     from momo_tools.motion.humanml3d import joints_to_features
     from momo_tools.motion.mirror import mirror_joints

@@ -29,9 +29,18 @@ def convert(
     mirror: Annotated[bool, typer.Option(help="Also write the left/right mirrored copy M<name>, as HumanML3D does.")] = False,
     jobs: Annotated[int, typer.Option("--jobs", "-j", min=1, help="Parallel processes.")] = 1,
     force: Annotated[bool, typer.Option(help="Rewrite outputs that are newer than their inputs.")] = False,
+    shard: Annotated[Optional[str], typer.Option(help="i/n: convert only every n-th input from the i-th (0-based), "
+                                                      "to split a corpus over machines.")] = None,
 ) -> None:
     """Convert motion files to HumanML3D 263-d features (20 fps), exactly as the published processing does."""
-    from momo_tools.convert import check_input_kind, collect_jobs, convert_file, convert_to_folder
+    from momo_tools.convert import (
+        check_input_kind,
+        collect_jobs,
+        convert_file,
+        convert_to_folder,
+        parse_shard,
+        select_shard,
+    )
     from momo_tools.io.atomic import save_npy
     from momo_tools.io.motion_in import LoadOptions, parse_trim
 
@@ -41,6 +50,10 @@ def convert(
         trim_range = parse_trim(trim) if trim else None
     except ValueError as error:
         raise typer.BadParameter(str(error), param_hint="--trim") from None
+    try:
+        shard_range = parse_shard(shard) if shard else None
+    except ValueError as error:
+        raise typer.BadParameter(str(error), param_hint="--shard") from None
     options = LoadOptions(joint_map=joint_map, scale=scale, up=up, fps=fps, trim=trim_range, body_models=body_models)
     try:
         for item in inputs:
@@ -58,7 +71,7 @@ def convert(
                 print(f"{source}: {'; '.join(notes)}; {len(features)} rows", file=sys.stderr)
             print(out)
             return
-        job_list = collect_jobs(inputs, text)
+        job_list = select_shard(collect_jobs(inputs, text), shard_range)
     except InputError as error:
         raise _fail(str(error)) from None
     if not job_list:
