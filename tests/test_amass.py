@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import pickle
+
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -17,55 +19,62 @@ pytest.importorskip("smplx")
 BODY_PARENTS = [-1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 9, 9, 12, 13, 14, 16, 17, 18, 19]
 HAND_PARENTS = [p for wrist, first in ((20, 22), (21, 37)) for f in range(5)
                 for p in (wrist, first + 3 * f, first + 3 * f + 1)]
-PARENTS = BODY_PARENTS + HAND_PARENTS
+PARENTS = BODY_PARENTS + HAND_PARENTS  # SMPL-H: 52 joints
+SMPL_PARENTS = BODY_PARENTS + [20, 21]  # SMPL: 24 joints, a hand joint below each wrist
 VERTICES = 6890  # smplx picks extra joints by SMPL vertex index
 
 
-def _rest_joints(seed: int) -> np.ndarray:
-    """52 rest joints in AMASS axes (Z up): HumanML3D's skeleton turned Z up, fingers near the wrists."""
+def _rest_joints(seed: int, parents=PARENTS) -> np.ndarray:
+    """Rest joints (52 for SMPL-H, 24 for SMPL) in AMASS axes (Z up): HumanML3D's skeleton turned Z up, fingers near the wrists."""
     rng = np.random.default_rng(seed)
     skeleton = humanml3d_skeleton()
-    joints = np.zeros((52, 3))
+    joints = np.zeros((len(parents), 3))
     for j in range(1, 22):
-        joints[j] = joints[PARENTS[j]] + skeleton.offsets[j] * rng.uniform(0.9, 1.1)
-    for j in range(22, 52):
-        joints[j] = joints[PARENTS[j]] + rng.normal(0, 0.02, 3)
+        joints[j] = joints[parents[j]] + skeleton.offsets[j] * rng.uniform(0.9, 1.1)
+    for j in range(22, len(parents)):
+        joints[j] = joints[parents[j]] + rng.normal(0, 0.02, 3)
     joints[:, 1] += 0.9
     return joints @ AMASS_TO_Y_UP  # rows: y_up = M @ amass, so amass = y_up @ M
 
 
-def write_body_model(path, seed=0):
+def write_body_model(path, seed=0, parents=PARENTS):
     rng = np.random.default_rng(seed)
-    rest = _rest_joints(seed)
-    owner = np.concatenate([np.arange(52), rng.integers(0, 52, VERTICES - 52)])
-    v_template = rest[owner] + np.concatenate([np.zeros((52, 3)), rng.normal(0, 0.03, (VERTICES - 52, 3))])
+    count = len(parents)
+    rest = _rest_joints(seed, parents)
+    owner = np.concatenate([np.arange(count), rng.integers(0, count, VERTICES - count)])
+    v_template = rest[owner] + np.concatenate([np.zeros((count, 3)), rng.normal(0, 0.03, (VERTICES - count, 3))])
     shapedirs = rng.normal(0, 0.01, (VERTICES, 3, 10))
+    model = dict(v_template=v_template, shapedirs=shapedirs, posedirs=np.zeros((VERTICES, 3, (count - 1) * 9)),
+                 J_regressor=np.eye(count, VERTICES), weights=np.eye(count)[owner],
+                 kintree_table=np.array([[2**32 - 1 if p < 0 else p for p in parents], list(range(count))]),
+                 f=rng.integers(0, VERTICES, (100, 3)))
     path.parent.mkdir(parents=True, exist_ok=True)
-    np.savez(path, v_template=v_template, shapedirs=shapedirs, posedirs=np.zeros((VERTICES, 3, 51 * 9)),
-             J_regressor=np.eye(52, VERTICES), weights=np.eye(52)[owner],
-             kintree_table=np.array([[2**32 - 1 if p < 0 else p for p in PARENTS], list(range(52))]),
-             f=rng.integers(0, VERTICES, (100, 3)))
+    if path.suffix == ".pkl":
+        path.write_bytes(pickle.dumps(model))
+    else:
+        np.savez(path, **model)
     return v_template, shapedirs
 
 
-def write_motion(path, frames=90, fps=59.94, rate_key="mocap_framerate", gender=b"female", seed=1):
+def write_motion(path, frames=90, fps=59.94, rate_key="mocap_framerate", gender=b"female", seed=1, width=156):
     rng = np.random.default_rng(seed)
     t = np.arange(frames)[:, None] / fps
-    poses = 0.3 * np.sin(2 * np.pi * (0.5 + rng.uniform(0, 1, 156)) * t + rng.uniform(0, 6, 156))
+    poses = 0.3 * np.sin(2 * np.pi * (0.5 + rng.uniform(0, 1, width)) * t + rng.uniform(0, 6, width))
     trans = np.concatenate([0.8 * t, 0.1 * np.sin(3 * t), 0.05 * np.cos(2 * t)], axis=1)
     betas = rng.normal(0, 1, 16)
     np.savez(path, poses=poses, trans=trans, betas=betas, gender=np.array(gender), **{rate_key: np.array(fps)})
     return poses, trans, betas
 
 
-def reference_joints(v_template, shapedirs, poses, trans, betas):
+def reference_joints(v_template, shapedirs, poses, trans, betas, parents=PARENTS):
     """Forward kinematics by hand: rest joints from the shape, axis-angle rotations down the tree."""
-    rest = v_template[:52] + shapedirs[:52] @ betas[:10]
-    local = Rotation.from_rotvec(poses.reshape(-1, 3)).as_matrix().reshape(len(poses), 52, 3, 3)
+    count = len(parents)
+    rest = v_template[:count] + shapedirs[:count] @ betas[:10]
+    local = Rotation.from_rotvec(poses.reshape(-1, 3)).as_matrix().reshape(len(poses), count, 3, 3)
     world = np.empty_like(local)
     joints = np.empty((len(poses), 22, 3))
     for j in range(22):
-        parent = PARENTS[j]
+        parent = parents[j]
         if parent < 0:
             world[:, j], joints[:, j] = local[:, j], rest[j]
         else:
@@ -81,6 +90,14 @@ def test_amass_joints_match_hand_written_kinematics(tmp_path, layout):
     motion = load_motion(tmp_path / "clip.npz", LoadOptions(body_models=tmp_path / "models"))
     expected = resample_linear(reference_joints(v_template, shapedirs, poses, trans, betas), 59.94, 20.0)
     assert motion.joints.shape == expected.shape == (int(89 / 59.94 * 20) + 1, 22, 3)  # by rate, not stride 2
+    assert np.abs(motion.joints - expected).max() < 1e-6
+
+
+def test_smpl_72d_poses_with_a_pickled_neutral_model(tmp_path):
+    v_template, shapedirs = write_body_model(tmp_path / "models" / "smpl" / "SMPL_NEUTRAL.pkl", parents=SMPL_PARENTS)
+    poses, trans, betas = write_motion(tmp_path / "clip.npz", width=72, gender="neutral", fps=30.0)
+    motion = load_motion(tmp_path / "clip.npz", LoadOptions(body_models=tmp_path / "models"))
+    expected = resample_linear(reference_joints(v_template, shapedirs, poses, trans, betas, SMPL_PARENTS), 30.0, 20.0)
     assert np.abs(motion.joints - expected).max() < 1e-6
 
 
