@@ -99,6 +99,8 @@ def test_units_and_axes_change_positions_not_features(zoo, tmp_path):
     np.save(tmp_path / "walk.npy", z_up)
     features, _ = convert_file(tmp_path / "walk.npy", LoadOptions(up="z", scale=0.001))
     assert np.abs(features - reference).max() < 1e-3
+    detected, notes = convert_file(tmp_path / "walk.npy", LoadOptions(scale=0.001))  # up axis found by itself
+    assert np.abs(detected - reference).max() < 1e-3 and "up axis: z (detected)" in notes
 
 
 def test_trim_selects_source_frames(zoo):

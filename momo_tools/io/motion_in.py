@@ -26,7 +26,7 @@ class LoadOptions:
 
     joint_map: Path | None = None
     scale: float | None = None  # metres per file unit
-    up: str = "y"
+    up: str = "auto"  # y, z, or auto: the axis along which the head sits above the pelvis
     fps: float | None = None
     trim: tuple[int | None, int | None] | None = None
     body_models: Path | None = None
@@ -60,19 +60,36 @@ def parse_trim(text: str) -> tuple[int | None, int | None]:
         raise ValueError(f"--trim takes integer frames START:END, got {text!r}") from None
 
 
+def detect_up_axis(joints: np.ndarray) -> str:
+    """'y' or 'z': the axis the pelvis-to-head direction mostly follows (median over frames), pointing up."""
+    direction = np.median(joints[:, 15] - joints[:, 0], axis=0)
+    axis = int(np.argmax(np.abs(direction)))
+    if axis == 0 or direction[axis] <= 0 or abs(direction[axis]) < 0.7 * np.linalg.norm(direction):
+        raise ValueError("cannot tell the up axis from the skeleton (the head is not above the pelvis along Y or Z)")
+    return "yz"[axis - 1]
+
+
 def _to_y_up(joints: np.ndarray, up: str) -> np.ndarray:
     if up == "y":
         return joints
     if up == "z":  # a proper rotation (x, y, z) -> (x, z, -y), never a reflection
         return np.stack([joints[..., 0], joints[..., 2], -joints[..., 1]], axis=-1)
-    raise ValueError(f"--up must be y or z, got {up!r}")
+    raise ValueError(f"--up must be y, z or auto, got {up!r}")
 
 
 def _finish(path: Path, joints: np.ndarray, fps: float, options: LoadOptions, notes: list[str],
             drop_glitches: bool = True) -> LoadedMotion:
     """Shared tail: trim, units, leading glitches (mocap sources only), resampling to 20 fps, checks."""
     source_frames = len(joints)
-    joints = _to_y_up(joints, options.up)
+    up = options.up
+    if up == "auto":
+        try:
+            up = detect_up_axis(joints)
+        except ValueError as error:
+            raise InputError(path, f"{error}; give --up y or --up z") from None
+        if up != "y":
+            notes.append(f"up axis: {up} (detected)")
+    joints = _to_y_up(joints, up)
     if options.trim is not None:
         joints = joints[slice(*options.trim)]
         notes.append(f"kept source frames {options.trim[0] or 0}:{options.trim[1] if options.trim[1] is not None else source_frames}")
