@@ -8,8 +8,6 @@ either AMASS's layout (`[smplh/]{neutral,male,female}/model.npz`) or smplx's own
 from __future__ import annotations
 
 import pickle
-from collections.abc import Callable
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -122,8 +120,8 @@ def body_joints(motion: dict, model_path: Path) -> np.ndarray:
     return output.joints[:, :22].numpy()
 
 
-def load_amass(path: Path, options, finish: Callable):
-    """Read an AMASS file as SMPL-22 joints in HumanML3D's axes; `finish` trims, resamples and checks."""
+def amass_joints(path: Path, body_models: Path | None) -> tuple[np.ndarray, float, str]:
+    """SMPL-22 joints (T, 22, 3) of an AMASS file in metres and HumanML3D's axes, its frame rate, and a note."""
     try:
         import smplx  # noqa: F401
     except ImportError:
@@ -131,9 +129,7 @@ def load_amass(path: Path, options, finish: Callable):
     motion = read_amass(path)
     if len(motion["poses"]) == 0:
         raise InputError(path, "the motion holds no frames")
-    model_path = find_body_model(options.body_models, motion["kind"], motion["gender"], path)
+    model_path = find_body_model(body_models, motion["kind"], motion["gender"], path)
     joints = body_joints(motion, model_path) @ AMASS_TO_Y_UP.T
-    fps = options.fps or motion["fps"]
-    notes = [f"{motion['kind'].upper()} {motion['gender']} ({model_path.name}), {len(joints)} frames at {fps:g} fps"]
-    return finish(path, joints, fps, replace(options, scale=options.scale or 1.0, up="y"), notes,
-                  drop_glitches=False)
+    note = f"{motion['kind'].upper()} {motion['gender']} ({model_path.name}), {len(joints)} frames"
+    return joints, motion["fps"], note

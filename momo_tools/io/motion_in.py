@@ -147,6 +147,16 @@ def load_joints_file(path: Path, options: LoadOptions) -> LoadedMotion:
     return _finish(path, joints.astype(np.float64), fps, scaled, notes, drop_glitches=False)
 
 
+def load_amass_file(path: Path, options: LoadOptions) -> LoadedMotion:
+    from momo_tools.io.amass import amass_joints
+
+    joints, file_fps, note = amass_joints(path, options.body_models)
+    fps = options.fps or file_fps
+    notes = [f"{note} at {fps:g} fps" + (" (given)" if options.fps else "")]
+    metres_y_up = replace(options, scale=options.scale or 1.0, up="y")
+    return _finish(path, joints, fps, metres_y_up, notes, drop_glitches=False)
+
+
 def load_motion(path: str | Path, options: LoadOptions | None = None) -> LoadedMotion:
     """Read a BVH, joints .npy or AMASS .npz as SMPL-22 joints (metres, Y up, 20 fps)."""
     path = Path(path)
@@ -158,6 +168,4 @@ def load_motion(path: str | Path, options: LoadOptions | None = None) -> LoadedM
         return load_bvh(path, options)
     if kind == "joints":
         return load_joints_file(path, options)
-    from momo_tools.io.amass import load_amass
-
-    return load_amass(path, options, _finish)
+    return load_amass_file(path, options)

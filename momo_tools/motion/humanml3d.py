@@ -36,7 +36,6 @@ from momo_tools.motion.skeleton import Skeleton, humanml3d_skeleton
 
 FEATURE_DIM = 263
 NUM_JOINTS = 22
-CONTACT_SLICE = slice(259, 263)
 FOOT_THRESHOLD = 0.002  # squared per-frame displacement, m^2 (0.894 m/s at 20 fps)
 HEADING_SMOOTHING_SIGMA = 20.0
 FEET_LEFT = (7, 10)

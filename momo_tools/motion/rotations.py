@@ -93,16 +93,6 @@ def quat_to_matrix(q: np.ndarray) -> np.ndarray:
     ).reshape(q.shape[:-1] + (3, 3))
 
 
-def matrix_to_quat(m: np.ndarray) -> np.ndarray:
-    """Unit quaternions (w >= 0) of rotation matrices (..., 3, 3)."""
-    from scipy.spatial.transform import Rotation
-
-    flat = Rotation.from_matrix(m.reshape(-1, 3, 3)).as_quat()  # scipy: (x, y, z, w)
-    q = np.concatenate([flat[:, 3:], flat[:, :3]], axis=-1)
-    q *= np.where(q[:, :1] < 0, -1.0, 1.0)
-    return q.reshape(m.shape[:-2] + (4,))
-
-
 def quat_to_cont6d(q: np.ndarray) -> np.ndarray:
     """HumanML3D's 6-D rotation (first two matrix columns) straight from unit quaternions."""
     w, x, y, z = np.moveaxis(q, -1, 0)
@@ -113,13 +103,8 @@ def quat_to_cont6d(q: np.ndarray) -> np.ndarray:
     )
 
 
-def matrix_to_cont6d(m: np.ndarray) -> np.ndarray:
-    """HumanML3D's 6-D rotation: the first two columns of the matrix."""
-    return np.concatenate([m[..., :, 0], m[..., :, 1]], axis=-1)
-
-
 def cont6d_to_matrix(d: np.ndarray) -> np.ndarray:
-    """Inverse of `matrix_to_cont6d` (Gram-Schmidt on the two stored columns)."""
+    """Rotation matrices from HumanML3D's 6-D rotations (Gram-Schmidt on the two stored columns)."""
     x = normalize(d[..., 0:3])
     z = normalize(cross(x, d[..., 3:6]))
     y = cross(z, x)

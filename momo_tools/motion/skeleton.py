@@ -25,9 +25,6 @@ class Skeleton:
         """Rest offsets (22, 3): each bone along its raw direction with its target length."""
         return self.raw_offsets * self.bone_lengths[:, None]
 
-    def index(self, name: str) -> int:
-        return self.joints.index(name)
-
 
 @cache
 def humanml3d_skeleton() -> Skeleton:
