@@ -99,7 +99,7 @@ def test_units_and_axes_change_positions_not_features(zoo, tmp_path):
     np.save(tmp_path / "walk.npy", z_up)
     features, _ = convert_file(tmp_path / "walk.npy", LoadOptions(up="z", scale=0.001))
     assert np.abs(features - reference).max() < 1e-3
-    detected, notes = convert_file(tmp_path / "walk.npy", LoadOptions(scale=0.001))  # up axis found by itself
+    detected, notes = convert_file(tmp_path / "walk.npy", LoadOptions(up="auto", scale=0.001))
     assert np.abs(detected - reference).max() < 1e-3 and "up axis: z (detected)" in notes
 
 

@@ -22,7 +22,8 @@ def convert(
     text: Annotated[Optional[str], typer.Option(help="Caption for every input (default: a .txt sidecar beside each).")] = None,
     joint_map: Annotated[Optional[Path], typer.Option(help="JSON map from SMPL joint names to source joint names.")] = None,
     scale: Annotated[Optional[float], typer.Option(help="Metres per file unit (default: detected from the leg length).")] = None,
-    up: Annotated[str, typer.Option(help="The file's up axis: y, z, or auto (where the head is above the pelvis).")] = "auto",
+    up: Annotated[Optional[str], typer.Option(help="The file's up axis: y, z, or auto (where the head is above the "
+                                                   "pelvis). Default: auto for BVH, y for joints.")] = None,
     fps: Annotated[Optional[float], typer.Option(help="Source frame rate (default: the BVH header's; 20 for joints).")] = None,
     trim: Annotated[Optional[str], typer.Option(help="START:END source frames to keep (disables leading-frame detection).")] = None,
     body_models: Annotated[Optional[Path], typer.Option(help="Folder of SMPL/SMPL-H/SMPL-X body models (AMASS input).")] = None,
@@ -44,7 +45,7 @@ def convert(
     from momo_tools.io.atomic import save_npy
     from momo_tools.io.motion_in import LoadOptions, parse_trim
 
-    if up not in ("y", "z", "auto"):
+    if up not in (None, "y", "z", "auto"):
         raise typer.BadParameter("must be y, z or auto", param_hint="--up")
     try:
         trim_range = parse_trim(trim) if trim else None

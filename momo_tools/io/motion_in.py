@@ -26,7 +26,7 @@ class LoadOptions:
 
     joint_map: Path | None = None
     scale: float | None = None  # metres per file unit
-    up: str = "auto"  # y, z, or auto: the axis along which the head sits above the pelvis
+    up: str | None = None  # y, z, or auto (where the head sits above the pelvis); None: auto for BVH, y for joints
     fps: float | None = None
     trim: tuple[int | None, int | None] | None = None
     body_models: Path | None = None
@@ -128,7 +128,7 @@ def load_bvh(path: Path, options: LoadOptions) -> LoadedMotion:
     fps = options.fps or bvh.fps
     notes = [f"skeleton: {joint_map.name} ({len(bvh.names)} joints), {bvh.frame_count} frames at {fps:g} fps"
              + (" (given)" if options.fps else "")]
-    return _finish(path, joints, fps, options, notes)
+    return _finish(path, joints, fps, replace(options, up=options.up or "auto"), notes)
 
 
 def load_joints_file(path: Path, options: LoadOptions) -> LoadedMotion:
@@ -142,7 +142,7 @@ def load_joints_file(path: Path, options: LoadOptions) -> LoadedMotion:
     if not np.all(np.isfinite(joints)):
         raise InputError(path, "the joints contain NaN or inf")
     fps = options.fps or TARGET_FPS
-    scaled = replace(options, scale=options.scale or 1.0)
+    scaled = replace(options, scale=options.scale or 1.0, up=options.up or "y")
     notes = [f"joints: {len(joints)} frames at {fps:g} fps"]
     return _finish(path, joints.astype(np.float64), fps, scaled, notes, drop_glitches=False)
 
