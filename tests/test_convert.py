@@ -229,3 +229,23 @@ def test_interrupted_write_leaves_no_output(tmp_path, monkeypatch):
     with pytest.raises(KeyboardInterrupt):
         atomic.save_npy(target, np.zeros(3))
     assert os.listdir(tmp_path) == []
+
+
+@pytest.mark.parametrize("content, message", [("{not json", "cannot read the joint map"),
+                                              ('{"joints": {"tail": "Hips"}}', "unknown SMPL joints"),
+                                              ('{"pelvis": 3}', "a target is a joint name")])
+def test_bad_joint_map_files_are_named(zoo, tmp_path, content, message):
+    path = tmp_path / "map.json"
+    path.write_text(content)
+    with pytest.raises(InputError, match=message) as error:
+        load_motion(zoo / "m21_walk.bvh", LoadOptions(joint_map=path))
+    assert str(path) in str(error.value)
+
+
+def test_corrupt_gzip_is_reported(zoo, tmp_path):
+    import gzip
+
+    path = tmp_path / "walk.bvh.gz"
+    path.write_bytes(gzip.compress((zoo / "m21_walk.bvh").read_bytes())[:5000])
+    with pytest.raises(InputError, match="corrupt gzip"):
+        load_motion(path)
