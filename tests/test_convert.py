@@ -120,6 +120,11 @@ def test_user_joint_map_and_interpolated_joints(zoo, tmp_path):
     preset_motion = load_motion(zoo / "xia_angry_13_000.bvh")
     assert "skeleton: mine" in mine.notes[0]
     assert np.allclose(mine.joints, preset_motion.joints)  # the preset's spine2 is the same midpoint
+    joints.update(spine2="Spine", spine3=None, left_collar=None)  # spine3 interpolated, then a collar from it
+    user_map.write_text(json.dumps({"joints": joints}))
+    sparse = load_motion(zoo / "xia_angry_13_000.bvh", LoadOptions(joint_map=user_map)).joints
+    assert np.allclose(sparse[:, 9], (sparse[:, 6] + sparse[:, 12]) / 2)
+    assert np.allclose(sparse[:, 13], (sparse[:, 9] + sparse[:, 16]) / 2)
 
 
 def test_unmappable_skeleton_lists_missing_joints(tmp_path, zoo):

@@ -133,7 +133,7 @@ def apply_joint_map(points: np.ndarray, point_names: tuple[str, ...], joint_map:
 
 
 def _interpolate_along_chains(joints: np.ndarray, placed: np.ndarray, source: str | Path) -> None:
-    """Fill unplaced interior chain joints, evenly spaced between their nearest placed neighbours (in place)."""
+    """Fill unplaced interior chain joints, evenly spaced between their nearest placed neighbours (in place); chains run root first."""
     for chain in humanml3d_skeleton().kinematic_chains:
         anchors = [k for k, j in enumerate(chain) if placed[j]]
         for k, j in enumerate(chain):
@@ -145,4 +145,4 @@ def _interpolate_along_chains(joints: np.ndarray, placed: np.ndarray, source: st
                 raise InputError(source, f"cannot interpolate SMPL joint {SMPL_JOINTS[j]}: it ends its chain")
             weight = (k - before) / (after - before)
             joints[:, j] = (1 - weight) * joints[:, chain[before]] + weight * joints[:, chain[after]]
-    placed[:] = True
+            placed[j] = True  # spine3, once interpolated, anchors the arm chains that start from it
