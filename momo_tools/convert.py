@@ -15,11 +15,18 @@ import numpy as np
 
 from momo_tools.errors import InputError
 from momo_tools.io.atomic import save_npy, save_text
-from momo_tools.io.motion_in import BVH_SUFFIXES, LoadOptions, load_motion, motion_kind
+from momo_tools.io.motion_in import (
+    AMASS_SUFFIX,
+    BVH_SUFFIXES,
+    JOINTS_SUFFIX,
+    LoadOptions,
+    load_motion,
+    motion_kind,
+)
 from momo_tools.motion.humanml3d import CodecError, joints_to_features, recover_from_ric
 from momo_tools.motion.mirror import mirror_caption, mirror_joints
 
-FOLDER_SUFFIXES = BVH_SUFFIXES + (".npz",)
+FOLDER_SUFFIXES = BVH_SUFFIXES + (AMASS_SUFFIX,)
 
 
 @dataclass(frozen=True)
@@ -34,25 +41,29 @@ class ConvertResult:
     job: ConvertJob
     status: str  # "written", "skipped" or "failed"
     message: str
-    rows: int = 0
 
 
 def motion_name(path: Path) -> str:
     """The file name without its motion suffix (`walk.bvh.gz` -> `walk`)."""
     name = path.name
-    for suffix in (".bvh.gz", ".bvh", ".npz", ".npy"):
+    for suffix in FOLDER_SUFFIXES + (JOINTS_SUFFIX,):
         if name.lower().endswith(suffix):
             return name[: -len(suffix)]
     return path.stem
 
 
+def _encode(path: Path, joints: np.ndarray) -> np.ndarray:
+    """The codec, with its refusals reported against the source file."""
+    try:
+        return joints_to_features(joints)
+    except CodecError as error:
+        raise InputError(path, str(error)) from None
+
+
 def convert_file(path: str | Path, options: LoadOptions | None = None) -> tuple[np.ndarray, list[str]]:
     """Features (T-1, 263) float32 of one motion file, and notes on what was detected or done."""
     motion = load_motion(path, options)
-    try:
-        return joints_to_features(motion.joints), motion.notes
-    except CodecError as error:
-        raise InputError(path, str(error)) from None
+    return _encode(Path(path), motion.joints), motion.notes
 
 
 def collect_jobs(inputs: list[Path], text: str | None) -> list[ConvertJob]:
@@ -116,14 +127,13 @@ def convert_job(job: ConvertJob, out: Path, options: LoadOptions, mirror: bool, 
         return ConvertResult(job, "skipped", "up to date")
     try:
         motion = load_motion(job.source, options)
-        features = joints_to_features(motion.joints)
-        _write_motion(out, job.name, features, job.caption)
+        _write_motion(out, job.name, _encode(job.source, motion.joints), job.caption)
         if mirror:
-            mirrored = joints_to_features(mirror_joints(motion.joints))
+            mirrored = _encode(job.source, mirror_joints(motion.joints))
             _write_motion(out, f"M{job.name}", mirrored, mirror_caption(job.caption) if job.caption else None)
-    except (InputError, CodecError) as error:
-        return ConvertResult(job, "failed", str(error) if isinstance(error, InputError) else f"{job.source}: {error}")
-    return ConvertResult(job, "written", "; ".join(motion.notes), rows=len(features))
+    except InputError as error:
+        return ConvertResult(job, "failed", str(error))
+    return ConvertResult(job, "written", "; ".join(motion.notes))
 
 
 def convert_to_folder(jobs: list[ConvertJob], out: Path, options: LoadOptions, *, mirror: bool = False,
