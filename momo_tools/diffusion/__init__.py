@@ -1,0 +1,1 @@
+"""Noise schedules, DDIM sampling and inversion, classifier-free guidance."""

@@ -1,0 +1,59 @@
+"""Noise schedules as the published MDM/MoMo code computes them: float64 tables, used as float32."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import Tensor
+
+
+@dataclass(frozen=True)
+class NoiseSchedule:
+    """The cumulative signal level alpha_bar_t for t = 0 .. steps-1 (float64)."""
+
+    alphas_cumprod: np.ndarray
+    name: str
+
+    @property
+    def steps(self) -> int:
+        return len(self.alphas_cumprod)
+
+    def alpha_bar(self, t: int) -> float:
+        """alpha_bar_t; alpha_bar_{-1} = 1 (the clean motion) and alpha_bar_{steps} = 0 (pure noise)."""
+        if t < 0:
+            return 1.0
+        if t >= self.steps:
+            return 0.0
+        return float(self.alphas_cumprod[t])
+
+    def coefficient(self, value: float, like: Tensor) -> Tensor:
+        """A schedule number as a float32 tensor, as the published code casts its tables."""
+        return torch.tensor(np.float32(value), dtype=torch.float32, device=like.device)
+
+
+def cosine_schedule(steps: int, max_beta: float = 0.999) -> NoiseSchedule:
+    """alpha_bar(s) = cos^2((s + 0.008) / 1.008 * pi / 2), betas clipped at `max_beta` (Nichol & Dhariwal 2021)."""
+
+    def level(s: float) -> float:
+        return math.cos((s + 0.008) / 1.008 * math.pi / 2) ** 2
+
+    betas = np.array([min(1 - level((i + 1) / steps) / level(i / steps), max_beta) for i in range(steps)])
+    return NoiseSchedule(np.cumprod(1.0 - betas), "cosine")
+
+
+def linear_schedule(steps: int) -> NoiseSchedule:
+    """DDPM's linear betas, scaled so that any step count spans the same noise range as 1000 steps."""
+    scale = 1000 / steps
+    betas = np.linspace(scale * 0.0001, scale * 0.02, steps, dtype=np.float64)
+    return NoiseSchedule(np.cumprod(1.0 - betas), "linear")
+
+
+def make_schedule(name: str, steps: int) -> NoiseSchedule:
+    if name == "cosine":
+        return cosine_schedule(steps)
+    if name == "linear":
+        return linear_schedule(steps)
+    raise ValueError(f"unknown noise schedule {name!r} (cosine or linear)")

@@ -1,0 +1,1 @@
+"""The MDM/MoMo denoiser, attention processors, text encoders and checkpoint loading (torch)."""

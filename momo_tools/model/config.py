@@ -1,0 +1,67 @@
+"""What a denoiser is made of, as one small record: enough to build it, save it and load it again."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any, Literal
+
+TOKEN_MODES = ("none", "t", "tcond", "cond")
+
+
+@dataclass(frozen=True)
+class DenoiserConfig:
+    """Shape of an MDM-style denoiser.
+
+    `arch` "decoder" has self-attention, cross-attention to text tokens and a feed-forward block per layer; "encoder"
+    has no cross-attention and conditions only through the leading token. `leading` and `memory` say what the leading
+    token and the cross-attention memory are made of (the published `emb_trans_dec = cls_<leading>_cross_<memory>`):
+    nothing, the timestep embedding, timestep + text, or text alone.
+    """
+
+    arch: Literal["decoder", "encoder"] = "decoder"
+    n_features: int = 263
+    width: int = 512
+    layers: int = 12
+    heads: int = 4
+    ff_size: int = 1024
+    dropout: float = 0.1
+    leading: str = "tcond"
+    memory: str = "cond"
+    token_dim: int | None = 768
+    sentence_dim: int | None = 512
+    mask_frames: bool = True
+    max_positions: int = 1000
+
+    def __post_init__(self) -> None:
+        if self.arch not in ("decoder", "encoder"):
+            raise ValueError(f"unknown architecture {self.arch!r} (decoder or encoder)")
+        for name in ("leading", "memory"):
+            if getattr(self, name) not in TOKEN_MODES:
+                raise ValueError(f"{name} must be one of {', '.join(TOKEN_MODES)}, not {getattr(self, name)!r}")
+        if self.width % self.heads:
+            raise ValueError(f"width {self.width} is not divisible by {self.heads} heads")
+        if self.arch == "encoder" and self.memory != "none":
+            raise ValueError("an encoder has no cross-attention memory: use memory='none'")
+        if "cond" in self.leading and self.sentence_dim is None:
+            raise ValueError("a text-conditioned leading token needs a sentence feature (sentence_dim)")
+        if "cond" in self.memory and self.token_dim is None and self.sentence_dim is None:
+            raise ValueError("a text memory needs token features (token_dim) or a sentence feature (sentence_dim)")
+
+    @property
+    def has_leading_token(self) -> bool:
+        return self.leading != "none"
+
+    @property
+    def has_cross_attention(self) -> bool:
+        return self.arch == "decoder" and self.memory != "none"
+
+    def to_json(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> DenoiserConfig:
+        known = set(cls.__dataclass_fields__)
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"unknown denoiser settings: {', '.join(unknown)}")
+        return cls(**data)

@@ -1,0 +1,149 @@
+"""The MDM / MoMo denoiser: a transformer over [leading token; motion frames] that predicts the clean motion x0.
+
+Reads top to bottom: sinusoidal positions, the timestep embedding, the two layer kinds (post-norm, exact GELU), and
+the model. Tensors are batch first: motions are [B, T, F] (F = 263 HumanML3D features, normalised), frame masks
+[B, T] with True for a real frame.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from momo_tools.model.attention import Attention, AttentionProcessor
+from momo_tools.model.config import DenoiserConfig
+from momo_tools.model.text_features import TextFeatures
+
+
+def sinusoidal_positions(length: int, width: int) -> Tensor:
+    """Table [length, width]: even channels sin(p * 10000^(-2i/width)), odd channels cos of the same (interleaved)."""
+    position = torch.arange(length, dtype=torch.float32)[:, None]
+    frequency = torch.exp(torch.arange(0, width, 2, dtype=torch.float32) * (-math.log(10000.0) / width))
+    table = torch.zeros(length, width)
+    table[:, 0::2] = torch.sin(position * frequency)
+    table[:, 1::2] = torch.cos(position * frequency)
+    return table
+
+
+class FeedForward(nn.Module):
+    def __init__(self, width: int, hidden: int, dropout: float) -> None:
+        super().__init__()
+        self.linear1 = nn.Linear(width, hidden)
+        self.linear2 = nn.Linear(hidden, width)
+        self.dropout = nn.Dropout(dropout)
+
+    def forward(self, x: Tensor) -> Tensor:
+        return self.linear2(self.dropout(F.gelu(self.linear1(x))))
+
+
+class EncoderLayer(nn.Module):
+    """x = norm1(x + SA(x)); x = norm2(x + FF(x))."""
+
+    def __init__(self, config: DenoiserConfig) -> None:
+        super().__init__()
+        d = config.width
+        self.self_attn = Attention(d, config.heads, config.dropout)
+        self.feed_forward = FeedForward(d, config.ff_size, config.dropout)
+        self.norm1, self.norm2 = nn.LayerNorm(d), nn.LayerNorm(d)
+        self.dropout1, self.dropout2 = nn.Dropout(config.dropout), nn.Dropout(config.dropout)
+
+    def forward(self, x: Tensor, padding: Tensor | None, memory: Tensor | None, memory_padding: Tensor | None,
+                processor: AttentionProcessor | None) -> Tensor:
+        x = self.norm1(x + self.dropout1(self.self_attn(x, padding, processor)))
+        return self.norm2(x + self.dropout2(self.feed_forward(x)))
+
+
+class DecoderLayer(nn.Module):
+    """x = norm1(x + SA(x)); x = norm2(x + CA(x, memory)); x = norm3(x + FF(x))."""
+
+    def __init__(self, config: DenoiserConfig) -> None:
+        super().__init__()
+        d = config.width
+        self.self_attn = Attention(d, config.heads, config.dropout)
+        self.cross_attn = Attention(d, config.heads, config.dropout)
+        self.feed_forward = FeedForward(d, config.ff_size, config.dropout)
+        self.norm1, self.norm2, self.norm3 = nn.LayerNorm(d), nn.LayerNorm(d), nn.LayerNorm(d)
+        self.dropout1, self.dropout2, self.dropout3 = (nn.Dropout(config.dropout) for _ in range(3))
+
+    def forward(self, x: Tensor, padding: Tensor | None, memory: Tensor | None, memory_padding: Tensor | None,
+                processor: AttentionProcessor | None) -> Tensor:
+        x = self.norm1(x + self.dropout1(self.self_attn(x, padding, processor)))
+        if memory is not None:
+            x = self.norm2(x + self.dropout2(self.cross_attn.attend(x, memory, memory, memory_padding)))
+        return self.norm3(x + self.dropout3(self.feed_forward(x)))
+
+
+class Denoiser(nn.Module):
+    def __init__(self, config: DenoiserConfig) -> None:
+        super().__init__()
+        self.config = config
+        d = config.width
+        self.input_proj = nn.Linear(config.n_features, d)
+        self.register_buffer("positions", sinusoidal_positions(config.max_positions, d), persistent=False)
+        self.time_mlp = nn.Sequential(nn.Linear(d, d), nn.SiLU(), nn.Linear(d, d))
+        uses_tokens = config.has_cross_attention and "cond" in config.memory and config.token_dim is not None
+        uses_sentence = "cond" in config.leading or ("cond" in config.memory and not uses_tokens)
+        self.token_proj = nn.Linear(config.token_dim, d) if uses_tokens else None
+        self.sentence_proj = nn.Linear(config.sentence_dim, d) if uses_sentence else None
+        layer = DecoderLayer if config.arch == "decoder" else EncoderLayer
+        self.layers = nn.ModuleList(layer(config) for _ in range(config.layers))
+        self.input_dropout = nn.Dropout(config.dropout)
+        self.output_proj = nn.Linear(d, config.n_features)
+
+    def forward(
+        self,
+        x: Tensor,
+        timesteps: Tensor,
+        text: TextFeatures,
+        frame_mask: Tensor,
+        self_attention: Sequence[AttentionProcessor | None] | None = None,
+    ) -> Tensor:
+        """Predict x0 from x_t [B, T, F] at `timesteps` [B].
+
+        `self_attention[i]` is the processor for layer i's self-attention (None = plain), e.g. MoMo's mixed attention
+        inside a transfer window.
+        """
+        batch, frames, _ = x.shape
+        if frames + self.config.has_leading_token > self.config.max_positions:
+            raise ValueError(f"{frames} frames exceed this model's {self.config.max_positions} positions")
+        time = self.time_mlp(self.positions[timesteps])
+        h = self.input_proj(x)
+        padding = ~frame_mask
+        leading = self._leading_token(time, text)
+        if leading is not None:
+            h = torch.cat([leading[:, None], h], dim=1)
+            padding = torch.cat([padding.new_zeros(batch, 1), padding], dim=1)
+        h = self.input_dropout(h + self.positions[: h.shape[1]])
+        padding = padding if self.config.mask_frames else None
+        memory, memory_padding = self._memory(time, text)
+        for index, layer in enumerate(self.layers):
+            processor = self_attention[index] if self_attention is not None else None
+            h = layer(h, padding, memory, memory_padding, processor)
+        if leading is not None:
+            h = h[:, 1:]
+        return self.output_proj(h)
+
+    def _leading_token(self, time: Tensor, text: TextFeatures) -> Tensor | None:
+        mode = self.config.leading
+        if mode == "none":
+            return None
+        if mode == "t":
+            return time
+        sentence = self.sentence_proj(text.sentence)
+        return sentence + time if mode == "tcond" else sentence
+
+    def _memory(self, time: Tensor, text: TextFeatures) -> tuple[Tensor | None, Tensor | None]:
+        mode = self.config.memory
+        if not self.config.has_cross_attention:
+            return None, None
+        if mode == "t":
+            return time[:, None], None
+        if self.token_proj is not None:
+            memory, padding = self.token_proj(text.tokens), ~text.token_mask
+        else:
+            memory, padding = self.sentence_proj(text.sentence)[:, None], None
+        return (memory + time[:, None] if mode == "tcond" else memory), padding

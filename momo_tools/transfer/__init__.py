@@ -1,0 +1,1 @@
+"""MoMo motion transfer: the batch of leaders, followers and outputs, the mixing window, the sampling loop."""

@@ -1,0 +1,35 @@
+"""Where mixed attention is active: which layers, at which diffusion timesteps."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class TransferWindow:
+    """0-based layer indices and timesteps (t counts down from steps-1 to 0) at which outputs mix attention."""
+
+    layers: frozenset[int]
+    steps: frozenset[int]
+
+    @classmethod
+    def default(cls, n_layers: int, n_steps: int) -> TransferWindow:
+        """The published defaults: every layer but the first, timesteps 10 .. n_steps-10 (10..90 of 100)."""
+        return cls.from_ranges(n_layers, n_steps, first_layer=1, last_layer=-1, first_step=10, last_step=-10)
+
+    @classmethod
+    def from_ranges(cls, n_layers: int, n_steps: int, first_layer: int, last_layer: int, first_step: int,
+                    last_step: int) -> TransferWindow:
+        """Inclusive ranges; a negative end counts from the end (-1 = the last layer, -10 = steps-10)."""
+        layer_end = last_layer if last_layer >= 0 else n_layers + last_layer
+        step_end = last_step if last_step >= 0 else n_steps + last_step
+        if not (0 <= first_layer <= layer_end < n_layers):
+            raise ValueError(f"layers {first_layer}..{last_layer} do not fit a model with {n_layers} layers")
+        if not (0 <= first_step <= step_end < n_steps):
+            raise ValueError(f"timesteps {first_step}..{last_step} do not fit a {n_steps}-step diffusion")
+        return cls(frozenset(range(first_layer, layer_end + 1)), frozenset(range(first_step, step_end + 1)))
+
+    @property
+    def last_mixing_step(self) -> int | None:
+        """The lowest mixing timestep: sampling reaches it last, and no member pass below it affects an output."""
+        return min(self.steps) if self.steps else None
