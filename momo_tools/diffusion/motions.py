@@ -1,0 +1,56 @@
+"""Generation and inversion of motion batches with a loaded model: prompts and lengths in, tensors out.
+
+Tensors are normalised features [B, T, F]; T is the longest length, shorter motions are padded and masked.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import torch
+from torch import Tensor
+
+from momo_tools.diffusion.ddim import StepCallback, ddim_invert, ddim_sample
+from momo_tools.diffusion.guidance import guided_prediction
+from momo_tools.model.motion_model import MotionModel
+from momo_tools.model.text_encoders import PromptEncoder
+
+
+def frame_mask(lengths: Sequence[int], frames: int | None = None, device: torch.device | str = "cpu") -> Tensor:
+    """[B, T] True for the first `lengths[b]` frames."""
+    frames = max(lengths) if frames is None else frames
+    return torch.arange(frames, device=device)[None] < torch.tensor(list(lengths), device=device)[:, None]
+
+
+def guidance_scales(model: MotionModel, scale: float | Sequence[float], batch: int) -> Tensor:
+    scales = torch.as_tensor(scale, dtype=torch.float32).expand(batch).clone()
+    if not model.guidance_supported and bool((scales != 1).any()):
+        raise ValueError("this model was trained without condition dropout, so it cannot be guided: use guidance 1")
+    return scales
+
+
+def generate(model: MotionModel, encoder: PromptEncoder, prompts: Sequence[str], noise: Tensor,
+             lengths: Sequence[int], guidance: float | Sequence[float] = 2.5,
+             on_step: StepCallback | None = None) -> Tensor:
+    """DDIM (eta 0) from `noise` [B, T, F] with classifier-free guidance per sample."""
+    text = encoder.encode(prompts).to(noise.device, noise.dtype)
+    mask = frame_mask(lengths, noise.shape[1], noise.device)
+    scales = guidance_scales(model, guidance, len(prompts))
+
+    def predict(x: Tensor, t: int) -> Tensor:
+        return guided_prediction(model.denoiser, x, t, text, mask, scales)
+
+    return ddim_sample(predict, noise, model.schedule, on_step)
+
+
+def invert(model: MotionModel, encoder: PromptEncoder, prompts: Sequence[str], motions: Tensor,
+           lengths: Sequence[int], on_step: StepCallback | None = None) -> Tensor:
+    """DDIM inversion of normalised motions [B, T, F], each with its own prompt, conditional and unguided."""
+    text = encoder.encode(prompts).to(motions.device, motions.dtype)
+    mask = frame_mask(lengths, motions.shape[1], motions.device)
+
+    def predict(x: Tensor, t: int) -> Tensor:
+        timesteps = torch.full((x.shape[0],), t, dtype=torch.long, device=x.device)
+        return model.denoiser(x, timesteps, text, mask)
+
+    return ddim_invert(predict, motions, model.schedule, on_step)
