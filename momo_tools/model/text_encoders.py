@@ -60,6 +60,7 @@ def _transformers() -> object:
     except ImportError:
         raise RuntimeError("this text encoder needs transformers: pip install 'momo-tools[text]'") from None
     transformers.logging.set_verbosity_error()
+    transformers.utils.logging.disable_progress_bar()
     return transformers
 
 
