@@ -5,6 +5,7 @@ from __future__ import annotations
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -52,3 +53,9 @@ def test_zoo_conversion_throughput(zoo):
     elapsed = time.perf_counter() - start
     print(f"\nzoo BVH -> features in-process: {len(files)} files, {frames} source frames in {elapsed:.2f} s"
           f" = {frames / elapsed:,.0f} source frames/s")
+
+
+def test_transfer_speed_published_architecture(shared):
+    """One transfer at 12 x 512, T = 196: our schedule against the published one, float32 and bf16 (minutes)."""
+    script = Path(__file__).resolve().parents[1] / "benchmarks" / "transfer_speed.py"
+    subprocess.run([sys.executable, str(script), "--repeats", "3"], check=True)

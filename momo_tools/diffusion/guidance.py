@@ -26,8 +26,15 @@ def guided_prediction(
     frame_mask: Tensor,
     scales: Tensor,
     self_attention: Sequence[AttentionProcessor | None] | None = None,
+    batched: bool = True,
 ) -> Tensor:
-    """x0 = uncond + s * (cond - uncond) per sample, from one forward pass."""
+    """x0 = uncond + s * (cond - uncond) per sample, from one forward pass.
+
+    `batched=False` is the published schedule, kept for comparison: a conditional pass, then an unconditional pass
+    of every sample (whenever any scale is not 1).
+    """
+    if not batched:
+        return _sequential_guidance(denoiser, x_t, t, text, frame_mask, scales, self_attention)
     batch = x_t.shape[0]
     guided = torch.nonzero(scales != 1.0).flatten()
     timesteps = torch.full((batch + len(guided),), t, dtype=torch.long, device=x_t.device)
@@ -37,8 +44,19 @@ def guided_prediction(
     both_text = concatenate([text, text.rows(guided).unconditional()])
     both = denoiser(torch.cat([x_t, x_t[rows]]), timesteps, both_text, torch.cat([frame_mask, frame_mask[rows]]),
                     self_attention)
-    cond, uncond = both[:batch], both[batch:]
-    scale = scales[guided].to(x_t.device, x_t.dtype)[:, None, None]
+    cond, uncond = both[:batch].float(), both[batch:].float()
+    scale = scales[guided].to(x_t.device, torch.float32)[:, None, None]
     result = cond.clone()
     result[rows] = uncond + scale * (cond[rows] - uncond)
     return result
+
+
+def _sequential_guidance(denoiser: Denoiser, x_t: Tensor, t: int, text: TextFeatures, frame_mask: Tensor,
+                         scales: Tensor, self_attention: Sequence[AttentionProcessor | None] | None) -> Tensor:
+    timesteps = torch.full((x_t.shape[0],), t, dtype=torch.long, device=x_t.device)
+    cond = denoiser(x_t, timesteps, text, frame_mask, self_attention)
+    if bool((scales == 1.0).all()):
+        return cond
+    uncond = denoiser(x_t, timesteps, text.unconditional(), frame_mask).float()
+    scale = scales.to(x_t.device, torch.float32)[:, None, None]
+    return uncond + scale * (cond.float() - uncond)

@@ -22,6 +22,11 @@ def frame_mask(lengths: Sequence[int], frames: int | None = None, device: torch.
     return torch.arange(frames, device=device)[None] < torch.tensor(list(lengths), device=device)[:, None]
 
 
+def autocast(like: Tensor, dtype: torch.dtype | None) -> torch.autocast:
+    """The network under autocast in `dtype` (e.g. torch.bfloat16, float32 accumulation); off when None."""
+    return torch.autocast(like.device.type, dtype=dtype or torch.bfloat16, enabled=dtype is not None)
+
+
 def guidance_scales(model: MotionModel, scale: float | Sequence[float], batch: int) -> Tensor:
     scales = torch.as_tensor(scale, dtype=torch.float32).expand(batch).clone()
     if not model.guidance_supported and bool((scales != 1).any()):
@@ -31,26 +36,28 @@ def guidance_scales(model: MotionModel, scale: float | Sequence[float], batch: i
 
 def generate(model: MotionModel, encoder: PromptEncoder, prompts: Sequence[str], noise: Tensor,
              lengths: Sequence[int], guidance: float | Sequence[float] = 2.5,
-             on_step: StepCallback | None = None) -> Tensor:
-    """DDIM (eta 0) from `noise` [B, T, F] with classifier-free guidance per sample."""
+             on_step: StepCallback | None = None, dtype: torch.dtype | None = None) -> Tensor:
+    """DDIM (eta 0) from `noise` [B, T, F] with classifier-free guidance per sample; `dtype` as in `autocast`."""
     text = encoder.encode(prompts).to(noise.device, noise.dtype)
     mask = frame_mask(lengths, noise.shape[1], noise.device)
     scales = guidance_scales(model, guidance, len(prompts))
 
     def predict(x: Tensor, t: int) -> Tensor:
-        return guided_prediction(model.denoiser, x, t, text, mask, scales)
+        with autocast(x, dtype):
+            return guided_prediction(model.denoiser, x, t, text, mask, scales).to(x.dtype)
 
     return ddim_sample(predict, noise, model.schedule, on_step)
 
 
 def invert(model: MotionModel, encoder: PromptEncoder, prompts: Sequence[str], motions: Tensor,
-           lengths: Sequence[int], on_step: StepCallback | None = None) -> Tensor:
+           lengths: Sequence[int], on_step: StepCallback | None = None, dtype: torch.dtype | None = None) -> Tensor:
     """DDIM inversion of normalised motions [B, T, F], each with its own prompt, conditional and unguided."""
     text = encoder.encode(prompts).to(motions.device, motions.dtype)
     mask = frame_mask(lengths, motions.shape[1], motions.device)
 
     def predict(x: Tensor, t: int) -> Tensor:
         timesteps = torch.full((x.shape[0],), t, dtype=torch.long, device=x.device)
-        return model.denoiser(x, timesteps, text, mask)
+        with autocast(x, dtype):
+            return model.denoiser(x, timesteps, text, mask).to(x.dtype)
 
     return ddim_invert(predict, motions, model.schedule, on_step)

@@ -48,6 +48,29 @@ class Attention(nn.Module):
         dropout = self.dropout if self.training else 0.0
         return self.merge(F.scaled_dot_product_attention(q, k, v, attn_mask=allowed, dropout_p=dropout))
 
+    def attend_memory(self, x: Tensor, memory: Tensor, memory_padding: Tensor | None) -> Tensor:
+        """Cross-attention of `x` [B, S, D] to `memory` [B, L, D].
+
+        A row whose memory tokens are all the same vector (the zeroed text of an unconditional guidance pass) gets
+        that token's value for every query, without scores: its attention weights sum to one over equal values.
+        """
+        uniform = (memory == memory[:, :1]).all(dim=2).all(dim=1)
+        if memory_padding is not None:
+            uniform &= ~memory_padding[:, 0]
+        if not bool(uniform.any()):
+            return self.attend(x, memory, memory, memory_padding)
+        d = self.width
+        value = self.out_proj(F.linear(memory[uniform, 0], self.in_proj_weight[2 * d :], self.in_proj_bias[2 * d :]))
+        if bool(uniform.all()):
+            return value[:, None].expand(x.shape)
+        rest = ~uniform
+        padding = None if memory_padding is None else memory_padding[rest]
+        attended = self.attend(x[rest], memory[rest], memory[rest], padding)
+        result = attended.new_empty(x.shape)
+        result[uniform] = value[:, None].expand(-1, x.shape[1], -1).to(result.dtype)
+        result[rest] = attended
+        return result
+
     def forward(self, x: Tensor, key_padding: Tensor | None, processor: AttentionProcessor | None = None) -> Tensor:
         """Self-attention of `x` [B, S, D] through `processor` (plain when None)."""
         return (processor or PLAIN)(self, x, key_padding)
@@ -85,29 +108,37 @@ class MixedAttention:
         padding = key_padding if key_padding is not None else x.new_zeros(batch, length, dtype=torch.bool)
         out_set = set(self.outs)
         own = [row for row in range(batch) if row not in out_set]
-        result = x.new_empty(x.shape)
-        if own:
-            own_rows = torch.tensor(own, device=x.device)
-            result[own_rows] = attn.attend(x[own_rows], x[own_rows], x[own_rows], padding[own_rows])
-        keys, key_padding_rows = _concatenate_followers(x, padding, self.followers)
-        queries = x[torch.tensor(self.leaders, device=x.device)]
-        result[torch.tensor(self.outs, device=x.device)] = attn.attend(queries, keys, keys, key_padding_rows)
+        position = {row: index for index, row in enumerate(own)}
+        own_rows = torch.tensor(own, device=x.device)
+        q, k, v = (attn.project(x[own_rows], which) for which in range(3))
+        allowed = ~padding[own_rows][:, None, None, :]
+        own_result = attn.merge(F.scaled_dot_product_attention(q, k, v, attn_mask=allowed))
+        result = own_result.new_empty(x.shape)
+        result[own_rows] = own_result
+        # The outputs reuse the projections of their leaders' and followers' rows: W_q x_leader, W_k x_f, W_v x_f.
+        leaders = torch.tensor([position[row] for row in self.leaders], device=x.device)
+        keys, values, key_padding_rows = _concatenate_followers(k, v, padding, self.followers, position)
+        mixed = F.scaled_dot_product_attention(q[leaders], keys, values, attn_mask=~key_padding_rows[:, None, None, :])
+        result[torch.tensor(self.outs, device=x.device)] = attn.merge(mixed).to(result.dtype)
         return result
 
 
 def _concatenate_followers(
-    x: Tensor, padding: Tensor, followers: Sequence[Sequence[int]]
-) -> tuple[Tensor, Tensor]:
-    """Per output, its followers' tokens one after another along time; groups shorter than the longest are padded."""
-    longest = max(len(group) for group in followers) * x.shape[1]
-    keys = x.new_zeros(len(followers), longest, x.shape[2])
+    k: Tensor, v: Tensor, padding: Tensor, followers: Sequence[Sequence[int]], position: dict[int, int]
+) -> tuple[Tensor, Tensor, Tensor]:
+    """Per output, its followers' projected keys and values [H, S, D/H] one after another along time, with their
+    padding masks; groups shorter than the longest are padded and masked. `position` maps batch rows to rows of k/v."""
+    length = k.shape[2]
+    longest = max(len(group) for group in followers) * length
+    keys = k.new_zeros(len(followers), k.shape[1], longest, k.shape[3])
+    values = torch.zeros_like(keys)
     mask = padding.new_ones(len(followers), longest)
     for j, group in enumerate(followers):
-        rows = torch.tensor(group, device=x.device)
-        n = len(group) * x.shape[1]
-        keys[j, :n] = x[rows].reshape(n, x.shape[2])
-        mask[j, :n] = padding[rows].reshape(n)
-    return keys, mask
+        for n, row in enumerate(group):
+            span = slice(n * length, (n + 1) * length)
+            keys[j, :, span], values[j, :, span] = k[position[row]], v[position[row]]
+            mask[j, span] = padding[row]
+    return keys, values, mask
 
 
 @dataclass
@@ -124,18 +155,19 @@ class CapturingAttention:
     def __call__(self, attn: Attention, x: Tensor, key_padding: Tensor | None) -> Tensor:
         batch, length, _ = x.shape
         padding = key_padding if key_padding is not None else x.new_zeros(batch, length, dtype=torch.bool)
-        query_in, key_in, key_padding_rows = x, x, padding
+        q, k, v = (attn.project(x, which) for which in range(3))
+        key_padding_rows = padding
         if isinstance(self.inner, MixedAttention):
-            keys, mask = _concatenate_followers(x, padding, self.inner.followers)
-            longest = max(length, keys.shape[1])
-            key_in = _pad_time(x, longest, 0.0)
-            key_padding_rows = _pad_time(padding, longest, True)
+            position = {row: row for row in range(batch)}
+            keys, values, mask = _concatenate_followers(k, v, padding, self.inner.followers, position)
+            longest = max(length, keys.shape[2])
             outs = torch.tensor(self.inner.outs, device=x.device)
-            query_in = x.clone()
-            query_in[outs] = x[torch.tensor(self.inner.leaders, device=x.device)]
-            key_in[outs] = _pad_time(keys, longest, 0.0)
-            key_padding_rows[outs] = _pad_time(mask, longest, True)
-        q, k, v = attn.project(query_in, 0), attn.project(key_in, 1), attn.project(key_in, 2)
+            q = q.clone()
+            q[outs] = q[torch.tensor(self.inner.leaders, device=x.device)]
+            k, v = _pad_time(k, longest, 0.0, dim=2), _pad_time(v, longest, 0.0, dim=2)
+            key_padding_rows = _pad_time(padding, longest, True, dim=1)
+            k[outs], v[outs] = _pad_time(keys, longest, 0.0, dim=2), _pad_time(values, longest, 0.0, dim=2)
+            key_padding_rows[outs] = _pad_time(mask, longest, True, dim=1)
         scores = q @ k.transpose(-1, -2) / math.sqrt(q.shape[-1])
         scores = scores.masked_fill(key_padding_rows[:, None, None, :], float("-inf"))
         maps = scores.softmax(dim=-1)
@@ -143,8 +175,9 @@ class CapturingAttention:
         return attn.merge(maps @ v)
 
 
-def _pad_time(t: Tensor, length: int, value: float | bool) -> Tensor:
-    if t.shape[1] == length:
+def _pad_time(t: Tensor, length: int, value: float | bool, dim: int) -> Tensor:
+    if t.shape[dim] == length:
         return t.clone()
-    pad = t.new_full((t.shape[0], length - t.shape[1], *t.shape[2:]), value)
-    return torch.cat([t, pad], dim=1)
+    shape = list(t.shape)
+    shape[dim] = length - t.shape[dim]
+    return torch.cat([t, t.new_full(shape, value)], dim=dim)

@@ -73,7 +73,7 @@ class DecoderLayer(nn.Module):
                 processor: AttentionProcessor | None) -> Tensor:
         x = self.norm1(x + self.dropout1(self.self_attn(x, padding, processor)))
         if memory is not None:
-            x = self.norm2(x + self.dropout2(self.cross_attn.attend(x, memory, memory, memory_padding)))
+            x = self.norm2(x + self.dropout2(self.cross_attn.attend_memory(x, memory, memory_padding)))
         return self.norm3(x + self.dropout3(self.feed_forward(x)))
 
 

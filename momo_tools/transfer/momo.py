@@ -47,6 +47,7 @@ def transfer(
     window: TransferWindow | None = None,
     keep_members: bool = False,
     on_step: StepCallback | None = None,
+    dtype: torch.dtype | None = None,
 ) -> TransferResult:
     """One output per entry of `followers`; an entry that is a sequence is one output following several motions."""
     groups = [list(f) if isinstance(f, Sequence) else [f] for f in followers]
@@ -65,7 +66,7 @@ def transfer(
         row += len(group)
     window = window or TransferWindow.default(len(model.denoiser.layers), model.schedule.steps)
     result = sample_transfer(model.denoiser, model.schedule, noise, mask, text, member_scales, outputs,
-                             output_scales, window, keep_members=keep_members, on_step=on_step)
+                             output_scales, window, keep_members=keep_members, on_step=on_step, dtype=dtype)
     return TransferResult(
         outputs=result[len(members):] if keep_members else result,
         members=result[: len(members)] if keep_members else None,

@@ -46,12 +46,17 @@ def sample_transfer(
     window: TransferWindow,
     keep_members: bool = True,
     on_step: StepCallback | None = None,
+    dtype: torch.dtype | None = None,
+    published_schedule: bool = False,
 ) -> Tensor:
     """Denoise members and outputs; returns [M + O, T, F] (members first) or [O, T, F] without `keep_members`.
 
     `on_step(t, rows, x_t, x0)` sees each step's active rows (indices into the [M + O] batch), their inputs and
-    their guided x0 predictions.
+    their guided x0 predictions. `dtype` (e.g. torch.bfloat16) runs the network under autocast; the DDIM updates
+    stay float32. `published_schedule` runs every member through every step with two sequential guidance passes,
+    as the published code does (for speed comparisons; the outputs agree up to float rounding).
     """
+    keep_members = keep_members or published_schedule
     members = noise.shape[0]
     leaders = torch.tensor([o.leader for o in outputs], dtype=torch.long)
     first_followers = torch.tensor([o.followers[0] for o in outputs], dtype=torch.long)
@@ -71,7 +76,10 @@ def sample_transfer(
             mixed = mixing_rows
             processors = [mixed if layer in window.layers else None for layer in range(len(denoiser.layers))]
         x_t = x[device_rows]
-        x0 = guided_prediction(denoiser, x_t, t, all_text.rows(rows), mask[device_rows], scales[rows], processors)
+        with torch.autocast(x.device.type, dtype=dtype or torch.bfloat16, enabled=dtype is not None):
+            x0 = guided_prediction(denoiser, x_t, t, all_text.rows(rows), mask[device_rows], scales[rows], processors,
+                                   batched=not published_schedule)
+        x0 = x0.to(x.dtype)
         if on_step is not None:
             on_step(t, rows, x_t, x0)
         x[device_rows] = ddim_step(schedule, x_t, x0, t)

@@ -1,0 +1,153 @@
+"""Speed of one MoMo transfer on the published architecture, our schedule against the published one.
+
+12 decoder layers, 512 wide, random weights, T = 196, 100 DDIM steps; one leader, one follower, one output.
+Cases: guidance 2.5 (everything generated) and guidance 1 (leader and follower inverted). Each case runs with our
+schedule (one batched guidance pass, members dropped after the last mixing step) and with the published schedule
+(two sequential guidance passes, every member through every step), in float32, and ours again under bf16 autocast.
+Prints the median of --repeats runs: seconds, sample-steps (one motion through the network at one timestep),
+GFLOP and GFLOP/s, next to a 2048x2048 matmul measured in the same run, and how far bf16 moves the results.
+
+    python benchmarks/transfer_speed.py [--repeats 3] [--threads N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch.utils.flop_counter import FlopCounterMode
+
+from momo_tools.diffusion.ddim import ddim_invert, ddim_sample
+from momo_tools.diffusion.schedule import cosine_schedule
+from momo_tools.model.config import DenoiserConfig
+from momo_tools.model.denoiser import Denoiser
+from momo_tools.model.text_features import TextFeatures
+from momo_tools.transfer.sampling import OutputSpec, sample_transfer
+from momo_tools.transfer.window import TransferWindow
+
+FRAMES = 196
+SAMPLE = Path(__file__).resolve().parents[1].parent / "shared" / "reference" / "humanml3d" / "new_joint_vecs" / "012314.npy"
+
+
+@dataclass
+class Run:
+    seconds: float
+    sample_steps: int
+    gflop: float
+    output: torch.Tensor
+
+
+def matmul_gflops(dtype: torch.dtype, size: int = 2048, repeats: int = 10) -> float:
+    a, b = torch.randn(size, size, dtype=dtype), torch.randn(size, size, dtype=dtype)
+    a @ b
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        a @ b
+        times.append(time.perf_counter() - start)
+    return 2 * size**3 / statistics.median(times) / 1e9
+
+
+def published_architecture() -> Denoiser:
+    torch.manual_seed(0)
+    config = DenoiserConfig(arch="decoder", width=512, layers=12, ff_size=1024, leading="tcond", memory="cond",
+                            token_dim=768, sentence_dim=512)
+    return Denoiser(config).eval()
+
+
+def text_features(batch: int) -> TextFeatures:
+    g = torch.Generator().manual_seed(1)
+    return TextFeatures(torch.randn(batch, 10, 768, generator=g), torch.ones(batch, 10, dtype=torch.bool),
+                        torch.randn(batch, 512, generator=g))
+
+
+def run_transfer(model: Denoiser, noise: torch.Tensor, guidance: float, published: bool,
+                 dtype: torch.dtype | None) -> torch.Tensor:
+    schedule = cosine_schedule(100)
+    mask = torch.ones(2, FRAMES, dtype=torch.bool)
+    window = TransferWindow.default(12, 100)
+    scales = torch.full((2,), guidance)
+    return sample_transfer(model, schedule, noise, mask, text_features(2), scales, [OutputSpec(0, (1,))],
+                           torch.full((1,), guidance), window, keep_members=False, dtype=dtype,
+                           published_schedule=published)[-1]
+
+
+def measure(model: Denoiser, noise: torch.Tensor, guidance: float, published: bool, dtype: torch.dtype | None,
+            repeats: int) -> Run:
+    rows = []
+    hook = model.register_forward_pre_hook(lambda module, args: rows.append(args[0].shape[0]))
+    times, output = [], None
+    for _ in range(repeats):
+        rows.clear()
+        start = time.perf_counter()
+        output = run_transfer(model, noise, guidance, published, dtype)
+        times.append(time.perf_counter() - start)
+    hook.remove()
+    steps = sum(rows)
+    with FlopCounterMode(display=False) as counter:
+        run_transfer(model, noise, guidance, published, dtype)
+    return Run(statistics.median(times), steps, counter.get_total_flops() / 1e9, output)
+
+
+def reconstruction(model: Denoiser, dtype: torch.dtype | None) -> tuple[torch.Tensor, np.ndarray]:
+    """Invert then re-denoise a real clip (HumanML3D 012314, normalised) with guidance 1: the noise and the joints."""
+    from momo_tools.model.motion_model import humanml3d_normaliser
+    from momo_tools.motion.humanml3d import recover_from_ric
+
+    normaliser = humanml3d_normaliser()
+    x0 = normaliser.normalise(torch.tensor(np.load(SAMPLE), dtype=torch.float32)[None])
+    text, schedule = text_features(1), cosine_schedule(100)
+    mask = torch.ones(1, x0.shape[1], dtype=torch.bool)
+
+    def predict(x: torch.Tensor, t: int) -> torch.Tensor:
+        with torch.autocast("cpu", dtype=dtype or torch.bfloat16, enabled=dtype is not None):
+            return model(x, torch.full((1,), t), text, mask).float()
+
+    noise = ddim_invert(predict, x0, schedule)
+    again = ddim_sample(predict, noise, schedule)
+    return noise, recover_from_ric(normaliser.denormalise(again)[0].numpy().astype(np.float64))
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--threads", type=int, default=None)
+    args = parser.parse_args(argv)
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    model = published_architecture()
+    noise = torch.randn(2, FRAMES, 263, generator=torch.Generator().manual_seed(2))
+    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads; matmul 2048^2: "
+          f"float32 {matmul_gflops(torch.float32):.0f} GFLOP/s, bf16 {matmul_gflops(torch.bfloat16):.0f} GFLOP/s")
+    print(f"{'case':<34}{'seconds':>9}{'sample-steps':>14}{'GFLOP':>9}{'GFLOP/s':>9}{'vs published':>14}")
+    for guidance, label in ((2.5, "guidance 2.5 (generated)"), (1.0, "guidance 1 (inverted)")):
+        published = measure(model, noise, guidance, True, None, args.repeats)
+        ours = measure(model, noise, guidance, False, None, args.repeats)
+        bf16 = measure(model, noise, guidance, False, torch.bfloat16, args.repeats)
+        for name, run in (("published schedule, float32", published), ("ours, float32", ours), ("ours, bf16", bf16)):
+            ratio = run.seconds / published.seconds
+            print(f"  {label}, {name}")
+            print(f"{'':<34}{run.seconds:>9.2f}{run.sample_steps:>14d}{run.gflop:>9.0f}"
+                  f"{run.gflop / run.seconds:>9.0f}{ratio:>13.2f}x")
+        print(f"  outputs, ours vs published (float32): max |diff| {float((ours.output - published.output).abs().max()):.2e}; "
+              f"bf16 vs float32: max |diff| {float((bf16.output - ours.output).abs().max()):.2e}, "
+              f"mean {float((bf16.output - ours.output).abs().mean()):.2e}")
+    if SAMPLE.is_file():
+        noise32, joints32 = reconstruction(model, None)
+        noise16, joints16 = reconstruction(model, torch.bfloat16)
+        relative = float((noise16 - noise32).abs().max() / noise32.abs().max())
+        moved = float(np.linalg.norm(joints16 - joints32, axis=-1).mean() * 100)
+        print(f"invert-then-denoise of 012314 (random weights, guidance 1): bf16 inverted noise differs from float32 "
+              f"by {relative:.2e} of its largest value; the bf16 reconstruction's joints lie {moved:.3f} cm (mean) "
+              "from the float32 reconstruction's")
+    sys.stdout.flush()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,87 @@
+"""The denoiser's conditioning modes, padding masks, the capturing processor and what each depends on."""
+
+from __future__ import annotations
+
+import itertools
+
+import pytest
+import torch
+
+from momo_tools.model.attention import CapturingAttention, MixedAttention
+from momo_tools.model.config import TOKEN_MODES, DenoiserConfig
+from momo_tools.model.denoiser import Denoiser
+from momo_tools.model.text_features import TextFeatures
+
+
+def inputs(seed: int = 0, batch: int = 3, frames: int = 10):
+    g = torch.Generator().manual_seed(seed)
+    text = TextFeatures(torch.randn(batch, 4, 24, generator=g), torch.ones(batch, 4, dtype=torch.bool),
+                        torch.randn(batch, 16, generator=g))
+    return torch.randn(batch, frames, 263, generator=g), torch.full((batch,), 30), text, torch.ones(batch, frames, dtype=torch.bool)
+
+
+def tiny(**changes) -> Denoiser:
+    torch.manual_seed(0)
+    settings = dict(width=32, layers=2, ff_size=64, token_dim=24, sentence_dim=16) | changes
+    return Denoiser(DenoiserConfig(**settings)).eval()
+
+
+@pytest.mark.parametrize("leading,memory", list(itertools.product(TOKEN_MODES, TOKEN_MODES)))
+def test_every_decoder_mode_uses_exactly_its_conditions(leading: str, memory: str) -> None:
+    model = tiny(leading=leading, memory=memory)
+    x, t, text, mask = inputs()
+    other = inputs(seed=1)[2]
+    with torch.no_grad():
+        base = model(x, t, text, mask)
+        new_sentence = model(x, t, TextFeatures(text.tokens, text.token_mask, other.sentence), mask)
+        new_tokens = model(x, t, TextFeatures(other.tokens, text.token_mask, text.sentence), mask)
+        new_time = model(x, t + 10, text, mask)
+    assert base.shape == x.shape
+    assert (not torch.allclose(base, new_sentence)) == ("cond" in leading)
+    assert (not torch.allclose(base, new_tokens)) == ("cond" in memory)
+    assert (not torch.allclose(base, new_time)) == (leading in ("t", "tcond") or memory in ("t", "tcond"))
+
+
+def test_padding_frames_do_not_reach_valid_frames_when_masked() -> None:
+    x, t, text, mask = inputs()
+    mask[1, 6:] = False
+    changed = x.clone()
+    changed[1, 6:] += 5.0
+    for mask_frames in (True, False):
+        model = tiny(mask_frames=mask_frames)
+        with torch.no_grad():
+            same = torch.allclose(model(x, t, text, mask)[1, :6], model(changed, t, text, mask)[1, :6], atol=1e-6)
+        assert same == mask_frames
+
+
+def test_capturing_records_what_the_mixed_attention_computes() -> None:
+    model = tiny(leading="tcond", memory="cond")
+    x, t, text, mask = inputs()
+    mask[1, 8:] = False
+    mixed = MixedAttention(outs=(2,), leaders=(0,), followers=((1,),))
+    capture = CapturingAttention(inner=mixed)
+    with torch.no_grad():
+        expected = model(x, t, text, mask, [None, mixed])
+        captured = model(x, t, text, mask, [None, capture])
+    assert torch.allclose(captured, expected, atol=1e-5)
+    maps = capture.record["maps"]
+    assert maps.shape == (3, 4, 11, 11)
+    assert torch.allclose(maps.sum(-1), torch.ones(3, 4, 11))
+    assert float(maps[2, :, :, 9:].abs().max()) == 0.0, "the output never attends to its follower's padding"
+    assert torch.equal(capture.record["q"][2], capture.record["q"][0]), "the output's queries are its leader's"
+    assert torch.equal(capture.record["k"][2, :, :9], capture.record["k"][1, :, :9])
+
+
+def test_two_followers_are_concatenated_with_their_own_masks() -> None:
+    """An output following rows 1 and 2 equals one following a single row that holds both, frame for frame."""
+    model = tiny(leading="none", memory="cond", mask_frames=True)
+    x, t, text, mask = inputs(batch=4, frames=6)
+    mask[1, 4:] = False
+    two = MixedAttention(outs=(3,), leaders=(0,), followers=((1, 2),))
+    capture = CapturingAttention(inner=two)
+    with torch.no_grad():
+        model(x, t, text, mask, [capture, None])
+    keys = capture.record["k"][3]
+    assert keys.shape[1] == 12
+    assert float(capture.record["maps"][3, :, :, 4:6].abs().max()) == 0.0
+    assert float(capture.record["maps"][3, :, :, 6:12].sum()) > 0.0
