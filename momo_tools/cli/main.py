@@ -5,6 +5,7 @@ from __future__ import annotations
 import typer
 
 from momo_tools.cli.convert import convert
+from momo_tools.cli.train import train
 
 app = typer.Typer(
     name="momo",
@@ -21,6 +22,7 @@ def main() -> None:
 
 
 app.command(no_args_is_help=True)(convert)
+app.command(no_args_is_help=True)(train)
 
 if __name__ == "__main__":
     app()

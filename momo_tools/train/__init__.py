@@ -1,0 +1,1 @@
+"""Training the denoiser on a HumanML3D-layout folder (`momo train`)."""

@@ -1,0 +1,61 @@
+"""Plain-English captions for Bandai-Namco Research Motion clips, from their file names.
+
+`dataset-2_walk-turn-left_elderly_041` -> "an elderly person walks while turning left", and a few other phrasings,
+so that a text encoder sees varied wording for each (content, style).
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+from momo_tools.io.atomic import save_text
+
+# content -> (present tense, gerund) phrases
+CONTENTS = {
+    "walk": ("walks forward", "walking forward"),
+    "walk-turn-left": ("walks while turning left", "walking and turning left"),
+    "walk-turn-right": ("walks while turning right", "walking and turning right"),
+    "run": ("runs forward", "running forward"),
+    "wave-both-hands": ("waves both hands", "waving both hands"),
+    "wave-left-hand": ("waves the left hand", "waving the left hand"),
+    "wave-right-hand": ("waves the right hand", "waving the right hand"),
+    "raise-up-both-hands": ("raises both hands up", "raising both hands up"),
+    "raise-up-left-hand": ("raises the left hand up", "raising the left hand up"),
+    "raise-up-right-hand": ("raises the right hand up", "raising the right hand up"),
+    "walk-back": ("walks backwards", "walking backwards"),
+    "walk-left": ("walks to the left", "walking to the left"),
+    "walk-right": ("walks to the right", "walking to the right"),
+    "dash": ("dashes forward", "dashing forward"),
+}
+# style -> (subject phrases, adverb phrase)
+STYLES = {
+    "active": (("an energetic person", "an active person"), "energetically"),
+    "elderly": (("an elderly person", "an old person"), "like an elderly person"),
+    "exhausted": (("an exhausted person", "a tired person"), "wearily"),
+    "feminine": (("a person", "a woman"), "in a feminine way"),
+    "masculine": (("a person", "a man"), "in a masculine way"),
+    "normal": (("a person", "someone"), "normally"),
+    "youthful": (("a youthful person", "a young person"), "youthfully"),
+}
+NAME = re.compile(r"dataset-\d+_(?P<content>[a-z-]+)_(?P<style>[a-z-]+)_\d+")
+
+
+def captions_for(name: str) -> list[str]:
+    """Three phrasings for a clip name; raises ValueError for a name or label this table does not know."""
+    match = NAME.fullmatch(name)
+    if not match or match["content"] not in CONTENTS or match["style"] not in STYLES:
+        raise ValueError(f"{name}: not a known dataset-N_<content>_<style>_<take> name")
+    present, gerund = CONTENTS[match["content"]]
+    (subject, other_subject), adverb = STYLES[match["style"]]
+    return [f"{subject} {present}", f"{other_subject} {present} {adverb}", f"a person {gerund} {adverb}"]
+
+
+def write_captions(folder: str | Path) -> int:
+    """Write `texts/<name>.txt` for every `new_joint_vecs/<name>.npy` of a converted folder; returns how many."""
+    folder = Path(folder)
+    count = 0
+    for path in sorted((folder / "new_joint_vecs").glob("*.npy")):
+        save_text(folder / "texts" / f"{path.stem}.txt", "\n".join(captions_for(path.stem)) + "\n")
+        count += 1
+    return count

@@ -1,0 +1,100 @@
+"""Training data: a HumanML3D-layout folder (as `momo convert` writes it) read into memory, its normalisation, and
+the deterministic random crops of each training step.
+
+Every random choice of step s comes from generators seeded by (seed, s), so a resumed run draws exactly what an
+uninterrupted one would, with no data-loader state to save.
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from momo_tools.model.motion_model import Normaliser
+
+FEATURES = 263
+# HumanML3D averages the standard deviation within these groups: root yaw velocity, root xz velocity, root height,
+# joint positions, joint rotations, joint velocities, foot contacts.
+STD_GROUPS = ((0, 1), (1, 3), (3, 4), (4, 67), (67, 193), (193, 259), (259, 263))
+
+
+@dataclass(frozen=True)
+class Clip:
+    name: str
+    features: np.ndarray  # [T, 263] float32, not normalised
+    captions: tuple[str, ...]
+
+
+def read_captions(path: Path) -> tuple[str, ...]:
+    """One caption per line; HumanML3D's `caption#tokens#start#end` lines keep only the caption."""
+    lines = (line.split("#", 1)[0].strip() for line in path.read_text().splitlines())
+    return tuple(line for line in lines if line)
+
+
+def load_training_folder(folder: str | Path, min_frames: int = 16) -> list[Clip]:
+    """Every clip with features and at least one caption; a file that cannot be used is reported and skipped."""
+    folder = Path(folder)
+    feature_dir, text_dir = folder / "new_joint_vecs", folder / "texts"
+    if not feature_dir.is_dir():
+        raise FileNotFoundError(f"{folder}: no new_joint_vecs/ folder (write one with `momo convert ... -o {folder}`)")
+    clips = []
+    for path in sorted(feature_dir.glob("*.npy")):
+        problem = None
+        try:
+            features = np.load(path)
+        except (OSError, ValueError) as error:
+            problem = f"unreadable ({error})"
+        else:
+            if features.ndim != 2 or features.shape[1] != FEATURES:
+                problem = f"shape {features.shape} is not (T, {FEATURES})"
+            elif not np.isfinite(features).all():
+                problem = "holds NaN or inf"
+            elif len(features) < min_frames:
+                problem = f"{len(features)} frames, fewer than {min_frames}"
+        caption_path = text_dir / f"{path.stem}.txt"
+        captions = read_captions(caption_path) if caption_path.is_file() else ()
+        if problem is None and not captions:
+            problem = f"no caption in {caption_path}"
+        if problem is not None:
+            print(f"momo train: skipped {path}: {problem}", file=sys.stderr)
+            continue
+        clips.append(Clip(path.stem, features.astype(np.float32), captions))
+    if not clips:
+        raise ValueError(f"{folder}: no usable training clip")
+    return clips
+
+
+def normaliser_from_clips(clips: list[Clip]) -> Normaliser:
+    """Mean over all frames; standard deviation averaged within each HumanML3D feature group."""
+    frames = np.concatenate([clip.features for clip in clips]).astype(np.float64)
+    mean, std = frames.mean(axis=0), frames.std(axis=0)
+    for start, end in STD_GROUPS:
+        std[start:end] = std[start:end].mean()
+    return Normaliser(mean.astype(np.float32), np.maximum(std, 1e-6).astype(np.float32))
+
+
+@dataclass(frozen=True)
+class Batch:
+    features: np.ndarray  # [B, T, 263] normalised, zero-padded
+    lengths: np.ndarray   # [B]
+    captions: list[str]
+
+
+def draw_batch(clips: list[Clip], normaliser: Normaliser, batch: int, max_frames: int, seed: int, step: int,
+               rank: int = 0) -> Batch:
+    """Step `step`'s batch for data-parallel rank `rank`: random clips, random captions, random crops."""
+    rng = np.random.default_rng([seed, step, rank])
+    chosen = rng.integers(len(clips), size=batch)
+    lengths = np.array([min(len(clips[i].features), max_frames) for i in chosen])
+    features = np.zeros((batch, int(lengths.max()), FEATURES), dtype=np.float32)
+    captions = []
+    for row, (index, length) in enumerate(zip(chosen, lengths)):
+        clip = clips[index]
+        start = int(rng.integers(len(clip.features) - length + 1))
+        crop = clip.features[start : start + length]
+        features[row, :length] = (crop - normaliser.mean) / normaliser.std
+        captions.append(clip.captions[int(rng.integers(len(clip.captions)))])
+    return Batch(features, lengths, captions)

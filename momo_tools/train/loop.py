@@ -1,0 +1,221 @@
+"""The training loop: x0-prediction diffusion training with condition dropout, AdamW, EMA and atomic checkpoints.
+
+A run folder holds `settings.json` (model shape and training settings), `state.pt` (step, weights, EMA weights,
+optimiser; written atomically every `save_every` steps), `model/` (the EMA weights in momo's own model format, what
+`--model` takes) and `loss.csv`. Each step's randomness is seeded by (seed, step, rank), so `resume` continues
+bit for bit. Under torchrun (WORLD_SIZE > 1) the model is wrapped in DistributedDataParallel and rank 0 writes.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+import os
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.distributed as dist
+from torch import Tensor
+
+from momo_tools.diffusion.schedule import make_schedule
+from momo_tools.io.checkpoint import save_own_model
+from momo_tools.model.config import DenoiserConfig
+from momo_tools.model.denoiser import Denoiser
+from momo_tools.model.motion_model import Normaliser, TextEncoderSpec
+from momo_tools.model.text_encoders import PromptEncoder
+from momo_tools.model.text_features import TextFeatures
+from momo_tools.train.data import draw_batch, load_training_folder, normaliser_from_clips
+
+
+@dataclass(frozen=True)
+class TrainSettings:
+    steps: int = 20000
+    batch: int = 64
+    lr: float = 2e-4
+    warmup: int = 500
+    weight_decay: float = 0.0
+    max_frames: int = 120
+    cond_dropout: float = 0.1
+    ema_decay: float = 0.999
+    grad_clip: float = 1.0
+    velocity_weight: float = 1.0
+    diffusion_steps: int = 100
+    noise_schedule: str = "cosine"
+    bf16: bool = True
+    seed: int = 0
+    save_every: int = 500
+    log_every: int = 25
+
+
+@dataclass(frozen=True)
+class TrainSummary:
+    steps: int
+    first_loss: float
+    last_loss: float
+    seconds: float
+    losses: list[float]
+    denoiser: Denoiser
+
+
+def train(data_dir: str | Path, run_dir: str | Path, model: DenoiserConfig, settings: TrainSettings,
+          text_encoder: TextEncoderSpec, make_encoder: Callable[[], PromptEncoder], resume: bool = False,
+          ) -> TrainSummary:
+    run_dir = Path(run_dir)
+    rank, world = _distributed()
+    if resume:
+        model, settings, text_encoder = _read_settings(run_dir, settings)
+    elif rank == 0:
+        if (run_dir / "state.pt").exists():
+            raise FileExistsError(f"{run_dir}: holds a run already; use --resume to continue it or another folder")
+        run_dir.mkdir(parents=True, exist_ok=True)
+        _write_json(run_dir / "settings.json", {"model": model.to_json(), "train": asdict(settings),
+                                                "text_encoder": asdict(text_encoder)})
+    clips = load_training_folder(data_dir)
+    normaliser = normaliser_from_clips(clips)
+    schedule = make_schedule(settings.noise_schedule, settings.diffusion_steps)
+    alpha_bar = torch.tensor(schedule.alphas_cumprod, dtype=torch.float32)
+    torch.manual_seed(settings.seed)
+    denoiser = Denoiser(model)
+    ema = copy.deepcopy(denoiser).requires_grad_(False)
+    optimiser = torch.optim.AdamW(denoiser.parameters(), lr=settings.lr, weight_decay=settings.weight_decay)
+    step = 0
+    if resume:
+        state = torch.load(run_dir / "state.pt", map_location="cpu", weights_only=True)
+        denoiser.load_state_dict(state["model"])
+        ema.load_state_dict(state["ema"])
+        optimiser.load_state_dict(state["optimiser"])
+        step = int(state["step"])
+        _truncate_log(run_dir / "loss.csv", step)
+    network = torch.nn.parallel.DistributedDataParallel(denoiser) if world > 1 else denoiser
+    encoder = make_encoder()
+    if rank == 0:
+        print(f"momo train: {len(clips)} clips, {sum(p.numel() for p in denoiser.parameters()) / 1e6:.2f} M parameters, "
+              f"steps {step} -> {settings.steps}, {world} process(es)", file=sys.stderr)
+    started, losses = time.perf_counter(), []
+    denoiser.train()
+    while step < settings.steps:
+        loss = _train_step(network, encoder, clips, normaliser, alpha_bar, settings, step, rank)
+        for group in optimiser.param_groups:
+            group["lr"] = settings.lr * min(1.0, (step + 1) / max(settings.warmup, 1))
+        optimiser.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(denoiser.parameters(), settings.grad_clip)
+        optimiser.step()
+        _update_ema(ema, denoiser, settings.ema_decay, step)
+        step += 1
+        losses.append(float(loss.detach()))
+        if rank == 0 and (step % settings.log_every == 0 or step == settings.steps):
+            _log(run_dir / "loss.csv", step, float(np.mean(losses[-settings.log_every:])), optimiser, started)
+        if rank == 0 and (step % settings.save_every == 0 or step == settings.steps):
+            _save(run_dir, step, denoiser, ema, optimiser, normaliser, settings, text_encoder)
+    if world > 1:
+        dist.barrier()
+    seconds = time.perf_counter() - started
+    summary = TrainSummary(step, losses[0] if losses else math.nan, float(np.mean(losses[-20:])) if losses else math.nan,
+                           seconds, losses, denoiser)
+    if rank == 0 and losses:
+        print(f"momo train: {len(losses)} steps in {seconds:.0f} s ({seconds / len(losses):.2f} s/step), "
+              f"loss {summary.first_loss:.4f} -> {summary.last_loss:.4f}; model in {run_dir / 'model'}", file=sys.stderr)
+    return summary
+
+
+def _train_step(network: torch.nn.Module, encoder: PromptEncoder, clips, normaliser: Normaliser, alpha_bar: Tensor,
+                settings: TrainSettings, step: int, rank: int) -> Tensor:
+    """The loss of one step; every random draw is seeded by (seed, step, rank)."""
+    batch = draw_batch(clips, normaliser, settings.batch, settings.max_frames, settings.seed, step, rank)
+    torch.manual_seed(int(np.random.default_rng([settings.seed, step, rank, 1]).integers(2**62)))
+    x0 = torch.from_numpy(batch.features)
+    size = x0.shape[0]
+    mask = torch.arange(x0.shape[1])[None] < torch.from_numpy(batch.lengths)[:, None]
+    t = torch.randint(0, len(alpha_bar), (size,))
+    noise = torch.randn_like(x0)
+    level = alpha_bar[t][:, None, None]
+    x_t = level.sqrt() * x0 + (1 - level).sqrt() * noise
+    text = _drop_conditions(encoder.encode(batch.captions), settings.cond_dropout)
+    with torch.autocast("cpu" if not torch.cuda.is_available() else "cuda", dtype=torch.bfloat16, enabled=settings.bf16):
+        prediction = network(x_t, t, text, mask)
+    prediction = prediction.float()
+    valid = mask[:, :, None].float()
+    loss = ((prediction - x0) ** 2 * valid).sum() / (valid.sum() * x0.shape[2])
+    if settings.velocity_weight:
+        moving = (mask[:, 1:] & mask[:, :-1])[:, :, None].float()
+        velocity_error = (prediction.diff(dim=1) - x0.diff(dim=1)) ** 2 * moving
+        loss = loss + settings.velocity_weight * velocity_error.sum() / (moving.sum() * x0.shape[2])
+    return loss
+
+
+def _drop_conditions(text: TextFeatures, probability: float) -> TextFeatures:
+    """Zero each sample's token features and sentence feature independently with `probability` (as published)."""
+    def drop(part: Tensor | None) -> Tensor | None:
+        if part is None:
+            return None
+        keep = (torch.rand(part.shape[0]) >= probability).to(part.dtype)
+        return part * keep.view(-1, *([1] * (part.dim() - 1)))
+
+    return TextFeatures(drop(text.tokens), text.token_mask, drop(text.sentence))
+
+
+@torch.no_grad()
+def _update_ema(ema: torch.nn.Module, model: torch.nn.Module, decay: float, step: int) -> None:
+    """EMA with warm-up: the effective decay grows as (1 + n) / (10 + n) until it reaches `decay`."""
+    rate = min(decay, (1 + step) / (10 + step))
+    for average, current in zip(ema.parameters(), model.parameters()):
+        average.lerp_(current, 1 - rate)
+
+
+def _save(run_dir: Path, step: int, model: Denoiser, ema: Denoiser, optimiser: torch.optim.Optimizer,
+          normaliser: Normaliser, settings: TrainSettings, text_encoder: TextEncoderSpec) -> None:
+    state = {"step": step, "model": model.state_dict(), "ema": ema.state_dict(), "optimiser": optimiser.state_dict()}
+    tmp = run_dir / "state.pt.part"
+    torch.save(state, tmp)
+    os.replace(tmp, run_dir / "state.pt")
+    save_own_model(run_dir / "model", ema, settings.diffusion_steps, settings.noise_schedule, normaliser, text_encoder,
+                   extra={"training": {"steps": step, "batch": settings.batch, "max_frames": settings.max_frames}})
+
+
+def _log(path: Path, step: int, loss: float, optimiser: torch.optim.Optimizer, started: float) -> None:
+    new = not path.exists()
+    with open(path, "a") as handle:
+        if new:
+            handle.write("step,loss,lr,seconds\n")
+        handle.write(f"{step},{loss:.6f},{optimiser.param_groups[0]['lr']:.3g},{time.perf_counter() - started:.1f}\n")
+    print(f"momo train: step {step} loss {loss:.4f}", file=sys.stderr, flush=True)
+
+
+def _truncate_log(path: Path, step: int) -> None:
+    """Drop log rows past the checkpoint a resumed run starts from."""
+    if not path.exists():
+        return
+    lines = path.read_text().splitlines()
+    kept = [lines[0]] + [line for line in lines[1:] if int(line.split(",")[0]) <= step]
+    path.write_text("\n".join(kept) + "\n")
+
+
+def _read_settings(run_dir: Path, requested: TrainSettings) -> tuple[DenoiserConfig, TrainSettings, TextEncoderSpec]:
+    """A resumed run keeps its model and settings; only the step count may grow."""
+    path = run_dir / "settings.json"
+    if not path.is_file() or not (run_dir / "state.pt").is_file():
+        raise FileNotFoundError(f"{run_dir}: no run to resume (settings.json and state.pt are written at the first save)")
+    saved = json.loads(path.read_text())
+    settings = TrainSettings(**(saved["train"] | {"steps": requested.steps}))
+    return DenoiserConfig.from_json(saved["model"]), settings, TextEncoderSpec(**saved["text_encoder"])
+
+
+def _write_json(path: Path, data: dict) -> None:
+    tmp = path.with_suffix(".part")
+    tmp.write_text(json.dumps(data, indent=2) + "\n")
+    os.replace(tmp, path)
+
+
+def _distributed() -> tuple[int, int]:
+    """(rank, world size); joins the process group that torchrun describes when there is more than one process."""
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    if world > 1 and not dist.is_initialized():
+        dist.init_process_group("nccl" if torch.cuda.is_available() else "gloo")
+    return (dist.get_rank() if world > 1 else 0), world
