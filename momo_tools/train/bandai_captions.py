@@ -59,3 +59,11 @@ def write_captions(folder: str | Path) -> int:
         save_text(folder / "texts" / f"{path.stem}.txt", "\n".join(captions_for(path.stem)) + "\n")
         count += 1
     return count
+
+
+if __name__ == "__main__":
+    import sys
+
+    if len(sys.argv) != 2:
+        sys.exit("usage: python -m momo_tools.train.bandai_captions FOLDER   (a folder `momo convert` wrote)")
+    print(f"captioned {write_captions(sys.argv[1])} clips in {sys.argv[1]}/texts", file=sys.stderr)
