@@ -87,13 +87,24 @@ class DistilBertTokens:
 
 
 class ClipSentence:
-    """The CLIP text tower's projected end-of-text feature, in fp16 as the published MoMo/MDM code runs it."""
+    """The CLIP text tower's projected end-of-text feature, in fp16 as the published MoMo/MDM code runs it.
 
-    def __init__(self, folder: str | Path) -> None:
-        folder = _local_folder(folder, "CLIP (Hugging Face layout)", "--clip")
+    `path` is OpenAI's checkpoint file (`ViT-B-32.pt`, with its BPE vocabulary beside it or in the `clip` package)
+    or a Hugging Face folder (`openai/clip-vit-base-patch32`).
+    """
+
+    def __init__(self, path: str | Path) -> None:
+        path = Path(path)
         transformers = _transformers()
-        self.tokenizer = transformers.CLIPTokenizer.from_pretrained(folder, local_files_only=True)
-        model = transformers.CLIPTextModelWithProjection.from_pretrained(folder, local_files_only=True)
+        if path.is_file():
+            from momo_tools.model.openai_clip import find_vocabulary, text_model_from_openai, tokenizer_from_bpe
+
+            self.tokenizer = tokenizer_from_bpe(find_vocabulary(path))
+            model = text_model_from_openai(path)
+        else:
+            folder = _local_folder(path, "CLIP (a ViT-B-32.pt file or a Hugging Face folder)", "--clip")
+            self.tokenizer = transformers.CLIPTokenizer.from_pretrained(folder, local_files_only=True)
+            model = transformers.CLIPTextModelWithProjection.from_pretrained(folder, local_files_only=True)
         self.model = model.half().eval()
 
     @torch.no_grad()
