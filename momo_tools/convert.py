@@ -137,8 +137,9 @@ def convert_job(job: ConvertJob, out: Path, options: LoadOptions, mirror: bool, 
 
 
 def convert_to_folder(jobs: list[ConvertJob], out: Path, options: LoadOptions, *, mirror: bool = False,
-                      force: bool = False, workers: int = 1, log=sys.stderr) -> list[ConvertResult]:
+                      force: bool = False, workers: int = 1, log=None) -> list[ConvertResult]:
     """Convert every job into a HumanML3D-layout folder, in `workers` processes; progress lines go to `log`."""
+    log = log or sys.stderr  # looked up per call: a default bound at import would outlive a replaced stderr
     results = []
 
     def report(result: ConvertResult) -> None:

@@ -5,7 +5,10 @@ from __future__ import annotations
 import typer
 
 from momo_tools.cli.convert import convert
+from momo_tools.cli.generate import generate
+from momo_tools.cli.invert import invert
 from momo_tools.cli.train import train
+from momo_tools.cli.transfer import transfer
 
 app = typer.Typer(
     name="momo",
@@ -22,6 +25,9 @@ def main() -> None:
 
 
 app.command(no_args_is_help=True)(convert)
+app.command(no_args_is_help=True)(invert)
+app.command(no_args_is_help=True)(generate)
+app.command(no_args_is_help=True)(transfer)
 app.command(no_args_is_help=True)(train)
 
 if __name__ == "__main__":

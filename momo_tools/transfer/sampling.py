@@ -48,13 +48,15 @@ def sample_transfer(
     on_step: StepCallback | None = None,
     dtype: torch.dtype | None = None,
     published_schedule: bool = False,
+    output_text: TextFeatures | None = None,
 ) -> Tensor:
     """Denoise members and outputs; returns [M + O, T, F] (members first) or [O, T, F] without `keep_members`.
 
     `on_step(t, rows, x_t, x0)` sees each step's active rows (indices into the [M + O] batch), their inputs and
     their guided x0 predictions. `dtype` (e.g. torch.bfloat16) runs the network under autocast; the DDIM updates
     stay float32. `published_schedule` runs every member through every step with two sequential guidance passes,
-    as the published code does (for speed comparisons; the outputs agree up to float rounding).
+    as the published code does (for speed comparisons; the outputs agree up to float rounding). `output_text`
+    replaces the outputs' prompts (default: each output's first follower's).
     """
     keep_members = keep_members or published_schedule
     members = noise.shape[0]
@@ -62,7 +64,7 @@ def sample_transfer(
     first_followers = torch.tensor([o.followers[0] for o in outputs], dtype=torch.long)
     x = torch.cat([noise, noise[leaders.to(noise.device)]])
     mask = torch.cat([frame_mask, frame_mask[leaders.to(frame_mask.device)]])
-    all_text = concatenate([text, text.rows(first_followers)])
+    all_text = concatenate([text, text.rows(first_followers) if output_text is None else output_text])
     scales = torch.cat([member_scales.to(torch.float32), output_scales.to(torch.float32)])
     everyone = torch.arange(members + len(outputs))
     outputs_only = torch.arange(members, members + len(outputs))

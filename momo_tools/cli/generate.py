@@ -1,0 +1,52 @@
+"""`momo generate --prompt TEXT -o OUT.npy`: text -> HumanML3D features with the diffusion model."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+
+from momo_tools.cli.common import (ClipOption, DeviceOption, DistilbertOption, DtypeOption, ModelOption,
+                                   TextFeaturesOption, open_runtime_from, reported)
+
+
+def generate(
+    prompt: Annotated[str, typer.Option(help="What the motion shows.")],
+    out: Annotated[Path, typer.Option("-o", "--out", help="Features .npy (T, 263), 20 fps.")],
+    length: Annotated[float, typer.Option(help="Seconds (20 frames each).")] = 6.0,
+    seed: Annotated[int, typer.Option(help="Seed of the starting noise.")] = 0,
+    noise: Annotated[Optional[Path], typer.Option(help="Start from this noise cache (.h5) instead of a seed.")] = None,
+    guidance: Annotated[float, typer.Option(help="Classifier-free guidance scale.")] = 2.5,
+    noise_out: Annotated[Optional[Path], typer.Option(help="Also write the starting noise as a cache (.h5), so "
+                                                           "the motion can lead or follow a transfer.")] = None,
+    model: ModelOption = None, text_features: TextFeaturesOption = None, distilbert: DistilbertOption = None,
+    clip: ClipOption = None, device: DeviceOption = "auto", dtype: DtypeOption = "float32",
+) -> None:
+    """Generate a motion from a prompt (DDIM, eta 0)."""
+    import torch
+
+    from momo_tools import __version__
+    from momo_tools.diffusion.motions import generate as run_generation
+    from momo_tools.io.atomic import save_npy
+    from momo_tools.io.noise_cache import NoiseRecord, content_hash, read_noise_cache, write_noise_cache
+
+    if out.suffix != ".npy":
+        raise typer.BadParameter("the output is a features .npy", param_hint="--out")
+    with reported("generate"):
+        runtime = open_runtime_from(model, text_features, distilbert, clip, device, dtype)
+        if noise is not None:
+            start = torch.from_numpy(read_noise_cache(noise, runtime.provenance).noise)
+        else:
+            frames = max(2, round(length * 20))
+            start = torch.randn(frames, runtime.model.denoiser.config.n_features,
+                                generator=torch.Generator().manual_seed(seed))
+        sample = run_generation(runtime.model, runtime.encoder, [prompt], start[None].to(runtime.device), [len(start)],
+                                guidance=guidance, dtype=runtime.dtype)
+        features = runtime.model.normaliser.denormalise(sample.float())[0].cpu().numpy()
+        save_npy(out, features)
+        if noise_out is not None:
+            record = NoiseRecord(start.numpy(), len(start), prompt, runtime.provenance, guidance=guidance,
+                                 kind="generated", source_hash=content_hash(features.tobytes()))
+            write_noise_cache(noise_out, record, __version__)
+        print(out)

@@ -1,0 +1,63 @@
+"""`momo invert MOTION... -o OUT`: motions -> HDF5 noise caches with provenance."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+
+from momo_tools.cli.common import (CacheOption, ClipOption, DeviceOption, DistilbertOption, DtypeOption, ModelOption,
+                                   NoCacheOption, TextFeaturesOption, cache_folder, open_runtime_from, reported)
+
+
+def parse_rates(text: str) -> tuple[float, ...]:
+    try:
+        return tuple(float(part) for part in text.split(",") if part.strip())
+    except ValueError:
+        raise typer.BadParameter(f"comma-separated degrees per second, got {text!r}", param_hint="--rates") from None
+
+
+def invert(
+    motions: Annotated[list[Path], typer.Argument(help="Features .npy from momo convert, or BVH / AMASS / joints files.")],
+    out: Annotated[Path, typer.Option("-o", "--out", help="A .h5 file (one motion) or a folder.")],
+    prompt: Annotated[Optional[str], typer.Option(help="The motions' prompt (default: each one's caption sidecar).")] = None,
+    keep_trajectory: Annotated[bool, typer.Option(help="Also store x_t after every inversion step.")] = False,
+    rotations: Annotated[bool, typer.Option(help="Also invert copies whose path bends at the --rates turning rates.")] = False,
+    rates: Annotated[str, typer.Option(help="Turning rates of --rotations copies, degrees per second.")] = "-45,-22.5,22.5,45",
+    check: Annotated[bool, typer.Option(help="Re-denoise the noise and report how far it lands from the input.")] = True,
+    model: ModelOption = None, text_features: TextFeaturesOption = None, distilbert: DistilbertOption = None,
+    clip: ClipOption = None, device: DeviceOption = "auto", dtype: DtypeOption = "float32",
+    cache: CacheOption = None, no_cache: NoCacheOption = False,
+) -> None:
+    """DDIM-invert motions (guidance 1, each with its prompt) into noise caches that `momo transfer` takes."""
+    from momo_tools import __version__
+    from momo_tools.convert import motion_name
+    from momo_tools.errors import InputError
+    from momo_tools.inversion import InversionRequest, cached_inversions, reconstruction_error_cm
+    from momo_tools.io.motion_files import read_motion
+    from momo_tools.io.noise_cache import write_noise_cache
+
+    single = len(motions) == 1 and out.suffix == ".h5"
+    if not single and out.suffix == ".h5":
+        raise typer.BadParameter("several motions need a folder, not a .h5 file", param_hint="--out")
+    with reported("invert"):
+        requests = []
+        for path in motions:
+            motion = read_motion(path)
+            caption = prompt or motion.caption
+            if caption is None:
+                raise InputError(path, "no prompt: give --prompt or a caption sidecar (<name>.txt)")
+            requests.append(InversionRequest(motion, caption, (0.0,) + parse_rates(rates) if rotations else ()))
+        runtime = open_runtime_from(model, text_features, distilbert, clip, device, dtype)
+        records = cached_inversions(runtime, requests, cache_folder(cache, no_cache), keep_trajectory)
+        targets = [out] if single else [out / f"{motion_name(p)}.h5" for p in motions]
+        for target, record in zip(targets, records):
+            write_noise_cache(target, record, __version__)
+            print(target)
+        if check:
+            errors = reconstruction_error_cm(runtime, records, [r.motion.features for r in requests])
+            for request, (relative, global_) in zip(requests, errors):
+                print(f"momo invert: {request.motion.path}: re-denoised noise lands {relative:.2f} cm from the input "
+                      f"(mean joint error, root-relative; {global_:.2f} cm global)", file=sys.stderr)

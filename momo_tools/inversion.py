@@ -1,0 +1,122 @@
+"""Inverting motions into DDIM noise, through a content-keyed cache, and checking how well the noise retraces them."""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from momo_tools import __version__
+from momo_tools.diffusion.motions import generate, invert
+from momo_tools.io.motion_files import MotionFile
+from momo_tools.io.noise_cache import BentCopy, NoiseRecord, cache_key, read_noise_cache, write_noise_cache
+from momo_tools.motion.humanml3d import recover_from_ric
+from momo_tools.runtime import Runtime
+from momo_tools.transfer.augment import bend_path
+
+
+@dataclass(frozen=True)
+class InversionRequest:
+    motion: MotionFile
+    prompt: str
+    rotations: tuple[float, ...] = ()  # turning rates of bent copies, degrees per second (0 = the motion itself)
+
+
+def _normalised_batch(runtime: Runtime, motions: Sequence[np.ndarray]) -> tuple[torch.Tensor, list[int]]:
+    lengths = [len(m) for m in motions]
+    batch = torch.zeros(len(motions), max(lengths), motions[0].shape[1])
+    for row, features in enumerate(motions):
+        batch[row, : len(features)] = torch.from_numpy(features)
+    normalised = runtime.model.normaliser.normalise(batch)
+    mask = torch.arange(batch.shape[1])[None, :, None] < torch.tensor(lengths)[:, None, None]
+    return (normalised * mask).to(runtime.device), lengths
+
+
+def invert_requests(runtime: Runtime, requests: Sequence[InversionRequest], keep_trajectory: bool = False,
+                    ) -> list[NoiseRecord]:
+    """Invert every motion (and its bent copies) in one batch, each with its own prompt, guidance 1."""
+    rows, prompts, owners = [], [], []
+    for index, request in enumerate(requests):
+        rows.append(request.motion.features)
+        prompts.append(request.prompt)
+        owners.append((index, None))
+        for rate in request.rotations:
+            if rate != 0:
+                rows.append(bend_path(request.motion.features, rate))
+                prompts.append(request.prompt)
+                owners.append((index, rate))
+    x0, lengths = _normalised_batch(runtime, rows)
+    trajectory: list[torch.Tensor] = []
+    on_step = (lambda t, x, prediction: trajectory.append(x.detach().cpu())) if keep_trajectory else None
+    noise = invert(runtime.model, runtime.encoder, prompts, x0, lengths, on_step=on_step, dtype=runtime.dtype).cpu()
+    if keep_trajectory:
+        trajectory = trajectory[1:] + [noise]  # x_t after each step t = 0 .. S-1
+    records = []
+    for index, request in enumerate(requests):
+        mine = [row for row, owner in enumerate(owners) if owner[0] == index]
+        main, copies = mine[0], mine[1:]
+        length = lengths[main]
+        records.append(NoiseRecord(
+            noise=noise[main, :length].numpy(), length=length, prompt=request.prompt, provenance=runtime.provenance,
+            source_hash=request.motion.content_hash,
+            trajectory=torch.stack([step[main, :length] for step in trajectory]).numpy() if keep_trajectory else None,
+            rotations=tuple(BentCopy(owners[r][1], noise[r, : lengths[r]].numpy(), lengths[r]) for r in copies),
+        ))
+    return records
+
+
+def cached_inversions(runtime: Runtime, requests: Sequence[InversionRequest], cache_dir: Path | None,
+                      keep_trajectory: bool = False, log=None) -> list[NoiseRecord]:
+    """Inversions read from `cache_dir` when present (keyed by model, prompt, source and rotations), else computed
+    in one batch and stored there."""
+    log = log or sys.stderr
+    results: list[NoiseRecord | None] = [None] * len(requests)
+    missing = []
+    for index, request in enumerate(requests):
+        path = _cache_path(runtime, request, cache_dir)
+        if path is not None and path.is_file():
+            record = read_noise_cache(path, runtime.provenance)
+            if not keep_trajectory or record.trajectory is not None:
+                results[index] = record
+                print(f"momo: {request.motion.path}: inversion from cache {path}", file=log)
+                continue
+        missing.append(index)
+    if missing:
+        print(f"momo: inverting {len(missing)} motion(s), {runtime.model.schedule.steps} steps", file=log)
+        computed = invert_requests(runtime, [requests[i] for i in missing], keep_trajectory)
+        for index, record in zip(missing, computed):
+            results[index] = record
+            path = _cache_path(runtime, requests[index], cache_dir)
+            if path is not None:
+                write_noise_cache(path, record, __version__)
+    return results  # type: ignore[return-value]
+
+
+def _cache_path(runtime: Runtime, request: InversionRequest, cache_dir: Path | None) -> Path | None:
+    if cache_dir is None:
+        return None
+    key = cache_key(runtime.provenance, request.prompt, request.motion.content_hash, tuple(request.rotations))
+    return cache_dir / f"{key}.h5"
+
+
+def reconstruction_error_cm(runtime: Runtime, records: Sequence[NoiseRecord], motions: Sequence[np.ndarray],
+                            ) -> list[tuple[float, float]]:
+    """Re-denoise each noise (guidance 1) and compare joints with the source: (root-relative, global) mean error, cm."""
+    lengths = [r.length for r in records]
+    noise = torch.zeros(len(records), max(lengths), records[0].noise.shape[1])
+    for row, record in enumerate(records):
+        noise[row, : record.length] = torch.from_numpy(record.noise)
+    again = generate(runtime.model, runtime.encoder, [r.prompt for r in records], noise.to(runtime.device), lengths,
+                     guidance=1.0, dtype=runtime.dtype)
+    features = runtime.model.normaliser.denormalise(again).cpu().numpy()
+    errors = []
+    for row, (record, source) in enumerate(zip(records, motions)):
+        ours = recover_from_ric(features[row, : record.length].astype(np.float64))
+        truth = recover_from_ric(source[: record.length].astype(np.float64))
+        relative = np.linalg.norm((ours - ours[:, :1]) - (truth - truth[:, :1]), axis=-1).mean() * 100
+        errors.append((float(relative), float(np.linalg.norm(ours - truth, axis=-1).mean() * 100)))
+    return errors

@@ -1,0 +1,62 @@
+"""Motions as the model commands take them: 263-d features from a `.npy`, or any file `momo convert` reads."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from momo_tools.errors import InputError
+from momo_tools.io.noise_cache import content_hash
+
+FEATURES = 263
+
+
+@dataclass(frozen=True)
+class MotionFile:
+    path: Path
+    features: np.ndarray  # [T, 263] float32, not normalised
+    caption: str | None
+    content_hash: str
+
+
+def read_caption(path: Path) -> str | None:
+    """The first caption of the `.txt` sidecar beside a motion file (HumanML3D's `caption#tokens#...` allowed)."""
+    from momo_tools.convert import motion_name
+
+    sidecar = path.parent / f"{motion_name(path)}.txt"
+    if not sidecar.is_file():
+        return None
+    for line in sidecar.read_text().splitlines():
+        caption = line.split("#", 1)[0].strip()
+        if caption:
+            return caption
+    return None
+
+
+def read_motion(path: str | Path) -> MotionFile:
+    """Features of a motion: a features `.npy` (T, 263) as it is, anything else converted as `momo convert` does."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(path, "no such file")
+    features = None
+    if path.suffix.lower() == ".npy":
+        try:
+            array = np.load(path)
+        except (OSError, ValueError) as error:
+            raise InputError(path, f"not a readable .npy ({error})") from None
+        if array.ndim == 2 and array.shape[1] == FEATURES:
+            features = array
+        elif not (array.ndim == 3 and array.shape[1:] == (22, 3)):
+            raise InputError(path, f"shape {array.shape} is neither features (T, {FEATURES}) nor joints (T, 22, 3)")
+    if features is None:
+        from momo_tools.convert import convert_file
+
+        features, _ = convert_file(path)
+    features = np.asarray(features, dtype=np.float32)
+    if len(features) < 2:
+        raise InputError(path, f"{len(features)} feature row(s): a motion needs at least 2")
+    if not np.isfinite(features).all():
+        raise InputError(path, "features hold NaN or inf")
+    return MotionFile(path, features, read_caption(path), content_hash(features.tobytes()))

@@ -1,0 +1,60 @@
+"""What the model commands share: the model, its text encoder, the device and the precision, opened once."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+
+from momo_tools.errors import InputError
+from momo_tools.io.checkpoint import load_model
+from momo_tools.io.noise_cache import Provenance
+from momo_tools.model.motion_model import ASSETS, MotionModel
+from momo_tools.model.text_encoders import PromptEncoder, build_prompt_encoder
+
+DEFAULT_MODEL = ASSETS / "default_model"
+DTYPES = {"float32": None, "bf16": torch.bfloat16, "fp16": torch.float16}
+
+
+@dataclass
+class Runtime:
+    model: MotionModel
+    encoder: PromptEncoder
+    device: torch.device
+    dtype: torch.dtype | None  # autocast dtype for the network; None = float32
+
+    @property
+    def provenance(self) -> Provenance:
+        return Provenance(self.model.content_hash, self.model.normaliser.content_hash, self.encoder.name,
+                          self.model.schedule.steps)
+
+
+def pick_device(name: str) -> torch.device:
+    if name == "auto":
+        if torch.cuda.is_available():
+            return torch.device("cuda")
+        if getattr(torch.backends, "mps", None) is not None and torch.backends.mps.is_available():
+            return torch.device("mps")
+        return torch.device("cpu")
+    if name == "cuda" and not torch.cuda.is_available():
+        raise ValueError("--device cuda: no CUDA device is available")
+    if name not in ("cpu", "cuda", "mps"):
+        raise ValueError(f"--device must be cpu, cuda, mps or auto, not {name!r}")
+    return torch.device(name)
+
+
+def open_runtime(model_path: Path | None = None, text_features: Path | None = None, distilbert: Path | None = None,
+                 clip: Path | None = None, device: str = "auto", dtype: str = "float32") -> Runtime:
+    """Load `model_path` (default: the bundled model) with the text encoder it needs, on `device`."""
+    if model_path is None:
+        if not (DEFAULT_MODEL / "model.json").is_file():
+            raise InputError(DEFAULT_MODEL, "no bundled default model in this installation: give --model")
+        model_path = DEFAULT_MODEL
+    if dtype not in DTYPES:
+        raise ValueError(f"--dtype must be one of {', '.join(DTYPES)}, not {dtype!r}")
+    model = load_model(model_path)
+    target = pick_device(device)
+    model.denoiser.to(target)
+    encoder = build_prompt_encoder(model.text_encoder, text_features=text_features, distilbert=distilbert, clip=clip)
+    return Runtime(model, encoder, target, DTYPES[dtype])

@@ -1,0 +1,257 @@
+"""Many MoMo transfers, batched: jobs that share a leader or follower share its network passes.
+
+A member (leader or follower) is a noise cache (`.h5`), a motion file (inverted through the cache directory), or
+`prompt:TEXT` (generated from a seed). Identical members across jobs become one batch row. Each follower of a job
+gives one output; its follower group holds the follower itself plus its bent copies (`rotations`, inverted members)
+or its other seeds (`followers_per_prompt`, generated members).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from momo_tools import __version__
+from momo_tools.errors import InputError
+from momo_tools.inversion import InversionRequest, cached_inversions
+from momo_tools.io.atomic import save_npy, save_text
+from momo_tools.io.motion_files import read_motion
+from momo_tools.io.noise_cache import read_noise_cache
+from momo_tools.runtime import Runtime
+from momo_tools.transfer.sampling import OutputSpec, sample_transfer
+from momo_tools.transfer.window import TransferWindow
+
+PROMPT_PREFIX = "prompt:"
+
+
+@dataclass(frozen=True)
+class MemberSpec:
+    """Where a member comes from. `seed` and `copy` only matter for generated members."""
+
+    source: str          # a path, or "prompt:TEXT"
+    seed: int = 0
+    length: int = 120    # frames of a generated member
+    copy: int = 0
+
+    @property
+    def is_prompt(self) -> bool:
+        return self.source.startswith(PROMPT_PREFIX)
+
+
+@dataclass(frozen=True)
+class TransferJob:
+    leader: MemberSpec
+    followers: tuple[MemberSpec, ...]
+    outputs: tuple[Path, ...]  # one per follower
+    prompt: str | None = None  # the outputs' prompt (default: each follower's)
+
+
+@dataclass(frozen=True)
+class TransferSettings:
+    guidance: float = 2.5
+    window: TransferWindow | None = None
+    direction: str = "copy"          # copy: the leader's root yaw velocity (channel 0) onto the output; none
+    rotations: tuple[float, ...] = ()
+    followers_per_prompt: int = 1
+    cache_dir: Path | None = None
+    batch_rows: int = 64
+
+
+@dataclass
+class Member:
+    """A resolved member: its normalised noise, prompt, length and description for the sidecar."""
+
+    noise: torch.Tensor
+    prompt: str
+    length: int
+    inverted: bool
+    description: dict
+    bent: list[torch.Tensor] = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class JobResult:
+    job: TransferJob
+    written: tuple[Path, ...]
+    error: str | None = None
+
+
+def run_transfer_jobs(runtime: Runtime, jobs: Sequence[TransferJob], settings: TransferSettings,
+                      log=None) -> list[JobResult]:
+    """Resolve every member once, then run the jobs in batches of at most `batch_rows` rows; failed jobs are skipped."""
+    log = log or sys.stderr
+    members, failures = _resolve_members(runtime, jobs, settings, log)
+    results = [JobResult(job, (), failures[index]) for index, job in enumerate(jobs) if index in failures]
+    runnable = [job for index, job in enumerate(jobs) if index not in failures]
+    for batch in _batches(runnable, settings, members):
+        written = _run_batch(runtime, batch, members, settings)
+        for job in batch:
+            results.append(JobResult(job, written[job]))
+            print(f"momo transfer: wrote {', '.join(map(str, written[job]))}", file=log)
+    return results
+
+
+def _group(spec: MemberSpec, settings: TransferSettings, members: dict) -> list[tuple[MemberSpec, int]]:
+    """The rows an output follows for follower `spec`: (member, bent copy index or -1)."""
+    if spec.is_prompt:
+        return [(MemberSpec(spec.source, spec.seed, spec.length, k), -1) for k in range(settings.followers_per_prompt)]
+    return [(spec, -1)] + [(spec, k) for k in range(len(members[spec].bent))]
+
+
+def _resolve_members(runtime: Runtime, jobs: Sequence[TransferJob], settings: TransferSettings, log,
+                     ) -> tuple[dict[MemberSpec, Member], dict[int, str]]:
+    members: dict[MemberSpec, Member] = {}
+    failures: dict[int, str] = {}
+    motions: dict[MemberSpec, InversionRequest] = {}
+    for index, job in enumerate(jobs):
+        specs = [(job.leader, False)] + [(f, True) for f in job.followers]
+        for spec, is_follower in specs:
+            group = [MemberSpec(spec.source, spec.seed, spec.length, k) for k in range(settings.followers_per_prompt)] \
+                if spec.is_prompt and is_follower else [spec]
+            for one in group:
+                if one in members or one in motions:
+                    continue
+                try:
+                    if one.is_prompt:
+                        members[one] = _generated(runtime, one)
+                    elif one.source.endswith(".h5"):
+                        members[one] = _from_cache(runtime, one, settings.rotations if is_follower else ())
+                    else:
+                        motion = read_motion(one.source)
+                        if motion.caption is None:
+                            raise InputError(one.source, "no caption: put one in a .txt sidecar beside it")
+                        motions[one] = InversionRequest(motion, motion.caption, settings.rotations if is_follower else ())
+                except InputError as error:
+                    failures[index] = str(error)
+                    print(f"momo transfer: skipped a job: {error}", file=log)
+    if motions:
+        specs = list(motions)
+        records = cached_inversions(runtime, [motions[s] for s in specs], settings.cache_dir, log=log)
+        for spec, record in zip(specs, records):
+            members[spec] = Member(torch.from_numpy(record.noise), record.prompt, record.length, True,
+                                   {"source": spec.source, "kind": "inverted", "prompt": record.prompt,
+                                    "source_hash": record.source_hash},
+                                   [torch.from_numpy(copy.noise) for copy in record.rotations])
+    return members, failures
+
+
+def _generated(runtime: Runtime, spec: MemberSpec) -> Member:
+    prompt = spec.source[len(PROMPT_PREFIX):].strip()
+    if not prompt:
+        raise InputError(spec.source, "an empty prompt")
+    generator = torch.Generator().manual_seed(spec.seed * 1000 + spec.copy)
+    noise = torch.randn(spec.length, runtime.model.denoiser.config.n_features, generator=generator)
+    return Member(noise, prompt, spec.length, False,
+                  {"source": spec.source, "kind": "generated", "prompt": prompt, "seed": spec.seed, "copy": spec.copy,
+                   "frames": spec.length})
+
+
+def _from_cache(runtime: Runtime, spec: MemberSpec, rotations: tuple[float, ...]) -> Member:
+    record = read_noise_cache(spec.source, runtime.provenance)
+    inverted = record.kind == "inverted"
+    bent = [torch.from_numpy(c.noise) for c in record.rotations] if rotations else []
+    if rotations and not record.rotations:
+        raise InputError(spec.source, "has no bent copies: invert it with --rotations to use --rotations here")
+    return Member(torch.from_numpy(record.noise), record.prompt, record.length, inverted,
+                  {"source": spec.source, "kind": record.kind, "prompt": record.prompt, "source_hash": record.source_hash},
+                  bent)
+
+
+def _batches(jobs: Sequence[TransferJob], settings: TransferSettings, members: dict) -> list[list[TransferJob]]:
+    """Greedy batches whose distinct member rows plus outputs fit `batch_rows`."""
+    batches: list[list[TransferJob]] = []
+    current: list[TransferJob] = []
+    rows: set = set()
+    outputs = 0
+    for job in jobs:
+        needed = {(job.leader, -1)} | {row for f in job.followers for row in _group(f, settings, members)}
+        if current and len(rows | needed) + outputs + len(job.followers) > settings.batch_rows:
+            batches.append(current)
+            current, rows, outputs = [], set(), 0
+        current.append(job)
+        rows |= needed
+        outputs += len(job.followers)
+    if current:
+        batches.append(current)
+    return batches
+
+
+def _run_batch(runtime: Runtime, jobs: list[TransferJob], members: dict, settings: TransferSettings,
+               ) -> dict[TransferJob, tuple[Path, ...]]:
+    row_of: dict[tuple[MemberSpec, int], int] = {}
+    rows: list[tuple[torch.Tensor, str, int, bool]] = []
+
+    def row(spec: MemberSpec, bent: int) -> int:
+        key = (spec, bent)
+        if key not in row_of:
+            member = members[spec]
+            noise = member.noise if bent < 0 else member.bent[bent]
+            row_of[key] = len(rows)
+            rows.append((noise, member.prompt, member.length if bent < 0 else len(noise), member.inverted))
+        return row_of[key]
+
+    outputs, output_prompts, output_scales, targets = [], [], [], []
+    for job in jobs:
+        leader = row(job.leader, -1)
+        for follower, path in zip(job.followers, job.outputs):
+            group = [row(spec, bent) for spec, bent in _group(follower, settings, members)]
+            outputs.append(OutputSpec(leader, tuple(group)))
+            output_prompts.append(job.prompt or rows[group[0]][1])
+            inverted = rows[leader][3] or any(rows[g][3] for g in group)
+            output_scales.append(1.0 if inverted else settings.guidance)
+            targets.append((job, follower, path))
+    frames = max(len(noise) for noise, *_ in rows)
+    device = runtime.device
+    noise = torch.zeros(len(rows), frames, rows[0][0].shape[1])
+    for index, (member_noise, *_rest) in enumerate(rows):
+        noise[index, : len(member_noise)] = member_noise[:frames]
+    lengths = torch.tensor([length for _, _, length, _ in rows])
+    mask = torch.arange(frames)[None] < lengths[:, None]
+    text = runtime.encoder.encode([prompt for _, prompt, _, _ in rows]).to(device)
+    member_scales = torch.tensor([1.0 if inverted else settings.guidance for *_, inverted in rows])
+    window = settings.window or TransferWindow.default(len(runtime.model.denoiser.layers), runtime.model.schedule.steps)
+    keep = settings.direction == "copy"
+    result = sample_transfer(runtime.model.denoiser, runtime.model.schedule, noise.to(device), mask.to(device), text,
+                             member_scales, outputs, torch.tensor(output_scales), window, keep_members=keep,
+                             dtype=runtime.dtype, output_text=runtime.encoder.encode(output_prompts).to(device))
+    features = runtime.model.normaliser.denormalise(result.float()).cpu().numpy()
+    out_rows = features[len(rows):] if keep else features
+    written: dict[TransferJob, list[Path]] = {job: [] for job in jobs}
+    for index, (job, follower, path) in enumerate(targets):
+        leader = outputs[index].leader
+        length = int(lengths[leader])
+        out = out_rows[index, :length].copy()
+        if keep:
+            out[:, 0] = features[leader, :length, 0]
+        save_npy(path, out.astype(np.float32))
+        save_text(path.with_suffix(".json"), json.dumps(_sidecar(runtime, job, follower, members, settings,
+                                                                 output_prompts[index], output_scales[index], window),
+                                                        indent=2) + "\n")
+        written[job].append(path)
+    return {job: tuple(paths) for job, paths in written.items()}
+
+
+def _sidecar(runtime: Runtime, job: TransferJob, follower: MemberSpec, members: dict, settings: TransferSettings,
+             prompt: str, scale: float, window: TransferWindow) -> dict:
+    return {
+        "toolkit_version": __version__,
+        "model": {"source": str(runtime.model.source), "hash": runtime.model.content_hash,
+                  "normaliser_hash": runtime.model.normaliser.content_hash, "text_encoder": runtime.encoder.name},
+        "leader": members[job.leader].description,
+        "follower": members[follower if not follower.is_prompt else MemberSpec(follower.source, follower.seed,
+                                                                                follower.length, 0)].description,
+        "prompt": prompt,
+        "guidance": scale,
+        "window": {"layers": sorted(window.layers), "steps": sorted(window.steps)},
+        "direction": settings.direction,
+        "rotations": list(settings.rotations),
+        "followers_per_prompt": settings.followers_per_prompt,
+        "frames": members[job.leader].length,
+        "fps": 20,
+    }

@@ -1,0 +1,143 @@
+"""`momo invert`, `momo generate` and `momo transfer` end to end on the small reference checkpoint (momo_tiny) with
+its fixed text features: caches and their provenance, refusals, the manifest, and bad input."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+import torch
+from typer.testing import CliRunner
+
+from momo_tools.cli.main import app
+from momo_tools.io.noise_cache import read_noise_cache
+
+WALK = "a person walks forward slowly"
+CHICKEN = "a person walks like a chicken flapping arms"
+JUMP = "a person jumps up and down"
+
+
+@pytest.fixture(scope="module")
+def tiny(shared: Path) -> Path:
+    return shared / "reference" / "momo_tiny"
+
+
+@pytest.fixture()
+def work(tmp_path: Path, humanml3d_ref: Path, tiny: Path, monkeypatch) -> Path:
+    """Two captioned motions cut from HumanML3D 012314, and a private noise cache."""
+    features = np.load(humanml3d_ref / "new_joint_vecs" / "012314.npy")
+    np.save(tmp_path / "walk.npy", features[8:48])
+    (tmp_path / "walk.txt").write_text(WALK + "\n")
+    np.save(tmp_path / "chicken.npy", features[118:154])
+    (tmp_path / "chicken.txt").write_text(CHICKEN + "\n")
+    monkeypatch.setenv("MOMO_CACHE", str(tmp_path / "cache"))
+    monkeypatch.chdir(tmp_path)
+    return tmp_path
+
+
+def momo(tiny: Path, *args: str):
+    model = ["--model", str(tiny / "model000000000.pt"), "--text-features", str(tiny / "cases.npz"), "--device", "cpu"]
+    return CliRunner().invoke(app, [*args, *model])
+
+
+def test_invert_then_transfer_then_reuse_the_cache(tiny: Path, work: Path) -> None:
+    inverted = momo(tiny, "invert", "walk.npy", "chicken.npy", "-o", "inv", "--no-check")
+    assert inverted.exit_code == 0, inverted.output
+    assert inverted.stdout.split() == ["inv/walk.h5", "inv/chicken.h5"]
+    record = read_noise_cache(work / "inv" / "chicken.h5")
+    assert record.noise.shape == (36, 263) and record.length == 36 and record.prompt == CHICKEN
+    with h5py.File(work / "inv" / "chicken.h5") as h5:
+        for name in ("schema_version", "model_hash", "normaliser_hash", "text_encoder", "prompt", "steps",
+                     "guidance", "source_hash", "toolkit_version", "created"):
+            assert name in h5.attrs, name
+
+    result = momo(tiny, "transfer", "--leader", "walk.npy", "--follower", "chicken.npy", "-o", "out.npy")
+    assert result.exit_code == 0, result.output
+    assert "inverting" not in result.stderr and result.stderr.count("inversion from cache") == 2
+    out = np.load(work / "out.npy")
+    assert out.shape == (40, 263) and np.isfinite(out).all()
+    sidecar = json.loads((work / "out.json").read_text())
+    assert sidecar["prompt"] == CHICKEN and sidecar["guidance"] == 1.0 and sidecar["leader"]["kind"] == "inverted"
+    assert sidecar["window"]["layers"] == [1, 2, 3] and sidecar["window"]["steps"] == list(range(10, 91))
+    assert np.array_equal(out[:, 0], np.load(work / "walk.npy")[:, 0]) is False  # denoised leader, not the source
+    from_caches = momo(tiny, "transfer", "--leader", "inv/walk.h5", "--follower", "inv/chicken.h5", "-o", "same.npy")
+    assert from_caches.exit_code == 0, from_caches.output
+    assert np.allclose(np.load(work / "same.npy"), out, atol=1e-5)
+
+
+def test_transfer_matches_the_library_on_the_reference_case(tiny: Path, work: Path) -> None:
+    """A generated leader and follower from the command line equal the reference's transfer_generated outputs when
+    started from the same noise (fed through noise caches)."""
+    cases = np.load(tiny / "cases.npz")
+    noise = torch.tensor(cases["transfer_generated/noise"])[..., 0, :].transpose(-1, -2)
+    for name, row, prompt in (("leader", 0, WALK), ("follower", 1, CHICKEN)):
+        generated = momo(tiny, "generate", "--prompt", prompt, "--length", "2", "--seed", str(row), "-o",
+                         f"{name}.npy", "--noise-out", f"{name}.h5")
+        assert generated.exit_code == 0, generated.output
+        with h5py.File(work / f"{name}.h5", "r+") as h5:
+            h5["noise"][...] = noise[row].numpy()
+    result = momo(tiny, "transfer", "--leader", "leader.h5", "--follower", "follower.h5", "-o", "out.npy",
+                  "--direction", "none")
+    assert result.exit_code == 0, result.output
+    from momo_tools.model.motion_model import humanml3d_normaliser
+
+    reference = torch.tensor(cases["transfer_generated/sample"])[2, :, 0].T
+    expected = humanml3d_normaliser().denormalise(reference).numpy()
+    assert np.abs(np.load(work / "out.npy") - expected).max() < 1e-3 * 20  # 1e-3 in normalised units times std
+
+
+def test_a_cache_from_another_model_is_refused(tiny: Path, work: Path) -> None:
+    assert momo(tiny, "invert", "walk.npy", "-o", "walk.h5", "--no-check").exit_code == 0
+    other = work / "other"
+    other.mkdir()
+    state = torch.load(tiny / "model000000000.pt", weights_only=True)
+    state["output_process.poseFinal.bias"] += 0.01
+    torch.save(state, other / "model000000000.pt")
+    shutil.copy(tiny / "args.json", other / "args.json")
+    result = CliRunner().invoke(app, ["transfer", "--leader", "walk.h5", "--follower", "walk.h5", "-o", "x.npy",
+                                      "--model", str(other / "model000000000.pt"), "--text-features",
+                                      str(tiny / "cases.npz")])
+    assert result.exit_code == 1
+    assert "walk.h5: made with another model hash" in result.stderr
+    assert not (work / "x.npy").exists()
+
+
+def test_an_interrupted_cache_write_leaves_nothing(tiny: Path, work: Path, monkeypatch) -> None:
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(h5py.Group, "create_dataset", interrupted)
+    result = momo(tiny, "invert", "walk.npy", "-o", "walk.h5", "--no-check")
+    assert result.exit_code != 0
+    assert not (work / "walk.h5").exists()
+    leftovers = [p for p in work.rglob("*") if p.suffix in (".h5", ".part")]
+    assert leftovers == []
+
+
+def test_manifest_equals_one_by_one(tiny: Path, work: Path) -> None:
+    jobs = [{"leader": f"prompt:{WALK}", "follower": f"prompt:{CHICKEN}", "out": "a.npy", "seed": 1},
+            {"leader": f"prompt:{JUMP}", "follower": f"prompt:{CHICKEN}", "out": "b.npy", "seed": 1}]
+    (work / "jobs.jsonl").write_text("\n".join(json.dumps(j) for j in jobs) + "\n")
+    batched = momo(tiny, "transfer", "--manifest", "jobs.jsonl", "--length", "2")
+    assert batched.exit_code == 0, batched.output
+    for job, name in zip(jobs, ("a1.npy", "b1.npy")):
+        single = momo(tiny, "transfer", "--leader", job["leader"], "--follower", job["follower"], "-o", name,
+                      "--seed", "1", "--length", "2")
+        assert single.exit_code == 0, single.output
+        assert np.allclose(np.load(work / name), np.load(work / job["out"]), atol=1e-4), name
+
+
+def test_bad_inputs_are_one_line_and_write_nothing(tiny: Path, work: Path) -> None:
+    np.save(work / "wide.npy", np.zeros((30, 251), np.float32))
+    result = momo(tiny, "invert", "wide.npy", "-o", "wide.h5", "--prompt", WALK)
+    assert result.exit_code == 1 and "wide.npy: shape (30, 251) is neither features" in result.stderr
+    (work / "nocap.npy").write_bytes((work / "walk.npy").read_bytes())
+    result = momo(tiny, "invert", "nocap.npy", "-o", "nocap.h5")
+    assert result.exit_code == 1 and "nocap.npy: no prompt" in result.stderr
+    result = momo(tiny, "transfer", "--leader", "walk.npy", "--follower", "prompt:a person dances", "-o", "o.npy")
+    assert result.exit_code == 1 and "no bert_tokens features for the prompt 'a person dances'" in result.stderr
+    assert not any((work / name).exists() for name in ("wide.h5", "nocap.h5", "o.npy"))
