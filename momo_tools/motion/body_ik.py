@@ -1,0 +1,146 @@
+"""Joint positions -> joint rotations on the 22-joint SMPL skeleton, with twists that follow the body.
+
+Each non-leaf joint gets a frame built from two directions: its bone (towards its child) and a second, body-defined
+direction that fixes the twist about that bone: across the hips for the pelvis, across the collars for the upper
+spine and neck, the hinge axis of the elbow or knee for the limbs (falling back to the parent's own axis when a limb
+is straight, so nothing flips), the parent's axis for collars and ankles. The same construction on the rest pose
+gives the rest frame; global rotation = current frame x rest frame^T. Joints with several children (pelvis, spine3)
+use one child for the bone and another for the second direction, so on a rigid body every child lands exactly.
+Leaves (head, wrists, feet) keep their parent's orientation.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from momo_tools.motion.skeleton import Skeleton, humanml3d_skeleton
+
+# joint -> (child that gives the bone direction, how the second direction is found)
+PELVIS, SPINE1, SPINE2, SPINE3, NECK = 0, 3, 6, 9, 12
+L_HIP, R_HIP, L_KNEE, R_KNEE, L_ANKLE, R_ANKLE, L_FOOT, R_FOOT = 1, 2, 4, 5, 7, 8, 10, 11
+L_COLLAR, R_COLLAR, L_SHOULDER, R_SHOULDER, L_ELBOW, R_ELBOW, L_WRIST, R_WRIST = 13, 14, 16, 17, 18, 19, 20, 21
+BONE_CHILD = {PELVIS: SPINE1, SPINE1: SPINE2, SPINE2: SPINE3, SPINE3: NECK, NECK: 15,
+              L_HIP: L_KNEE, R_HIP: R_KNEE, L_KNEE: L_ANKLE, R_KNEE: R_ANKLE, L_ANKLE: L_FOOT, R_ANKLE: R_FOOT,
+              L_COLLAR: L_SHOULDER, R_COLLAR: R_SHOULDER, L_SHOULDER: L_ELBOW, R_SHOULDER: R_ELBOW,
+              L_ELBOW: L_WRIST, R_ELBOW: R_WRIST}
+HINGES = {L_SHOULDER: (L_SHOULDER, L_ELBOW, L_WRIST), L_ELBOW: (L_SHOULDER, L_ELBOW, L_WRIST),
+          R_SHOULDER: (R_SHOULDER, R_ELBOW, R_WRIST), R_ELBOW: (R_SHOULDER, R_ELBOW, R_WRIST),
+          L_HIP: (L_HIP, L_KNEE, L_ANKLE), L_KNEE: (L_HIP, L_KNEE, L_ANKLE),
+          R_HIP: (R_HIP, R_KNEE, R_ANKLE), R_KNEE: (R_HIP, R_KNEE, R_ANKLE)}
+# The rest pose is HumanML3D's (Y up, facing +Z, the body's left at +X, arms hanging down). Its hinge axes: elbows
+# bend forward, knees backward; collars and ankles take the parent's forward or sideways axis.
+REST_AXIS = {L_SHOULDER: (-1, 0, 0), L_ELBOW: (-1, 0, 0), R_SHOULDER: (-1, 0, 0), R_ELBOW: (-1, 0, 0),
+             L_HIP: (1, 0, 0), L_KNEE: (1, 0, 0), R_HIP: (1, 0, 0), R_KNEE: (1, 0, 0),
+             L_COLLAR: (0, 0, 1), R_COLLAR: (0, 0, 1), L_ANKLE: (1, 0, 0), R_ANKLE: (1, 0, 0)}
+STRAIGHT = np.sin(np.deg2rad(15.0))  # below this bend the hinge axis blends into the parent's
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)
+
+
+def _frame(primary: np.ndarray, secondary: np.ndarray) -> np.ndarray:
+    """Rotation matrices whose columns are the bone direction, the second direction made orthogonal, their cross."""
+    x = _unit(primary)
+    y = _unit(secondary - np.sum(secondary * x, axis=-1, keepdims=True) * x)
+    return np.stack([x, y, np.cross(x, y)], axis=-1)
+
+
+def _across(joints: np.ndarray, left: int, right: int) -> np.ndarray:
+    return _unit(joints[..., left, :] - joints[..., right, :])
+
+
+def _second_direction(joint: int, joints: np.ndarray, parent_axis: np.ndarray) -> np.ndarray:
+    """The twist-defining direction of `joint` in poses `joints` [F, 22, 3]; `parent_axis` is the fallback."""
+    if joint == PELVIS:
+        return _across(joints, L_HIP, R_HIP)
+    if joint in (SPINE3, NECK):
+        return _across(joints, L_COLLAR, R_COLLAR)
+    if joint in (SPINE1, SPINE2):
+        weight = 1 / 3 if joint == SPINE1 else 2 / 3
+        return (1 - weight) * _across(joints, L_HIP, R_HIP) + weight * _across(joints, L_COLLAR, R_COLLAR)
+    if joint in HINGES:
+        a, b, c = HINGES[joint]
+        upper, lower = joints[..., b, :] - joints[..., a, :], joints[..., c, :] - joints[..., b, :]
+        normal = np.cross(upper, lower)
+        size = np.linalg.norm(normal, axis=-1, keepdims=True)
+        bend = size / np.maximum(np.linalg.norm(upper, axis=-1, keepdims=True) * np.linalg.norm(lower, axis=-1, keepdims=True), 1e-12)
+        normal = normal / np.maximum(size, 1e-12)
+        normal *= np.where(np.sum(normal * parent_axis, axis=-1, keepdims=True) < 0, -1.0, 1.0)
+        weight = np.clip(bend / STRAIGHT, 0.0, 1.0)
+        return weight * normal + (1 - weight) * parent_axis
+    return parent_axis
+
+
+def joint_frames(joints: np.ndarray, skeleton: Skeleton | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Per joint with a bone, its current frames [F, 22, 3, 3] and rest frames [22, 3, 3] (identity for leaves;
+    a leaf's current frame is its parent's global rotation applied to nothing, filled in by `global_rotations`)."""
+    skeleton = skeleton or humanml3d_skeleton()
+    rest = _rest_positions(skeleton)[None]
+    count = len(skeleton.joints)
+    current = np.zeros((len(joints), count, 3, 3))
+    rest_frames = np.broadcast_to(np.eye(3), (count, 3, 3)).copy()
+    global_rotation = np.zeros_like(current)
+    for joint in range(count):
+        parent = int(skeleton.parents[joint])
+        parent_rotation = global_rotation[:, parent] if parent >= 0 else np.broadcast_to(np.eye(3), (len(joints), 3, 3))
+        if joint not in BONE_CHILD:
+            global_rotation[:, joint] = parent_rotation
+            continue
+        rest_axis = np.array(REST_AXIS.get(joint, (1.0, 0.0, 0.0)), dtype=np.float64)
+        child = BONE_CHILD[joint]
+        rest_frames[joint] = _frame(rest[:, child] - rest[:, joint], _second_direction(joint, rest, rest_axis[None]))[0]
+        current[:, joint] = _frame(joints[:, child] - joints[:, joint],
+                                   _second_direction(joint, joints, parent_rotation @ rest_axis))
+        global_rotation[:, joint] = current[:, joint] @ rest_frames[joint].T
+    return global_rotation, rest_frames
+
+
+def global_rotations(joints: np.ndarray, skeleton: Skeleton | None = None) -> np.ndarray:
+    """Global rotation matrices [F, 22, 3, 3] that turn the rest pose (identity rotations) into `joints` [F, 22, 3]."""
+    return joint_frames(joints, skeleton)[0]
+
+
+def fitted_offsets(joints: np.ndarray, global_rotation: np.ndarray, skeleton: Skeleton | None = None) -> np.ndarray:
+    """Rest offsets [22, 3] under which forward kinematics of `global_rotation` reproduces `joints`: each child's
+    position in its parent's frame, averaged over frames (exact when the motion is rigid, as codec output is:
+    HumanML3D's own skeleton is not, its pelvis and upper-spine triangles follow the source's)."""
+    skeleton = skeleton or humanml3d_skeleton()
+    offsets = np.zeros((len(skeleton.joints), 3))
+    for joint, parent in enumerate(skeleton.parents):
+        if parent >= 0:
+            local = np.einsum("fji,fj->fi", global_rotation[:, parent], joints[:, joint] - joints[:, parent])
+            offsets[joint] = local.mean(axis=0)
+    return offsets
+
+
+def local_rotations(global_rotation: np.ndarray, skeleton: Skeleton | None = None) -> np.ndarray:
+    """Parent-relative rotations [F, 22, 3, 3]; the root's is its global rotation."""
+    skeleton = skeleton or humanml3d_skeleton()
+    local = global_rotation.copy()
+    for joint, parent in enumerate(skeleton.parents):
+        if parent >= 0:
+            local[:, joint] = np.swapaxes(global_rotation[:, parent], -1, -2) @ global_rotation[:, joint]
+    return local
+
+
+def forward_kinematics(root: np.ndarray, local: np.ndarray, offsets: np.ndarray, parents: np.ndarray) -> np.ndarray:
+    """Positions [F, J, 3] from root positions [F, 3], local rotations [F, J, 3, 3] and rest offsets [J, 3]."""
+    frames, count = local.shape[:2]
+    world = np.zeros_like(local)
+    positions = np.zeros((frames, count, 3))
+    for joint, parent in enumerate(parents):
+        if parent < 0:
+            world[:, joint], positions[:, joint] = local[:, joint], root
+        else:
+            world[:, joint] = world[:, parent] @ local[:, joint]
+            positions[:, joint] = positions[:, parent] + world[:, parent] @ offsets[joint]
+    return positions
+
+
+def _rest_positions(skeleton: Skeleton) -> np.ndarray:
+    positions = np.zeros((len(skeleton.joints), 3))
+    for joint, parent in enumerate(skeleton.parents):
+        if parent >= 0:
+            positions[joint] = positions[parent] + skeleton.offsets[joint]
+    return positions
