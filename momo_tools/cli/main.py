@@ -5,6 +5,7 @@ from __future__ import annotations
 import typer
 
 from momo_tools.cli.convert import convert
+from momo_tools.cli.export import export
 from momo_tools.cli.generate import generate
 from momo_tools.cli.invert import invert
 from momo_tools.cli.train import train
@@ -25,6 +26,7 @@ def main() -> None:
 
 
 app.command(no_args_is_help=True)(convert)
+app.command(no_args_is_help=True)(export)
 app.command(no_args_is_help=True)(invert)
 app.command(no_args_is_help=True)(generate)
 app.command(no_args_is_help=True)(transfer)

@@ -27,11 +27,16 @@ HINGES = {L_SHOULDER: (L_SHOULDER, L_ELBOW, L_WRIST), L_ELBOW: (L_SHOULDER, L_EL
           R_SHOULDER: (R_SHOULDER, R_ELBOW, R_WRIST), R_ELBOW: (R_SHOULDER, R_ELBOW, R_WRIST),
           L_HIP: (L_HIP, L_KNEE, L_ANKLE), L_KNEE: (L_HIP, L_KNEE, L_ANKLE),
           R_HIP: (R_HIP, R_KNEE, R_ANKLE), R_KNEE: (R_HIP, R_KNEE, R_ANKLE)}
-# The rest pose is HumanML3D's (Y up, facing +Z, the body's left at +X, arms hanging down). Its hinge axes: elbows
-# bend forward, knees backward; collars and ankles take the parent's forward or sideways axis.
-REST_AXIS = {L_SHOULDER: (-1, 0, 0), L_ELBOW: (-1, 0, 0), R_SHOULDER: (-1, 0, 0), R_ELBOW: (-1, 0, 0),
-             L_HIP: (1, 0, 0), L_KNEE: (1, 0, 0), R_HIP: (1, 0, 0), R_KNEE: (1, 0, 0),
-             L_COLLAR: (0, 0, 1), R_COLLAR: (0, 0, 1), L_ANKLE: (1, 0, 0), R_ANKLE: (1, 0, 0)}
+# The BVH rest pose is a T-pose (Y up, facing +Z, the body's left at +X): each joint's bone direction and the
+# direction that fixes its twist there. Elbows bend forward and knees backward about these hinge axes.
+REST_BONE = {PELVIS: (0, 1, 0), SPINE1: (0, 1, 0), SPINE2: (0, 1, 0), SPINE3: (0, 1, 0), NECK: (0, 1, 0),
+             L_HIP: (0, -1, 0), R_HIP: (0, -1, 0), L_KNEE: (0, -1, 0), R_KNEE: (0, -1, 0),
+             L_ANKLE: (0, 0, 1), R_ANKLE: (0, 0, 1), L_COLLAR: (1, 0, 0), R_COLLAR: (-1, 0, 0),
+             L_SHOULDER: (1, 0, 0), R_SHOULDER: (-1, 0, 0), L_ELBOW: (1, 0, 0), R_ELBOW: (-1, 0, 0)}
+REST_SECOND = {PELVIS: (1, 0, 0), SPINE1: (1, 0, 0), SPINE2: (1, 0, 0), SPINE3: (1, 0, 0), NECK: (1, 0, 0),
+               L_HIP: (1, 0, 0), R_HIP: (1, 0, 0), L_KNEE: (1, 0, 0), R_KNEE: (1, 0, 0),
+               L_ANKLE: (1, 0, 0), R_ANKLE: (1, 0, 0), L_COLLAR: (0, 0, 1), R_COLLAR: (0, 0, 1),
+               L_SHOULDER: (0, -1, 0), R_SHOULDER: (0, 1, 0), L_ELBOW: (0, -1, 0), R_ELBOW: (0, 1, 0)}
 STRAIGHT = np.sin(np.deg2rad(15.0))  # below this bend the hinge axis blends into the parent's
 
 
@@ -60,40 +65,63 @@ def _second_direction(joint: int, joints: np.ndarray, parent_axis: np.ndarray) -
         weight = 1 / 3 if joint == SPINE1 else 2 / 3
         return (1 - weight) * _across(joints, L_HIP, R_HIP) + weight * _across(joints, L_COLLAR, R_COLLAR)
     if joint in HINGES:
-        a, b, c = HINGES[joint]
-        upper, lower = joints[..., b, :] - joints[..., a, :], joints[..., c, :] - joints[..., b, :]
-        normal = np.cross(upper, lower)
-        size = np.linalg.norm(normal, axis=-1, keepdims=True)
-        bend = size / np.maximum(np.linalg.norm(upper, axis=-1, keepdims=True) * np.linalg.norm(lower, axis=-1, keepdims=True), 1e-12)
-        normal = normal / np.maximum(size, 1e-12)
-        normal *= np.where(np.sum(normal * parent_axis, axis=-1, keepdims=True) < 0, -1.0, 1.0)
-        weight = np.clip(bend / STRAIGHT, 0.0, 1.0)
-        return weight * normal + (1 - weight) * parent_axis
+        return _hinge_axes(joints, *HINGES[joint], parent_axis[0] if parent_axis.ndim > 1 else parent_axis)
     return parent_axis
 
 
+def swing(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The smallest rotations [F, 3, 3] taking unit vectors a to b [F, 3] (no twist about either)."""
+    v, c = np.cross(a, b), np.sum(a * b, axis=-1)
+    k = np.zeros(a.shape[:-1] + (3, 3))
+    k[..., 0, 1], k[..., 0, 2], k[..., 1, 2] = -v[..., 2], v[..., 1], -v[..., 0]
+    k[..., 1, 0], k[..., 2, 0], k[..., 2, 1] = v[..., 2], -v[..., 1], v[..., 0]
+    factor = (1.0 / np.maximum(1.0 + c, 1e-9))[..., None, None]
+    return np.eye(3) + k + k @ k * factor
+
+
 def joint_frames(joints: np.ndarray, skeleton: Skeleton | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Per joint with a bone, its current frames [F, 22, 3, 3] and rest frames [22, 3, 3] (identity for leaves;
-    a leaf's current frame is its parent's global rotation applied to nothing, filled in by `global_rotations`)."""
+    """Global rotations [F, 22, 3, 3] taking the T-pose rest frames to the frames of `joints` [F, 22, 3], and the
+    rest frames [22, 3, 3]. A limb's fallback twist axis is its rest hinge carried by the parent's rotation and the
+    limb's own swing, so a straight limb keeps the twist it had while bent."""
     skeleton = skeleton or humanml3d_skeleton()
-    rest = _rest_positions(skeleton)[None]
-    count = len(skeleton.joints)
-    current = np.zeros((len(joints), count, 3, 3))
+    count, frames = len(skeleton.joints), len(joints)
     rest_frames = np.broadcast_to(np.eye(3), (count, 3, 3)).copy()
-    global_rotation = np.zeros_like(current)
+    global_rotation = np.zeros((frames, count, 3, 3))
     for joint in range(count):
         parent = int(skeleton.parents[joint])
-        parent_rotation = global_rotation[:, parent] if parent >= 0 else np.broadcast_to(np.eye(3), (len(joints), 3, 3))
+        parent_rotation = global_rotation[:, parent] if parent >= 0 else np.broadcast_to(np.eye(3), (frames, 3, 3))
         if joint not in BONE_CHILD:
             global_rotation[:, joint] = parent_rotation
             continue
-        rest_axis = np.array(REST_AXIS.get(joint, (1.0, 0.0, 0.0)), dtype=np.float64)
-        child = BONE_CHILD[joint]
-        rest_frames[joint] = _frame(rest[:, child] - rest[:, joint], _second_direction(joint, rest, rest_axis[None]))[0]
-        current[:, joint] = _frame(joints[:, child] - joints[:, joint],
-                                   _second_direction(joint, joints, parent_rotation @ rest_axis))
-        global_rotation[:, joint] = current[:, joint] @ rest_frames[joint].T
+        rest_bone, rest_second = np.array(REST_BONE[joint], float), np.array(REST_SECOND[joint], float)
+        rest_frames[joint] = _frame(rest_bone[None], rest_second[None])[0]
+        bone = joints[:, BONE_CHILD[joint]] - joints[:, joint]
+        fallback = parent_rotation @ rest_second
+        if joint in (L_SHOULDER, R_SHOULDER, L_HIP, R_HIP):
+            local_bone = _unit(np.einsum("fji,fj->fi", parent_rotation, bone))
+            turned = swing(np.broadcast_to(rest_bone, local_bone.shape), local_bone) @ rest_second
+            fallback = np.einsum("fij,fj->fi", parent_rotation, turned)
+        current = _frame(bone, _second_direction(joint, joints, fallback))
+        global_rotation[:, joint] = current @ rest_frames[joint].T
     return global_rotation, rest_frames
+
+
+def _hinge_axes(joints: np.ndarray, a: int, b: int, c: int, start: np.ndarray) -> np.ndarray:
+    """Per frame, the hinge axis of the limb a-b-c: the normal of its bend plane, signed to agree with the previous
+    frame's axis (so it never flips), blending into the previous axis as the limb straightens. `start` seeds frame 0."""
+    upper, lower = joints[:, b] - joints[:, a], joints[:, c] - joints[:, b]
+    normal = np.cross(upper, lower)
+    size = np.linalg.norm(normal, axis=-1)
+    bend = size / np.maximum(np.linalg.norm(upper, axis=-1) * np.linalg.norm(lower, axis=-1), 1e-12)
+    normal = normal / np.maximum(size, 1e-12)[:, None]
+    weight = np.clip(bend / STRAIGHT, 0.0, 1.0)
+    axes = np.empty_like(normal)
+    previous = _unit(start)
+    for frame in range(len(joints)):
+        n = normal[frame] if normal[frame] @ previous >= 0 else -normal[frame]
+        previous = _unit(weight[frame] * n + (1 - weight[frame]) * previous)
+        axes[frame] = previous
+    return axes
 
 
 def global_rotations(joints: np.ndarray, skeleton: Skeleton | None = None) -> np.ndarray:
@@ -135,12 +163,4 @@ def forward_kinematics(root: np.ndarray, local: np.ndarray, offsets: np.ndarray,
         else:
             world[:, joint] = world[:, parent] @ local[:, joint]
             positions[:, joint] = positions[:, parent] + world[:, parent] @ offsets[joint]
-    return positions
-
-
-def _rest_positions(skeleton: Skeleton) -> np.ndarray:
-    positions = np.zeros((len(skeleton.joints), 3))
-    for joint, parent in enumerate(skeleton.parents):
-        if parent >= 0:
-            positions[joint] = positions[parent] + skeleton.offsets[joint]
     return positions

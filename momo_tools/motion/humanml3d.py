@@ -266,3 +266,13 @@ def recover_from_rot(features: np.ndarray) -> np.ndarray:
             world = world @ local[:, child]
             joints[:, child] = joints[:, parent] + world @ skeleton.offsets[child]
     return joints
+
+
+def recover_with_next_frame(features: np.ndarray) -> np.ndarray:
+    """Joints (T + 1, 22, 3): the T frames of `recover_from_ric` plus the frame after the last, which the last row's
+    velocities imply (T rows come from T + 1 joint frames, so this restores the clip the features were made from)."""
+    heading, _ = recover_root(features)
+    joints = recover_from_ric(features)
+    velocity = np.asarray(features[-1, 193:259], dtype=np.float64).reshape(NUM_JOINTS, 3)
+    following = joints[-1] + qrot(qinv(heading[-1])[None], velocity)
+    return np.concatenate([joints, following[None]])

@@ -1,0 +1,33 @@
+"""`momo export MOTION -o out.bvh`: features or joints -> BVH (SMPL-22 skeleton, or the user's own)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+
+def export(
+    motion: Annotated[Path, typer.Argument(help="Features .npy (T, 263) from convert/generate/transfer, or joints "
+                                                "(T, 22, 3).")],
+    out: Annotated[Path, typer.Option("-o", "--out", help="The BVH file to write.")],
+    fps: Annotated[float, typer.Option(help="Frame rate of the BVH (the motion is resampled from 20 fps).")] = 20.0,
+    rotation_order: Annotated[str, typer.Option(help="Euler channel order of every joint, e.g. ZYX or XYZ.")] = "ZYX",
+) -> None:
+    """Write a motion as BVH, rotations solved from the joint positions with twists that follow the body."""
+    from momo_tools.errors import InputError
+
+    if out.suffix.lower() != ".bvh":
+        raise typer.BadParameter("the output is a .bvh file", param_hint="--out")
+    if fps <= 0:
+        raise typer.BadParameter("must be positive", param_hint="--fps")
+    try:
+        from momo_tools.export import export_bvh
+
+        export_bvh(motion, out, fps=fps, order=rotation_order)
+    except (InputError, ValueError) as error:
+        print(f"momo export: error: {error}", file=sys.stderr)
+        raise typer.Exit(1) from None
+    print(out)

@@ -1,0 +1,91 @@
+"""`momo export`: features or joints -> a BVH on the 22-joint SMPL skeleton (or the user's own, see retarget).
+
+Rotations come from the joint positions by inverse kinematics (`motion/body_ik.py`), never from the 6-D rotation
+channels, which are not BVH rotations. A features file of T rows is written as T + 1 frames: the joints of the T rows
+and the frame after them that the last row's velocities imply, so `momo convert` of the BVH gives the T rows back.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from momo_tools.errors import InputError
+from momo_tools.io.bvh_write import BvhSkeleton, write_bvh
+from momo_tools.motion.body_ik import fitted_offsets, global_rotations, local_rotations
+from momo_tools.motion.humanml3d import recover_with_next_frame
+from momo_tools.motion.resample import resample_linear
+from momo_tools.motion.skeleton import SMPL_JOINTS, humanml3d_skeleton
+
+FPS = 20.0
+FEATURES = 263
+END_SITES = {15: (0.0, 0.12, 0.0), 20: (0.0, -0.08, 0.0), 21: (0.0, -0.08, 0.0), 10: (0.0, 0.0, 0.05),
+             11: (0.0, 0.0, 0.05)}
+ORDERS = {"".join(p) for p in ("XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX")}
+# HumanML3D's skeleton keeps each bone's direction, not rigid bodies: the hips move against the pelvis and the collars
+# against spine3 as the torso twists. These joints carry position channels (their place in the parent's frame), so
+# the BVH holds every bone direction exactly; the others carry rotations only.
+TRANSLATING = (0, 1, 2, 13, 14)
+
+
+@dataclass(frozen=True)
+class ExportedMotion:
+    joints: np.ndarray    # [F, 22, 3] the positions the BVH reproduces
+    contacts: np.ndarray  # [F, 4] foot contacts (left ankle, left toe, right ankle, right toe), from the features
+    fps: float
+
+
+def read_export_input(path: str | Path) -> ExportedMotion:
+    """Joints to export from a features `.npy` (T, 263) or a joints `.npy` (T, 22, 3), checked."""
+    path = Path(path)
+    try:
+        array = np.load(path)
+    except (OSError, ValueError) as error:
+        raise InputError(path, f"not a readable .npy ({error})") from None
+    if array.ndim == 2 and array.shape[1] == FEATURES:
+        kind = "features"
+    elif array.ndim == 3 and array.shape[1:] == (22, 3):
+        kind = "joints"
+    else:
+        raise InputError(path, f"shape {array.shape} is neither features (T, {FEATURES}) nor joints (T, 22, 3)")
+    if len(array) == 0:
+        raise InputError(path, "the motion is empty")
+    if not np.isfinite(array).all():
+        raise InputError(path, "holds NaN or inf")
+    array = array.astype(np.float64)
+    if kind == "joints":
+        if len(array) < 2:
+            raise InputError(path, "a motion needs at least 2 frames")
+        return ExportedMotion(array, np.zeros((len(array), 4)), FPS)
+    joints = recover_with_next_frame(array)
+    contacts = np.concatenate([array[:, 259:263], array[-1:, 259:263]]) > 0.5
+    return ExportedMotion(joints, contacts.astype(np.float64), FPS)
+
+
+def export_bvh(source: str | Path, out: str | Path, fps: float = FPS, order: str = "ZYX") -> ExportedMotion:
+    """Write `out` (.bvh) for the motion in `source`; returns what was written (positions at the output rate)."""
+    order = order.upper()
+    if order not in ORDERS:
+        raise ValueError(f"rotation order must be one of {', '.join(sorted(ORDERS))}, not {order!r}")
+    motion = read_export_input(source)
+    joints = motion.joints
+    contacts = motion.contacts
+    if abs(fps - motion.fps) > 1e-9:
+        joints = resample_linear(joints, motion.fps, fps)
+        contacts = resample_linear(contacts, motion.fps, fps)
+    skeleton = humanml3d_skeleton()
+    rotation = global_rotations(joints, skeleton)
+    offsets = fitted_offsets(joints, rotation, skeleton)
+    local = local_rotations(rotation, skeleton)
+    translations = np.zeros_like(joints)
+    translations[:, 0] = joints[:, 0]
+    for joint in TRANSLATING[1:]:
+        parent = skeleton.parents[joint]
+        translations[:, joint] = np.einsum("fji,fj->fi", rotation[:, parent], joints[:, joint] - joints[:, parent])
+    bvh = BvhSkeleton(names=SMPL_JOINTS, parents=skeleton.parents, offsets=offsets,
+                      end_sites={j: np.array(v) for j, v in END_SITES.items()}, orders=(order,) * len(SMPL_JOINTS),
+                      position_channels=tuple(j in TRANSLATING for j in range(len(SMPL_JOINTS))))
+    write_bvh(out, bvh, translations, local, fps)
+    return ExportedMotion(joints, contacts, fps)

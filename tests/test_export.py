@@ -1,0 +1,94 @@
+"""`momo export`: features -> BVH -> `momo convert` gives the features back, on HumanML3D's sample and on motions
+converted from every skeleton family of the zoo; rotation orders, frame rates, bad input."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from momo_tools.cli.main import app
+from momo_tools.convert import convert_file
+from momo_tools.export import export_bvh
+from momo_tools.io.bvh import read_bvh, world_positions
+from momo_tools.motion.humanml3d import recover_from_ric
+
+ZOO_FAMILIES = ["cmu_daz_02_01.bvh", "cmu_iclone_cc_002_01.bvh", "cmu_max_131_03.bvh", "cmu_max_scaled_m_131_03.bvh",
+                "m21_walk.bvh", "xia_neutral_01_000.bvh"]
+
+
+def round_trip(features: np.ndarray, tmp_path: Path, **options) -> np.ndarray:
+    np.save(tmp_path / "motion.npy", features)
+    export_bvh(tmp_path / "motion.npy", tmp_path / "motion.bvh", **options)
+    again, _ = convert_file(tmp_path / "motion.bvh")
+    return again
+
+
+def assert_same_motion(again: np.ndarray, features: np.ndarray) -> None:
+    assert again.shape == features.shape, "row for row, the last rows included"
+    assert np.abs(again - features).max() < 1e-3
+    assert np.abs(recover_from_ric(again) - recover_from_ric(features)).max() < 1e-3  # 1 mm
+
+
+def test_humanml3d_sample_round_trips(humanml3d_ref: Path, tmp_path: Path) -> None:
+    features = np.load(humanml3d_ref / "new_joint_vecs" / "012314.npy")
+    assert_same_motion(round_trip(features, tmp_path), features)
+
+
+@pytest.mark.parametrize("name", ZOO_FAMILIES)
+def test_zoo_families_round_trip(zoo: Path, tmp_path: Path, name: str) -> None:
+    features, _ = convert_file(zoo / name)
+    assert_same_motion(round_trip(features, tmp_path), features)
+
+
+@pytest.mark.parametrize("order", ["XYZ", "YXZ", "ZXY"])
+def test_every_rotation_order_gives_the_same_positions(humanml3d_ref: Path, tmp_path: Path, order: str) -> None:
+    features = np.load(humanml3d_ref / "new_joint_vecs" / "012314.npy")
+    np.save(tmp_path / "m.npy", features)
+    export_bvh(tmp_path / "m.npy", tmp_path / "m.bvh", order=order)
+    bvh = read_bvh(tmp_path / "m.bvh")
+    assert all(channels[-3:] == tuple(f"{a}rotation" for a in order) for channels in bvh.channels[1:])
+    from momo_tools.motion.skeleton import SMPL_JOINTS
+
+    positions = world_positions(bvh)[:, [bvh.names.index(name) for name in SMPL_JOINTS]]
+    assert np.abs(positions[:-1] - recover_from_ric(features)).max() < 1e-4
+
+
+def test_no_flip_when_the_character_faces_backwards(humanml3d_ref: Path, tmp_path: Path) -> None:
+    """012314 spins through a full turn (up to 27 degrees of heading per 20 fps frame): no joint's rotation jumps by
+    the half turn a flipped twist makes."""
+    features = np.load(humanml3d_ref / "new_joint_vecs" / "012314.npy")
+    np.save(tmp_path / "m.npy", features)
+    export_bvh(tmp_path / "m.npy", tmp_path / "m.bvh")
+    from momo_tools.motion.body_ik import global_rotations
+
+    rotation = global_rotations(recover_from_ric(features))
+    step = np.einsum("fjab,fjac->fjbc", rotation[:-1], rotation[1:])
+    angle = np.degrees(np.arccos(np.clip((np.trace(step, axis1=-2, axis2=-1) - 1) / 2, -1, 1)))
+    assert angle.max() < 100.0, "a twist flipped between two frames"
+
+
+def test_other_frame_rates_resample(humanml3d_ref: Path, tmp_path: Path) -> None:
+    features = np.load(humanml3d_ref / "new_joint_vecs" / "012314.npy")
+    np.save(tmp_path / "m.npy", features)
+    export_bvh(tmp_path / "m.npy", tmp_path / "m.bvh", fps=60)
+    bvh = read_bvh(tmp_path / "m.bvh")
+    assert abs(bvh.frame_time - 1 / 60) < 1e-6 and len(bvh.values) == 3 * (len(features)) + 1
+    again, _ = convert_file(tmp_path / "m.bvh")
+    assert again.shape == features.shape and np.abs(again - features)[:, 4:67].max() < 1e-2
+
+
+@pytest.mark.parametrize("array,problem", [
+    (np.zeros((30, 251)), "shape (30, 251) is neither features"),
+    (np.zeros((30, 21, 3)), "shape (30, 21, 3) is neither features"),
+    (np.full((30, 263), np.nan), "holds NaN or inf"),
+    (np.zeros((0, 263)), "the motion is empty"),
+])
+def test_bad_input_is_one_line_and_writes_nothing(tmp_path: Path, array: np.ndarray, problem: str) -> None:
+    np.save(tmp_path / "bad.npy", array)
+    result = CliRunner().invoke(app, ["export", str(tmp_path / "bad.npy"), "-o", str(tmp_path / "bad.bvh")])
+    assert result.exit_code == 1
+    assert result.stderr.strip().count("\n") == 0 and problem in result.stderr and "bad.npy" in result.stderr
+    assert not (tmp_path / "bad.bvh").exists()
