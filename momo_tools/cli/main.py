@@ -8,6 +8,7 @@ from momo_tools.cli.convert import convert
 from momo_tools.cli.export import export
 from momo_tools.cli.generate import generate
 from momo_tools.cli.invert import invert
+from momo_tools.cli.render import render
 from momo_tools.cli.train import train
 from momo_tools.cli.transfer import transfer
 
@@ -27,6 +28,7 @@ def main() -> None:
 
 app.command(no_args_is_help=True)(convert)
 app.command(no_args_is_help=True)(export)
+app.command(no_args_is_help=True)(render)
 app.command(no_args_is_help=True)(invert)
 app.command(no_args_is_help=True)(generate)
 app.command(no_args_is_help=True)(transfer)

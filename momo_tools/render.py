@@ -1,0 +1,132 @@
+"""`momo render`: stick-figure animations of motions side by side (e.g. leader | follower | output), GIF or MP4.
+
+Headless (matplotlib's Agg backend); GIFs are written by Pillow, so no ffmpeg is needed for them; MP4 needs an
+ffmpeg, e.g. the one the `imageio-ffmpeg` package ships (`pip install 'momo-tools[video]'`). Each panel has a fixed
+camera that keeps its figure in view for the whole clip; all panels share one scale and the frame rate of the motion.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from momo_tools.errors import InputError
+from momo_tools.motion.skeleton import humanml3d_skeleton
+
+FPS = 20.0
+CHAIN_COLOURS = ("#d62728", "#1f77b4", "#2ca02c", "#ff7f0e", "#9467bd")  # right leg, left leg, spine, arms
+PANEL_INCHES, DPI = 3.2, 80
+AZIMUTH, ELEVATION = np.deg2rad(-35.0), np.deg2rad(18.0)
+
+
+@dataclass(frozen=True)
+class Clip:
+    joints: np.ndarray  # [T, 22, 3] metres, Y up
+    caption: str
+
+
+def read_clip(path: str | Path, caption: str | None = None) -> Clip:
+    """Joints of a features `.npy`, a joints `.npy` or any file `momo convert` reads (BVH, AMASS)."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(path, "no such file")
+    if path.suffix.lower() == ".npy":
+        from momo_tools.export import read_export_input
+
+        joints = read_export_input(path).joints
+    else:
+        from momo_tools.io.motion_in import load_motion
+
+        joints = load_motion(path).joints
+    if caption is None:
+        from momo_tools.io.motion_files import read_caption
+
+        caption = read_caption(path) or path.stem
+    return Clip(joints, caption)
+
+
+def _project(points: np.ndarray) -> np.ndarray:
+    """Orthographic view from the front right, slightly above: (x, y, z) -> (u, v)."""
+    x, y, z = points[..., 0], points[..., 1], points[..., 2]
+    u = x * np.cos(AZIMUTH) + z * np.sin(AZIMUTH)
+    depth = -x * np.sin(AZIMUTH) + z * np.cos(AZIMUTH)
+    v = y * np.cos(ELEVATION) - depth * np.sin(ELEVATION)
+    return np.stack([u, v], axis=-1)
+
+
+def _grid(joints: np.ndarray, step: float = 0.5) -> list[np.ndarray]:
+    low, high = joints[..., [0, 2]].min(axis=(0, 1)) - 0.5, joints[..., [0, 2]].max(axis=(0, 1)) + 0.5
+    lines = []
+    for x in np.arange(np.floor(low[0] / step) * step, high[0] + step, step):
+        lines.append(np.array([[x, 0, low[1]], [x, 0, high[1]]]))
+    for z in np.arange(np.floor(low[1] / step) * step, high[1] + step, step):
+        lines.append(np.array([[low[0], 0, z], [high[0], 0, z]]))
+    return lines
+
+
+def render(clips: Sequence[Clip], out: str | Path, fps: float = FPS) -> int:
+    """Write the animation; returns the number of frames (the longest clip's; shorter ones hold their last pose)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib import animation
+
+    out = Path(out)
+    suffix = out.suffix.lower()
+    if suffix not in (".gif", ".mp4"):
+        raise ValueError(f"{out}: the output is a .gif or .mp4")
+    chains = humanml3d_skeleton().kinematic_chains
+    frames = max(len(c.joints) for c in clips)
+    projected = [_project(c.joints) for c in clips]
+    grids = [[_project(line) for line in _grid(c.joints)] for c in clips]
+    extents = [np.ptp(p.reshape(-1, 2), axis=0) for p in projected]
+    half = max(max(e) for e in extents) / 2 + 0.3
+    figure, axes = plt.subplots(1, len(clips), figsize=(PANEL_INCHES * len(clips), PANEL_INCHES), dpi=DPI, squeeze=False)
+    artists = []
+    for axis, clip, points, grid in zip(axes[0], clips, projected, grids):
+        centre = (points.reshape(-1, 2).max(axis=0) + points.reshape(-1, 2).min(axis=0)) / 2
+        axis.set_xlim(centre[0] - half, centre[0] + half)
+        axis.set_ylim(centre[1] - half, centre[1] + half)
+        axis.set_aspect("equal")
+        axis.axis("off")
+        axis.set_title(clip.caption[:48], fontsize=8)
+        for line in grid:
+            axis.plot(line[:, 0], line[:, 1], color="#cccccc", linewidth=0.6, zorder=0)
+        artists.append([axis.plot([], [], color=CHAIN_COLOURS[i % len(CHAIN_COLOURS)], linewidth=2.2)[0]
+                        for i in range(len(chains))])
+    figure.tight_layout()
+
+    def draw(frame: int):
+        changed = []
+        for lines, points in zip(artists, projected):
+            pose = points[min(frame, len(points) - 1)]
+            for line, chain in zip(lines, chains):
+                line.set_data(pose[list(chain), 0], pose[list(chain), 1])
+                changed.append(line)
+        return changed
+
+    movie = animation.FuncAnimation(figure, draw, frames=frames, interval=1000 / fps, blit=True)
+    if suffix == ".gif":
+        writer = animation.PillowWriter(fps=fps)
+    else:
+        try:
+            import imageio_ffmpeg
+        except ImportError:
+            plt.close(figure)
+            raise RuntimeError("MP4 needs an ffmpeg: pip install 'momo-tools[video]', or write a .gif") from None
+        matplotlib.rcParams["animation.ffmpeg_path"] = imageio_ffmpeg.get_ffmpeg_exe()
+        writer = animation.FFMpegWriter(fps=fps)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.parent / f".{out.stem}.part{suffix}"  # the writers pick the format from the suffix
+    try:
+        movie.save(str(tmp), writer=writer)
+        os.replace(tmp, out)
+    finally:
+        tmp.unlink(missing_ok=True)
+        plt.close(figure)
+    return frames
