@@ -64,9 +64,20 @@ def test_invert_then_transfer_then_reuse_the_cache(tiny: Path, work: Path) -> No
     assert sidecar["prompt"] == CHICKEN and sidecar["guidance"] == 1.0 and sidecar["leader"]["kind"] == "inverted"
     assert sidecar["window"]["layers"] == [1, 2, 3] and sidecar["window"]["steps"] == list(range(10, 91))
     assert np.array_equal(out[:, 0], np.load(work / "walk.npy")[:, 0]) is False  # denoised leader, not the source
-    from_caches = momo(tiny, "transfer", "--leader", "inv/walk.h5", "--follower", "inv/chicken.h5", "-o", "same.npy")
+    exported = CliRunner().invoke(app, ["export", "out.npy", "-o", "out.bvh"])
+    assert exported.exit_code == 0, exported.output
+    from momo_tools.io.bvh import read_bvh, world_positions
+    from momo_tools.motion.humanml3d import recover_with_next_frame
+    from momo_tools.motion.skeleton import SMPL_JOINTS
+
+    bvh = read_bvh(work / "out.bvh")
+    positions = world_positions(bvh)[:, [bvh.names.index(name) for name in SMPL_JOINTS]]
+    assert np.abs(positions - recover_with_next_frame(out)).max() < 1e-3, "the BVH holds the output's joints"
+    from_caches = momo(tiny, "transfer", "--leader", "inv/walk.h5", "--follower", "inv/chicken.h5", "-o", "same.npy",
+                       "--bvh", "--gif")
     assert from_caches.exit_code == 0, from_caches.output
     assert np.allclose(np.load(work / "same.npy"), out, atol=1e-5)
+    assert (work / "same.bvh").is_file() and (work / "same.gif").is_file()
 
 
 def test_transfer_matches_the_library_on_the_reference_case(tiny: Path, work: Path) -> None:

@@ -42,6 +42,8 @@ def transfer(
     seed: Annotated[int, typer.Option(help="Seed of generated members.")] = 0,
     length: Annotated[float, typer.Option(help="Seconds of generated members.")] = 6.0,
     batch: Annotated[int, typer.Option(min=2, help="Most motions per network pass (members + outputs).")] = 64,
+    bvh: Annotated[bool, typer.Option(help="Also write each output as BVH (<out>.bvh, see momo export).")] = False,
+    gif: Annotated[bool, typer.Option(help="Also write <out>.gif: leader | follower | output (see momo render).")] = False,
     model: ModelOption = None, text_features: TextFeaturesOption = None, distilbert: DistilbertOption = None,
     clip: ClipOption = None, device: DeviceOption = "auto", dtype: DtypeOption = "float32",
     cache: CacheOption = None, no_cache: NoCacheOption = False,
@@ -77,7 +79,7 @@ def transfer(
         settings = TransferSettings(guidance=guidance, window=window, direction=direction,
                                     rotations=(0.0,) + parse_rates(rates) if rotations else (),
                                     followers_per_prompt=followers_per_prompt, cache_dir=cache_folder(cache, no_cache),
-                                    batch_rows=batch)
+                                    batch_rows=batch, bvh=bvh, gif=gif)
         results = run_transfer_jobs(runtime, jobs, settings)
         for result in results:
             for path in result.written:

@@ -61,6 +61,8 @@ class TransferSettings:
     followers_per_prompt: int = 1
     cache_dir: Path | None = None
     batch_rows: int = 64
+    bvh: bool = False   # also write <out>.bvh (momo export)
+    gif: bool = False   # also write <out>.gif: leader | follower | output (momo render)
 
 
 @dataclass
@@ -216,7 +218,7 @@ def _run_batch(runtime: Runtime, jobs: list[TransferJob], members: dict, setting
     text = runtime.encoder.encode([prompt for _, prompt, _, _ in rows]).to(device)
     member_scales = torch.tensor([1.0 if inverted else settings.guidance for *_, inverted in rows])
     window = settings.window or TransferWindow.default(len(runtime.model.denoiser.layers), runtime.model.schedule.steps)
-    keep = settings.direction == "copy"
+    keep = settings.direction == "copy" or settings.gif
     result = sample_transfer(runtime.model.denoiser, runtime.model.schedule, noise.to(device), mask.to(device), text,
                              member_scales, outputs, torch.tensor(output_scales), window, keep_members=keep,
                              dtype=runtime.dtype, output_text=runtime.encoder.encode(output_prompts).to(device))
@@ -227,14 +229,40 @@ def _run_batch(runtime: Runtime, jobs: list[TransferJob], members: dict, setting
         leader = outputs[index].leader
         length = int(lengths[leader])
         out = out_rows[index, :length].copy()
-        if keep:
+        if settings.direction == "copy":
             out[:, 0] = features[leader, :length, 0]
         save_npy(path, out.astype(np.float32))
+        if settings.bvh:
+            from momo_tools.export import export_bvh
+
+            export_bvh(path, path.with_suffix(".bvh"))
+        if settings.gif:
+            follower_row = outputs[index].followers[0]
+            panels = [_panel(features[row, : int(lengths[row])], spec, members, label)
+                      for row, spec, label in ((leader, job.leader, "leader"), (follower_row, follower, "follower"))]
+            _render_panels(panels + [(out, f"output: {output_prompts[index]}")], path.with_suffix(".gif"))
         save_text(path.with_suffix(".json"), json.dumps(_sidecar(runtime, job, follower, members, settings,
                                                                  output_prompts[index], output_scales[index], window),
                                                         indent=2) + "\n")
         written[job].append(path)
     return {job: tuple(paths) for job, paths in written.items()}
+
+
+def _panel(denoised: np.ndarray, spec: MemberSpec, members: dict, label: str) -> tuple[np.ndarray | Path, str]:
+    """A motion file is shown as it is; a cache or a prompt as the model denoised it in this batch."""
+    member = members.get(spec) or members[MemberSpec(spec.source, spec.seed, spec.length, 0)]
+    source = Path(spec.source)
+    shown: np.ndarray | Path = source if not spec.is_prompt and source.suffix != ".h5" else denoised
+    return shown, f"{label}: {member.prompt}"
+
+
+def _render_panels(panels: list[tuple[np.ndarray | Path, str]], out: Path) -> None:
+    from momo_tools.motion.humanml3d import recover_with_next_frame
+    from momo_tools.render import Clip, read_clip, render
+
+    clips = [read_clip(shown, caption) if isinstance(shown, Path) else Clip(recover_with_next_frame(shown), caption)
+             for shown, caption in panels]
+    render(clips, out)
 
 
 def _sidecar(runtime: Runtime, job: TransferJob, follower: MemberSpec, members: dict, settings: TransferSettings,
