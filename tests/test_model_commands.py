@@ -72,7 +72,17 @@ def test_invert_then_transfer_then_reuse_the_cache(tiny: Path, work: Path) -> No
 
     bvh = read_bvh(work / "out.bvh")
     positions = world_positions(bvh)[:, [bvh.names.index(name) for name in SMPL_JOINTS]]
-    assert np.abs(positions - recover_with_next_frame(out)).max() < 1e-3, "the BVH holds the output's joints"
+    from momo_tools.motion.skeleton import humanml3d_skeleton
+
+    parents = humanml3d_skeleton().parents
+
+    def bones(joints):
+        vectors = joints[:, 1:] - joints[:, parents[1:]]
+        return vectors / np.linalg.norm(vectors, axis=-1, keepdims=True)
+
+    # A network output's bone lengths wander; the BVH keeps one length per bone and every bone's direction.
+    expected = recover_with_next_frame(out)
+    assert np.abs(bones(positions) - bones(expected)).max() < 1e-3
     from_caches = momo(tiny, "transfer", "--leader", "inv/walk.h5", "--follower", "inv/chicken.h5", "-o", "same.npy",
                        "--bvh", "--gif")
     assert from_caches.exit_code == 0, from_caches.output
