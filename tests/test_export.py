@@ -92,3 +92,59 @@ def test_bad_input_is_one_line_and_writes_nothing(tmp_path: Path, array: np.ndar
     assert result.exit_code == 1
     assert result.stderr.strip().count("\n") == 0 and problem in result.stderr and "bad.npy" in result.stderr
     assert not (tmp_path / "bad.bvh").exists()
+
+
+def _root_relative_error_cm(a: np.ndarray, b: np.ndarray) -> float:
+    ja, jb = recover_from_ric(a), recover_from_ric(b)
+    return float(np.linalg.norm((ja - ja[:, :1]) - (jb - jb[:, :1]), axis=-1).mean() * 100)
+
+
+@pytest.mark.parametrize("name", ZOO_FAMILIES)
+def test_export_onto_the_source_skeleton(zoo: Path, tmp_path: Path, name: str) -> None:
+    features, _ = convert_file(zoo / name)
+    np.save(tmp_path / "m.npy", features)
+    result = CliRunner().invoke(app, ["export", str(tmp_path / "m.npy"), "-o", str(tmp_path / "m.bvh"),
+                                      "--skeleton", str(zoo / name)])
+    assert result.exit_code == 0, result.output
+    source, written = read_bvh(zoo / name), read_bvh(tmp_path / "m.bvh")
+    assert written.names == source.names and written.channels == source.channels
+    assert np.allclose(written.offsets, source.offsets, atol=1e-5)
+    again, _ = convert_file(tmp_path / "m.bvh")
+    assert again.shape == features.shape
+    assert _root_relative_error_cm(again, features) < 2.0
+
+
+LIMBS = ((16, 18), (18, 20), (17, 19), (19, 21), (1, 4), (4, 7), (2, 5), (5, 8))  # upper and lower arms and legs
+
+
+def _limb_angle_degrees(a: np.ndarray, b: np.ndarray) -> float:
+    """Mean angle between the limbs of two motions, after turning b about the vertical to face like a (convert
+    finds the facing from the hips and shoulders, which sit differently on another skeleton)."""
+    ja, jb = recover_from_ric(a), recover_from_ric(b)
+    ra, rb = (ja - ja[:, :1])[..., [0, 2]].reshape(-1, 2), (jb - jb[:, :1])[..., [0, 2]].reshape(-1, 2)
+    yaw = np.arctan2(np.sum(rb[:, 0] * ra[:, 1] - rb[:, 1] * ra[:, 0]), np.sum(rb * ra))
+    c, s = np.cos(yaw), np.sin(yaw)
+    jb = np.stack([c * jb[..., 0] - s * jb[..., 2], jb[..., 1], s * jb[..., 0] + c * jb[..., 2]], axis=-1)
+    da = np.stack([ja[:, c] - ja[:, p] for p, c in LIMBS], axis=1)
+    db = np.stack([jb[:, c] - jb[:, p] for p, c in LIMBS], axis=1)
+    cos = np.sum(da * db, axis=-1) / np.linalg.norm(da, axis=-1) / np.linalg.norm(db, axis=-1)
+    return float(np.degrees(np.arccos(np.clip(cos, -1, 1))).mean())
+
+
+def test_export_onto_other_skeletons_keeps_unmapped_joints_at_rest(humanml3d_ref: Path, zoo: Path,
+                                                                    bandai1: Path, tmp_path: Path) -> None:
+    """Onto another skeleton the spine and limbs point as in the motion; the pelvis-to-hip and spine-to-collar
+    directions are the target skeleton's own (HumanML3D features keep each subject's), so positions differ by them."""
+    features = np.load(humanml3d_ref / "new_joint_vecs" / "012314.npy")
+    np.save(tmp_path / "m.npy", features)
+    for skeleton in (zoo / "cmu_iclone_cc_002_01.bvh", bandai1 / "dataset-1_walk_happy_001.bvh"):
+        out = tmp_path / f"{skeleton.stem}.bvh"
+        export_onto = CliRunner().invoke(app, ["export", str(tmp_path / "m.npy"), "-o", str(out), "--skeleton",
+                                               str(skeleton)])
+        assert export_onto.exit_code == 0, export_onto.output
+        again, _ = convert_file(out)
+        assert again.shape == features.shape and _limb_angle_degrees(again, features) < 3.0, skeleton.name
+    bvh = read_bvh(tmp_path / "cmu_iclone_cc_002_01.bvh")
+    finger = bvh.names.index(next(n for n in bvh.names if "index" in n.lower()))
+    column = sum(len(c) for c in bvh.channels[:finger])
+    assert np.abs(bvh.values[:, column : column + len(bvh.channels[finger])]).max() < 1e-9, "fingers stay at rest"

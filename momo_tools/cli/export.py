@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Optional
 
 import typer
 
@@ -15,6 +15,10 @@ def export(
     out: Annotated[Path, typer.Option("-o", "--out", help="The BVH file to write.")],
     fps: Annotated[float, typer.Option(help="Frame rate of the BVH (the motion is resampled from 20 fps).")] = 20.0,
     rotation_order: Annotated[str, typer.Option(help="Euler channel order of every joint, e.g. ZYX or XYZ.")] = "ZYX",
+    skeleton: Annotated[Optional[Path], typer.Option(help="Write onto this BVH's skeleton (its joints, channels and "
+                                                         "rotation orders; unmapped joints keep their rest pose).")] = None,
+    joint_map: Annotated[Optional[Path], typer.Option(help="JSON map from SMPL joints to --skeleton's joints "
+                                                           "(default: a preset detected from its names).")] = None,
 ) -> None:
     """Write a motion as BVH, rotations solved from the joint positions with twists that follow the body."""
     from momo_tools.errors import InputError
@@ -24,9 +28,14 @@ def export(
     if fps <= 0:
         raise typer.BadParameter("must be positive", param_hint="--fps")
     try:
-        from momo_tools.export import export_bvh
+        if skeleton is not None:
+            from momo_tools.retarget import export_onto_skeleton
 
-        export_bvh(motion, out, fps=fps, order=rotation_order)
+            export_onto_skeleton(motion, out, skeleton, joint_map=joint_map, fps=fps)
+        else:
+            from momo_tools.export import export_bvh
+
+            export_bvh(motion, out, fps=fps, order=rotation_order)
     except (InputError, ValueError) as error:
         print(f"momo export: error: {error}", file=sys.stderr)
         raise typer.Exit(1) from None

@@ -51,19 +51,22 @@ def _frame(primary: np.ndarray, secondary: np.ndarray) -> np.ndarray:
     return np.stack([x, y, np.cross(x, y)], axis=-1)
 
 
-def _across(joints: np.ndarray, left: int, right: int) -> np.ndarray:
-    return _unit(joints[..., left, :] - joints[..., right, :])
+def _across(joints: np.ndarray, left: int, right: int, parent: int) -> np.ndarray:
+    """Left minus right as unit directions from their common parent: independent of the two bones' lengths, which
+    HumanML3D's retargeting changes while it keeps their directions."""
+    origin = joints[..., parent, :]
+    return _unit(_unit(joints[..., left, :] - origin) - _unit(joints[..., right, :] - origin))
 
 
 def _second_direction(joint: int, joints: np.ndarray, parent_axis: np.ndarray) -> np.ndarray:
     """The twist-defining direction of `joint` in poses `joints` [F, 22, 3]; `parent_axis` is the fallback."""
     if joint == PELVIS:
-        return _across(joints, L_HIP, R_HIP)
+        return _across(joints, L_HIP, R_HIP, PELVIS)
     if joint in (SPINE3, NECK):
-        return _across(joints, L_COLLAR, R_COLLAR)
+        return _across(joints, L_COLLAR, R_COLLAR, SPINE3)
     if joint in (SPINE1, SPINE2):
         weight = 1 / 3 if joint == SPINE1 else 2 / 3
-        return (1 - weight) * _across(joints, L_HIP, R_HIP) + weight * _across(joints, L_COLLAR, R_COLLAR)
+        return (1 - weight) * _across(joints, L_HIP, R_HIP, PELVIS) + weight * _across(joints, L_COLLAR, R_COLLAR, SPINE3)
     if joint in HINGES:
         return _hinge_axes(joints, *HINGES[joint], parent_axis[0] if parent_axis.ndim > 1 else parent_axis)
     return parent_axis

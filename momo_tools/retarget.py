@@ -1,0 +1,162 @@
+"""`momo export --skeleton SOURCE.bvh`: a motion onto a user's own BVH skeleton.
+
+Every source joint that the joint map names for an SMPL joint follows the motion: its rotation turns its rest frame
+(built, as for the SMPL skeleton, from the direction to the next mapped joint and a twist direction) into the motion's
+frame at that SMPL joint. Unmapped joints (fingers, twist bones, extra spine segments) keep their rest pose. The root
+moves with the pelvis, scaled by the ratio of the two skeletons' leg lengths. Channels, rotation orders, offsets and
+end sites are the source file's.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from momo_tools.errors import InputError
+from momo_tools.export import FPS, read_export_input
+from momo_tools.io.bvh import _ROTATION_CHANNELS, read_bvh, world_positions
+from momo_tools.io.motion_in import detect_up_axis
+from momo_tools.io.bvh_write import BvhSkeleton, write_bvh
+from momo_tools.motion.body_ik import (BONE_CHILD, L_COLLAR, L_HIP, PELVIS, R_COLLAR, R_HIP, REST_BONE, REST_SECOND,
+                                       SPINE1, SPINE2, SPINE3, NECK, _frame, _unit, global_rotations, swing)
+from momo_tools.motion.joint_map import _targets, apply_joint_map, detect_joint_map, load_joint_map, normalize_name
+from momo_tools.motion.resample import resample_linear
+from momo_tools.motion.skeleton import SMPL_JOINTS, humanml3d_skeleton
+
+
+def _rest_points(bvh) -> np.ndarray:
+    """World positions of every joint and end site in the rest pose: zero rotations, and position channels (which
+    replace offsets) holding the offsets."""
+    values, column = np.zeros((1, bvh.values.shape[1])), 0
+    for joint, channels in enumerate(bvh.channels):
+        for channel in channels:
+            if channel.endswith("position"):
+                values[0, column] = bvh.offsets[joint]["XYZ".index(channel[0])]
+            column += 1
+    return world_positions(replace(bvh, values=values))[0]
+
+
+def export_onto_skeleton(source: str | Path, out: str | Path, skeleton_file: str | Path,
+                         joint_map: str | Path | None = None, fps: float = FPS) -> None:
+    motion = read_export_input(source)
+    joints = motion.joints
+    if abs(fps - motion.fps) > 1e-9:
+        joints = resample_linear(joints, motion.fps, fps)
+    bvh = read_bvh(skeleton_file)
+    names = bvh.point_names
+    mapping = load_joint_map(joint_map) if joint_map else detect_joint_map(names, skeleton_file)
+    index = {normalize_name(n): i for i, n in enumerate(names)}
+    rest = _rest_points(bvh)
+    rest_joints = apply_joint_map(rest[None], names, mapping, skeleton_file)[0]  # as `momo convert` places them
+    smpl_rest = {name: rest_joints[s] for s, name in enumerate(SMPL_JOINTS)}
+    animated = apply_joint_map(world_positions(replace(bvh, values=bvh.values[:50])), names, mapping, skeleton_file)
+    try:
+        up = detect_up_axis(animated)
+    except ValueError as error:
+        raise InputError(skeleton_file, str(error)) from None
+    if up != "y":
+        raise InputError(skeleton_file, "only Y-up skeletons can be exported onto for now (this one is Z-up)")
+
+    smpl = humanml3d_skeleton()
+    motion_rotation = global_rotations(joints, smpl)
+    frames = len(joints)
+    legs = np.array([[smpl_rest[n] for n in ("left_hip", "left_knee", "left_ankle", "right_hip", "right_knee",
+                                             "right_ankle")]])
+    scale = _leg(legs) / _leg(joints[:, [1, 4, 7, 2, 5, 8]])  # file units per metre
+    named = {}  # source joint index -> the SMPL joint that the map names it for
+    for s, name in enumerate(SMPL_JOINTS):
+        target = mapping.joints.get(name)
+        if isinstance(target, str) and "/" not in target and normalize_name(target) in index:
+            if index[normalize_name(target)] < len(bvh.names):
+                named[index[normalize_name(target)]] = s
+    pelvis_joint = index[normalize_name(_targets(mapping.joints["pelvis"])[0])]
+    above_pelvis = set(_ancestors(bvh, pelvis_joint)) | {pelvis_joint}
+
+    world = np.zeros((frames, len(bvh.names), 3, 3))
+    relative = np.zeros((frames, len(bvh.names), 3))  # positions from the root, in file units
+    for joint, parent in enumerate(bvh.parents):
+        parent_world = world[:, parent] if parent >= 0 else np.broadcast_to(np.eye(3), (frames, 3, 3))
+        if parent >= 0:
+            relative[:, joint] = relative[:, parent] + parent_world @ bvh.offsets[joint]
+        world[:, joint] = parent_world
+        s = named.get(joint)
+        end = _next_mapped(s, smpl_rest) if s is not None and s in BONE_CHILD else None
+        if end is not None:
+            user_bone = smpl_rest[SMPL_JOINTS[end]] - smpl_rest[SMPL_JOINTS[s]]
+            user_frame = _frame(user_bone[None], _user_second(s, smpl_rest, user_bone)[None])[0]
+            motion_second = motion_rotation[:, s] @ np.array(REST_SECOND[s], float)
+            world[:, joint] = _frame(joints[:, end] - joints[:, s], motion_second) @ user_frame.T
+        elif s is None and joint not in above_pelvis:
+            child = next((c for c in range(len(bvh.names)) if bvh.parents[c] == joint and c in named), None)
+            if child is not None and np.linalg.norm(bvh.offsets[child]) > 0:
+                # An unmapped joint between mapped ones (a collar the map interpolates): aim its bone along the
+                # motion's direction from the SMPL joint nearest to it in the rest pose to its mapped child.
+                near = int(np.argmin([np.linalg.norm(rest_joints[k] - rest[joint]) for k in range(len(SMPL_JOINTS))]))
+                now = _unit(parent_world @ bvh.offsets[child])
+                wanted = _unit(joints[:, named[child]] - joints[:, near])
+                world[:, joint] = swing(now, wanted) @ parent_world
+    local = world.copy()
+    for joint, parent in enumerate(bvh.parents):
+        if parent >= 0:
+            local[:, joint] = np.swapaxes(world[:, parent], -1, -2) @ world[:, joint]
+
+    translations = np.broadcast_to(bvh.offsets, (frames,) + bvh.offsets.shape).copy()
+    translations[:, 0] = joints[:, 0] * scale - relative[:, pelvis_joint]
+    orders, position_channels = [], []
+    for channels in bvh.channels:
+        order = "".join(c[0] for c in channels if c in _ROTATION_CHANNELS)
+        orders.append(order or "ZYX")
+        position_channels.append(any(c.endswith("position") for c in channels))
+    if not position_channels[0]:
+        raise InputError(skeleton_file, "the root joint has no position channels to move the body with")
+    target = BvhSkeleton(names=bvh.names, parents=bvh.parents, offsets=bvh.offsets, end_sites=bvh.end_sites,
+                         orders=tuple(orders), position_channels=tuple(position_channels))
+    write_bvh(out, target, translations, local, fps)
+
+
+def _leg(points: np.ndarray) -> float:
+    """Mean hip-knee-ankle length of both legs; `points` [F, 6, 3] left hip, knee, ankle, right hip, knee, ankle."""
+    bones = np.linalg.norm(np.diff(points[:, [0, 1, 2]], axis=1), axis=-1).sum(axis=1) + \
+        np.linalg.norm(np.diff(points[:, [3, 4, 5]], axis=1), axis=-1).sum(axis=1)
+    return float(bones.mean() / 2)
+
+
+def _next_mapped(s: int, smpl_rest: dict) -> int | None:
+    """The SMPL joint along `s`'s bone chain that `s`'s rotation aims at: its bone child, or the next one when the
+    source places both at one point (a zero-length bone has no direction)."""
+    joint = BONE_CHILD.get(s)
+    origin = smpl_rest[SMPL_JOINTS[s]]
+    scale = max(np.linalg.norm(p - origin) for p in smpl_rest.values())
+    while joint is not None:
+        if np.linalg.norm(smpl_rest[SMPL_JOINTS[joint]] - origin) > 1e-3 * scale:
+            return joint
+        joint = BONE_CHILD.get(joint)
+    return None
+
+
+def _user_second(s: int, smpl_rest: dict, user_bone: np.ndarray) -> np.ndarray:
+    """The source rest pose's twist direction at SMPL joint `s`, made as the SMPL skeleton's is."""
+    def across(left: str, right: str, parent: str) -> np.ndarray:
+        origin = smpl_rest[parent]
+        return _unit(_unit(smpl_rest[left] - origin) - _unit(smpl_rest[right] - origin))
+
+    hips, collars = across("left_hip", "right_hip", "pelvis"), across("left_collar", "right_collar", "spine3")
+    if s == PELVIS:
+        return hips
+    if s in (SPINE3, NECK):
+        return collars
+    if s in (SPINE1, SPINE2):
+        weight = 1 / 3 if s == SPINE1 else 2 / 3
+        return (1 - weight) * hips + weight * collars
+    turned = swing(np.array(REST_BONE[s], float)[None], _unit(user_bone)[None])[0]
+    return turned @ np.array(REST_SECOND[s], float)
+
+
+def _ancestors(bvh, joint: int) -> list[int]:
+    chain = []
+    while bvh.parents[joint] >= 0:
+        joint = int(bvh.parents[joint])
+        chain.append(joint)
+    return chain
