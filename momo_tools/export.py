@@ -64,13 +64,18 @@ def read_export_input(path: str | Path) -> ExportedMotion:
     return ExportedMotion(joints, contacts.astype(np.float64), FPS)
 
 
-def export_bvh(source: str | Path, out: str | Path, fps: float = FPS, order: str = "ZYX") -> ExportedMotion:
+def export_bvh(source: str | Path, out: str | Path, fps: float = FPS, order: str = "ZYX", foot_lock: bool = False,
+               ) -> ExportedMotion:
     """Write `out` (.bvh) for the motion in `source`; returns what was written (positions at the output rate)."""
     order = order.upper()
     if order not in ORDERS:
         raise ValueError(f"rotation order must be one of {', '.join(sorted(ORDERS))}, not {order!r}")
     motion = read_export_input(source)
     joints = motion.joints
+    if foot_lock:
+        from momo_tools.motion.foot_lock import lock_feet
+
+        joints = lock_feet(joints, motion.contacts)
     contacts = motion.contacts
     if abs(fps - motion.fps) > 1e-9:
         joints = resample_linear(joints, motion.fps, fps)

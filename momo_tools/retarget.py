@@ -39,9 +39,13 @@ def _rest_points(bvh) -> np.ndarray:
 
 
 def export_onto_skeleton(source: str | Path, out: str | Path, skeleton_file: str | Path,
-                         joint_map: str | Path | None = None, fps: float = FPS) -> None:
+                         joint_map: str | Path | None = None, fps: float = FPS, foot_lock: bool = False) -> None:
     motion = read_export_input(source)
     joints = motion.joints
+    if foot_lock:
+        from momo_tools.motion.foot_lock import lock_feet
+
+        joints = lock_feet(joints, motion.contacts)
     if abs(fps - motion.fps) > 1e-9:
         joints = resample_linear(joints, motion.fps, fps)
     bvh = read_bvh(skeleton_file)

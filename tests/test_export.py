@@ -148,3 +148,29 @@ def test_export_onto_other_skeletons_keeps_unmapped_joints_at_rest(humanml3d_ref
     finger = bvh.names.index(next(n for n in bvh.names if "index" in n.lower()))
     column = sum(len(c) for c in bvh.channels[:finger])
     assert np.abs(bvh.values[:, column : column + len(bvh.channels[finger])]).max() < 1e-9, "fingers stay at rest"
+
+
+def _skating(joints: np.ndarray, contacts: np.ndarray) -> float:
+    """Mean horizontal speed (m/frame) of ankles and toes during the frames the features mark in contact."""
+    moves = []
+    for joint, column in ((7, 0), (10, 1), (8, 2), (11, 3)):
+        step = np.linalg.norm(np.diff(joints[:, joint, [0, 2]], axis=0), axis=-1)
+        held = (contacts[:-1, column] > 0.5) & (contacts[1:, column] > 0.5)
+        moves.append(step[held])
+    return float(np.concatenate(moves).mean())
+
+
+def test_foot_lock_holds_planted_feet_and_keeps_bone_lengths(zoo: Path, tmp_path: Path) -> None:
+    from momo_tools.export import read_export_input
+
+    features, _ = convert_file(zoo / "cmu_daz_09_01.bvh")  # a run: feet slide a little within contacts
+    np.save(tmp_path / "m.npy", features)
+    plain = read_export_input(tmp_path / "m.npy")
+    locked = export_bvh(tmp_path / "m.npy", tmp_path / "locked.bvh", foot_lock=True)
+    assert _skating(locked.joints, plain.contacts) < 0.3 * _skating(plain.joints, plain.contacts)
+    for parent, child in ((1, 4), (4, 7), (7, 10), (2, 5), (5, 8), (8, 11)):
+        before = np.linalg.norm(plain.joints[:, child] - plain.joints[:, parent], axis=-1)
+        after = np.linalg.norm(locked.joints[:, child] - locked.joints[:, parent], axis=-1)
+        assert np.abs(before - after).max() < 1e-6
+    again, _ = convert_file(tmp_path / "locked.bvh")
+    assert again.shape == features.shape

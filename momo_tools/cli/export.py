@@ -15,6 +15,7 @@ def export(
     out: Annotated[Path, typer.Option("-o", "--out", help="The BVH file to write.")],
     fps: Annotated[float, typer.Option(help="Frame rate of the BVH (the motion is resampled from 20 fps).")] = 20.0,
     rotation_order: Annotated[str, typer.Option(help="Euler channel order of every joint, e.g. ZYX or XYZ.")] = "ZYX",
+    foot_lock: Annotated[bool, typer.Option(help="Hold each foot still where the features mark it in contact.")] = False,
     skeleton: Annotated[Optional[Path], typer.Option(help="Write onto this BVH's skeleton (its joints, channels and "
                                                          "rotation orders; unmapped joints keep their rest pose).")] = None,
     joint_map: Annotated[Optional[Path], typer.Option(help="JSON map from SMPL joints to --skeleton's joints "
@@ -31,11 +32,11 @@ def export(
         if skeleton is not None:
             from momo_tools.retarget import export_onto_skeleton
 
-            export_onto_skeleton(motion, out, skeleton, joint_map=joint_map, fps=fps)
+            export_onto_skeleton(motion, out, skeleton, joint_map=joint_map, fps=fps, foot_lock=foot_lock)
         else:
             from momo_tools.export import export_bvh
 
-            export_bvh(motion, out, fps=fps, order=rotation_order)
+            export_bvh(motion, out, fps=fps, order=rotation_order, foot_lock=foot_lock)
     except (InputError, ValueError) as error:
         print(f"momo export: error: {error}", file=sys.stderr)
         raise typer.Exit(1) from None
