@@ -174,3 +174,12 @@ def test_foot_lock_holds_planted_feet_and_keeps_bone_lengths(zoo: Path, tmp_path
         assert np.abs(before - after).max() < 1e-6
     again, _ = convert_file(tmp_path / "locked.bvh")
     assert again.shape == features.shape
+
+
+def test_an_unreadable_skeleton_is_named(humanml3d_ref: Path, tmp_path: Path) -> None:
+    np.save(tmp_path / "m.npy", np.load(humanml3d_ref / "new_joint_vecs" / "012314.npy"))
+    (tmp_path / "rig.bvh").write_text("HIERARCHY\nROOT Hips\n{\n")
+    result = CliRunner().invoke(app, ["export", str(tmp_path / "m.npy"), "-o", str(tmp_path / "o.bvh"),
+                                      "--skeleton", str(tmp_path / "rig.bvh")])
+    assert result.exit_code == 1 and "rig.bvh" in result.stderr and result.stderr.count("\n") == 1
+    assert not (tmp_path / "o.bvh").exists()
