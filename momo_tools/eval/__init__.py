@@ -1,0 +1,1 @@
+"""Benchmark metrics of motion transfer (the paper's, made precise in DESIGN.md) and baselines."""

@@ -1,0 +1,69 @@
+"""Motion-transfer metrics on unnormalised 263-d features at 20 fps, over the output's valid frames.
+
+Definitions (DESIGN.md, "Metrics"): leader foot-contact similarity, follower rotation / location nearest-neighbour
+similarity (valid frames only), foot skating ratio, floor penetration, jitter, and the inversion reconstruction error.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from momo_tools.motion.humanml3d import recover_from_ric
+
+FPS = 20.0
+FOOT_JOINTS = (7, 8, 10, 11)
+ROTATIONS, LOCATIONS, CONTACTS = slice(67, 193), slice(4, 67), slice(259, 263)
+
+
+def leader_contact_similarity(output: np.ndarray, leader: np.ndarray) -> float:
+    """Mean over frames and the 4 contact channels of [out > 0.5] == [leader > 0.5]."""
+    n = min(len(output), len(leader))
+    return float(np.mean((output[:n, CONTACTS] > 0.5) == (leader[:n, CONTACTS] > 0.5)))
+
+
+def follower_similarity(output: np.ndarray, leader: np.ndarray, follower: np.ndarray, channels: slice) -> float:
+    """Fraction of output frames whose nearest frame (L2 over `channels`) is one of the follower's, not the leader's."""
+    def nearest(frames: np.ndarray) -> np.ndarray:
+        distance = np.linalg.norm(output[:, None, channels] - frames[None, :, channels], axis=-1)
+        return distance.min(axis=1)
+
+    return float(np.mean(nearest(follower) < nearest(leader)))
+
+
+def foot_skating_ratio(features: np.ndarray) -> float:
+    """Fraction of frames in which a foot joint is below 5 cm and moves more than 2.5 cm horizontally to the next."""
+    joints = recover_from_ric(features)
+    feet = joints[:, FOOT_JOINTS]
+    low = feet[:-1, :, 1] < 0.05
+    moving = np.linalg.norm(np.diff(feet[..., [0, 2]], axis=0), axis=-1) > 0.025
+    return float(np.mean(np.any(low & moving, axis=1)))
+
+
+def floor_penetration(features: np.ndarray) -> float:
+    """Mean depth (m) below y = 0 of the lowest foot joint, over the frames where it is below."""
+    lowest = recover_from_ric(features)[:, FOOT_JOINTS, 1].min(axis=1)
+    below = lowest < 0
+    return float(-lowest[below].mean()) if below.any() else 0.0
+
+
+def jitter(features: np.ndarray) -> float:
+    """Mean norm of the third finite difference of joint positions, in m/s^3."""
+    joints = recover_from_ric(features)
+    if len(joints) < 4:
+        return 0.0
+    return float(np.linalg.norm(np.diff(joints, n=3, axis=0), axis=-1).mean() * FPS**3)
+
+
+def reconstruction_error_cm(reconstructed: np.ndarray, original: np.ndarray) -> tuple[float, float]:
+    """(root-relative, global) mean joint-position error in cm between two feature sequences."""
+    a, b = recover_from_ric(reconstructed), recover_from_ric(original)
+    relative = np.linalg.norm((a - a[:, :1]) - (b - b[:, :1]), axis=-1).mean() * 100
+    return float(relative), float(np.linalg.norm(a - b, axis=-1).mean() * 100)
+
+
+def nearest_neighbour_baseline(leader: np.ndarray, follower: np.ndarray) -> np.ndarray:
+    """Each leader frame replaced by the follower frame nearest in root-relative positions (the root channels kept)."""
+    distance = np.linalg.norm(leader[:, None, LOCATIONS] - follower[None, :, LOCATIONS], axis=-1)
+    out = follower[distance.argmin(axis=1)].copy()
+    out[:, :4] = leader[:, :4]
+    return out

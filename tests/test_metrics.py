@@ -1,0 +1,29 @@
+"""The evaluation metrics on real motions: their values where the answer is known."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from momo_tools.eval import metrics
+
+
+def test_metrics_on_a_real_clip(humanml3d_ref) -> None:
+    walk = np.load(humanml3d_ref / "new_joint_vecs" / "012314.npy")
+    assert metrics.leader_contact_similarity(walk, walk) == 1.0
+    assert metrics.reconstruction_error_cm(walk, walk) == (0.0, 0.0)
+    first, second = walk[:80], walk[80:160]
+    assert metrics.follower_similarity(first, second, first, metrics.ROTATIONS) == 1.0
+    assert metrics.follower_similarity(second, second, first, metrics.LOCATIONS) == 0.0
+    assert 0.1 < metrics.foot_skating_ratio(walk) < 0.35, "feet landing and lifting: about a fifth of real walk frames"
+    assert metrics.floor_penetration(walk) < 0.02
+    noisy = walk.copy()
+    noisy[:, 4:67] += np.random.default_rng(0).normal(0, 0.01, noisy[:, 4:67].shape)
+    assert metrics.jitter(noisy) > 3 * metrics.jitter(walk)
+
+
+def test_nearest_neighbour_baseline_copies_follower_frames(humanml3d_ref) -> None:
+    walk = np.load(humanml3d_ref / "new_joint_vecs" / "012314.npy")
+    out = metrics.nearest_neighbour_baseline(walk[:50], walk[50:120])
+    assert out.shape == (50, 263)
+    assert all(any(np.array_equal(row[4:], f[4:]) for f in walk[50:120]) for row in out)
+    assert metrics.follower_similarity(out, walk[:50], walk[50:120], metrics.LOCATIONS) == 1.0
