@@ -27,6 +27,18 @@ CONTENTS = {
     "walk-left": ("walks to the left", "walking to the left"),
     "walk-right": ("walks to the right", "walking to the right"),
     "dash": ("dashes forward", "dashing forward"),
+    # dataset-1 (held out) contents
+    "bow": ("bows", "bowing"),
+    "bye": ("waves goodbye", "waving goodbye"),
+    "byebye": ("waves goodbye with both hands", "waving goodbye with both hands"),
+    "guide": ("gestures to guide someone", "guiding someone with a gesture"),
+    "respond": ("responds with a gesture", "responding with a gesture"),
+    "call": ("calls someone over", "calling someone over"),
+    "punch": ("punches", "punching"),
+    "kick": ("kicks", "kicking"),
+    "slash": ("slashes with a sword", "slashing with a sword"),
+    "dance-short": ("dances", "dancing"),
+    "dance-long": ("dances", "dancing"),
 }
 # style -> (subject phrases, adverb phrase)
 STYLES = {
@@ -37,6 +49,19 @@ STYLES = {
     "masculine": (("a person", "a man"), "in a masculine way"),
     "normal": (("a person", "someone"), "normally"),
     "youthful": (("a youthful person", "a young person"), "youthfully"),
+    # dataset-1 (held out) styles
+    "happy": (("a happy person", "a cheerful person"), "happily"),
+    "sad": (("a sad person", "an unhappy person"), "sadly"),
+    "angry": (("an angry person", "a furious person"), "angrily"),
+    "proud": (("a proud person", "a confident person"), "proudly"),
+    "not-confident": (("an insecure person", "a shy person"), "timidly"),
+    "masculinity": (("a person", "a man"), "in a masculine way"),
+    "childish": (("a childish person", "a child"), "like a child"),
+    "old": (("an old person", "an elderly person"), "like an old person"),
+    "tired": (("a tired person", "an exhausted person"), "wearily"),
+    "musical": (("a person", "a performer"), "like in a musical"),
+    "giant": (("a giant", "a huge person"), "heavily like a giant"),
+    "chimpira": (("a thug", "a street punk"), "like a thug"),
 }
 NAME = re.compile(r"dataset-\d+_(?P<content>[a-z-]+)_(?P<style>[a-z-]+)_\d+")
 
