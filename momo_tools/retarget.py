@@ -16,12 +16,12 @@ import numpy as np
 
 from momo_tools.errors import InputError
 from momo_tools.export import FPS, read_export_input
-from momo_tools.io.bvh import _ROTATION_CHANNELS, read_bvh, world_positions
+from momo_tools.io.bvh import ROTATION_CHANNELS, read_bvh, world_positions
 from momo_tools.io.motion_in import detect_up_axis
 from momo_tools.io.bvh_write import BvhSkeleton, write_bvh
-from momo_tools.motion.body_ik import (BONE_CHILD, L_COLLAR, L_HIP, PELVIS, R_COLLAR, R_HIP, REST_BONE, REST_SECOND,
-                                       SPINE1, SPINE2, SPINE3, NECK, _frame, _unit, global_rotations, swing)
-from momo_tools.motion.joint_map import _targets, apply_joint_map, detect_joint_map, load_joint_map, normalize_name
+from momo_tools.motion.body_ik import (BONE_CHILD, PELVIS, REST_BONE, REST_SECOND,
+                                       SPINE1, SPINE2, SPINE3, NECK, frame_from, unit, global_rotations, swing)
+from momo_tools.motion.joint_map import target_names, apply_joint_map, detect_joint_map, load_joint_map, normalize_name
 from momo_tools.motion.resample import resample_linear
 from momo_tools.motion.skeleton import SMPL_JOINTS, humanml3d_skeleton
 
@@ -75,7 +75,7 @@ def export_onto_skeleton(source: str | Path, out: str | Path, skeleton_file: str
         if isinstance(target, str) and "/" not in target and normalize_name(target) in index:
             if index[normalize_name(target)] < len(bvh.names):
                 named[index[normalize_name(target)]] = s
-    pelvis_joint = index[normalize_name(_targets(mapping.joints["pelvis"])[0])]
+    pelvis_joint = index[normalize_name(target_names(mapping.joints["pelvis"])[0])]
     above_pelvis = set(_ancestors(bvh, pelvis_joint)) | {pelvis_joint}
 
     world = np.zeros((frames, len(bvh.names), 3, 3))
@@ -89,17 +89,17 @@ def export_onto_skeleton(source: str | Path, out: str | Path, skeleton_file: str
         end = _next_mapped(s, smpl_rest) if s is not None and s in BONE_CHILD else None
         if end is not None:
             user_bone = smpl_rest[SMPL_JOINTS[end]] - smpl_rest[SMPL_JOINTS[s]]
-            user_frame = _frame(user_bone[None], _user_second(s, smpl_rest, user_bone)[None])[0]
+            user_frame = frame_from(user_bone[None], _user_second(s, smpl_rest, user_bone)[None])[0]
             motion_second = motion_rotation[:, s] @ np.array(REST_SECOND[s], float)
-            world[:, joint] = _frame(joints[:, end] - joints[:, s], motion_second) @ user_frame.T
+            world[:, joint] = frame_from(joints[:, end] - joints[:, s], motion_second) @ user_frame.T
         elif s is None and joint not in above_pelvis:
             child = next((c for c in range(len(bvh.names)) if bvh.parents[c] == joint and c in named), None)
             if child is not None and np.linalg.norm(bvh.offsets[child]) > 0:
                 # An unmapped joint between mapped ones (a collar the map interpolates): aim its bone along the
                 # motion's direction from the SMPL joint nearest to it in the rest pose to its mapped child.
                 near = int(np.argmin([np.linalg.norm(rest_joints[k] - rest[joint]) for k in range(len(SMPL_JOINTS))]))
-                now = _unit(parent_world @ bvh.offsets[child])
-                wanted = _unit(joints[:, named[child]] - joints[:, near])
+                now = unit(parent_world @ bvh.offsets[child])
+                wanted = unit(joints[:, named[child]] - joints[:, near])
                 world[:, joint] = swing(now, wanted) @ parent_world
     local = world.copy()
     for joint, parent in enumerate(bvh.parents):
@@ -110,7 +110,7 @@ def export_onto_skeleton(source: str | Path, out: str | Path, skeleton_file: str
     translations[:, 0] = joints[:, 0] * scale - relative[:, pelvis_joint]
     orders, position_channels = [], []
     for channels in bvh.channels:
-        order = "".join(c[0] for c in channels if c in _ROTATION_CHANNELS)
+        order = "".join(c[0] for c in channels if c in ROTATION_CHANNELS)
         orders.append(order or "ZYX")
         position_channels.append(any(c.endswith("position") for c in channels))
     if not position_channels[0]:
@@ -144,7 +144,7 @@ def _user_second(s: int, smpl_rest: dict, user_bone: np.ndarray) -> np.ndarray:
     """The source rest pose's twist direction at SMPL joint `s`, made as the SMPL skeleton's is."""
     def across(left: str, right: str, parent: str) -> np.ndarray:
         origin = smpl_rest[parent]
-        return _unit(_unit(smpl_rest[left] - origin) - _unit(smpl_rest[right] - origin))
+        return unit(unit(smpl_rest[left] - origin) - unit(smpl_rest[right] - origin))
 
     hips, collars = across("left_hip", "right_hip", "pelvis"), across("left_collar", "right_collar", "spine3")
     if s == PELVIS:
@@ -154,7 +154,7 @@ def _user_second(s: int, smpl_rest: dict, user_bone: np.ndarray) -> np.ndarray:
     if s in (SPINE1, SPINE2):
         weight = 1 / 3 if s == SPINE1 else 2 / 3
         return (1 - weight) * hips + weight * collars
-    turned = swing(np.array(REST_BONE[s], float)[None], _unit(user_bone)[None])[0]
+    turned = swing(np.array(REST_BONE[s], float)[None], unit(user_bone)[None])[0]
     return turned @ np.array(REST_SECOND[s], float)
 
 

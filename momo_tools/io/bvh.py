@@ -18,7 +18,7 @@ from scipy.spatial.transform import Rotation
 from momo_tools.errors import InputError
 
 END_SITE_SUFFIX = "/end"
-_ROTATION_CHANNELS = ("Xrotation", "Yrotation", "Zrotation")
+ROTATION_CHANNELS = ("Xrotation", "Yrotation", "Zrotation")
 _POSITION_CHANNELS = ("Xposition", "Yposition", "Zposition")
 
 
@@ -163,7 +163,7 @@ def _local_transforms(bvh: BvhMotion) -> tuple[np.ndarray, np.ndarray]:
     for j, joint_channels in enumerate(bvh.channels):
         order, angles = "", []
         for channel in joint_channels:
-            if channel in _ROTATION_CHANNELS:
+            if channel in ROTATION_CHANNELS:
                 order += channel[0]
                 angles.append(bvh.values[:, column])
             elif channel in _POSITION_CHANNELS:

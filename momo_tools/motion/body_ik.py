@@ -40,14 +40,14 @@ REST_SECOND = {PELVIS: (1, 0, 0), SPINE1: (1, 0, 0), SPINE2: (1, 0, 0), SPINE3: 
 STRAIGHT = np.sin(np.deg2rad(15.0))  # below this bend the hinge axis blends into the parent's
 
 
-def _unit(v: np.ndarray) -> np.ndarray:
+def unit(v: np.ndarray) -> np.ndarray:
     return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)
 
 
-def _frame(primary: np.ndarray, secondary: np.ndarray) -> np.ndarray:
+def frame_from(primary: np.ndarray, secondary: np.ndarray) -> np.ndarray:
     """Rotation matrices whose columns are the bone direction, the second direction made orthogonal, their cross."""
-    x = _unit(primary)
-    y = _unit(secondary - np.sum(secondary * x, axis=-1, keepdims=True) * x)
+    x = unit(primary)
+    y = unit(secondary - np.sum(secondary * x, axis=-1, keepdims=True) * x)
     return np.stack([x, y, np.cross(x, y)], axis=-1)
 
 
@@ -55,7 +55,7 @@ def _across(joints: np.ndarray, left: int, right: int, parent: int) -> np.ndarra
     """Left minus right as unit directions from their common parent: independent of the two bones' lengths, which
     HumanML3D's retargeting changes while it keeps their directions."""
     origin = joints[..., parent, :]
-    return _unit(_unit(joints[..., left, :] - origin) - _unit(joints[..., right, :] - origin))
+    return unit(unit(joints[..., left, :] - origin) - unit(joints[..., right, :] - origin))
 
 
 def _second_direction(joint: int, joints: np.ndarray, parent_axis: np.ndarray) -> np.ndarray:
@@ -97,14 +97,14 @@ def joint_frames(joints: np.ndarray, skeleton: Skeleton | None = None) -> tuple[
             global_rotation[:, joint] = parent_rotation
             continue
         rest_bone, rest_second = np.array(REST_BONE[joint], float), np.array(REST_SECOND[joint], float)
-        rest_frames[joint] = _frame(rest_bone[None], rest_second[None])[0]
+        rest_frames[joint] = frame_from(rest_bone[None], rest_second[None])[0]
         bone = joints[:, BONE_CHILD[joint]] - joints[:, joint]
         fallback = parent_rotation @ rest_second
         if joint in (L_SHOULDER, R_SHOULDER, L_HIP, R_HIP):
-            local_bone = _unit(np.einsum("fji,fj->fi", parent_rotation, bone))
+            local_bone = unit(np.einsum("fji,fj->fi", parent_rotation, bone))
             turned = swing(np.broadcast_to(rest_bone, local_bone.shape), local_bone) @ rest_second
             fallback = np.einsum("fij,fj->fi", parent_rotation, turned)
-        current = _frame(bone, _second_direction(joint, joints, fallback))
+        current = frame_from(bone, _second_direction(joint, joints, fallback))
         global_rotation[:, joint] = current @ rest_frames[joint].T
     return global_rotation, rest_frames
 
@@ -119,10 +119,10 @@ def _hinge_axes(joints: np.ndarray, a: int, b: int, c: int, start: np.ndarray) -
     normal = normal / np.maximum(size, 1e-12)[:, None]
     weight = np.clip(bend / STRAIGHT, 0.0, 1.0)
     axes = np.empty_like(normal)
-    previous = _unit(start)
+    previous = unit(start)
     for frame in range(len(joints)):
         n = normal[frame] if normal[frame] @ previous >= 0 else -normal[frame]
-        previous = _unit(weight[frame] * n + (1 - weight[frame]) * previous)
+        previous = unit(weight[frame] * n + (1 - weight[frame]) * previous)
         axes[frame] = previous
     return axes
 

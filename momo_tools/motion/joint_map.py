@@ -73,7 +73,7 @@ def load_joint_map(path: str | Path) -> JointMap:
     return JointMap(str(data.get("name", path.stem)), dict(joints))
 
 
-def _targets(target: Target) -> list[str]:
+def target_names(target: Target) -> list[str]:
     if target is None:
         return []
     return [target] if isinstance(target, str) else list(target)
@@ -84,7 +84,7 @@ def unresolved_joints(joint_map: JointMap, point_names: tuple[str, ...]) -> list
     available = {normalize_name(n) for n in point_names}
     missing = []
     for smpl in SMPL_JOINTS:
-        names = _targets(joint_map.joints.get(smpl))
+        names = target_names(joint_map.joints.get(smpl))
         if not names and smpl in _REQUIRED:
             missing.append(smpl)
         elif any(normalize_name(n) not in available for n in names):
@@ -124,7 +124,7 @@ def apply_joint_map(points: np.ndarray, point_names: tuple[str, ...], joint_map:
     joints = np.full((points.shape[0], len(SMPL_JOINTS), 3), np.nan)
     placed = np.zeros(len(SMPL_JOINTS), dtype=bool)
     for j, smpl in enumerate(SMPL_JOINTS):
-        names = _targets(joint_map.joints.get(smpl))
+        names = target_names(joint_map.joints.get(smpl))
         if names:
             joints[:, j] = points[:, [index[normalize_name(n)] for n in names]].mean(axis=1)
             placed[j] = True
