@@ -15,6 +15,7 @@ import numpy as np
 
 from momo_tools.errors import InputError
 from momo_tools.io.atomic import save_npy, save_text
+from momo_tools.io.captions import sidecar_path
 from momo_tools.io.motion_in import (
     AMASS_SUFFIX,
     BVH_SUFFIXES,
@@ -81,7 +82,7 @@ def collect_jobs(inputs: list[Path], text: str | None) -> list[ConvertJob]:
             raise InputError(source, f"two inputs would write the same output name {name!r} (the other: {seen[name]})")
         seen[name] = source
         caption = text
-        sidecar = source.parent / f"{name}.txt"
+        sidecar = sidecar_path(source)
         if caption is None and sidecar.is_file():
             caption = sidecar.read_text().strip()
         jobs.append(ConvertJob(source, name, caption))

@@ -11,7 +11,7 @@ import numpy as np
 import torch
 
 from momo_tools import __version__
-from momo_tools.diffusion.motions import generate, invert
+from momo_tools.diffusion.motions import frame_mask, generate, invert, padded_batch
 from momo_tools.io.motion_files import MotionFile
 from momo_tools.io.noise_cache import BentCopy, NoiseRecord, cache_key, read_noise_cache, write_noise_cache
 from momo_tools.motion.humanml3d import recover_from_ric
@@ -28,11 +28,9 @@ class InversionRequest:
 
 def _normalised_batch(runtime: Runtime, motions: Sequence[np.ndarray]) -> tuple[torch.Tensor, list[int]]:
     lengths = [len(m) for m in motions]
-    batch = torch.zeros(len(motions), max(lengths), motions[0].shape[1])
-    for row, features in enumerate(motions):
-        batch[row, : len(features)] = torch.from_numpy(features)
+    batch = padded_batch(motions)
     normalised = runtime.model.normaliser.normalise(batch)
-    mask = torch.arange(batch.shape[1])[None, :, None] < torch.tensor(lengths)[:, None, None]
+    mask = frame_mask(lengths, batch.shape[1])[..., None]
     return (normalised * mask).to(runtime.device), lengths
 
 
@@ -107,9 +105,7 @@ def reconstruction_error_cm(runtime: Runtime, records: Sequence[NoiseRecord], mo
                             ) -> list[tuple[float, float]]:
     """Re-denoise each noise (guidance 1) and compare joints with the source: (root-relative, global) mean error, cm."""
     lengths = [r.length for r in records]
-    noise = torch.zeros(len(records), max(lengths), records[0].noise.shape[1])
-    for row, record in enumerate(records):
-        noise[row, : record.length] = torch.from_numpy(record.noise)
+    noise = padded_batch([r.noise[: r.length] for r in records])
     again = generate(runtime.model, runtime.encoder, [r.prompt for r in records], noise.to(runtime.device), lengths,
                      guidance=1.0, dtype=runtime.dtype)
     features = runtime.model.normaliser.denormalise(again).cpu().numpy()

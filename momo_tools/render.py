@@ -2,7 +2,8 @@
 
 Headless (matplotlib's Agg backend); GIFs are written by Pillow, so no ffmpeg is needed for them; MP4 needs an
 ffmpeg, e.g. the one the `imageio-ffmpeg` package ships (`pip install 'momo-tools[video]'`). Each panel has a fixed
-camera that keeps its figure in view for the whole clip; all panels share one scale and the frame rate of the motion.
+camera that follows its figure along the floor (the floor grid slides past), so a long walk stays as large as a
+motion in place; all panels share one scale, set by the largest body, and the frame rate of the motion.
 """
 
 from __future__ import annotations
@@ -43,9 +44,9 @@ def read_clip(path: str | Path, caption: str | None = None) -> Clip:
 
         joints = load_motion(path).joints
     if caption is None:
-        from momo_tools.io.motion_files import read_caption
+        from momo_tools.io.captions import first_caption
 
-        caption = read_caption(path) or path.stem
+        caption = first_caption(path) or path.stem
     return Clip(joints, caption)
 
 
@@ -59,13 +60,23 @@ def _project(points: np.ndarray) -> np.ndarray:
 
 
 def _grid(joints: np.ndarray, step: float = 0.5) -> list[np.ndarray]:
-    low, high = joints[..., [0, 2]].min(axis=(0, 1)) - 0.5, joints[..., [0, 2]].max(axis=(0, 1)) + 0.5
+    """Floor lines (world coordinates) under everywhere the clip goes, with a margin of the view's size."""
+    low, high = joints[..., [0, 2]].min(axis=(0, 1)) - 4.0, joints[..., [0, 2]].max(axis=(0, 1)) + 4.0
     lines = []
     for x in np.arange(np.floor(low[0] / step) * step, high[0] + step, step):
         lines.append(np.array([[x, 0, low[1]], [x, 0, high[1]]]))
     for z in np.arange(np.floor(low[1] / step) * step, high[1] + step, step):
         lines.append(np.array([[low[0], 0, z], [high[0], 0, z]]))
     return lines
+
+
+def _camera(joints: np.ndarray) -> np.ndarray:
+    """[T, 2] view centres: the root's floor point, projected, with the body's mid-height."""
+    floor = joints[:, 0].copy()
+    floor[:, 1] = 0.0
+    centre = _project(floor)
+    centre[:, 1] += 0.5 * np.median(joints[..., 1].max(axis=1))
+    return centre
 
 
 def render(clips: Sequence[Clip], out: str | Path, fps: float = FPS) -> int:
@@ -83,31 +94,32 @@ def render(clips: Sequence[Clip], out: str | Path, fps: float = FPS) -> int:
     chains = humanml3d_skeleton().kinematic_chains
     frames = max(len(c.joints) for c in clips)
     projected = [_project(c.joints) for c in clips]
+    cameras = [_camera(c.joints) for c in clips]
     grids = [[_project(line) for line in _grid(c.joints)] for c in clips]
-    extents = [np.ptp(p.reshape(-1, 2), axis=0) for p in projected]
-    half = max(max(e) for e in extents) / 2 + 0.3
+    half = max(np.abs(p - cam[:, None]).max() for p, cam in zip(projected, cameras)) + 0.15
     figure, axes = plt.subplots(1, len(clips), figsize=(PANEL_INCHES * len(clips), PANEL_INCHES), dpi=DPI, squeeze=False)
-    artists = []
-    for axis, clip, points, grid in zip(axes[0], clips, projected, grids):
-        centre = (points.reshape(-1, 2).max(axis=0) + points.reshape(-1, 2).min(axis=0)) / 2
-        axis.set_xlim(centre[0] - half, centre[0] + half)
-        axis.set_ylim(centre[1] - half, centre[1] + half)
+    bones, floors = [], []
+    for axis, clip, grid in zip(axes[0], clips, grids):
+        axis.set_xlim(-half, half)
+        axis.set_ylim(-half, half)
         axis.set_aspect("equal")
         axis.axis("off")
         axis.set_title(clip.caption[:48], fontsize=8)
-        for line in grid:
-            axis.plot(line[:, 0], line[:, 1], color="#cccccc", linewidth=0.6, zorder=0)
-        artists.append([axis.plot([], [], color=CHAIN_COLOURS[i % len(CHAIN_COLOURS)], linewidth=2.2)[0]
-                        for i in range(len(chains))])
+        floors.append([axis.plot([], [], color="#cccccc", linewidth=0.6, zorder=0)[0] for _ in grid])
+        bones.append([axis.plot([], [], color=CHAIN_COLOURS[i % len(CHAIN_COLOURS)], linewidth=2.2)[0]
+                      for i in range(len(chains))])
     figure.tight_layout()
 
     def draw(frame: int):
         changed = []
-        for lines, points in zip(artists, projected):
-            pose = points[min(frame, len(points) - 1)]
+        for lines, floor, points, camera, grid in zip(bones, floors, projected, cameras, grids):
+            index = min(frame, len(points) - 1)
+            pose, centre = points[index] - camera[index], camera[index]
             for line, chain in zip(lines, chains):
                 line.set_data(pose[list(chain), 0], pose[list(chain), 1])
-                changed.append(line)
+            for line, segment in zip(floor, grid):
+                line.set_data(segment[:, 0] - centre[0], segment[:, 1] - centre[1])
+            changed += lines + floor
         return changed
 
     movie = animation.FuncAnimation(figure, draw, frames=frames, interval=1000 / fps, blit=True)

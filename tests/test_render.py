@@ -40,6 +40,12 @@ def test_bvh_input_and_bad_input(tmp_path: Path) -> None:
     repo = Path(__file__).resolve().parents[1]
     ok = CliRunner().invoke(app, ["render", str(repo / "examples" / "cmu" / "walk.bvh"), "-o", str(tmp_path / "w.gif")])
     assert ok.exit_code == 0, ok.output
+    gif = Image.open(tmp_path / "w.gif")
+    for index in (0, gif.n_frames - 1):
+        gif.seek(index)
+        picture = np.asarray(gif.convert("RGB")).astype(int)
+        rows, _ = np.nonzero(np.abs(picture - picture.mean(axis=2, keepdims=True)).max(axis=2) > 60)
+        assert rows.max() - rows.min() > 0.55 * gif.size[1], "the camera follows the walker: the figure stays large"
     np.save(tmp_path / "bad.npy", np.zeros((10, 21, 3)))
     bad = CliRunner().invoke(app, ["render", str(tmp_path / "bad.npy"), "-o", str(tmp_path / "bad.gif")])
     assert bad.exit_code == 1 and "bad.npy: shape (10, 21, 3)" in bad.stderr

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+import numpy as np
 import torch
 from torch import Tensor
 
@@ -20,6 +21,16 @@ def frame_mask(lengths: Sequence[int], frames: int | None = None, device: torch.
     """[B, T] True for the first `lengths[b]` frames."""
     frames = max(lengths) if frames is None else frames
     return torch.arange(frames, device=device)[None] < torch.tensor(list(lengths), device=device)[:, None]
+
+
+def padded_batch(rows: Sequence[Tensor | np.ndarray], frames: int | None = None) -> Tensor:
+    """[B, T, F] float32 of rows [T_b, F], zero-padded (or cut) to T frames (default: the longest)."""
+    tensors = [torch.as_tensor(row, dtype=torch.float32) for row in rows]
+    frames = max(len(row) for row in tensors) if frames is None else frames
+    batch = torch.zeros(len(tensors), frames, tensors[0].shape[1])
+    for index, row in enumerate(tensors):
+        batch[index, : min(len(row), frames)] = row[:frames]
+    return batch
 
 
 def autocast(like: Tensor, dtype: torch.dtype | None) -> torch.autocast:

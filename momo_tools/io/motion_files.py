@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from momo_tools.errors import InputError
+from momo_tools.io.captions import first_caption
 from momo_tools.io.noise_cache import content_hash
 
 FEATURES = 263
@@ -19,20 +20,6 @@ class MotionFile:
     features: np.ndarray  # [T, 263] float32, not normalised
     caption: str | None
     content_hash: str
-
-
-def read_caption(path: Path) -> str | None:
-    """The first caption of the `.txt` sidecar beside a motion file (HumanML3D's `caption#tokens#...` allowed)."""
-    from momo_tools.convert import motion_name
-
-    sidecar = path.parent / f"{motion_name(path)}.txt"
-    if not sidecar.is_file():
-        return None
-    for line in sidecar.read_text().splitlines():
-        caption = line.split("#", 1)[0].strip()
-        if caption:
-            return caption
-    return None
 
 
 def read_motion(path: str | Path) -> MotionFile:
@@ -59,4 +46,4 @@ def read_motion(path: str | Path) -> MotionFile:
         raise InputError(path, f"{len(features)} feature row(s): a motion needs at least 2")
     if not np.isfinite(features).all():
         raise InputError(path, "features hold NaN or inf")
-    return MotionFile(path, features, read_caption(path), content_hash(features.tobytes()))
+    return MotionFile(path, features, first_caption(path), content_hash(features.tobytes()))

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from momo_tools.io.captions import read_captions
 from momo_tools.model.motion_model import Normaliser
 
 FEATURES = 263
@@ -26,12 +27,6 @@ class Clip:
     name: str
     features: np.ndarray  # [T, 263] float32, not normalised
     captions: tuple[str, ...]
-
-
-def read_captions(path: Path) -> tuple[str, ...]:
-    """One caption per line; HumanML3D's `caption#tokens#start#end` lines keep only the caption."""
-    lines = (line.split("#", 1)[0].strip() for line in path.read_text().splitlines())
-    return tuple(line for line in lines if line)
 
 
 def load_training_folder(folder: str | Path, min_frames: int = 16) -> list[Clip]:
@@ -55,7 +50,7 @@ def load_training_folder(folder: str | Path, min_frames: int = 16) -> list[Clip]
             elif len(features) < min_frames:
                 problem = f"{len(features)} frames, fewer than {min_frames}"
         caption_path = text_dir / f"{path.stem}.txt"
-        captions = read_captions(caption_path) if caption_path.is_file() else ()
+        captions = read_captions(caption_path)
         if problem is None and not captions:
             problem = f"no caption in {caption_path}"
         if problem is not None:

@@ -18,6 +18,7 @@ import numpy as np
 import torch
 
 from momo_tools import __version__
+from momo_tools.diffusion.motions import frame_mask, padded_batch
 from momo_tools.errors import InputError
 from momo_tools.inversion import InversionRequest, cached_inversions
 from momo_tools.io.atomic import save_npy, save_text
@@ -111,11 +112,13 @@ def _resolve_members(runtime: Runtime, jobs: Sequence[TransferJob], settings: Tr
     members: dict[MemberSpec, Member] = {}
     failures: dict[int, str] = {}
     motions: dict[MemberSpec, InversionRequest] = {}
+    # A motion that follows in any job gets its bent copies, even where another job has it lead.
+    following = {spec for job in jobs for spec in job.followers}
     for index, job in enumerate(jobs):
-        specs = [(job.leader, False)] + [(f, True) for f in job.followers]
-        for spec, is_follower in specs:
+        for spec in (job.leader,) + job.followers:
+            is_follower = spec in following
             group = [MemberSpec(spec.source, spec.seed, spec.length, k) for k in range(settings.followers_per_prompt)] \
-                if spec.is_prompt and is_follower else [spec]
+                if spec.is_prompt and spec in job.followers else [spec]
             for one in group:
                 if one in members or one in motions:
                     continue
@@ -210,11 +213,9 @@ def _run_batch(runtime: Runtime, jobs: list[TransferJob], members: dict, setting
             targets.append((job, follower, path))
     frames = max(len(noise) for noise, *_ in rows)
     device = runtime.device
-    noise = torch.zeros(len(rows), frames, rows[0][0].shape[1])
-    for index, (member_noise, *_rest) in enumerate(rows):
-        noise[index, : len(member_noise)] = member_noise[:frames]
+    noise = padded_batch([member_noise for member_noise, *_ in rows], frames)
     lengths = torch.tensor([length for _, _, length, _ in rows])
-    mask = torch.arange(frames)[None] < lengths[:, None]
+    mask = frame_mask(lengths.tolist(), frames)
     text = runtime.encoder.encode([prompt for _, prompt, _, _ in rows]).to(device)
     member_scales = torch.tensor([1.0 if inverted else settings.guidance for *_, inverted in rows])
     window = settings.window or TransferWindow.default(len(runtime.model.denoiser.layers), runtime.model.schedule.steps)

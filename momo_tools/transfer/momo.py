@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-from momo_tools.diffusion.motions import frame_mask, guidance_scales
+from momo_tools.diffusion.motions import frame_mask, guidance_scales, padded_batch
 from momo_tools.model.motion_model import MotionModel
 from momo_tools.model.text_encoders import PromptEncoder
 from momo_tools.transfer.sampling import OutputSpec, StepCallback, sample_transfer
@@ -54,7 +54,7 @@ def transfer(
     members = [leader] + [m for group in groups for m in group]
     frames = max(m.length for m in members)
     device = leader.noise.device
-    noise = torch.stack([_pad(m.noise, frames) for m in members]).to(device)
+    noise = padded_batch([m.noise.cpu() for m in members], frames).to(device)
     mask = frame_mask([m.length for m in members], frames, device)
     text = encoder.encode([m.prompt for m in members]).to(device, noise.dtype)
     any_inverted = any(m.inverted for m in members)
@@ -74,8 +74,3 @@ def transfer(
         length=leader.length,
     )
 
-
-def _pad(noise: Tensor, frames: int) -> Tensor:
-    if noise.shape[0] >= frames:
-        return noise[:frames]
-    return torch.cat([noise, noise.new_zeros(frames - noise.shape[0], noise.shape[1])])
