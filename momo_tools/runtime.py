@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -31,9 +32,10 @@ class Runtime:
 
 
 def pick_device(name: str) -> torch.device:
+    """The device `name` names; under torchrun each process takes the GPU of its LOCAL_RANK."""
     if name == "auto":
         if torch.cuda.is_available():
-            return torch.device("cuda")
+            return _local_cuda()
         if getattr(torch.backends, "mps", None) is not None and torch.backends.mps.is_available():
             return torch.device("mps")
         return torch.device("cpu")
@@ -41,7 +43,11 @@ def pick_device(name: str) -> torch.device:
         raise ValueError("--device cuda: no CUDA device is available")
     if name not in ("cpu", "cuda", "mps"):
         raise ValueError(f"--device must be cpu, cuda, mps or auto, not {name!r}")
-    return torch.device(name)
+    return _local_cuda() if name == "cuda" else torch.device(name)
+
+
+def _local_cuda() -> torch.device:
+    return torch.device("cuda", int(os.environ.get("LOCAL_RANK", "0")) % torch.cuda.device_count())
 
 
 def open_runtime(model_path: Path | None = None, text_features: Path | None = None, distilbert: Path | None = None,

@@ -27,3 +27,19 @@ def test_nearest_neighbour_baseline_copies_follower_frames(humanml3d_ref) -> Non
     assert out.shape == (50, 263)
     assert all(any(np.array_equal(row[4:], f[4:]) for f in walk[50:120]) for row in out)
     assert metrics.follower_similarity(out, walk[:50], walk[50:120], metrics.LOCATIONS) == 1.0
+
+
+def test_leader_trajectory_distance_grows_with_turning() -> None:
+    """A straight walk bent at 10 and 40 degrees per second, and the bent walk given the walk's turning back."""
+    from pathlib import Path
+
+    from momo_tools.convert import convert_file
+    from momo_tools.transfer.augment import bend_path
+
+    walk, _ = convert_file(Path(__file__).resolve().parents[1] / "examples" / "bandai" / "walk_giant.bvh.gz")
+    assert metrics.leader_trajectory_distance(walk, walk) == 0.0
+    gentle, sharp = (metrics.leader_trajectory_distance(bend_path(walk, rate), walk) for rate in (10.0, 40.0))
+    assert 0.5 < gentle < sharp, "a path bent further from the walk's lies further from it"
+    turned_back = bend_path(walk, 40.0)
+    turned_back[:, 0] = walk[:, 0]  # root copy: the walk's turning again
+    assert metrics.leader_trajectory_distance(turned_back, walk) < 0.05 * sharp

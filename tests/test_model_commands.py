@@ -162,3 +162,28 @@ def test_bad_inputs_are_one_line_and_write_nothing(tiny: Path, work: Path) -> No
     result = momo(tiny, "transfer", "--leader", "walk.npy", "--follower", "prompt:a person dances", "-o", "o.npy")
     assert result.exit_code == 1 and "no bert_tokens features for the prompt 'a person dances'" in result.stderr
     assert not any((work / name).exists() for name in ("wide.h5", "nocap.h5", "o.npy"))
+
+
+def test_manifest_shares_across_ranks(tiny: Path, work: Path, monkeypatch) -> None:
+    """Under torchrun (RANK, WORLD_SIZE) each process writes its share; jobs with one leader stay on one process, and
+    the shares together give what one process gives."""
+    jobs = [{"leader": f"prompt:{WALK}", "follower": f"prompt:{CHICKEN}", "out": "a.npy", "seed": 1},
+            {"leader": f"prompt:{JUMP}", "follower": f"prompt:{CHICKEN}", "out": "b.npy", "seed": 1},
+            {"leader": f"prompt:{WALK}", "follower": f"prompt:{JUMP}", "out": "c.npy", "seed": 1}]
+    (work / "jobs.jsonl").write_text("\n".join(json.dumps(j) for j in jobs) + "\n")
+    assert momo(tiny, "transfer", "--manifest", "jobs.jsonl", "--length", "2").exit_code == 0
+    alone = {name: np.load(work / name) for name in ("a.npy", "b.npy", "c.npy")}
+    written = {}
+    for rank in (0, 1, 2):
+        for name in alone:
+            (work / name).unlink(missing_ok=True)
+        monkeypatch.setenv("RANK", str(rank))
+        monkeypatch.setenv("WORLD_SIZE", "3")
+        result = momo(tiny, "transfer", "--manifest", "jobs.jsonl", "--length", "2")
+        assert result.exit_code == 0, result.output
+        written[rank] = {p.name: np.load(p) for p in work.glob("[abc].npy")}
+    assert sorted(written[0]) == ["a.npy", "c.npy"], "the two walk-led jobs share rank 0"
+    assert sorted(written[1]) == ["b.npy"] and written[2] == {}, "rank 2 has nothing left and says so"
+    for rank_outputs in written.values():
+        for name, out in rank_outputs.items():
+            assert np.allclose(out, alone[name], atol=1e-4), name

@@ -50,7 +50,7 @@ def transfer(
 ) -> None:
     """Transfer the leader's outline onto each follower's style (Monkey See, Monkey Do)."""
     from momo_tools.errors import InputError
-    from momo_tools.transfer.jobs import MemberSpec, TransferJob, TransferSettings, run_transfer_jobs
+    from momo_tools.transfer.jobs import MemberSpec, TransferJob, TransferSettings, run_transfer_jobs, share_of
     from momo_tools.transfer.window import TransferWindow
 
     if direction not in ("copy", "none"):
@@ -60,7 +60,10 @@ def transfer(
         if manifest is not None:
             jobs = read_manifest(manifest, frames, seed)
             rank, world = int(os.environ.get("RANK", "0")), int(os.environ.get("WORLD_SIZE", "1"))
-            jobs = jobs[rank::world]
+            jobs = share_of(jobs, rank, world)
+            if not jobs:
+                print(f"momo transfer: rank {rank} of {world}: no job left for this process", file=sys.stderr)
+                return
         else:
             if leader is None or not follower or out is None:
                 raise typer.BadParameter("give --leader, --follower and -o (or --manifest)")

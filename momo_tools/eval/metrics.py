@@ -1,7 +1,8 @@
 """Motion-transfer metrics on unnormalised 263-d features at 20 fps, over the output's valid frames.
 
 Definitions (DESIGN.md, "Metrics"): leader foot-contact similarity, follower rotation / location nearest-neighbour
-similarity (valid frames only), foot skating ratio, floor penetration, jitter, and the inversion reconstruction error.
+similarity (valid frames only), foot skating ratio, floor penetration, jitter, and the inversion reconstruction error;
+and the leader-trajectory distance the direction options are judged by.
 """
 
 from __future__ import annotations
@@ -28,6 +29,22 @@ def follower_similarity(output: np.ndarray, leader: np.ndarray, follower: np.nda
         return distance.min(axis=1)
 
     return float(np.mean(nearest(follower) < nearest(leader)))
+
+
+def leader_trajectory_distance(output: np.ndarray, leader: np.ndarray) -> float:
+    """Mean distance (m) over frames between the output's root path on the floor and the leader's, both recovered
+    from their features (so both start at the origin facing the same way)."""
+    n = min(len(output), len(leader))
+    paths = [recover_from_ric(f[:n].astype(np.float64))[:, 0, [0, 2]] for f in (output, leader)]
+    return float(np.linalg.norm(paths[0] - paths[1], axis=-1).mean())
+
+
+def leader_heading_error_deg(output: np.ndarray, leader: np.ndarray) -> float:
+    """Mean absolute difference (degrees) over frames between the output's facing direction and the leader's, both
+    integrated from their root yaw velocities (channel 0) from the same start; 0 under root copy by construction."""
+    n = min(len(output), len(leader))
+    headings = [np.cumsum(f[:n, 0].astype(np.float64)) for f in (output, leader)]
+    return float(np.rad2deg(np.abs(headings[0] - headings[1])).mean())
 
 
 def foot_skating_ratio(features: np.ndarray) -> float:

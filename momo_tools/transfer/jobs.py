@@ -85,6 +85,21 @@ class JobResult:
     error: str | None = None
 
 
+def share_of(jobs: Sequence[TransferJob], rank: int, world: int) -> list[TransferJob]:
+    """Process `rank`'s share of a manifest run by `world` processes (torchrun's RANK, WORLD_SIZE).
+
+    Jobs with the same leader stay together, so their shared passes are not repeated on several processes; each group
+    goes to the process with the fewest jobs so far. Every process computes the same split.
+    """
+    groups: dict[MemberSpec, list[TransferJob]] = {}
+    for job in jobs:
+        groups.setdefault(job.leader, []).append(job)
+    shares: list[list[TransferJob]] = [[] for _ in range(world)]
+    for group in groups.values():
+        min(shares, key=len).extend(group)
+    return shares[rank]
+
+
 def run_transfer_jobs(runtime: Runtime, jobs: Sequence[TransferJob], settings: TransferSettings,
                       log=None) -> list[JobResult]:
     """Resolve every member once, then run the jobs in batches of at most `batch_rows` rows; failed jobs are skipped."""

@@ -1,0 +1,86 @@
+"""Direction handling for real motions: follower augmentation (`--rotations`) against root copy (`--direction copy`).
+
+Held-out leaders from `benchmarks/heldout_pairs.json` are bent into turning walks and runs (alternately +RATE and
+-RATE degrees per second, the same re-encoding `--rotations` uses), so their paths leave the straight line the
+followers keep. Each pair is transferred twice with the model (inverted leader and follower): without augmentation,
+and with the follower's bent copies at the default turning rates; each output is scored as sampled
+(`--direction none`) and with the leader's root yaw velocity copied on (`--direction copy`, from the leader's source
+features). Figures: leader-trajectory distance (mean distance between the output's and the leader's root paths, m),
+leader foot-contact similarity and follower rotation nearest-neighbour similarity.
+
+    python benchmarks/direction.py [--model DIR] [--pairs 12] [--rate 30]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from momo_tools.eval import metrics
+from momo_tools.runtime import open_runtime
+from momo_tools.transfer.augment import DEFAULT_RATES, bend_path
+from momo_tools.transfer.jobs import MemberSpec, TransferJob, TransferSettings, run_transfer_jobs
+
+HERE = Path(__file__).resolve().parent
+FORWARD = ("_walk_", "_run_", "_dash_")  # leaders that go forward, so bending them makes a turn
+
+
+def write_clip(folder: Path, name: str, features: np.ndarray, caption: str) -> Path:
+    path = folder / f"{name}.npy"
+    np.save(path, features)
+    path.with_suffix(".txt").write_text(caption + "\n")
+    return path
+
+
+def main(argv: list[str] | None = None) -> None:
+    from evaluate_model import motion  # the held-out clips as the evaluation reads them
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--model", type=Path, default=None)
+    parser.add_argument("--dataset", type=Path, default=HERE.parents[1] / "shared" / "data" / "bandai-namco" / "dataset-1")
+    parser.add_argument("--pairs", type=int, default=12)
+    parser.add_argument("--rate", type=float, default=30.0, help="the leaders' turning rate, degrees per second")
+    args = parser.parse_args(argv)
+    runtime = open_runtime(args.model, device="cpu")
+    pairs = [p for p in json.loads((HERE / "heldout_pairs.json").read_text())["pairs"]
+             if any(kind in p[0] for kind in FORWARD)][: args.pairs]
+    work = Path(tempfile.mkdtemp())
+    leaders, followers, jobs = [], [], {"none": [], "rotations": []}
+    for index, (leader_name, follower_name) in enumerate(pairs):
+        lead, follow = motion(args.dataset / leader_name), motion(args.dataset / follower_name)
+        rate = args.rate if index % 2 == 0 else -args.rate
+        turning = bend_path(lead.features, rate)
+        leaders.append(turning)
+        followers.append(follow.features)
+        leader_path = write_clip(work, f"leader{index:02d}", turning, lead.caption.replace("walks", "walks turning"))
+        follower_path = write_clip(work, f"follower{index:02d}", follow.features, follow.caption)
+        for condition in jobs:
+            jobs[condition].append(TransferJob(MemberSpec(str(leader_path)), (MemberSpec(str(follower_path)),),
+                                               (work / f"{condition}{index:02d}.npy",)))
+    cache = work / "cache"
+    for condition, rates in (("none", ()), ("rotations", (0.0,) + DEFAULT_RATES)):
+        run_transfer_jobs(runtime, jobs[condition],
+                          TransferSettings(direction="none", rotations=rates, cache_dir=cache, batch_rows=48))
+    report = {}
+    for condition in jobs:
+        for direction in ("none", "copy"):
+            rows = []
+            for index, (lead, follow) in enumerate(zip(leaders, followers)):
+                out = np.load(work / f"{condition}{index:02d}.npy")
+                if direction == "copy":
+                    out[:, 0] = lead[: len(out), 0]
+                rows.append([metrics.leader_trajectory_distance(out, lead), metrics.leader_contact_similarity(out, lead),
+                             metrics.follower_similarity(out, lead, follow, metrics.ROTATIONS)])
+            report[f"augmentation {condition}, direction {direction}"] = dict(zip(
+                ["trajectory_distance_m", "leader_contact", "follower_rotation_nn"],
+                np.mean(rows, axis=0).round(4).tolist()))
+    report["pairs"], report["leader_turning_deg_per_s"] = len(pairs), args.rate
+    print(json.dumps(report, indent=2))
+
+
+if __name__ == "__main__":
+    main()
