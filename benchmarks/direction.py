@@ -6,7 +6,10 @@ followers keep. Each pair is transferred twice with the model (inverted leader a
 and with the follower's bent copies at the default turning rates; each output is scored as sampled
 (`--direction none`) and with the leader's root yaw velocity copied on (`--direction copy`, from the leader's source
 features). Figures: leader-trajectory distance (mean distance between the output's and the leader's root paths, m),
-leader foot-contact similarity and follower rotation nearest-neighbour similarity.
+heading error (mean difference of facing direction, degrees; 0 under root copy by construction), leader foot-contact
+similarity and follower rotation nearest-neighbour similarity. The rotation figure is low for every turning output:
+HumanML3D's joint rotations depend on how far a frame has turned (see `momo_tools/transfer/augment.py`), and the
+followers go straight.
 
     python benchmarks/direction.py [--model DIR] [--pairs 12] [--rate 30]
 """
@@ -73,10 +76,11 @@ def main(argv: list[str] | None = None) -> None:
                 out = np.load(work / f"{condition}{index:02d}.npy")
                 if direction == "copy":
                     out[:, 0] = lead[: len(out), 0]
-                rows.append([metrics.leader_trajectory_distance(out, lead), metrics.leader_contact_similarity(out, lead),
+                rows.append([metrics.leader_trajectory_distance(out, lead), metrics.leader_heading_error_deg(out, lead),
+                             metrics.leader_contact_similarity(out, lead),
                              metrics.follower_similarity(out, lead, follow, metrics.ROTATIONS)])
             report[f"augmentation {condition}, direction {direction}"] = dict(zip(
-                ["trajectory_distance_m", "leader_contact", "follower_rotation_nn"],
+                ["trajectory_distance_m", "heading_error_deg", "leader_contact", "follower_rotation_nn"],
                 np.mean(rows, axis=0).round(4).tolist()))
     report["pairs"], report["leader_turning_deg_per_s"] = len(pairs), args.rate
     print(json.dumps(report, indent=2))

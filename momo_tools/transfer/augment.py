@@ -4,6 +4,12 @@ The 263-d features are heading-normalised, so turning a whole clip changes nothi
 follower frames going its way is a follower that turns. A copy turning at `rate` degrees per second has frame k's
 pose turned by rate * k / fps about the vertical axis through its root, and its root displacements turned likewise,
 then re-encoded with the codec so that every channel stays consistent.
+
+Not only the root channels change: HumanML3D's 6-D joint rotations (67..192) are the shortest rotations from fixed
+rest directions to each bone's direction in the clip's frame (the first frame facing +Z), made relative to the
+parent's, so for bones whose rest direction is not vertical (hips, collars, arms) they depend on how far a frame has
+turned since the first. A bent copy therefore differs from its source in those channels too, as a real turning
+motion does in the training data.
 """
 
 from __future__ import annotations
