@@ -32,15 +32,8 @@ HERE = Path(__file__).resolve().parent
 FORWARD = ("_walk_", "_run_", "_dash_")  # leaders that go forward, so bending them makes a turn
 
 
-def write_clip(folder: Path, name: str, features: np.ndarray, caption: str) -> Path:
-    path = folder / f"{name}.npy"
-    np.save(path, features)
-    path.with_suffix(".txt").write_text(caption + "\n")
-    return path
-
-
 def main(argv: list[str] | None = None) -> None:
-    from evaluate_model import motion  # the held-out clips as the evaluation reads them
+    from evaluate_model import motion, write_clip  # the held-out clips as the evaluation reads them
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--model", type=Path, default=None)

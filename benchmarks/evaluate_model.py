@@ -47,6 +47,15 @@ def motion(path: Path) -> MotionFile:
     return MotionFile(path, features, captions_for(path.stem)[0], content_hash(features.tobytes()))
 
 
+def write_clip(folder: Path, name: str, features: np.ndarray, caption: str) -> Path:
+    """`folder/name.npy` with its caption sidecar, as the model commands read motions."""
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"{name}.npy"
+    np.save(path, features)
+    path.with_suffix(".txt").write_text(caption + "\n")
+    return path
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--model", type=Path, default=None)
@@ -77,17 +86,11 @@ def main(argv: list[str] | None = None) -> None:
 
     pairs = json.loads((HERE / "heldout_pairs.json").read_text())["pairs"]
     out_dir = Path(tempfile.mkdtemp())
-    jobs = []
-    for index, (leader, follower) in enumerate(pairs):
-        for name in (leader, follower):
-            sidecar = out_dir / "clips" / name.replace(".bvh", ".npy")
-            if not sidecar.exists():
-                sidecar.parent.mkdir(parents=True, exist_ok=True)
-                np.save(sidecar, motions[name].features)
-                sidecar.with_suffix(".txt").write_text(motions[name].caption + "\n")
-        jobs.append(TransferJob(MemberSpec(str(out_dir / "clips" / leader.replace(".bvh", ".npy"))),
-                                (MemberSpec(str(out_dir / "clips" / follower.replace(".bvh", ".npy"))),),
-                                (out_dir / f"out{index:02d}.npy",)))
+    clip_files = {name: write_clip(out_dir / "clips", Path(name).stem, motions[name].features, motions[name].caption)
+                  for name in sorted({name for pair in pairs for name in pair})}
+    jobs = [TransferJob(MemberSpec(str(clip_files[leader])), (MemberSpec(str(clip_files[follower])),),
+                        (out_dir / f"out{index:02d}.npy",))
+            for index, (leader, follower) in enumerate(pairs)]
     run_transfer_jobs(runtime, jobs, TransferSettings(cache_dir=cache, batch_rows=48))
     rows = {"momo": [], "nearest neighbour": []}
     for index, (leader, follower) in enumerate(pairs):

@@ -12,9 +12,9 @@ import torch
 
 from momo_tools import __version__
 from momo_tools.diffusion.motions import frame_mask, generate, invert, padded_batch
+from momo_tools.eval import metrics
 from momo_tools.io.motion_files import MotionFile
 from momo_tools.io.noise_cache import BentCopy, NoiseRecord, cache_key, read_noise_cache, write_noise_cache
-from momo_tools.motion.humanml3d import recover_from_ric
 from momo_tools.runtime import Runtime
 from momo_tools.transfer.augment import bend_path
 
@@ -109,10 +109,6 @@ def reconstruction_error_cm(runtime: Runtime, records: Sequence[NoiseRecord], mo
     again = generate(runtime.model, runtime.encoder, [r.prompt for r in records], noise.to(runtime.device), lengths,
                      guidance=1.0, dtype=runtime.dtype)
     features = runtime.model.normaliser.denormalise(again).cpu().numpy()
-    errors = []
-    for row, (record, source) in enumerate(zip(records, motions)):
-        ours = recover_from_ric(features[row, : record.length].astype(np.float64))
-        truth = recover_from_ric(source[: record.length].astype(np.float64))
-        relative = np.linalg.norm((ours - ours[:, :1]) - (truth - truth[:, :1]), axis=-1).mean() * 100
-        errors.append((float(relative), float(np.linalg.norm(ours - truth, axis=-1).mean() * 100)))
-    return errors
+    return [metrics.reconstruction_error_cm(features[row, : record.length].astype(np.float64),
+                                            source[: record.length].astype(np.float64))
+            for row, (record, source) in enumerate(zip(records, motions))]

@@ -1,8 +1,8 @@
 """`momo render`: stick-figure animations of motions side by side (e.g. leader | follower | output), GIF or MP4.
 
 Headless (matplotlib's Agg backend); GIFs are written by Pillow, so no ffmpeg is needed for them; MP4 needs an
-ffmpeg, e.g. the one the `imageio-ffmpeg` package ships (`pip install 'momo-tools[video]'`). Each panel has a fixed
-camera that follows its figure along the floor (the floor grid slides past), so a long walk stays as large as a
+ffmpeg, e.g. the one the `imageio-ffmpeg` package ships (`pip install 'momo-tools[video]'`). Each panel's camera
+follows its figure along the floor (the floor grid slides past), so a long walk stays as large as a
 motion in place; all panels share one scale, set by the largest body, and the frame rate of the motion.
 """
 

@@ -11,6 +11,7 @@ from typer.testing import CliRunner
 
 from momo_tools.cli.main import app
 from momo_tools.convert import convert_file
+from momo_tools.eval.metrics import reconstruction_error_cm
 from momo_tools.export import export_bvh
 from momo_tools.io.bvh import read_bvh, world_positions
 from momo_tools.motion.humanml3d import recover_from_ric
@@ -94,11 +95,6 @@ def test_bad_input_is_one_line_and_writes_nothing(tmp_path: Path, array: np.ndar
     assert not (tmp_path / "bad.bvh").exists()
 
 
-def _root_relative_error_cm(a: np.ndarray, b: np.ndarray) -> float:
-    ja, jb = recover_from_ric(a), recover_from_ric(b)
-    return float(np.linalg.norm((ja - ja[:, :1]) - (jb - jb[:, :1]), axis=-1).mean() * 100)
-
-
 @pytest.mark.parametrize("name", ZOO_FAMILIES)
 def test_export_onto_the_source_skeleton(zoo: Path, tmp_path: Path, name: str) -> None:
     features, _ = convert_file(zoo / name)
@@ -111,7 +107,7 @@ def test_export_onto_the_source_skeleton(zoo: Path, tmp_path: Path, name: str) -
     assert np.allclose(written.offsets, source.offsets, atol=1e-5)
     again, _ = convert_file(tmp_path / "m.bvh")
     assert again.shape == features.shape
-    assert _root_relative_error_cm(again, features) < 2.0
+    assert reconstruction_error_cm(again, features)[0] < 2.0, "root-relative cm"
 
 
 LIMBS = ((16, 18), (18, 20), (17, 19), (19, 21), (1, 4), (4, 7), (2, 5), (5, 8))  # upper and lower arms and legs

@@ -14,7 +14,10 @@ import torch
 from typer.testing import CliRunner
 
 from momo_tools.cli.main import app
+from momo_tools.io.bvh import read_bvh, world_positions
 from momo_tools.io.noise_cache import read_noise_cache
+from momo_tools.motion.humanml3d import recover_with_next_frame
+from momo_tools.motion.skeleton import SMPL_JOINTS, humanml3d_skeleton
 
 WALK = "a person walks forward slowly"
 CHICKEN = "a person walks like a chicken flapping arms"
@@ -66,14 +69,8 @@ def test_invert_then_transfer_then_reuse_the_cache(tiny: Path, work: Path) -> No
     assert np.array_equal(out[:, 0], np.load(work / "walk.npy")[:, 0]) is False  # denoised leader, not the source
     exported = CliRunner().invoke(app, ["export", "out.npy", "-o", "out.bvh"])
     assert exported.exit_code == 0, exported.output
-    from momo_tools.io.bvh import read_bvh, world_positions
-    from momo_tools.motion.humanml3d import recover_with_next_frame
-    from momo_tools.motion.skeleton import SMPL_JOINTS
-
     bvh = read_bvh(work / "out.bvh")
     positions = world_positions(bvh)[:, [bvh.names.index(name) for name in SMPL_JOINTS]]
-    from momo_tools.motion.skeleton import humanml3d_skeleton
-
     parents = humanml3d_skeleton().parents
 
     def bones(joints):

@@ -24,10 +24,11 @@ def frame_mask(lengths: Sequence[int], frames: int | None = None, device: torch.
 
 
 def padded_batch(rows: Sequence[Tensor | np.ndarray], frames: int | None = None) -> Tensor:
-    """[B, T, F] float32 of rows [T_b, F], zero-padded (or cut) to T frames (default: the longest)."""
+    """[B, T, F] float32 of rows [T_b, F], zero-padded (or cut) to T frames (default: the longest), on the rows'
+    device."""
     tensors = [torch.as_tensor(row, dtype=torch.float32) for row in rows]
     frames = max(len(row) for row in tensors) if frames is None else frames
-    batch = torch.zeros(len(tensors), frames, tensors[0].shape[1])
+    batch = torch.zeros(len(tensors), frames, tensors[0].shape[1], device=tensors[0].device)
     for index, row in enumerate(tensors):
         batch[index, : min(len(row), frames)] = row[:frames]
     return batch

@@ -54,7 +54,7 @@ def transfer(
     members = [leader] + [m for group in groups for m in group]
     frames = max(m.length for m in members)
     device = leader.noise.device
-    noise = padded_batch([m.noise.cpu() for m in members], frames).to(device)
+    noise = padded_batch([m.noise for m in members], frames).to(device)
     mask = frame_mask([m.length for m in members], frames, device)
     text = encoder.encode([m.prompt for m in members]).to(device, noise.dtype)
     any_inverted = any(m.inverted for m in members)
