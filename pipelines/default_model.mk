@@ -1,14 +1,25 @@
-# The bundled default model: Bandai-Namco dataset-2 -> features + captions -> momo train.
-#   make -f pipelines/default_model.mk WORK=/path/to/work            (resumes the run when it exists)
+# The bundled default model: Bandai-Namco dataset-2 -> features + captions -> momo train, in two stages:
+# MDM's x0 prediction for X0_STEPS steps (run/), then v prediction started from those weights (v/; MODEL_CARD.md
+# says why). Either stage resumes where it stopped:
+#   make -f pipelines/default_model.mk WORK=/path/to/work
 DATASET ?= ../shared/data/bandai-namco/dataset-2.tar.xz
 WORK ?= build/default-model
+X0_STEPS ?= 8250
 STEPS ?= 40000
 
-all: $(WORK)/features/.captioned
-	if [ -f $(WORK)/run/state.pt ]; then \
-	  momo train $(WORK)/features -o $(WORK)/run --resume --steps $(STEPS); \
+all: x0
+	if [ -f $(WORK)/v/state.pt ]; then \
+	  momo train $(WORK)/features -o $(WORK)/v --resume --steps $(STEPS); \
 	else \
-	  momo train $(WORK)/features -o $(WORK)/run --config pipelines/default_model.json --steps $(STEPS); \
+	  momo train $(WORK)/features -o $(WORK)/v --config pipelines/default_model.json --prediction v \
+	    --init $(WORK)/run/model --steps $(STEPS); \
+	fi
+
+x0: $(WORK)/features/.captioned
+	if [ -f $(WORK)/run/state.pt ]; then \
+	  momo train $(WORK)/features -o $(WORK)/run --resume --steps $(X0_STEPS); \
+	else \
+	  momo train $(WORK)/features -o $(WORK)/run --config pipelines/default_model.json --steps $(X0_STEPS); \
 	fi
 
 $(WORK)/bvh/.unpacked: $(DATASET)
@@ -18,4 +29,4 @@ $(WORK)/features/.captioned: $(WORK)/bvh/.unpacked
 	momo convert $(WORK)/bvh/data -o $(WORK)/features --jobs 2
 	python -m momo_tools.train.bandai_captions $(WORK)/features && touch $@
 
-.PHONY: all
+.PHONY: all x0

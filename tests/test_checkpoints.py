@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 import torch
 
+from momo_tools.diffusion.schedule import make_schedule
 from momo_tools.errors import InputError
 from momo_tools.io.checkpoint import load_model, save_own_model
 from momo_tools.model.config import DenoiserConfig
@@ -117,6 +118,20 @@ def test_own_format_round_trip_keeps_outputs_and_hash(tmp_path: Path) -> None:
         denoiser.output_proj.bias += 1
     save_own_model(tmp_path / "m", denoiser, 100, "cosine", normaliser, TextEncoderSpec("minilm", "minilm"))
     assert load_model(tmp_path / "m").content_hash != loaded.content_hash
+
+
+def test_a_v_prediction_model_round_trips_with_its_schedule(tmp_path: Path) -> None:
+    schedule = make_schedule("cosine", 100)
+    config = DenoiserConfig(width=32, layers=2, ff_size=64, token_dim=384, sentence_dim=384, prediction="v")
+    denoiser = Denoiser(config, schedule.alphas_cumprod).eval()
+    save_own_model(tmp_path / "m", denoiser, 100, "cosine", humanml3d_normaliser(), TextEncoderSpec("minilm", "minilm"))
+    loaded = load_model(tmp_path / "m")
+    assert loaded.denoiser.config.prediction == "v"
+    inputs = random_input(loaded)
+    with torch.no_grad():
+        assert torch.equal(loaded.denoiser(*inputs), denoiser(*inputs))
+    with pytest.raises(ValueError, match="needs the noise schedule"):
+        Denoiser(config)
 
 
 def test_own_format_with_a_bad_description_is_named(tmp_path: Path) -> None:

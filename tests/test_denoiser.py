@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
+import math
 
 import pytest
 import torch
 
+from momo_tools.diffusion.schedule import make_schedule
 from momo_tools.model.attention import CapturingAttention, MixedAttention
 from momo_tools.model.config import TOKEN_MODES, DenoiserConfig
 from momo_tools.model.denoiser import Denoiser
@@ -85,3 +88,25 @@ def test_two_followers_are_concatenated_with_their_own_masks() -> None:
     assert keys.shape[1] == 12
     assert float(capture.record["maps"][3, :, :, 4:6].abs().max()) == 0.0
     assert float(capture.record["maps"][3, :, :, 6:12].sum()) > 0.0
+
+
+def test_a_v_prediction_denoiser_keeps_its_input_at_low_noise() -> None:
+    """x0 = sqrt(alpha_bar) x_t - sqrt(1 - alpha_bar) v: at t = 0 the estimate is the input give or take 2.5% of the
+    network's output; at the last step it is almost the network's output alone."""
+    schedule = make_schedule("cosine", 100)
+    torch.manual_seed(0)
+    config = DenoiserConfig(width=32, layers=2, ff_size=64, token_dim=24, sentence_dim=16)
+    x0_model = Denoiser(config).eval()
+    v_model = Denoiser(dataclasses.replace(config, prediction="v"), schedule.alphas_cumprod).eval()
+    v_model.load_state_dict(x0_model.state_dict())
+    x, _, text, mask = inputs()
+    for t in (0, 50, 99):
+        timesteps = torch.full((len(x),), t)
+        with torch.no_grad():
+            network_output = x0_model(x, timesteps, text, mask)
+            estimate = v_model(x, timesteps, text, mask)
+        alpha_bar = schedule.alpha_bar(t)
+        expected = math.sqrt(alpha_bar) * x - math.sqrt(1 - alpha_bar) * network_output
+        assert torch.allclose(estimate, expected, atol=1e-5)
+        if t == 0:
+            assert (estimate - x).abs().max() < 0.03 * network_output.abs().max()

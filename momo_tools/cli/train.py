@@ -19,6 +19,9 @@ def train(
     layers: Annotated[Optional[int], typer.Option(help="Transformer layers.")] = None,
     width: Annotated[Optional[int], typer.Option(help="Model width.")] = None,
     ff_size: Annotated[Optional[int], typer.Option(help="Feed-forward width.")] = None,
+    prediction: Annotated[Optional[str], typer.Option(help="x0 (MDM's, the default) or v (keeps unseen motions at low "
+                                                           "noise; see MODEL_CARD.md).")] = None,
+    init: Annotated[Optional[Path], typer.Option(help="Start from this momo model's weights (same shape).")] = None,
     steps: Annotated[Optional[int], typer.Option(help="Total training steps.")] = None,
     batch: Annotated[Optional[int], typer.Option(help="Clips per step (per process under torchrun).")] = None,
     lr: Annotated[Optional[float], typer.Option(help="AdamW learning rate.")] = None,
@@ -45,12 +48,13 @@ def train(
         raise typer.Exit(1) from None
     model_values = {"token_dim": 384, "sentence_dim": 384, "layers": 4, "width": 256, "ff_size": 1024}
     model_values |= settings_file.get("model", {})
-    model_values |= {k: v for k, v in dict(arch=arch, layers=layers, width=width, ff_size=ff_size).items() if v is not None}
+    model_values |= {k: v for k, v in dict(arch=arch, layers=layers, width=width, ff_size=ff_size,
+                                                    prediction=prediction).items() if v is not None}
     if model_values.get("arch") == "encoder":
         model_values.setdefault("memory", "none")
     train_values = settings_file.get("train", {}) | {
         k: v for k, v in dict(steps=steps, batch=batch, lr=lr, max_frames=max_frames, bf16=bf16, seed=seed,
-                              save_every=save_every).items() if v is not None}
+                              save_every=save_every, init=str(init) if init else None).items() if v is not None}
     try:
         model = DenoiserConfig(**model_values)
         settings = TrainSettings(**train_values)

@@ -243,7 +243,10 @@ def load_own_model(folder: Path) -> MotionModel:
         state, mean, std = weights["state_dict"], weights["mean"], weights["std"]
     except Exception as error:
         raise InputError(weights_path, f"not a readable momo weights file ({type(error).__name__}: {error})") from None
-    denoiser = Denoiser(config)
+    try:
+        denoiser = Denoiser(config, schedule.alphas_cumprod)
+    except ValueError as error:
+        raise InputError(description_path, f"bad model description ({error})") from None
     _load_weights(denoiser, state, weights_path)
     digest = hashlib.sha256(description_path.read_bytes())
     digest.update(weights_path.read_bytes())

@@ -16,6 +16,12 @@ class DenoiserConfig:
     has no cross-attention and conditions only through the leading token. `leading` and `memory` say what the leading
     token and the cross-attention memory are made of (the published `emb_trans_dec = cls_<leading>_cross_<memory>`):
     nothing, the timestep embedding, timestep + text, or text alone.
+
+    `prediction` says what the network's output is. "x0" (MDM, MoMo, every published checkpoint): the clean motion.
+    "v" (Salimans & Ho 2022): v = sqrt(alpha_bar) eps - sqrt(1 - alpha_bar) x0, read back as
+    x0 = sqrt(alpha_bar) x_t - sqrt(1 - alpha_bar) v, so at low noise the estimate is mostly its own input. A model
+    trained on a few thousand clips in x0 snaps an unseen motion to the training clips even at the lowest noise level
+    (what made inversion miss by 7 cm); in v it cannot. Either way the denoiser returns the x0 estimate.
     """
 
     arch: Literal["decoder", "encoder"] = "decoder"
@@ -31,8 +37,11 @@ class DenoiserConfig:
     sentence_dim: int | None = 512
     mask_frames: bool = True
     max_positions: int = 1000
+    prediction: Literal["x0", "v"] = "x0"
 
     def __post_init__(self) -> None:
+        if self.prediction not in ("x0", "v"):
+            raise ValueError(f"unknown prediction {self.prediction!r} (x0 or v)")
         if self.arch not in ("decoder", "encoder"):
             raise ValueError(f"unknown architecture {self.arch!r} (decoder or encoder)")
         for name in ("leading", "memory"):

@@ -1,4 +1,4 @@
-"""The MDM / MoMo denoiser: a transformer over [leading token; motion frames] that predicts the clean motion x0.
+"""The MDM / MoMo denoiser: a transformer over [leading token; motion frames] that estimates the clean motion x0.
 
 Reads top to bottom: sinusoidal positions, the timestep embedding, the two layer kinds (post-norm, exact GELU), and
 the model. Tensors are batch first: motions are [B, T, F] (F = 263 HumanML3D features, normalised), frame masks
@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
@@ -78,9 +79,16 @@ class DecoderLayer(nn.Module):
 
 
 class Denoiser(nn.Module):
-    def __init__(self, config: DenoiserConfig) -> None:
+    def __init__(self, config: DenoiserConfig, alphas_cumprod: Sequence[float] | None = None) -> None:
+        """`alphas_cumprod` (the noise schedule's alpha_bar_t) is needed when the network predicts v."""
         super().__init__()
         self.config = config
+        if config.prediction == "v":
+            if alphas_cumprod is None:
+                raise ValueError("a v-prediction denoiser needs the noise schedule (alphas_cumprod)")
+            alpha_bar = torch.as_tensor(np.asarray(alphas_cumprod, dtype=np.float32))
+            self.register_buffer("signal", alpha_bar.sqrt(), persistent=False)
+            self.register_buffer("noise_level", (1 - alpha_bar).sqrt(), persistent=False)
         d = config.width
         self.input_proj = nn.Linear(config.n_features, d)
         self.register_buffer("positions", sinusoidal_positions(config.max_positions, d), persistent=False)
@@ -102,7 +110,7 @@ class Denoiser(nn.Module):
         frame_mask: Tensor,
         self_attention: Sequence[AttentionProcessor | None] | None = None,
     ) -> Tensor:
-        """Predict x0 from x_t [B, T, F] at `timesteps` [B].
+        """Estimate x0 from x_t [B, T, F] at `timesteps` [B].
 
         `self_attention[i]` is the processor for layer i's self-attention (None = plain), e.g. MoMo's mixed attention
         inside a transfer window.
@@ -125,7 +133,10 @@ class Denoiser(nn.Module):
             h = layer(h, padding, memory, memory_padding, processor)
         if leading is not None:
             h = h[:, 1:]
-        return self.output_proj(h)
+        output = self.output_proj(h)
+        if self.config.prediction == "x0":
+            return output
+        return self.signal[timesteps, None, None] * x - self.noise_level[timesteps, None, None] * output
 
     def _leading_token(self, time: Tensor, text: TextFeatures) -> Tensor | None:
         mode = self.config.leading

@@ -1,9 +1,11 @@
-"""The training loop: x0-prediction diffusion training with condition dropout, AdamW, EMA and atomic checkpoints.
+"""The training loop: diffusion training (x0 or v prediction) with condition dropout, AdamW, EMA and atomic
+checkpoints.
 
 A run folder holds `settings.json` (model shape and training settings), `state.pt` (step, weights, EMA weights,
 optimiser; written atomically every `save_every` steps), `model/` (the EMA weights in momo's own model format, what
 `--model` takes) and `loss.csv`. Each step's randomness is seeded by (seed, step, rank), so `resume` continues
-bit for bit. Under torchrun (WORLD_SIZE > 1) the model is wrapped in DistributedDataParallel and rank 0 writes.
+bit for bit. `init` starts a new run from another model's weights (same shape; the prediction may differ, e.g. to
+turn an x0 model into a v model). Under torchrun (WORLD_SIZE > 1) the model is wrapped in DistributedDataParallel and rank 0 writes.
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ import torch.distributed as dist
 from torch import Tensor
 
 from momo_tools.diffusion.schedule import make_schedule
-from momo_tools.io.checkpoint import save_own_model
+from momo_tools.io.checkpoint import load_own_model, save_own_model
 from momo_tools.model.config import DenoiserConfig
 from momo_tools.model.denoiser import Denoiser
 from momo_tools.model.motion_model import Normaliser, TextEncoderSpec
@@ -51,6 +53,7 @@ class TrainSettings:
     seed: int = 0
     save_every: int = 500
     log_every: int = 25
+    init: str | None = None  # a momo model folder whose weights the run starts from
 
 
 @dataclass(frozen=True)
@@ -81,7 +84,9 @@ def train(data_dir: str | Path, run_dir: str | Path, model: DenoiserConfig, sett
     schedule = make_schedule(settings.noise_schedule, settings.diffusion_steps)
     alpha_bar = torch.tensor(schedule.alphas_cumprod, dtype=torch.float32)
     torch.manual_seed(settings.seed)
-    denoiser = Denoiser(model)
+    denoiser = Denoiser(model, schedule.alphas_cumprod)
+    if settings.init and not resume:
+        _load_initial_weights(denoiser, Path(settings.init))
     ema = copy.deepcopy(denoiser).requires_grad_(False)
     optimiser = torch.optim.AdamW(denoiser.parameters(), lr=settings.lr, weight_decay=settings.weight_decay)
     step = 0
@@ -141,13 +146,28 @@ def _train_step(network: torch.nn.Module, encoder: PromptEncoder, clips, normali
     with torch.autocast("cpu" if not torch.cuda.is_available() else "cuda", dtype=torch.bfloat16, enabled=settings.bf16):
         prediction = network(x_t, t, text, mask)
     prediction = prediction.float()
-    valid = mask[:, :, None].float()
-    loss = ((prediction - x0) ** 2 * valid).sum() / (valid.sum() * x0.shape[2])
+    # errors in the units of the network's output: x0 as it is; v = x0 error / sqrt(1 - alpha_bar)
+    weight = 1 / (1 - level) if network_prediction(network) == "v" else torch.ones_like(level)
+    valid = mask[:, :, None].float() * weight
+    loss = ((prediction - x0) ** 2 * valid).sum() / (mask.sum() * x0.shape[2])
     if settings.velocity_weight:
-        moving = (mask[:, 1:] & mask[:, :-1])[:, :, None].float()
-        velocity_error = (prediction.diff(dim=1) - x0.diff(dim=1)) ** 2 * moving
+        moving = (mask[:, 1:] & mask[:, :-1])[:, :, None]
+        velocity_error = (prediction.diff(dim=1) - x0.diff(dim=1)) ** 2 * (moving.float() * weight)
         loss = loss + settings.velocity_weight * velocity_error.sum() / (moving.sum() * x0.shape[2])
     return loss
+
+
+def network_prediction(network: torch.nn.Module) -> str:
+    """"x0" or "v", through a DistributedDataParallel wrapper too."""
+    return getattr(network, "module", network).config.prediction
+
+
+def _load_initial_weights(denoiser: Denoiser, folder: Path) -> None:
+    source = load_own_model(folder).denoiser
+    try:
+        denoiser.load_state_dict(source.state_dict())
+    except RuntimeError as error:
+        raise ValueError(f"{folder}: its weights do not fit this run's model shape ({str(error).splitlines()[0]})") from None
 
 
 def _drop_conditions(text: TextFeatures, probability: float) -> TextFeatures:
