@@ -21,7 +21,8 @@ class DenoiserConfig:
     "v" (Salimans & Ho 2022): v = sqrt(alpha_bar) eps - sqrt(1 - alpha_bar) x0, read back as
     x0 = sqrt(alpha_bar) x_t - sqrt(1 - alpha_bar) v, so at low noise the estimate is mostly its own input. A model
     trained on a few thousand clips in x0 snaps an unseen motion to the training clips even at the lowest noise level
-    (what made inversion miss by 7 cm); in v it cannot. Either way the denoiser returns the x0 estimate.
+    (what made inversion miss by 7 cm); in v its estimate there stays close to its input. Either way the denoiser
+    returns the x0 estimate.
     """
 
     arch: Literal["decoder", "encoder"] = "decoder"

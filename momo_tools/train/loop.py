@@ -5,7 +5,8 @@ A run folder holds `settings.json` (model shape and training settings), `state.p
 optimiser; written atomically every `save_every` steps), `model/` (the EMA weights in momo's own model format, what
 `--model` takes) and `loss.csv`. Each step's randomness is seeded by (seed, step, rank), so `resume` continues
 bit for bit. `init` starts a new run from another model's weights (same shape; the prediction may differ, e.g. to
-turn an x0 model into a v model). Under torchrun (WORLD_SIZE > 1) the model is wrapped in DistributedDataParallel and rank 0 writes.
+turn an x0 model into a v model). Under torchrun (WORLD_SIZE > 1) the model is wrapped in DistributedDataParallel
+and rank 0 writes.
 """
 
 from __future__ import annotations
@@ -147,7 +148,7 @@ def _train_step(network: torch.nn.Module, encoder: PromptEncoder, clips, normali
         prediction = network(x_t, t, text, mask)
     prediction = prediction.float()
     # errors in the units of the network's output: x0 as it is; v = x0 error / sqrt(1 - alpha_bar)
-    weight = 1 / (1 - level) if network_prediction(network) == "v" else torch.ones_like(level)
+    weight = 1 / (1 - level) if _prediction(network) == "v" else torch.ones_like(level)
     valid = mask[:, :, None].float() * weight
     loss = ((prediction - x0) ** 2 * valid).sum() / (mask.sum() * x0.shape[2])
     if settings.velocity_weight:
@@ -157,7 +158,7 @@ def _train_step(network: torch.nn.Module, encoder: PromptEncoder, clips, normali
     return loss
 
 
-def network_prediction(network: torch.nn.Module) -> str:
+def _prediction(network: torch.nn.Module) -> str:
     """"x0" or "v", through a DistributedDataParallel wrapper too."""
     return getattr(network, "module", network).config.prediction
 
