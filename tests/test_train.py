@@ -19,6 +19,7 @@ from momo_tools.convert import convert_file
 from momo_tools.io.checkpoint import load_model
 from momo_tools.model.config import DenoiserConfig
 from momo_tools.model.motion_model import TextEncoderSpec
+from momo_tools.train.bandai_captions import captions_for
 from momo_tools.train.data import load_training_folder, normaliser_from_clips
 from momo_tools.train.loop import TrainSettings, train
 
@@ -61,6 +62,16 @@ def test_group_averaged_std_and_captions(data: Path) -> None:
     assert np.unique(normaliser.std[4:67]).size == 1 and np.unique(normaliser.std[259:263]).size == 1
     frames = np.concatenate([c.features for c in clips])
     assert np.allclose(normaliser.mean, frames.mean(axis=0), atol=1e-5)
+
+
+def test_bandai_captions_come_from_the_name_and_mirror_with_the_clip() -> None:
+    assert captions_for("dataset-2_walk-turn-left_elderly_041")[0] == "an elderly person walks while turning left"
+    assert captions_for("Mdataset-2_walk-turn-left_elderly_041") == [
+        "an elderly person walks while turning right", "an old person walks while turning right like an elderly person",
+        "a person walking and turning right like an elderly person"]
+    assert captions_for("Mdataset-2_wave-right-hand_happy_003")[0] == "a happy person waves the left hand"
+    with pytest.raises(ValueError, match="dataset-2_fly_elderly_001: not a known"):
+        captions_for("dataset-2_fly_elderly_001")
 
 
 def test_a_tiny_model_reduces_its_loss(data: Path, tmp_path: Path) -> None:

@@ -1,7 +1,8 @@
 """Plain-English captions for Bandai-Namco Research Motion clips, from their file names.
 
 `dataset-2_walk-turn-left_elderly_041` -> "an elderly person walks while turning left", and a few other phrasings,
-so that a text encoder sees varied wording for each (content, style).
+so that a text encoder sees varied wording for each (content, style). A mirrored copy (`M` + name, as
+`momo convert --mirror` writes it) gets the same captions with left and right swapped.
 """
 
 from __future__ import annotations
@@ -10,6 +11,7 @@ import re
 from pathlib import Path
 
 from momo_tools.io.atomic import save_text
+from momo_tools.motion.mirror import mirror_caption
 
 # content -> (present tense, gerund) phrases
 CONTENTS = {
@@ -68,6 +70,8 @@ NAME = re.compile(r"dataset-\d+_(?P<content>[a-z-]+)_(?P<style>[a-z-]+)_\d+")
 
 def captions_for(name: str) -> list[str]:
     """Three phrasings for a clip name; raises ValueError for a name or label this table does not know."""
+    if name.startswith("M"):
+        return [mirror_caption(caption) for caption in captions_for(name[1:])]
     match = NAME.fullmatch(name)
     if not match or match["content"] not in CONTENTS or match["style"] not in STYLES:
         raise ValueError(f"{name}: not a known dataset-N_<content>_<style>_<take> name")
