@@ -58,7 +58,6 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--train-features", type=Path, default=None,
                         help="the features folder the model was trained on (every 100th clip is used)")
     args = parser.parse_args(argv)
-    torch.manual_seed(0)
     runtime = open_runtime(args.model, device="cpu")
     clips = sorted(args.dataset.glob("*.bvh"))
     held_out = [motion(clips[i]) for i in np.random.default_rng(0).choice(len(clips), 30, replace=False)]

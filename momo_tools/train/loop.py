@@ -148,7 +148,7 @@ def _train_step(network: torch.nn.Module, encoder: PromptEncoder, clips, normali
         prediction = network(x_t, t, text, mask)
     prediction = prediction.float()
     # errors in the units of the network's output: x0 as it is; v = x0 error / sqrt(1 - alpha_bar)
-    weight = 1 / (1 - level) if _prediction(network) == "v" else torch.ones_like(level)
+    weight = 1 / (1 - level) if _prediction(network) == "v" else 1.0
     valid = mask[:, :, None].float() * weight
     loss = ((prediction - x0) ** 2 * valid).sum() / (mask.sum() * x0.shape[2])
     if settings.velocity_weight:
