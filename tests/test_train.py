@@ -106,6 +106,15 @@ def test_a_run_started_from_a_model_continues_from_its_weights(data: Path, tmp_p
                     SPEC, make_encoder)
     assert started.losses[0] < 0.7 * scratch.losses[0]
     assert json.loads((tmp_path / "started" / "settings.json").read_text())["train"]["init"].endswith("first/model")
+    fewer = tmp_path / "fewer"
+    shutil.copytree(data, fewer)
+    (fewer / "new_joint_vecs" / "clip0.npy").unlink()
+    tuned = train(fewer, tmp_path / "tuned", TINY, settings(steps=5, init=str(tmp_path / "first" / "model")), SPEC,
+                  make_encoder)
+    assert tuned.steps == 5
+    first, fine_tuned = (load_model(tmp_path / name / "model").normaliser for name in ("first", "tuned"))
+    assert np.array_equal(fine_tuned.mean, first.mean), "fine-tuning on other data keeps the units the weights know"
+    assert not np.allclose(normaliser_from_clips(load_training_folder(fewer)).mean, first.mean)
     with pytest.raises(ValueError, match="first/model: its weights do not fit"):
         train(data, tmp_path / "wide", dataclasses.replace(TINY, width=64), settings(init=str(tmp_path / "first" / "model")),
               SPEC, make_encoder)

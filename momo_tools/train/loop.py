@@ -4,8 +4,8 @@ checkpoints.
 A run folder holds `settings.json` (model shape and training settings), `state.pt` (step, weights, EMA weights,
 optimiser; written atomically every `save_every` steps), `model/` (the EMA weights in momo's own model format, what
 `--model` takes) and `loss.csv`. Each step's randomness is seeded by (seed, step, rank), so `resume` continues
-bit for bit. `init` starts a new run from another model's weights (same shape; the prediction may differ, e.g. to
-turn an x0 model into a v model). Under torchrun (WORLD_SIZE > 1) the model is wrapped in DistributedDataParallel
+bit for bit. `init` starts a new run from another model's weights and normalisation statistics (same shape; the
+prediction may differ, e.g. to turn an x0 model into a v model). Under torchrun (WORLD_SIZE > 1) the model is wrapped in DistributedDataParallel
 and rank 0 writes.
 """
 
@@ -33,7 +33,7 @@ from momo_tools.model.denoiser import Denoiser
 from momo_tools.model.motion_model import Normaliser, TextEncoderSpec
 from momo_tools.model.text_encoders import PromptEncoder
 from momo_tools.model.text_features import TextFeatures
-from momo_tools.train.data import draw_batch, load_training_folder, normaliser_from_clips
+from momo_tools.train.data import Clip, draw_batch, load_training_folder, normaliser_from_clips
 
 
 @dataclass(frozen=True)
@@ -81,7 +81,7 @@ def train(data_dir: str | Path, run_dir: str | Path, model: DenoiserConfig, sett
         _write_json(run_dir / "settings.json", {"model": model.to_json(), "train": asdict(settings),
                                                 "text_encoder": asdict(text_encoder)})
     clips = load_training_folder(data_dir)
-    normaliser = normaliser_from_clips(clips)
+    normaliser = _run_normaliser(run_dir, clips, settings, resume)
     schedule = make_schedule(settings.noise_schedule, settings.diffusion_steps)
     alpha_bar = torch.tensor(schedule.alphas_cumprod, dtype=torch.float32)
     torch.manual_seed(settings.seed)
@@ -161,6 +161,16 @@ def _train_step(network: torch.nn.Module, encoder: PromptEncoder, clips, normali
 def _prediction(network: torch.nn.Module) -> str:
     """"x0" or "v", through a DistributedDataParallel wrapper too."""
     return getattr(network, "module", network).config.prediction
+
+
+def _run_normaliser(run_dir: Path, clips: list[Clip], settings: TrainSettings, resume: bool) -> Normaliser:
+    """A resumed run keeps the statistics it saved; a run started from a model keeps that model's, the units its
+    weights were trained in (fine-tuning on other data would otherwise shift every input); a new run computes them."""
+    if resume:
+        return load_own_model(run_dir / "model").normaliser
+    if settings.init:
+        return load_own_model(Path(settings.init)).normaliser
+    return normaliser_from_clips(clips)
 
 
 def _load_initial_weights(denoiser: Denoiser, folder: Path) -> None:
