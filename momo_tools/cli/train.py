@@ -21,7 +21,8 @@ def train(
     ff_size: Annotated[Optional[int], typer.Option(help="Feed-forward width.")] = None,
     prediction: Annotated[Optional[str], typer.Option(help="x0 (MDM's, the default) or v (keeps unseen motions at low "
                                                            "noise; see MODEL_CARD.md).")] = None,
-    init: Annotated[Optional[Path], typer.Option(help="Start from this momo model's weights and normalisation statistics (same shape).")] = None,
+    init: Annotated[Optional[Path], typer.Option(help="Start from this momo model's weights and normalisation "
+                                                      "statistics (same shape).")] = None,
     steps: Annotated[Optional[int], typer.Option(help="Total training steps.")] = None,
     batch: Annotated[Optional[int], typer.Option(help="Clips per step (per process under torchrun).")] = None,
     lr: Annotated[Optional[float], typer.Option(help="AdamW learning rate.")] = None,

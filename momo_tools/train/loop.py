@@ -5,8 +5,8 @@ A run folder holds `settings.json` (model shape and training settings), `state.p
 optimiser; written atomically every `save_every` steps), `model/` (the EMA weights in momo's own model format, what
 `--model` takes) and `loss.csv`. Each step's randomness is seeded by (seed, step, rank), so `resume` continues
 bit for bit. `init` starts a new run from another model's weights and normalisation statistics (same shape; the
-prediction may differ, e.g. to turn an x0 model into a v model). Under torchrun (WORLD_SIZE > 1) the model is wrapped in DistributedDataParallel
-and rank 0 writes.
+prediction may differ, e.g. to turn an x0 model into a v model). Under torchrun (WORLD_SIZE > 1) the model is
+wrapped in DistributedDataParallel and rank 0 writes.
 """
 
 from __future__ import annotations
