@@ -30,7 +30,7 @@ from momo_tools.diffusion.schedule import make_schedule
 from momo_tools.io.checkpoint import load_own_model, save_own_model
 from momo_tools.model.config import DenoiserConfig
 from momo_tools.model.denoiser import Denoiser
-from momo_tools.model.motion_model import Normaliser, TextEncoderSpec
+from momo_tools.model.motion_model import MotionModel, Normaliser, TextEncoderSpec
 from momo_tools.model.text_encoders import PromptEncoder
 from momo_tools.model.text_features import TextFeatures
 from momo_tools.train.data import Clip, draw_batch, load_training_folder, normaliser_from_clips
@@ -81,13 +81,14 @@ def train(data_dir: str | Path, run_dir: str | Path, model: DenoiserConfig, sett
         _write_json(run_dir / "settings.json", {"model": model.to_json(), "train": asdict(settings),
                                                 "text_encoder": asdict(text_encoder)})
     clips = load_training_folder(data_dir)
-    normaliser = _run_normaliser(run_dir, clips, settings, resume)
+    initial = load_own_model(Path(settings.init)) if settings.init and not resume else None
+    normaliser = _run_normaliser(run_dir, clips, initial, resume)
     schedule = make_schedule(settings.noise_schedule, settings.diffusion_steps)
     alpha_bar = torch.tensor(schedule.alphas_cumprod, dtype=torch.float32)
     torch.manual_seed(settings.seed)
     denoiser = Denoiser(model, schedule.alphas_cumprod)
-    if settings.init and not resume:
-        _load_initial_weights(denoiser, Path(settings.init))
+    if initial:
+        _load_initial_weights(denoiser, initial, Path(settings.init))
     ema = copy.deepcopy(denoiser).requires_grad_(False)
     optimiser = torch.optim.AdamW(denoiser.parameters(), lr=settings.lr, weight_decay=settings.weight_decay)
     step = 0
@@ -163,20 +164,19 @@ def _prediction(network: torch.nn.Module) -> str:
     return getattr(network, "module", network).config.prediction
 
 
-def _run_normaliser(run_dir: Path, clips: list[Clip], settings: TrainSettings, resume: bool) -> Normaliser:
+def _run_normaliser(run_dir: Path, clips: list[Clip], initial: MotionModel | None, resume: bool) -> Normaliser:
     """A resumed run keeps the statistics it saved; a run started from a model keeps that model's, the units its
     weights were trained in (fine-tuning on other data would otherwise shift every input); a new run computes them."""
     if resume:
         return load_own_model(run_dir / "model").normaliser
-    if settings.init:
-        return load_own_model(Path(settings.init)).normaliser
+    if initial:
+        return initial.normaliser
     return normaliser_from_clips(clips)
 
 
-def _load_initial_weights(denoiser: Denoiser, folder: Path) -> None:
-    source = load_own_model(folder).denoiser
+def _load_initial_weights(denoiser: Denoiser, initial: MotionModel, folder: Path) -> None:
     try:
-        denoiser.load_state_dict(source.state_dict())
+        denoiser.load_state_dict(initial.denoiser.state_dict())
     except RuntimeError as error:
         raise ValueError(f"{folder}: its weights do not fit this run's model shape ({str(error).splitlines()[0]})") from None
 
