@@ -6,15 +6,16 @@ Folder layout (as HumanML3D): `new_joint_vecs/<name>.npy` (T-1, 263) float32, `n
 
 from __future__ import annotations
 
+import json
 import sys
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from momo_tools.errors import InputError
-from momo_tools.io.atomic import save_npy, save_text
+from momo_tools.io.atomic import remove_stale_parts, save_npy, save_text
 from momo_tools.io.captions import sidecar_path
 from momo_tools.io.motion_in import (
     AMASS_SUFFIX,
@@ -23,6 +24,14 @@ from momo_tools.io.motion_in import (
     LoadOptions,
     load_motion,
     motion_kind,
+)
+from momo_tools.io.outputs import (
+    check_writable,
+    file_sha256,
+    is_current,
+    output_hashes,
+    read_record,
+    refuse_inputs_as_outputs,
 )
 from momo_tools.motion.humanml3d import CodecError, joints_to_features, recover_from_ric
 from momo_tools.motion.mirror import mirror_caption, mirror_joints
@@ -42,6 +51,7 @@ class ConvertResult:
     job: ConvertJob
     status: str  # "written", "skipped" or "failed"
     message: str
+    records: dict = field(default_factory=dict)  # provenance of what was written, by output name
 
 
 def motion_name(path: Path) -> str:
@@ -105,56 +115,157 @@ def select_shard(jobs: list[ConvertJob], shard: tuple[int, int] | None) -> list[
     return jobs if shard is None else jobs[shard[0]::shard[1]]
 
 
+MANIFEST = "momo-convert.json"  # a folder's provenance: {"motions": {name: record}}
+
+
 def _outputs(out: Path, name: str) -> list[Path]:
     return [out / "new_joint_vecs" / f"{name}.npy", out / "new_joints" / f"{name}.npy"]
 
 
-def _is_fresh(outputs: list[Path], source: Path) -> bool:
-    return all(p.is_file() and p.stat().st_mtime >= source.stat().st_mtime for p in outputs)
+def conversion_record(source: Path, options: LoadOptions, *, mirrored: bool = False, caption: str | None = None,
+                      ) -> dict:
+    """What an output of `source` depends on: the input's content, every reading option, the toolkit version."""
+    from momo_tools import __version__
+
+    joint_map = options.joint_map
+    return {
+        "toolkit_version": __version__,
+        "source_sha256": file_sha256(source),
+        "options": {"joint_map": file_sha256(joint_map) if joint_map and Path(joint_map).is_file() else None,
+                    "scale": options.scale, "up": options.up, "fps": options.fps,
+                    "trim": list(options.trim) if options.trim else None,
+                    "body_models": str(options.body_models) if options.body_models else None},
+        "mirrored": mirrored,
+        "caption": caption,
+    }
 
 
-def _write_motion(out: Path, name: str, features: np.ndarray, caption: str | None) -> None:
+def sidecar_of(out: Path) -> Path:
+    """`x.npy` -> `x.json`: the provenance of a single-file conversion."""
+    return out.with_suffix(".json")
+
+
+def convert_single(source: Path, out: Path, options: LoadOptions, force: bool = False) -> tuple[bool, list[str], int]:
+    """Convert one file to `out` (.npy) unless its provenance sidecar says it is current: (written, notes, rows)."""
+    refuse_inputs_as_outputs([out, sidecar_of(out)], [source])
+    wanted = conversion_record(source, options)
+    if not force and is_current(read_record(sidecar_of(out)), wanted, [out], out.parent):
+        return False, ["up to date"], 0
+    check_writable(out)
+    features, notes = convert_file(source, options)
+    save_npy(out, features)
+    save_text(sidecar_of(out), json.dumps(wanted | {"outputs": output_hashes([out], out.parent)}, indent=2) + "\n")
+    return True, notes, len(features)
+
+
+def _write_motion(out: Path, name: str, features: np.ndarray, caption: str | None) -> list[Path]:
     vecs_path, joints_path = _outputs(out, name)
     save_npy(joints_path, recover_from_ric(features).astype(np.float32))
+    written = [joints_path]
     if caption is not None:
         save_text(out / "texts" / f"{name}.txt", caption + "\n")
-    save_npy(vecs_path, features)  # last, so a fresh features file means the set is complete
+        written.append(out / "texts" / f"{name}.txt")
+    save_npy(vecs_path, features)
+    return written + [vecs_path]
 
 
-def convert_job(job: ConvertJob, out: Path, options: LoadOptions, mirror: bool, force: bool) -> ConvertResult:
-    """Convert one file into the folder `out`; never raises for bad input (the result says what went wrong)."""
-    names = [job.name] + ([f"M{job.name}"] if mirror else [])
-    if not force and job.source.exists() and all(_is_fresh(_outputs(out, n), job.source) for n in names):
+def _expected(out: Path, name: str, caption: str | None) -> list[Path]:
+    return _outputs(out, name) + ([out / "texts" / f"{name}.txt"] if caption is not None else [])
+
+
+def convert_job(job: ConvertJob, out: Path, options: LoadOptions, mirror: bool, force: bool,
+                recorded: dict) -> ConvertResult:
+    """Convert one file into the folder `out`; never raises for bad input (the result says what went wrong).
+
+    `recorded` holds the folder manifest's records of this job's names; the job is skipped only when each matches
+    what this run would make (input content, options, toolkit version) and the outputs still hold what was written.
+    """
+    try:
+        mirror_caption_ = mirror_caption(job.caption) if mirror and job.caption else None
+        wanted = {job.name: conversion_record(job.source, options, caption=job.caption)}
+        if mirror:
+            wanted[f"M{job.name}"] = conversion_record(job.source, options, mirrored=True, caption=mirror_caption_)
+    except OSError as error:
+        return ConvertResult(job, "failed", f"{job.source}: cannot read: {error.strerror or error}")
+    if not force and all(is_current(recorded.get(name), record, _expected(out, name, record["caption"]), out)
+                         for name, record in wanted.items()):
         return ConvertResult(job, "skipped", "up to date")
     try:
         motion = load_motion(job.source, options)
-        _write_motion(out, job.name, _encode(job.source, motion.joints), job.caption)
-        if mirror:
-            mirrored = _encode(job.source, mirror_joints(motion.joints))
-            _write_motion(out, f"M{job.name}", mirrored, mirror_caption(job.caption) if job.caption else None)
+        records = {}
+        for name, record in wanted.items():
+            joints = mirror_joints(motion.joints) if record["mirrored"] else motion.joints
+            written = _write_motion(out, name, _encode(job.source, joints), record["caption"])
+            records[name] = record | {"outputs": output_hashes(written, out)}
     except InputError as error:
         return ConvertResult(job, "failed", str(error))
-    return ConvertResult(job, "written", "; ".join(motion.notes))
+    except OSError as error:
+        return ConvertResult(job, "failed", f"{error.filename or out}: cannot write: {error.strerror or error}")
+    return ConvertResult(job, "written", "; ".join(motion.notes), records)
+
+
+def _read_manifest(out: Path) -> dict:
+    manifest = read_record(out / MANIFEST) or {}
+    motions = manifest.get("motions")
+    return motions if isinstance(motions, dict) else {}
+
+
+def _stop_with_parent(parent: int) -> None:
+    """Worker initialiser: exit as soon as the parent process is gone (killed), so no orphan keeps writing."""
+    import os
+    import threading
+    import time
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(0.2)
+        os._exit(1)
+
+    threading.Thread(target=watch, daemon=True).start()
 
 
 def convert_to_folder(jobs: list[ConvertJob], out: Path, options: LoadOptions, *, mirror: bool = False,
                       force: bool = False, workers: int = 1, log=None) -> list[ConvertResult]:
     """Convert every job into a HumanML3D-layout folder, in `workers` processes; progress lines go to `log`."""
+    import os
+    import time
+
     log = log or sys.stderr  # looked up per call: a default bound at import would outlive a replaced stderr
-    results = []
+    out.mkdir(parents=True, exist_ok=True)
+    for folder in (out, out / "new_joint_vecs", out / "new_joints", out / "texts"):
+        remove_stale_parts(folder)
+    check_writable(out / MANIFEST)
+    manifest = _read_manifest(out)
+    results: list[ConvertResult] = []
+    saved = time.monotonic()
+
+    def save_manifest() -> None:
+        save_text(out / MANIFEST, json.dumps({"motions": dict(sorted(manifest.items()))}, indent=1) + "\n")
 
     def report(result: ConvertResult) -> None:
+        nonlocal saved
         results.append(result)
+        manifest.update(result.records)
+        if result.records and time.monotonic() - saved > 2.0:
+            save_manifest()
+            saved = time.monotonic()
         print(f"[{len(results)}/{len(jobs)}] {result.status} {result.job.name}: {result.message}", file=log, flush=True)
 
-    if workers > 1 and len(jobs) > 1:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            futures = [pool.submit(convert_job, job, out, options, mirror, force) for job in jobs]
-            for future in futures:
-                report(future.result())
-    else:
-        for job in jobs:
-            report(convert_job(job, out, options, mirror, force))
+    def recorded(job: ConvertJob) -> dict:
+        return {name: manifest[name] for name in (job.name, f"M{job.name}") if name in manifest}
+
+    try:
+        if workers > 1 and len(jobs) > 1:
+            with ProcessPoolExecutor(max_workers=workers, initializer=_stop_with_parent,
+                                     initargs=(os.getpid(),)) as pool:
+                futures = [pool.submit(convert_job, job, out, options, mirror, force, recorded(job)) for job in jobs]
+                for future in futures:
+                    report(future.result())
+        else:
+            for job in jobs:
+                report(convert_job(job, out, options, mirror, force, recorded(job)))
+    finally:
+        save_manifest()
     return results
 
 

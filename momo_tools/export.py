@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from momo_tools.errors import InputError
+from momo_tools.io.arrays import load_npy
 from momo_tools.io.bvh_write import BvhSkeleton, write_bvh
 from momo_tools.motion.body_ik import fitted_offsets, global_rotations, local_rotations
 from momo_tools.motion.humanml3d import recover_with_next_frame
@@ -40,10 +41,7 @@ class ExportedMotion:
 def read_export_input(path: str | Path) -> ExportedMotion:
     """Joints to export from a features `.npy` (T, 263) or a joints `.npy` (T, 22, 3), checked."""
     path = Path(path)
-    try:
-        array = np.load(path)
-    except (OSError, ValueError) as error:
-        raise InputError(path, f"not a readable .npy ({error})") from None
+    array = load_npy(path)
     if array.ndim == 2 and array.shape[1] == FEATURES:
         kind = "features"
     elif array.ndim == 3 and array.shape[1:] == (22, 3):

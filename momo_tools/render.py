@@ -8,7 +8,6 @@ motion in place; all panels share one scale, set by the largest body, and the fr
 
 from __future__ import annotations
 
-import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -16,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from momo_tools.errors import InputError
+from momo_tools.io.atomic import publish, temporary_path
 from momo_tools.motion.skeleton import humanml3d_skeleton
 
 FPS = 20.0
@@ -133,11 +133,10 @@ def render(clips: Sequence[Clip], out: str | Path, fps: float = FPS) -> int:
             raise RuntimeError("MP4 needs an ffmpeg: pip install 'momo-tools[video]', or write a .gif") from None
         matplotlib.rcParams["animation.ffmpeg_path"] = imageio_ffmpeg.get_ffmpeg_exe()
         writer = animation.FFMpegWriter(fps=fps)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.parent / f".{out.stem}.part{suffix}"  # the writers pick the format from the suffix
+    tmp = temporary_path(out, suffix)  # the writers pick the format from the suffix
     try:
         movie.save(str(tmp), writer=writer)
-        os.replace(tmp, out)
+        publish(tmp, out)
     finally:
         tmp.unlink(missing_ok=True)
         plt.close(figure)

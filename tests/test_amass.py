@@ -96,7 +96,9 @@ def test_amass_joints_match_hand_written_kinematics(tmp_path, layout):
 def test_smpl_72d_poses_with_a_pickled_neutral_model(tmp_path):
     v_template, shapedirs = write_body_model(tmp_path / "models" / "smpl" / "SMPL_NEUTRAL.pkl", parents=SMPL_PARENTS)
     poses, trans, betas = write_motion(tmp_path / "clip.npz", width=72, gender="neutral", fps=30.0)
-    motion = load_motion(tmp_path / "clip.npz", LoadOptions(body_models=tmp_path / "models"))
+    with pytest.raises(InputError, match="SMPL_NEUTRAL.pkl: is a pickle, which runs code.*--trust-pickle"):
+        load_motion(tmp_path / "clip.npz", LoadOptions(body_models=tmp_path / "models"))
+    motion = load_motion(tmp_path / "clip.npz", LoadOptions(body_models=tmp_path / "models", trust_pickle=True))
     expected = resample_linear(reference_joints(v_template, shapedirs, poses, trans, betas, SMPL_PARENTS), 30.0, 20.0)
     assert np.abs(motion.joints - expected).max() < 1e-6
 
@@ -126,3 +128,54 @@ def test_not_an_amass_file(tmp_path):
     np.savez(tmp_path / "other.npz", data=np.zeros(3))
     with pytest.raises(InputError, match="no poses"):
         load_motion(tmp_path / "other.npz")
+
+
+class _Payload:
+    """Unpickling this runs a command: what a malicious body model does."""
+
+    def __init__(self, marker):
+        self.marker = marker
+
+    def __reduce__(self):
+        return (open, (str(self.marker), "w"))
+
+
+def test_body_models_never_run_their_pickles_unless_trusted(tmp_path):
+    """A .pkl model and an .npz model with an object entry each carry a payload that creates a file when unpickled:
+    neither runs without --trust-pickle, and each is refused in one line saying why."""
+    write_motion(tmp_path / "clip.npz", width=72, gender="neutral", fps=30.0)
+    marker = tmp_path / "payload-ran"
+    pkl = tmp_path / "pkl" / "smpl" / "SMPL_NEUTRAL.pkl"
+    pkl.parent.mkdir(parents=True)
+    pkl.write_bytes(pickle.dumps({"v_template": _Payload(marker)}))
+    npz = tmp_path / "npz" / "smpl" / "SMPL_NEUTRAL.npz"
+    npz.parent.mkdir(parents=True)
+    np.savez(npz, v_template=np.array([_Payload(marker)], dtype=object))
+    for folder, problem in (("pkl", "is a pickle"), ("npz", "pickled \\(object\\) entries")):
+        with pytest.raises(InputError, match=problem + ".*--trust-pickle"):
+            load_motion(tmp_path / "clip.npz", LoadOptions(body_models=tmp_path / folder))
+    assert not marker.exists()
+
+
+@pytest.mark.parametrize("change, problem", [
+    ({"mocap_framerate": np.array([30.0, 60.0])}, "frame rate is an array"),
+    ({"mocap_framerate": np.array("fast")}, "frame rate holds"),
+    ({"mocap_framerate": np.array(0.0)}, "frame rate 0"),
+    ({"mocap_framerate": np.array(np.nan)}, "frame rate nan"),
+    ({"mocap_framerate": np.array(1e-6)}, "frame rate 1e-06"),
+    ({"poses": np.array([["a"] * 72])}, "poses holds"),
+    ({"gender": np.array("x" * 100)}, "gender"),
+])
+def test_bad_amass_fields_are_one_clear_error(tmp_path, change, problem):
+    write_motion(tmp_path / "clip.npz", width=72, gender="neutral", fps=30.0)
+    fields = dict(np.load(tmp_path / "clip.npz")) | change
+    np.savez(tmp_path / "bad.npz", **fields)
+    with pytest.raises(InputError, match=problem):
+        load_motion(tmp_path / "bad.npz", LoadOptions(body_models=tmp_path))
+
+
+def test_truncated_amass_zip(tmp_path):
+    write_motion(tmp_path / "clip.npz")
+    (tmp_path / "cut.npz").write_bytes((tmp_path / "clip.npz").read_bytes()[:500])
+    with pytest.raises(InputError, match="cut.npz: not a readable .npz"):
+        load_motion(tmp_path / "cut.npz")

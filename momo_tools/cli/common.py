@@ -1,7 +1,8 @@
-"""Options and error handling shared by the model commands (invert, generate, transfer)."""
+"""What the commands share: the options that read motion files, the model options, and error reporting."""
 
 from __future__ import annotations
 
+import math
 import os
 import sys
 from contextlib import contextmanager
@@ -10,16 +11,65 @@ from typing import Annotated, Iterator, Optional
 
 import typer
 
-ModelOption = Annotated[Optional[Path], typer.Option(help="A published checkpoint (.pt with args.json beside it) or a "
-                                                          "momo model folder. Default: the bundled model.")]
-TextFeaturesOption = Annotated[Optional[Path], typer.Option(help="Precomputed text features (.npz, text/<prompt>/...).")]
-DistilbertOption = Annotated[Optional[Path], typer.Option(help="Local DistilBERT folder (published MoMo checkpoints).")]
-ClipOption = Annotated[Optional[Path], typer.Option(help="OpenAI ViT-B-32.pt or a local Hugging Face CLIP folder.")]
-DeviceOption = Annotated[str, typer.Option(help="cpu, cuda, mps or auto.")]
-DtypeOption = Annotated[str, typer.Option(help="float32, or bf16 / fp16 autocast for the network (GPUs; bf16 on CPUs "
-                                               "with bf16 units).")]
-CacheOption = Annotated[Optional[Path], typer.Option(help="Noise cache folder (default $MOMO_CACHE or ~/.cache/momo/noise).")]
+# How motion files are read (convert, export, render, invert, transfer): one definition, so every command that reads
+# a BVH or AMASS file takes the options its error messages point to.
+JointMapOption = Annotated[Optional[Path], typer.Option(
+    "--joint-map", metavar="FILE", help="JSON map from SMPL joint names to the file's joint names, for a rig no "
+                                        "preset knows (see formats/joint_maps/).")]
+UpOption = Annotated[Optional[str], typer.Option(
+    "--up", metavar="AXIS", help="The file's up axis: y, z, or auto (where the head is above the pelvis). "
+                                 "Default: auto for BVH, y for joints.")]
+SourceFpsOption = Annotated[Optional[float], typer.Option(
+    "--fps", metavar="FPS", help="Source frame rate (default: the BVH header's, the AMASS file's; 20 for joints).")]
+ScaleOption = Annotated[Optional[float], typer.Option(
+    "--scale", metavar="M", help="Metres per file unit (default: detected from the leg length).")]
+TrimOption = Annotated[Optional[str], typer.Option(
+    "--trim", metavar="START:END", help="Source frames to keep (disables leading-frame detection).")]
+BodyModelsOption = Annotated[Optional[Path], typer.Option(
+    "--body-models", metavar="DIR", help="Folder of SMPL/SMPL-H/SMPL-X body models (AMASS input).")]
+TrustPickleOption = Annotated[bool, typer.Option(
+    "--trust-pickle", help="Allow body models stored as .pkl: a pickle is code, so only for files you trust.")]
+
+ModelOption = Annotated[Optional[Path], typer.Option(
+    metavar="PATH", help="A published checkpoint (.pt with args.json beside it) or a momo model folder. "
+                         "Default: the bundled model.")]
+TextFeaturesOption = Annotated[Optional[Path], typer.Option(
+    metavar="FILE", help="Precomputed text features (.npz, text/<prompt>/...).")]
+DistilbertOption = Annotated[Optional[Path], typer.Option(
+    metavar="DIR", help="Local DistilBERT folder (published MoMo checkpoints).")]
+ClipOption = Annotated[Optional[Path], typer.Option(
+    metavar="PATH", help="OpenAI ViT-B-32.pt or a local Hugging Face CLIP folder.")]
+DeviceOption = Annotated[str, typer.Option(metavar="DEVICE", help="cpu, cuda, mps or auto.")]
+DtypeOption = Annotated[str, typer.Option(metavar="DTYPE", help="float32, or bf16 / fp16 autocast for the network "
+                                                                "(GPUs; bf16 on CPUs with bf16 units).")]
+CacheOption = Annotated[Optional[Path], typer.Option(
+    metavar="DIR", help="Noise cache folder (default $MOMO_CACHE or ~/.cache/momo/noise).")]
 NoCacheOption = Annotated[bool, typer.Option("--no-cache", help="Neither read nor write the noise cache.")]
+
+
+def reading_options(joint_map: Path | None = None, up: str | None = None, fps: float | None = None,
+                    scale: float | None = None, trim: str | None = None, body_models: Path | None = None,
+                    trust_pickle: bool = False, fps_option: str = "--fps"):
+    """The `LoadOptions` the reading options describe, or a usage error naming the option that is wrong."""
+    from momo_tools.io.motion_in import LoadOptions, parse_trim
+
+    if up is not None and up not in ("y", "z", "auto"):
+        raise typer.BadParameter(f"must be y, z or auto, not {up!r}", param_hint="--up")
+    for value, name in ((fps, fps_option), (scale, "--scale")):
+        if value is not None and not (math.isfinite(value) and value > 0):
+            raise typer.BadParameter(f"must be a positive number, not {value:g}", param_hint=name)
+    try:
+        trim_range = parse_trim(trim) if trim else None
+    except ValueError as error:
+        raise typer.BadParameter(str(error), param_hint="--trim") from None
+    return LoadOptions(joint_map=joint_map, scale=scale, up=up, fps=fps, trim=trim_range, body_models=body_models,
+                       trust_pickle=trust_pickle)
+
+
+def positive_count(value: int, option: str) -> int:
+    if value < 1:
+        raise typer.BadParameter(f"must be at least 1, not {value}", param_hint=option)
+    return value
 
 
 def cache_folder(cache: Path | None, no_cache: bool) -> Path | None:
@@ -32,13 +82,19 @@ def cache_folder(cache: Path | None, no_cache: bool) -> Path | None:
 
 @contextmanager
 def reported(command: str) -> Iterator[None]:
-    """Turn a user's bad input into one line on stderr and exit status 1."""
+    """Turn a user's bad input, or a file system that refuses a write, into one line on stderr and exit status 1."""
     from momo_tools.errors import InputError
 
     try:
         yield
+    except typer.Exit:  # a RuntimeError, but the command's own exit
+        raise
     except (InputError, ValueError, RuntimeError, FileNotFoundError) as error:
         print(f"momo {command}: error: {error}", file=sys.stderr)
+        raise typer.Exit(1) from None
+    except OSError as error:  # disk full, read-only folder, permission denied
+        where = f"{error.filename}: " if error.filename else ""
+        print(f"momo {command}: error: {where}{error.strerror or error}", file=sys.stderr)
         raise typer.Exit(1) from None
 
 

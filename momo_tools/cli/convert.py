@@ -8,55 +8,42 @@ from typing import Annotated, Optional
 
 import typer
 
-from momo_tools.errors import InputError
-
-
-def _fail(message: str) -> typer.Exit:
-    print(f"momo convert: error: {message}", file=sys.stderr)
-    return typer.Exit(1)
+from momo_tools.cli.common import (BodyModelsOption, JointMapOption, ScaleOption, SourceFpsOption, TrimOption,
+                                   TrustPickleOption, UpOption, positive_count, reading_options, reported)
 
 
 def convert(
-    inputs: Annotated[list[Path], typer.Argument(help="BVH (.bvh, .bvh.gz), AMASS .npz, joints .npy (T, 22, 3), or folders of them.")],
-    out: Annotated[Path, typer.Option("-o", "--out", help="A .npy file (one input) or a folder (HumanML3D layout).")],
-    text: Annotated[Optional[str], typer.Option(help="Caption for every input (default: a .txt sidecar beside each).")] = None,
-    joint_map: Annotated[Optional[Path], typer.Option(help="JSON map from SMPL joint names to source joint names.")] = None,
-    scale: Annotated[Optional[float], typer.Option(help="Metres per file unit (default: detected from the leg length).")] = None,
-    up: Annotated[Optional[str], typer.Option(help="The file's up axis: y, z, or auto (where the head is above the "
-                                                   "pelvis). Default: auto for BVH, y for joints.")] = None,
-    fps: Annotated[Optional[float], typer.Option(help="Source frame rate (default: the BVH header's; 20 for joints).")] = None,
-    trim: Annotated[Optional[str], typer.Option(help="START:END source frames to keep (disables leading-frame detection).")] = None,
-    body_models: Annotated[Optional[Path], typer.Option(help="Folder of SMPL/SMPL-H/SMPL-X body models (AMASS input).")] = None,
-    mirror: Annotated[bool, typer.Option(help="Also write the left/right mirrored copy M<name>, as HumanML3D does.")] = False,
-    jobs: Annotated[int, typer.Option("--jobs", "-j", min=1, help="Parallel processes.")] = 1,
-    force: Annotated[bool, typer.Option(help="Rewrite outputs that are newer than their inputs.")] = False,
-    shard: Annotated[Optional[str], typer.Option(help="i/n: convert only every n-th input from the i-th (0-based), "
-                                                      "to split a corpus over machines.")] = None,
+    inputs: Annotated[list[Path], typer.Argument(metavar="INPUT", help="BVH (.bvh, .bvh.gz), AMASS .npz, joints "
+                                                                         ".npy (T, 22, 3), or folders of them.")],
+    out: Annotated[Path, typer.Option("-o", "--out", metavar="PATH", help="A .npy file (one input) or a folder "
+                                                                          "(HumanML3D layout).")],
+    text: Annotated[Optional[str], typer.Option(metavar="CAPTION", help="Caption for every input (default: a .txt "
+                                                                        "sidecar beside each).")] = None,
+    joint_map: JointMapOption = None, scale: ScaleOption = None, up: UpOption = None, fps: SourceFpsOption = None,
+    trim: TrimOption = None, body_models: BodyModelsOption = None, trust_pickle: TrustPickleOption = False,
+    mirror: Annotated[bool, typer.Option("--mirror", help="Also write the left/right mirrored copy M<name>, as "
+                                                          "HumanML3D does.")] = False,
+    jobs: Annotated[int, typer.Option("--jobs", "-j", metavar="N", help="Parallel processes.")] = 1,
+    force: Annotated[bool, typer.Option("--force", help="Convert again even where the outputs are current (same "
+                                                        "input content, options and toolkit version).")] = False,
+    shard: Annotated[Optional[str], typer.Option(metavar="I/N", help="Convert only every N-th input from the I-th "
+                                                                     "(0-based), to split a corpus over machines.")] = None,
 ) -> None:
-    """Convert motion files to HumanML3D 263-d features (20 fps), exactly as the published processing does."""
-    from momo_tools.convert import (
-        check_input_kind,
-        collect_jobs,
-        convert_file,
-        convert_to_folder,
-        parse_shard,
-        select_shard,
-    )
-    from momo_tools.io.atomic import save_npy
-    from momo_tools.io.motion_in import LoadOptions, parse_trim
+    """Convert motion files to HumanML3D 263-d features (20 fps), exactly as the published processing does.
 
-    if up not in (None, "y", "z", "auto"):
-        raise typer.BadParameter("must be y, z or auto", param_hint="--up")
-    try:
-        trim_range = parse_trim(trim) if trim else None
-    except ValueError as error:
-        raise typer.BadParameter(str(error), param_hint="--trim") from None
+    An output is skipped only when its provenance (a .json sidecar, or momo-convert.json in a folder) shows it was
+    made from the same input content with the same options by this toolkit version."""
+    from momo_tools.convert import check_input_kind, collect_jobs, convert_single, convert_to_folder, parse_shard, \
+        select_shard
+    from momo_tools.errors import InputError
+
+    options = reading_options(joint_map, up, fps, scale, trim, body_models, trust_pickle)
+    positive_count(jobs, "--jobs")
     try:
         shard_range = parse_shard(shard) if shard else None
     except ValueError as error:
         raise typer.BadParameter(str(error), param_hint="--shard") from None
-    options = LoadOptions(joint_map=joint_map, scale=scale, up=up, fps=fps, trim=trim_range, body_models=body_models)
-    try:
+    with reported("convert"):
         for item in inputs:
             check_input_kind(item)
         if out.suffix.lower() == ".npy":
@@ -64,20 +51,14 @@ def convert(
                 raise typer.BadParameter("a .npy output takes exactly one input file (and no --mirror); give a folder",
                                          param_hint="-o")
             source = inputs[0]
-            if not force and out.is_file() and out.stat().st_mtime >= source.stat().st_mtime:
-                print(f"{source}: up to date ({out})", file=sys.stderr)
-            else:
-                features, notes = convert_file(source, options)
-                save_npy(out, features)
-                print(f"{source}: {'; '.join(notes)}; {len(features)} rows", file=sys.stderr)
+            written, notes, rows = convert_single(source, out, options, force)
+            print(f"{source}: {'; '.join(notes)}" + (f"; {rows} rows" if written else f" ({out})"), file=sys.stderr)
             print(out)
             return
         job_list = select_shard(collect_jobs(inputs, text), shard_range)
-    except InputError as error:
-        raise _fail(str(error)) from None
-    if not job_list:
-        raise _fail(f"no motion files found in {', '.join(map(str, inputs))}")
-    results = convert_to_folder(job_list, out, options, mirror=mirror, force=force, workers=jobs)
+        if not job_list:
+            raise InputError(inputs[0], f"no motion files found in {', '.join(map(str, inputs))}")
+        results = convert_to_folder(job_list, out, options, mirror=mirror, force=force, workers=jobs)
     counts = {status: sum(r.status == status for r in results) for status in ("written", "skipped", "failed")}
     print(f"converted {counts['written']}, up to date {counts['skipped']}, failed {counts['failed']} -> {out}",
           file=sys.stderr)

@@ -10,15 +10,15 @@ import typer
 
 
 def export(
-    motion: Annotated[Path, typer.Argument(help="Features .npy (T, 263) from convert/generate/transfer, or joints "
+    motion: Annotated[Path, typer.Argument(metavar="MOTION", help="Features .npy (T, 263) from convert/generate/transfer, or joints "
                                                 "(T, 22, 3).")],
-    out: Annotated[Path, typer.Option("-o", "--out", help="The BVH file to write.")],
-    fps: Annotated[float, typer.Option(help="Frame rate of the BVH (the motion is resampled from 20 fps).")] = 20.0,
-    rotation_order: Annotated[str, typer.Option(help="Euler channel order of every joint, e.g. ZYX or XYZ.")] = "ZYX",
-    foot_lock: Annotated[bool, typer.Option(help="Hold each foot still where the features mark it in contact.")] = False,
-    skeleton: Annotated[Optional[Path], typer.Option(help="Write onto this BVH's skeleton (its joints, channels and "
+    out: Annotated[Path, typer.Option("-o", "--out", metavar="FILE", help="The BVH file to write.")],
+    fps: Annotated[float, typer.Option(metavar="FPS", help="Frame rate of the BVH (the motion is resampled from 20 fps).")] = 20.0,
+    rotation_order: Annotated[str, typer.Option(metavar="ORDER", help="Euler channel order of every joint, e.g. ZYX or XYZ.")] = "ZYX",
+    foot_lock: Annotated[bool, typer.Option("--foot-lock", help="Hold each foot still where the features mark it in contact.")] = False,
+    skeleton: Annotated[Optional[Path], typer.Option(metavar="FILE", help="Write onto this BVH's skeleton (its joints, channels and "
                                                          "rotation orders; unmapped joints keep their rest pose).")] = None,
-    joint_map: Annotated[Optional[Path], typer.Option(help="JSON map from SMPL joints to --skeleton's joints "
+    joint_map: Annotated[Optional[Path], typer.Option(metavar="FILE", help="JSON map from SMPL joints to --skeleton's joints "
                                                            "(default: a preset detected from its names).")] = None,
 ) -> None:
     """Write a motion as BVH, rotations solved from the joint positions with twists that follow the body."""

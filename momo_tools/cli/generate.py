@@ -12,13 +12,13 @@ from momo_tools.cli.common import (ClipOption, DeviceOption, DistilbertOption, D
 
 
 def generate(
-    prompt: Annotated[str, typer.Option(help="What the motion shows.")],
-    out: Annotated[Path, typer.Option("-o", "--out", help="Features .npy (T, 263), 20 fps.")],
-    length: Annotated[float, typer.Option(help="Seconds (20 frames each).")] = 6.0,
-    seed: Annotated[int, typer.Option(help="Seed of the starting noise.")] = 0,
-    noise: Annotated[Optional[Path], typer.Option(help="Start from this noise cache (.h5) instead of a seed.")] = None,
-    guidance: Annotated[float, typer.Option(help="Classifier-free guidance scale.")] = 2.5,
-    noise_out: Annotated[Optional[Path], typer.Option(help="Also write the starting noise as a cache (.h5), so "
+    prompt: Annotated[str, typer.Option(metavar="TEXT", help="What the motion shows.")],
+    out: Annotated[Path, typer.Option("-o", "--out", metavar="FILE", help="Features .npy (T, 263), 20 fps.")],
+    length: Annotated[float, typer.Option(metavar="SECONDS", help="Seconds (20 frames each).")] = 6.0,
+    seed: Annotated[int, typer.Option(metavar="N", help="Seed of the starting noise.")] = 0,
+    noise: Annotated[Optional[Path], typer.Option(metavar="FILE", help="Start from this noise cache (.h5) instead of a seed.")] = None,
+    guidance: Annotated[float, typer.Option(metavar="SCALE", help="Classifier-free guidance scale.")] = 2.5,
+    noise_out: Annotated[Optional[Path], typer.Option(metavar="FILE", help="Also write the starting noise as a cache (.h5), so "
                                                            "the motion can lead or follow a transfer.")] = None,
     model: ModelOption = None, text_features: TextFeaturesOption = None, distilbert: DistilbertOption = None,
     clip: ClipOption = None, device: DeviceOption = "auto", dtype: DtypeOption = "float32",

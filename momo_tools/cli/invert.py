@@ -20,13 +20,13 @@ def parse_rates(text: str) -> tuple[float, ...]:
 
 
 def invert(
-    motions: Annotated[list[Path], typer.Argument(help="Features .npy from momo convert, or BVH / AMASS / joints files.")],
-    out: Annotated[Path, typer.Option("-o", "--out", help="A .h5 file (one motion) or a folder.")],
-    prompt: Annotated[Optional[str], typer.Option(help="The motions' prompt (default: each one's caption sidecar).")] = None,
-    keep_trajectory: Annotated[bool, typer.Option(help="Also store x_t after every inversion step.")] = False,
-    rotations: Annotated[bool, typer.Option(help="Also invert copies whose path bends at the --rates turning rates.")] = False,
-    rates: Annotated[str, typer.Option(help="Turning rates of --rotations copies, degrees per second.")] = "-45,-22.5,22.5,45",
-    check: Annotated[bool, typer.Option(help="Re-denoise the noise and report how far it lands from the input.")] = True,
+    motions: Annotated[list[Path], typer.Argument(metavar="MOTION", help="Features .npy from momo convert, or BVH / AMASS / joints files.")],
+    out: Annotated[Path, typer.Option("-o", "--out", metavar="PATH", help="A .h5 file (one motion) or a folder.")],
+    prompt: Annotated[Optional[str], typer.Option(metavar="TEXT", help="The motions' prompt (default: each one's caption sidecar).")] = None,
+    keep_trajectory: Annotated[bool, typer.Option("--keep-trajectory", help="Also store x_t after every inversion step.")] = False,
+    rotations: Annotated[bool, typer.Option("--rotations", help="Also invert copies whose path bends at the --rates turning rates.")] = False,
+    rates: Annotated[str, typer.Option(metavar="DEG/S,...", help="Turning rates of --rotations copies, degrees per second.")] = "-45,-22.5,22.5,45",
+    check: Annotated[bool, typer.Option("--check/--no-check", help="Re-denoise the noise and report how far it lands from the input.")] = True,
     model: ModelOption = None, text_features: TextFeaturesOption = None, distilbert: DistilbertOption = None,
     clip: ClipOption = None, device: DeviceOption = "auto", dtype: DtypeOption = "float32",
     cache: CacheOption = None, no_cache: NoCacheOption = False,

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+from typing import Annotated
+
 import typer
 
 from momo_tools.cli.convert import convert
 from momo_tools.cli.export import export
 from momo_tools.cli.generate import generate
+from momo_tools.cli.help import PlainHelpCommand
 from momo_tools.cli.invert import invert
 from momo_tools.cli.render import render
 from momo_tools.cli.train import train
@@ -18,21 +21,33 @@ app = typer.Typer(
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
+    rich_markup_mode=None,
 )
 
 
+def _print_version(value: bool) -> None:
+    if value:
+        from momo_tools import __version__
+
+        print(f"momo {__version__}")
+        raise typer.Exit()
+
+
 @app.callback()
-def main() -> None:
+def main(
+    version: Annotated[bool, typer.Option("--version", callback=_print_version, is_eager=True,
+                                          help="Print the version and exit.")] = False,
+) -> None:
     """momo: convert, invert, transfer and export motions (HumanML3D features, BVH, SMPL)."""
 
 
-app.command(no_args_is_help=True)(convert)
-app.command(no_args_is_help=True)(export)
-app.command(no_args_is_help=True)(render)
-app.command(no_args_is_help=True)(invert)
-app.command(no_args_is_help=True)(generate)
-app.command(no_args_is_help=True)(transfer)
-app.command(no_args_is_help=True)(train)
+app.command(no_args_is_help=True, cls=PlainHelpCommand)(convert)
+app.command(no_args_is_help=True, cls=PlainHelpCommand)(export)
+app.command(no_args_is_help=True, cls=PlainHelpCommand)(render)
+app.command(no_args_is_help=True, cls=PlainHelpCommand)(invert)
+app.command(no_args_is_help=True, cls=PlainHelpCommand)(generate)
+app.command(no_args_is_help=True, cls=PlainHelpCommand)(transfer)
+app.command(no_args_is_help=True, cls=PlainHelpCommand)(train)
 
 if __name__ == "__main__":
     app()

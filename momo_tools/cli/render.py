@@ -10,11 +10,11 @@ import typer
 
 
 def render(
-    motions: Annotated[list[Path], typer.Argument(help="Features or joints .npy, BVH or AMASS files, one panel each.")],
-    out: Annotated[Path, typer.Option("-o", "--out", help="A .gif, or .mp4 with an ffmpeg (the video extra).")],
-    caption: Annotated[Optional[list[str]], typer.Option(help="Panel captions in order (default: caption sidecars "
+    motions: Annotated[list[Path], typer.Argument(metavar="MOTION", help="Features or joints .npy, BVH or AMASS files, one panel each.")],
+    out: Annotated[Path, typer.Option("-o", "--out", metavar="FILE", help="A .gif, or .mp4 with an ffmpeg (the video extra).")],
+    caption: Annotated[Optional[list[str]], typer.Option(metavar="TEXT", help="Panel captions in order (default: caption sidecars "
                                                               "or file names).")] = None,
-    fps: Annotated[float, typer.Option(help="Frame rate of the motions (features and joints are 20 fps).")] = 20.0,
+    fps: Annotated[float, typer.Option(metavar="FPS", help="Frame rate of the motions (features and joints are 20 fps).")] = 20.0,
 ) -> None:
     """Render motions as stick-figure animations, side by side, with a ground grid and their captions."""
     from momo_tools.errors import InputError

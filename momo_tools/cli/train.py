@@ -11,26 +11,26 @@ import typer
 
 
 def train(
-    data_dir: Annotated[Path, typer.Argument(help="A HumanML3D-layout folder: new_joint_vecs/*.npy and texts/*.txt.")],
-    out: Annotated[Path, typer.Option("-o", "--out", help="Run folder: settings, checkpoints, loss.csv, model/.")],
-    resume: Annotated[bool, typer.Option(help="Continue the run in --out from its last checkpoint.")] = False,
-    config: Annotated[Optional[Path], typer.Option(help="JSON with 'model' and/or 'train' settings (options win).")] = None,
-    arch: Annotated[Optional[str], typer.Option(help="decoder (MoMo's) or encoder (MDM's).")] = None,
-    layers: Annotated[Optional[int], typer.Option(help="Transformer layers.")] = None,
-    width: Annotated[Optional[int], typer.Option(help="Model width.")] = None,
-    ff_size: Annotated[Optional[int], typer.Option(help="Feed-forward width.")] = None,
-    prediction: Annotated[Optional[str], typer.Option(help="x0 (MDM's, the default) or v (keeps unseen motions at low "
+    data_dir: Annotated[Path, typer.Argument(metavar="DATA_DIR", help="A HumanML3D-layout folder: new_joint_vecs/*.npy and texts/*.txt.")],
+    out: Annotated[Path, typer.Option("-o", "--out", metavar="RUN_DIR", help="Run folder: settings, checkpoints, loss.csv, model/.")],
+    resume: Annotated[bool, typer.Option("--resume", help="Continue the run in --out from its last checkpoint.")] = False,
+    config: Annotated[Optional[Path], typer.Option(metavar="FILE", help="JSON with 'model' and/or 'train' settings (options win).")] = None,
+    arch: Annotated[Optional[str], typer.Option(metavar="ARCH", help="decoder (MoMo's) or encoder (MDM's).")] = None,
+    layers: Annotated[Optional[int], typer.Option(metavar="N", help="Transformer layers.")] = None,
+    width: Annotated[Optional[int], typer.Option(metavar="N", help="Model width.")] = None,
+    ff_size: Annotated[Optional[int], typer.Option(metavar="N", help="Feed-forward width.")] = None,
+    prediction: Annotated[Optional[str], typer.Option(metavar="x0|v", help="x0 (MDM's, the default) or v (keeps unseen motions at low "
                                                            "noise; see MODEL_CARD.md).")] = None,
-    init: Annotated[Optional[Path], typer.Option(help="Start from this momo model's weights and normalisation "
+    init: Annotated[Optional[Path], typer.Option(metavar="MODEL_DIR", help="Start from this momo model's weights and normalisation "
                                                       "statistics (same shape).")] = None,
-    steps: Annotated[Optional[int], typer.Option(help="Total training steps.")] = None,
-    batch: Annotated[Optional[int], typer.Option(help="Clips per step (per process under torchrun).")] = None,
-    lr: Annotated[Optional[float], typer.Option(help="AdamW learning rate.")] = None,
-    max_frames: Annotated[Optional[int], typer.Option(help="Longest random crop, in 20 fps frames.")] = None,
+    steps: Annotated[Optional[int], typer.Option(metavar="N", help="Total training steps.")] = None,
+    batch: Annotated[Optional[int], typer.Option(metavar="N", help="Clips per step (per process under torchrun).")] = None,
+    lr: Annotated[Optional[float], typer.Option(metavar="RATE", help="AdamW learning rate.")] = None,
+    max_frames: Annotated[Optional[int], typer.Option(metavar="FRAMES", help="Longest random crop, in 20 fps frames.")] = None,
     bf16: Annotated[Optional[bool], typer.Option("--bf16/--float32", help="bf16 autocast (default) or float32.")] = None,
-    seed: Annotated[Optional[int], typer.Option(help="Seed of every random draw.")] = None,
-    save_every: Annotated[Optional[int], typer.Option(help="Checkpoint every N steps.")] = None,
-    threads: Annotated[Optional[int], typer.Option(help="CPU threads for torch.")] = None,
+    seed: Annotated[Optional[int], typer.Option(metavar="N", help="Seed of every random draw.")] = None,
+    save_every: Annotated[Optional[int], typer.Option(metavar="STEPS", help="Checkpoint every N steps.")] = None,
+    threads: Annotated[Optional[int], typer.Option(metavar="N", help="CPU threads for torch.")] = None,
 ) -> None:
     """Train the MoMo decoder (MiniLM text encoder) with condition dropout, EMA and resumable checkpoints."""
     import torch

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import sys
 from pathlib import Path
@@ -10,9 +11,13 @@ from typing import Annotated, Optional
 
 import typer
 
-from momo_tools.cli.common import (CacheOption, ClipOption, DeviceOption, DistilbertOption, DtypeOption, ModelOption,
-                                   NoCacheOption, TextFeaturesOption, cache_folder, open_runtime_from, reported)
+from momo_tools.cli.common import (BodyModelsOption, CacheOption, ClipOption, DeviceOption, DistilbertOption,
+                                   DtypeOption, JointMapOption, ModelOption, NoCacheOption, ScaleOption,
+                                   SourceFpsOption, TextFeaturesOption, TrimOption, TrustPickleOption, UpOption,
+                                   cache_folder, open_runtime_from, positive_count, reading_options, reported)
 from momo_tools.cli.invert import parse_rates
+
+MAX_SECONDS = 600.0  # of a generated member
 
 
 def parse_range(text: str, option: str) -> tuple[int, int]:
@@ -25,40 +30,76 @@ def parse_range(text: str, option: str) -> tuple[int, int]:
 
 
 def transfer(
-    out: Annotated[Optional[Path], typer.Option("-o", "--out", help="Output .npy (one follower) or folder.")] = None,
-    leader: Annotated[Optional[str], typer.Option(help="Noise cache .h5, motion file, or prompt:TEXT.")] = None,
-    follower: Annotated[Optional[list[str]], typer.Option(help="Noise cache, motion file or prompt:TEXT; repeat for "
-                                                              "several (one output each).")] = None,
-    manifest: Annotated[Optional[Path], typer.Option(help="JSON lines {leader, follower, out[, prompt, seed]}: many "
-                                                          "transfers, batched; under torchrun each rank takes its share.")] = None,
-    prompt: Annotated[Optional[str], typer.Option(help="The outputs' prompt (default: each follower's).")] = None,
-    layers: Annotated[str, typer.Option(help="Mixing layers START:END, 0-based, inclusive (published 1:-1).")] = "1:-1",
-    steps: Annotated[str, typer.Option(help="Mixing timesteps START:END, inclusive (published 10:-10).")] = "10:-10",
-    guidance: Annotated[float, typer.Option(help="Scale for generated members (inverted ones and their outputs use 1).")] = 2.5,
-    followers_per_prompt: Annotated[int, typer.Option(min=1, help="Seeds of a generated follower, concatenated.")] = 1,
-    rotations: Annotated[bool, typer.Option(help="Inverted followers also lend their bent copies (see momo invert).")] = False,
-    rates: Annotated[str, typer.Option(help="Turning rates for --rotations, degrees per second.")] = "-45,-22.5,22.5,45",
-    direction: Annotated[str, typer.Option(help="copy: the leader's root yaw velocity onto the output; none.")] = "copy",
-    seed: Annotated[int, typer.Option(help="Seed of generated members.")] = 0,
-    length: Annotated[float, typer.Option(help="Seconds of generated members.")] = 6.0,
-    batch: Annotated[int, typer.Option(min=2, help="Most motions per network pass (members + outputs).")] = 64,
-    bvh: Annotated[bool, typer.Option(help="Also write each output as BVH (<out>.bvh, see momo export).")] = False,
-    gif: Annotated[bool, typer.Option(help="Also write <out>.gif: leader | follower | output (see momo render).")] = False,
+    out: Annotated[Optional[Path], typer.Option("-o", "--out", metavar="PATH", help="Output .npy (one follower) or "
+                                                                                    "folder.")] = None,
+    leader: Annotated[Optional[str], typer.Option(metavar="MEMBER", help="Noise cache .h5, motion file, or "
+                                                                         "prompt:TEXT.")] = None,
+    follower: Annotated[Optional[list[str]], typer.Option(metavar="MEMBER", help="Noise cache, motion file or "
+                                                          "prompt:TEXT; repeat for several (one output each).")] = None,
+    leader_prompt: Annotated[Optional[str], typer.Option(metavar="TEXT", help="The leader motion's prompt (default: "
+                                                                              "its caption sidecar).")] = None,
+    follower_prompt: Annotated[Optional[list[str]], typer.Option(metavar="TEXT", help="A follower motion's prompt "
+                               "(default: its caption sidecar); once for all followers or once per --follower.")] = None,
+    manifest: Annotated[Optional[Path], typer.Option(metavar="FILE", help="JSON lines {leader, follower, out[, "
+                        "prompt, seed, leader_prompt, follower_prompt]}: many transfers, batched; under torchrun "
+                        "each rank takes its share.")] = None,
+    outputs_anywhere: Annotated[bool, typer.Option("--outputs-anywhere", help="Let manifest outputs lie outside the "
+                                                   "manifest's folder (absolute paths, ../).")] = False,
+    prompt: Annotated[Optional[str], typer.Option(metavar="TEXT", help="The outputs' prompt (default: each "
+                                                                       "follower's).")] = None,
+    layers: Annotated[str, typer.Option(metavar="START:END", help="Mixing layers, 0-based, inclusive (published "
+                                                                  "1:-1).")] = "1:-1",
+    steps: Annotated[str, typer.Option(metavar="START:END", help="Mixing timesteps, inclusive (published "
+                                                                 "10:-10).")] = "10:-10",
+    guidance: Annotated[float, typer.Option(metavar="SCALE", help="Scale for generated members (inverted ones and "
+                                                                  "their outputs use 1).")] = 2.5,
+    followers_per_prompt: Annotated[int, typer.Option(metavar="K", help="Seeds of a generated follower, "
+                                                                        "concatenated.")] = 1,
+    rotations: Annotated[bool, typer.Option("--rotations", help="Inverted followers also lend their bent copies "
+                                                                "(see momo invert).")] = False,
+    rates: Annotated[str, typer.Option(metavar="DEG/S,...", help="Turning rates for --rotations, degrees per "
+                                                                 "second.")] = "-45,-22.5,22.5,45",
+    direction: Annotated[str, typer.Option(metavar="MODE", help="copy: the leader's root yaw velocity onto the "
+                                                                "output; none.")] = "copy",
+    seed: Annotated[int, typer.Option(metavar="N", help="Seed of generated members.")] = 0,
+    length: Annotated[float, typer.Option(metavar="SECONDS", help="Seconds of generated members.")] = 6.0,
+    batch: Annotated[int, typer.Option(metavar="N", help="Most motions per network pass (members + outputs, at "
+                                                         "least 2).")] = 64,
+    bvh: Annotated[bool, typer.Option("--bvh", help="Also write each output as BVH (<out>.bvh, see momo "
+                                                    "export).")] = False,
+    gif: Annotated[bool, typer.Option("--gif", help="Also write <out>.gif: leader | follower | output (see momo "
+                                                    "render).")] = False,
+    joint_map: JointMapOption = None, scale: ScaleOption = None, up: UpOption = None, fps: SourceFpsOption = None,
+    trim: TrimOption = None, body_models: BodyModelsOption = None, trust_pickle: TrustPickleOption = False,
     model: ModelOption = None, text_features: TextFeaturesOption = None, distilbert: DistilbertOption = None,
     clip: ClipOption = None, device: DeviceOption = "auto", dtype: DtypeOption = "float32",
     cache: CacheOption = None, no_cache: NoCacheOption = False,
 ) -> None:
-    """Transfer the leader's outline onto each follower's style (Monkey See, Monkey Do)."""
+    """Transfer the leader's outline onto each follower's style (Monkey See, Monkey Do).
+
+    Every output path is checked before any work starts: none may be an input, two may not coincide, each must be
+    writable."""
     from momo_tools.errors import InputError
-    from momo_tools.transfer.jobs import MemberSpec, TransferJob, TransferSettings, run_transfer_jobs, share_of
+    from momo_tools.transfer.jobs import (MemberSpec, TransferJob, TransferSettings, check_outputs, run_transfer_jobs,
+                                          share_of)
     from momo_tools.transfer.window import TransferWindow
 
     if direction not in ("copy", "none"):
         raise typer.BadParameter("copy or none", param_hint="--direction")
+    if not (math.isfinite(length) and 0 < length <= MAX_SECONDS):
+        raise typer.BadParameter(f"must be between 0 and {MAX_SECONDS:g} seconds", param_hint="--length")
+    if not math.isfinite(guidance):
+        raise typer.BadParameter("must be a number", param_hint="--guidance")
+    positive_count(followers_per_prompt, "--followers-per-prompt")
+    if batch < 2:
+        raise typer.BadParameter(f"must be at least 2, not {batch}", param_hint="--batch")
+    reading = reading_options(joint_map, up, fps, scale, trim, body_models, trust_pickle)
     frames = max(2, round(length * 20))
     with reported("transfer"):
         if manifest is not None:
             jobs = read_manifest(manifest, frames, seed)
+            check_outputs(jobs, bvh=bvh, gif=gif, extra_inputs=[manifest],
+                          within=None if outputs_anywhere else manifest.parent)
             rank, world = int(os.environ.get("RANK", "0")), int(os.environ.get("WORLD_SIZE", "1"))
             jobs = share_of(jobs, rank, world)
             if not jobs:
@@ -67,14 +108,20 @@ def transfer(
         else:
             if leader is None or not follower or out is None:
                 raise typer.BadParameter("give --leader, --follower and -o (or --manifest)")
-            followers = tuple(MemberSpec(f, seed, frames) for f in follower)
+            prompts = list(follower_prompt or [])
+            if len(prompts) not in (0, 1, len(follower)):
+                raise typer.BadParameter(f"{len(prompts)} prompts for {len(follower)} followers: give one for all or "
+                                         "one per --follower", param_hint="--follower-prompt")
+            prompts = prompts * len(follower) if len(prompts) == 1 else prompts or [None] * len(follower)
+            followers = tuple(MemberSpec(f, seed, frames, prompt=p) for f, p in zip(follower, prompts))
             if len(followers) == 1:
                 if out.suffix != ".npy":
                     raise typer.BadParameter("one follower writes a .npy", param_hint="--out")
                 outputs = (out,)
             else:
                 outputs = tuple(out / f"{i:02d}_{_member_name(f)}.npy" for i, f in enumerate(follower))
-            jobs = [TransferJob(MemberSpec(leader, seed, frames), followers, outputs, prompt)]
+            jobs = [TransferJob(MemberSpec(leader, seed, frames, prompt=leader_prompt), followers, outputs, prompt)]
+            check_outputs(jobs, bvh=bvh, gif=gif)
         runtime = open_runtime_from(model, text_features, distilbert, clip, device, dtype)
         n_layers, n_steps = len(runtime.model.denoiser.layers), runtime.model.schedule.steps
         window = TransferWindow.from_ranges(n_layers, n_steps, *parse_range(layers, "--layers"),
@@ -82,7 +129,7 @@ def transfer(
         settings = TransferSettings(guidance=guidance, window=window, direction=direction,
                                     rotations=(0.0,) + parse_rates(rates) if rotations else (),
                                     followers_per_prompt=followers_per_prompt, cache_dir=cache_folder(cache, no_cache),
-                                    batch_rows=batch, bvh=bvh, gif=gif)
+                                    batch_rows=batch, bvh=bvh, gif=gif, reading=reading)
         results = run_transfer_jobs(runtime, jobs, settings)
         for result in results:
             for path in result.written:
@@ -91,8 +138,6 @@ def transfer(
         if failed:
             print(f"momo transfer: {len(failed)} of {len(results)} job(s) failed", file=sys.stderr)
             raise typer.Exit(1)
-        if not results:
-            raise InputError(manifest or Path("."), "no transfer job to run")
 
 
 def _member_name(text: str) -> str:
@@ -102,6 +147,7 @@ def _member_name(text: str) -> str:
 
 
 def read_manifest(path: Path, frames: int, seed: int):
+    """The jobs of a manifest (JSON lines); member and output paths are relative to the manifest's folder."""
     from momo_tools.errors import InputError
     from momo_tools.transfer.jobs import MemberSpec, TransferJob
 
@@ -109,25 +155,57 @@ def read_manifest(path: Path, frames: int, seed: int):
     base = path.parent
     try:
         lines = path.read_text().splitlines()
-    except OSError as error:
+    except (OSError, UnicodeDecodeError) as error:
         raise InputError(path, f"unreadable ({error})") from None
+
+    def resolve(text: str) -> str:
+        return text if text.startswith("prompt:") or Path(text).is_absolute() else str(base / text)
+
     for number, line in enumerate(lines, 1):
         if not line.strip():
             continue
+        where = f"line {number}"
         try:
             entry = json.loads(line)
-            followers = entry["follower"] if isinstance(entry["follower"], list) else [entry["follower"]]
-            outs = entry["out"] if isinstance(entry["out"], list) else [entry["out"]]
-            job_seed = int(entry.get("seed", seed))
-        except (json.JSONDecodeError, KeyError, TypeError, ValueError) as error:
-            raise InputError(path, f"line {number}: not a job {{leader, follower, out}} ({error})") from None
+        except json.JSONDecodeError as error:
+            raise InputError(path, f"{where}: not JSON ({error.msg})") from None
+        if not isinstance(entry, dict):
+            raise InputError(path, f"{where}: a job is a JSON object {{leader, follower, out}}")
+        missing = [key for key in ("leader", "follower", "out") if key not in entry]
+        if missing:
+            raise InputError(path, f"{where}: no {', '.join(missing)}")
+        followers = _strings(entry["follower"], path, where, "follower")
+        outs = _strings(entry["out"], path, where, "out")
+        leader = _strings(entry["leader"], path, where, "leader")
+        if len(leader) != 1:
+            raise InputError(path, f"{where}: one leader per job")
         if len(outs) != len(followers):
-            raise InputError(path, f"line {number}: {len(followers)} follower(s) but {len(outs)} out path(s)")
-
-        def resolve(text: str) -> str:
-            return text if text.startswith("prompt:") or Path(text).is_absolute() else str(base / text)
-
-        jobs.append(TransferJob(MemberSpec(resolve(entry["leader"]), job_seed, frames),
-                                tuple(MemberSpec(resolve(f), job_seed, frames) for f in followers),
-                                tuple(Path(resolve(o)) for o in outs), entry.get("prompt")))
+            raise InputError(path, f"{where}: {len(followers)} follower(s) but {len(outs)} out path(s)")
+        for out in outs:
+            if not out.endswith(".npy"):
+                raise InputError(path, f"{where}: out {out!r} must end in .npy")
+        seed_value = entry.get("seed", seed)
+        if isinstance(seed_value, bool) or not isinstance(seed_value, int):
+            raise InputError(path, f"{where}: seed must be an integer, not {seed_value!r}")
+        prompts = {}
+        for key in ("prompt", "leader_prompt", "follower_prompt"):
+            value = entry.get(key)
+            if value is not None and not (isinstance(value, str) and value.strip()):
+                raise InputError(path, f"{where}: {key} must be a non-empty string, not {value!r}")
+            prompts[key] = value
+        jobs.append(TransferJob(
+            MemberSpec(resolve(leader[0]), seed_value, frames, prompt=prompts["leader_prompt"]),
+            tuple(MemberSpec(resolve(f), seed_value, frames, prompt=prompts["follower_prompt"]) for f in followers),
+            tuple(Path(resolve(o)) for o in outs), prompts["prompt"]))
+    if not jobs:
+        raise InputError(path, "holds no job (one JSON object per line: {leader, follower, out})")
     return jobs
+
+
+def _strings(value, path: Path, where: str, key: str) -> list[str]:
+    from momo_tools.errors import InputError
+
+    values = value if isinstance(value, list) else [value]
+    if not values or not all(isinstance(v, str) and v.strip() for v in values):
+        raise InputError(path, f"{where}: {key} must be a path or prompt:TEXT (or a list of them), not {value!r}")
+    return values

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from momo_tools.errors import InputError
+from momo_tools.io.arrays import load_npz
 
 # The published axis change: (x, y, z)_AMASS -> (-x, z, y). HumanML3D applies a y/z swap (a reflection) and later
 # negates x; together they make this proper rotation (det +1), never a mirror.
@@ -24,11 +25,20 @@ _MODEL_SOURCES = {
 }
 
 
+MAX_FPS = 10000.0
+
+
 def _field(data, path: Path, *names: str):
     for name in names:
         if name in data:
             return data[name]
     raise InputError(path, f"not an AMASS motion: no {' or '.join(names)} array")
+
+
+def _numbers(value, path: Path, name: str) -> np.ndarray:
+    if value.dtype.kind not in "biuf":
+        raise InputError(path, f"{name} holds {value.dtype} values, not numbers")
+    return np.asarray(value, dtype=np.float64)
 
 
 def _text(value) -> str:
@@ -38,22 +48,30 @@ def _text(value) -> str:
 
 def read_amass(path: Path) -> dict:
     """The arrays of an AMASS file: poses (T, D), trans (T, 3), betas, gender, fps, model type."""
-    try:
-        data = np.load(path, allow_pickle=False)
-    except (OSError, ValueError) as error:
-        raise InputError(path, f"cannot read the npz: {error}") from None
-    poses = np.asarray(_field(data, path, "poses"), dtype=np.float64)
-    trans = np.asarray(_field(data, path, "trans"), dtype=np.float64)
-    fps = float(_field(data, path, "mocap_framerate", "mocap_frame_rate"))  # both spellings exist
+    data = load_npz(path)
+    poses = _numbers(_field(data, path, "poses"), path, "poses")
+    trans = _numbers(_field(data, path, "trans"), path, "trans")
+    rate = _numbers(_field(data, path, "mocap_framerate", "mocap_frame_rate"), path, "the frame rate")
+    if rate.size != 1:
+        raise InputError(path, f"the frame rate is an array of shape {rate.shape}, not one number")
+    fps = float(rate.reshape(()))  # both spellings exist
+    if not (np.isfinite(fps) and 1.0 <= fps <= MAX_FPS):
+        raise InputError(path, f"frame rate {fps:g}: expected 1 to {MAX_FPS:g} frames per second")
     if poses.ndim != 2 or trans.shape != (len(poses), 3):
         raise InputError(path, f"poses {poses.shape} and trans {trans.shape} do not describe the same frames")
+    if not (np.isfinite(poses).all() and np.isfinite(trans).all()):
+        raise InputError(path, "poses or trans hold NaN or inf")
     surface = _text(data["surface_model_type"]).lower() if "surface_model_type" in data else ""
     kinds = {72: "smpl", 156: "smplh", 165: "smplx"}
     kind = "smplx" if surface.startswith("smplx") else kinds.get(poses.shape[1])
     if kind is None:
         raise InputError(path, f"poses of width {poses.shape[1]}: expected 72 (SMPL), 156 (SMPL-H) or 165 (SMPL-X)")
     gender = _text(data["gender"]).lower() if "gender" in data else "neutral"
-    betas = np.asarray(data["betas"], dtype=np.float64).reshape(-1) if "betas" in data else np.zeros(10)
+    if gender not in ("neutral", "male", "female"):
+        raise InputError(path, f"gender {gender[:40]!r}: expected neutral, male or female")
+    betas = _numbers(data["betas"], path, "betas").reshape(-1) if "betas" in data else np.zeros(10)
+    if not np.isfinite(betas).all():
+        raise InputError(path, "betas hold NaN or inf")
     return {"poses": poses, "trans": trans, "fps": fps, "kind": kind, "gender": gender, "betas": betas}
 
 
@@ -76,21 +94,35 @@ def find_body_model(folder: Path | None, kind: str, gender: str, source: Path) -
     )
 
 
-def _load_model_data(path: Path) -> dict:
+def _load_model_data(path: Path, trust_pickle: bool) -> dict:
+    """A body model's arrays. A `.pkl`, and an `.npz` with pickled (object) entries, run code when loaded: only with
+    `trust_pickle`, the user's explicit word that the file is trusted."""
     if path.suffix == ".pkl":
+        if not trust_pickle:
+            raise InputError(path, "is a pickle, which runs code when loaded: give --trust-pickle if you trust this "
+                                   "file, or use the .npz body models (AMASS's download)")
         with open(path, "rb") as handle:
             return dict(pickle.load(handle, encoding="latin1"))
-    with np.load(path, allow_pickle=True) as data:
-        return {key: data[key] for key in data.files}
+    if trust_pickle:
+        with np.load(path, allow_pickle=True) as data:
+            return {key: data[key] for key in data.files}
+    try:
+        return load_npz(path)
+    except InputError as error:
+        if "object data" not in str(error):
+            raise
+        raise InputError(path, "holds pickled (object) entries, which run code when loaded: give --trust-pickle if "
+                               "you trust this file, or re-save it with plain arrays (np.savez(out, **{k: np.asarray("
+                               "v.todense() if hasattr(v, 'todense') else v) for k, v in data.items()}))") from None
 
 
-def body_joints(motion: dict, model_path: Path) -> np.ndarray:
+def body_joints(motion: dict, model_path: Path, trust_pickle: bool = False) -> np.ndarray:
     """The first 22 joints (T, 22, 3) of the posed body in AMASS coordinates (Z up), translation included."""
     import smplx
     import torch
     from smplx.utils import Struct
 
-    data = _load_model_data(model_path)
+    data = _load_model_data(model_path, trust_pickle)
     for side in ("l", "r"):  # SMPL-H files without the MANO PCA basis: unused here (full hand poses), but required
         data.setdefault(f"hands_components{side}", np.eye(45))
         data.setdefault(f"hands_mean{side}", np.zeros(45))
@@ -120,7 +152,7 @@ def body_joints(motion: dict, model_path: Path) -> np.ndarray:
     return output.joints[:, :22].numpy()
 
 
-def amass_joints(path: Path, body_models: Path | None) -> tuple[np.ndarray, float, str]:
+def amass_joints(path: Path, body_models: Path | None, trust_pickle: bool = False) -> tuple[np.ndarray, float, str]:
     """SMPL-22 joints (T, 22, 3) of an AMASS file in metres and HumanML3D's axes, its frame rate, and a note."""
     try:
         import smplx  # noqa: F401
@@ -130,6 +162,6 @@ def amass_joints(path: Path, body_models: Path | None) -> tuple[np.ndarray, floa
     if len(motion["poses"]) == 0:
         raise InputError(path, "the motion holds no frames")
     model_path = find_body_model(body_models, motion["kind"], motion["gender"], path)
-    joints = body_joints(motion, model_path) @ AMASS_TO_Y_UP.T
+    joints = body_joints(motion, model_path, trust_pickle) @ AMASS_TO_Y_UP.T
     note = f"{motion['kind'].upper()} {motion['gender']} ({model_path.name}), {len(joints)} frames"
     return joints, motion["fps"], note

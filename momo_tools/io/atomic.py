@@ -1,30 +1,91 @@
-"""Writing files so that an interrupted run never leaves one that looks valid: write a temporary name, rename."""
+"""Writing files so that an interrupted run never leaves one that looks valid: write a temporary name, rename.
+
+Temporary files are named `.<name>.<pid>.<random>.part<suffix>` beside the target, so a later run can tell the parts
+a killed process left behind (its pid is gone) from those of a process still writing, and remove them. The renamed
+file gets the mode a plain `open()` would give it (0666 less the umask), not mkstemp's 0600.
+"""
 
 from __future__ import annotations
 
 import os
+import re
 import tempfile
+import threading
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
+_PART = re.compile(r"^\..+\.(\d+)\.[^.]+\.part(\.[A-Za-z0-9]+)?$")
+_umask_lock = threading.Lock()
 
-def write_atomically(path: str | Path, write: Callable[[Path], None]) -> None:
-    """Call `write(tmp)` on a temporary file beside `path`, then rename it onto `path`."""
+
+def _plain_mode() -> int:
+    """The mode `open(path, 'w')` gives a new file: 0666 less the process umask."""
+    with _umask_lock:  # the umask can only be read by setting it
+        mask = os.umask(0o022)
+        os.umask(mask)
+    return 0o666 & ~mask
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's live process
+        return True
+    return True
+
+
+def remove_stale_parts(folder: str | Path) -> list[Path]:
+    """Delete the temporary files in `folder` whose writing process no longer exists; returns what was removed."""
+    removed = []
+    try:
+        entries = list(os.scandir(folder))
+    except OSError:
+        return removed
+    for entry in entries:
+        match = _PART.match(entry.name)
+        if match and entry.is_file(follow_symlinks=False) and not _pid_alive(int(match.group(1))):
+            try:
+                os.unlink(entry.path)
+                removed.append(Path(entry.path))
+            except OSError:
+                pass
+    return removed
+
+
+def temporary_path(path: str | Path, suffix: str = "") -> Path:
+    """A new empty temporary file beside `path` (created, so no other writer can take the name)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    handle, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
+    handle, tmp = tempfile.mkstemp(prefix=f".{path.name}.{os.getpid()}.", suffix=f".part{suffix}", dir=path.parent)
     os.close(handle)
+    return Path(tmp)
+
+
+def publish(tmp: Path, path: str | Path) -> None:
+    """Give `tmp` the plain mode and rename it onto `path`."""
+    os.chmod(tmp, _plain_mode())
+    os.replace(tmp, path)
+
+
+def write_atomically(path: str | Path, write: Callable[[Path], None], suffix: str = "") -> None:
+    """Call `write(tmp)` on a temporary file beside `path`, then rename it onto `path`."""
+    tmp = temporary_path(path, suffix)
     try:
-        write(Path(tmp))
-        os.replace(tmp, path)
+        write(tmp)
+        publish(tmp, path)
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        tmp.unlink(missing_ok=True)
         raise
 
 
 def save_npy(path: str | Path, array: np.ndarray) -> None:
+    if not np.all(np.isfinite(array)):
+        raise ValueError(f"{path}: refusing to write an array that holds NaN or inf")
+
     def write(tmp: Path) -> None:
         with open(tmp, "wb") as handle:
             np.save(handle, array)

@@ -8,7 +8,9 @@ from pathlib import Path
 import numpy as np
 
 from momo_tools.errors import InputError
+from momo_tools.io.arrays import load_npy
 from momo_tools.io.captions import first_caption
+from momo_tools.io.motion_in import LoadOptions
 from momo_tools.io.noise_cache import content_hash
 
 FEATURES = 263
@@ -22,17 +24,15 @@ class MotionFile:
     content_hash: str
 
 
-def read_motion(path: str | Path) -> MotionFile:
-    """Features of a motion: a features `.npy` (T, 263) as it is, anything else converted as `momo convert` does."""
+def read_motion(path: str | Path, options: LoadOptions | None = None) -> MotionFile:
+    """Features of a motion: a features `.npy` (T, 263) as it is, anything else converted as `momo convert` does
+    (with its reading `options`)."""
     path = Path(path)
     if not path.is_file():
         raise InputError(path, "no such file")
     features = None
     if path.suffix.lower() == ".npy":
-        try:
-            array = np.load(path)
-        except (OSError, ValueError) as error:
-            raise InputError(path, f"not a readable .npy ({error})") from None
+        array = load_npy(path)
         if array.ndim == 2 and array.shape[1] == FEATURES:
             features = array
         elif not (array.ndim == 3 and array.shape[1:] == (22, 3)):
@@ -40,7 +40,7 @@ def read_motion(path: str | Path) -> MotionFile:
     if features is None:
         from momo_tools.convert import convert_file
 
-        features, _ = convert_file(path)
+        features, _ = convert_file(path, options)
     features = np.asarray(features, dtype=np.float32)
     if len(features) < 2:
         raise InputError(path, f"{len(features)} feature row(s): a motion needs at least 2")

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from momo_tools.errors import InputError
+from momo_tools.io.arrays import load_npy
 from momo_tools.io.bvh import read_bvh, world_positions
 from momo_tools.motion.cleanup import leading_glitch_frames
 from momo_tools.motion.joint_map import apply_joint_map, detect_joint_map, load_joint_map
@@ -30,6 +31,7 @@ class LoadOptions:
     fps: float | None = None
     trim: tuple[int | None, int | None] | None = None
     body_models: Path | None = None
+    trust_pickle: bool = False  # allow .pkl body models (a pickle is code)
 
 
 @dataclass
@@ -132,10 +134,7 @@ def load_bvh(path: Path, options: LoadOptions) -> LoadedMotion:
 
 
 def load_joints_file(path: Path, options: LoadOptions) -> LoadedMotion:
-    try:
-        joints = np.load(path, allow_pickle=False)
-    except (OSError, ValueError) as error:
-        raise InputError(path, f"cannot read the array: {error}") from None
+    joints = load_npy(path)
     if joints.ndim != 3 or joints.shape[1:] != (22, 3):
         hint = " (that is a features file, already converted)" if joints.ndim == 2 and joints.shape[1] == 263 else ""
         raise InputError(path, f"expected joints of shape (T, 22, 3) in SMPL order, got {joints.shape}{hint}")
@@ -150,7 +149,7 @@ def load_joints_file(path: Path, options: LoadOptions) -> LoadedMotion:
 def load_amass_file(path: Path, options: LoadOptions) -> LoadedMotion:
     from momo_tools.io.amass import amass_joints
 
-    joints, file_fps, note = amass_joints(path, options.body_models)
+    joints, file_fps, note = amass_joints(path, options.body_models, options.trust_pickle)
     fps = options.fps or file_fps
     notes = [f"{note} at {fps:g} fps" + (" (given)" if options.fps else "")]
     metres_y_up = replace(options, scale=options.scale or 1.0, up="y")

@@ -12,14 +12,13 @@ from __future__ import annotations
 
 import datetime as _dt
 import hashlib
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from momo_tools.errors import InputError
+from momo_tools.io.atomic import publish, temporary_path
 
 SCHEMA_VERSION = 1
 CHECKED = ("model_hash", "normaliser_hash", "text_encoder", "steps")
@@ -70,9 +69,7 @@ def write_noise_cache(path: str | Path, record: NoiseRecord, toolkit_version: st
     import h5py
 
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
-    os.close(handle)
+    tmp = temporary_path(path)
     try:
         with h5py.File(tmp, "w") as h5:
             h5.create_dataset("noise", data=np.asarray(record.noise, dtype=np.float32))
@@ -94,9 +91,9 @@ def write_noise_cache(path: str | Path, record: NoiseRecord, toolkit_version: st
             attrs["created"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
             for name in CHECKED:
                 attrs[name] = getattr(record.provenance, name)
-        os.replace(tmp, path)
+        publish(tmp, path)
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        tmp.unlink(missing_ok=True)
         raise
 
 

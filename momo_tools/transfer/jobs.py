@@ -11,7 +11,7 @@ from __future__ import annotations
 import json
 import sys
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -21,9 +21,12 @@ from momo_tools import __version__
 from momo_tools.diffusion.motions import frame_mask, padded_batch
 from momo_tools.errors import InputError
 from momo_tools.inversion import InversionRequest, cached_inversions
-from momo_tools.io.atomic import save_npy, save_text
+from momo_tools.io.atomic import remove_stale_parts, save_npy, save_text
+from momo_tools.io.captions import sidecar_path
 from momo_tools.io.motion_files import read_motion
+from momo_tools.io.motion_in import LoadOptions
 from momo_tools.io.noise_cache import read_noise_cache
+from momo_tools.io.outputs import check_writable, refuse_duplicates, refuse_inputs_as_outputs
 from momo_tools.runtime import Runtime
 from momo_tools.transfer.sampling import OutputSpec, sample_transfer
 from momo_tools.transfer.window import TransferWindow
@@ -39,6 +42,7 @@ class MemberSpec:
     seed: int = 0
     length: int = 120    # frames of a generated member
     copy: int = 0
+    prompt: str | None = None  # a motion file's prompt (default: its caption sidecar)
 
     @property
     def is_prompt(self) -> bool:
@@ -64,6 +68,7 @@ class TransferSettings:
     batch_rows: int = 64
     bvh: bool = False   # also write <out>.bvh (momo export)
     gif: bool = False   # also write <out>.gif: leader | follower | output (momo render)
+    reading: LoadOptions = LoadOptions()  # how motion files are read (momo convert's options)
 
 
 @dataclass
@@ -83,6 +88,29 @@ class JobResult:
     job: TransferJob
     written: tuple[Path, ...]
     error: str | None = None
+
+
+def written_paths(path: Path, bvh: bool = False, gif: bool = False) -> list[Path]:
+    """Every file one output writes: the features, their JSON sidecar, and the BVH and GIF when asked for."""
+    return [path, path.with_suffix(".json")] + ([path.with_suffix(".bvh")] if bvh else []) + \
+        ([path.with_suffix(".gif")] if gif else [])
+
+
+def check_outputs(jobs: Sequence[TransferJob], *, bvh: bool = False, gif: bool = False,
+                  extra_inputs: Sequence[Path] = (), within: Path | None = None) -> None:
+    """Before any work: no output is an input (a member file, its cache, the manifest), no two outputs coincide,
+    outputs stay inside `within` (a manifest's folder) when it is given, and every one can be written."""
+    inputs = list(extra_inputs) + [Path(spec.source) for job in jobs for spec in (job.leader,) + job.followers
+                                   if not spec.is_prompt]
+    outputs = [written for job in jobs for path in job.outputs for written in written_paths(path, bvh, gif)]
+    refuse_inputs_as_outputs(outputs, inputs)
+    refuse_duplicates(outputs, "transfer output")
+    for path in outputs:
+        if within is not None and not path.resolve().is_relative_to(within.resolve()):
+            raise InputError(path, f"lies outside the manifest's folder {within}: give --outputs-anywhere to allow it")
+        check_writable(path)
+    for folder in {path.parent for path in outputs}:
+        remove_stale_parts(folder)
 
 
 def share_of(jobs: Sequence[TransferJob], rank: int, world: int) -> list[TransferJob]:
@@ -118,7 +146,7 @@ def run_transfer_jobs(runtime: Runtime, jobs: Sequence[TransferJob], settings: T
 def _group(spec: MemberSpec, settings: TransferSettings, members: dict) -> list[tuple[MemberSpec, int]]:
     """The rows an output follows for follower `spec`: (member, bent copy index or -1)."""
     if spec.is_prompt:
-        return [(MemberSpec(spec.source, spec.seed, spec.length, k), -1) for k in range(settings.followers_per_prompt)]
+        return [(replace(spec, copy=k), -1) for k in range(settings.followers_per_prompt)]
     return [(spec, -1)] + [(spec, k) for k in range(len(members[spec].bent))]
 
 
@@ -132,7 +160,7 @@ def _resolve_members(runtime: Runtime, jobs: Sequence[TransferJob], settings: Tr
     for index, job in enumerate(jobs):
         for spec in (job.leader,) + job.followers:
             is_follower = spec in following
-            group = [MemberSpec(spec.source, spec.seed, spec.length, k) for k in range(settings.followers_per_prompt)] \
+            group = [replace(spec, copy=k) for k in range(settings.followers_per_prompt)] \
                 if spec.is_prompt and spec in job.followers else [spec]
             for one in group:
                 if one in members or one in motions:
@@ -143,10 +171,14 @@ def _resolve_members(runtime: Runtime, jobs: Sequence[TransferJob], settings: Tr
                     elif one.source.endswith(".h5"):
                         members[one] = _from_cache(runtime, one, settings.rotations if is_follower else ())
                     else:
-                        motion = read_motion(one.source)
-                        if motion.caption is None:
-                            raise InputError(one.source, "no caption: put one in a .txt sidecar beside it")
-                        motions[one] = InversionRequest(motion, motion.caption, settings.rotations if is_follower else ())
+                        motion = read_motion(one.source, settings.reading)
+                        caption = one.prompt or motion.caption
+                        if caption is None:
+                            option = "--follower-prompt" if is_follower else "--leader-prompt"
+                            raise InputError(one.source, f"no prompt: give {option} TEXT (follower_prompt / "
+                                                         "leader_prompt in a manifest) or a caption sidecar "
+                                                         f"{sidecar_path(Path(one.source)).name} beside it")
+                        motions[one] = InversionRequest(motion, caption, settings.rotations if is_follower else ())
                 except InputError as error:
                     failures[index] = str(error)
                     print(f"momo transfer: skipped a job: {error}", file=log)
@@ -266,7 +298,7 @@ def _run_batch(runtime: Runtime, jobs: list[TransferJob], members: dict, setting
 
 def _panel(denoised: np.ndarray, spec: MemberSpec, members: dict, label: str) -> tuple[np.ndarray | Path, str]:
     """A motion file is shown as it is; a cache or a prompt as the model denoised it in this batch."""
-    member = members.get(spec) or members[MemberSpec(spec.source, spec.seed, spec.length, 0)]
+    member = members.get(spec) or members[replace(spec, copy=0)]
     source = Path(spec.source)
     shown: np.ndarray | Path = source if not spec.is_prompt and source.suffix != ".h5" else denoised
     return shown, f"{label}: {member.prompt}"
@@ -288,8 +320,7 @@ def _sidecar(runtime: Runtime, job: TransferJob, follower: MemberSpec, members: 
         "model": {"source": str(runtime.model.source), "hash": runtime.model.content_hash,
                   "normaliser_hash": runtime.model.normaliser.content_hash, "text_encoder": runtime.encoder.name},
         "leader": members[job.leader].description,
-        "follower": members[follower if not follower.is_prompt else MemberSpec(follower.source, follower.seed,
-                                                                                follower.length, 0)].description,
+        "follower": members[follower if not follower.is_prompt else replace(follower, copy=0)].description,
         "prompt": prompt,
         "guidance": scale,
         "window": {"layers": sorted(window.layers), "steps": sorted(window.steps)},
