@@ -14,6 +14,7 @@ import numpy as np
 
 from momo_tools.errors import InputError
 from momo_tools.io.arrays import load_npy
+from momo_tools.io.motion_in import MAX_METRES, MIN_ROWS, LoadOptions
 from momo_tools.io.bvh_write import BvhSkeleton, write_bvh
 from momo_tools.motion.body_ik import fitted_offsets, global_rotations, local_rotations
 from momo_tools.motion.humanml3d import recover_with_next_frame
@@ -38,9 +39,17 @@ class ExportedMotion:
     fps: float
 
 
-def read_export_input(path: str | Path) -> ExportedMotion:
-    """Joints to export from a features `.npy` (T, 263) or a joints `.npy` (T, 22, 3), checked."""
+def read_export_input(path: str | Path, options: LoadOptions | None = None) -> ExportedMotion:
+    """Joints to export from a features `.npy` (T, 263), a joints `.npy` (T, 22, 3), or any file `momo convert`
+    reads (converted with `options`, then exported as its features), checked."""
     path = Path(path)
+    if not path.is_file():
+        raise InputError(path, "no such file")
+    if path.suffix.lower() != ".npy":
+        from momo_tools.convert import convert_file
+
+        array, _ = convert_file(path, options)
+        return _from_features(array.astype(np.float64))
     array = load_npy(path)
     if array.ndim == 2 and array.shape[1] == FEATURES:
         kind = "features"
@@ -48,27 +57,31 @@ def read_export_input(path: str | Path) -> ExportedMotion:
         kind = "joints"
     else:
         raise InputError(path, f"shape {array.shape} is neither features (T, {FEATURES}) nor joints (T, 22, 3)")
-    if len(array) == 0:
-        raise InputError(path, "the motion is empty")
-    if not np.isfinite(array).all():
-        raise InputError(path, "holds NaN or inf")
+    rows = len(array) - 1 if kind == "joints" else len(array)
+    if rows < MIN_ROWS:
+        raise InputError(path, f"{len(array)} {'frame' if kind == 'joints' else 'row'}(s): a motion needs at least "
+                               f"{MIN_ROWS} feature rows ({MIN_ROWS + 1} joint frames)")
     array = array.astype(np.float64)
+    if not np.isfinite(array).all() or np.abs(array).max() > MAX_METRES:
+        raise InputError(path, f"holds NaN, inf or values beyond {MAX_METRES:g}")
     if kind == "joints":
-        if len(array) < 2:
-            raise InputError(path, "a motion needs at least 2 frames")
         return ExportedMotion(array, np.zeros((len(array), 4)), FPS)
+    return _from_features(array)
+
+
+def _from_features(array: np.ndarray) -> ExportedMotion:
     joints = recover_with_next_frame(array)
     contacts = np.concatenate([array[:, 259:263], array[-1:, 259:263]]) > 0.5
     return ExportedMotion(joints, contacts.astype(np.float64), FPS)
 
 
 def export_bvh(source: str | Path, out: str | Path, fps: float = FPS, order: str = "ZYX", foot_lock: bool = False,
-               ) -> ExportedMotion:
+               options: LoadOptions | None = None) -> ExportedMotion:
     """Write `out` (.bvh) for the motion in `source`; returns what was written (positions at the output rate)."""
     order = order.upper()
     if order not in ORDERS:
         raise ValueError(f"rotation order must be one of {', '.join(sorted(ORDERS))}, not {order!r}")
-    motion = read_export_input(source)
+    motion = read_export_input(source, options)
     joints = motion.joints
     if foot_lock:
         from momo_tools.motion.foot_lock import lock_feet

@@ -13,8 +13,10 @@ import torch
 from momo_tools import __version__
 from momo_tools.diffusion.motions import frame_mask, generate, invert, padded_batch
 from momo_tools.eval import metrics
+from momo_tools.io.atomic import remove_stale_parts
 from momo_tools.io.motion_files import MotionFile
-from momo_tools.io.noise_cache import BentCopy, NoiseRecord, cache_key, read_noise_cache, write_noise_cache
+from momo_tools.errors import InputError
+from momo_tools.io.noise_cache import BentCopy, NoiseRecord, cache_key, write_noise_cache
 from momo_tools.runtime import Runtime
 from momo_tools.transfer.augment import bend_path
 
@@ -77,12 +79,19 @@ def cached_inversions(runtime: Runtime, requests: Sequence[InversionRequest], ca
     for index, request in enumerate(requests):
         path = _cache_path(runtime, request, cache_dir)
         if path is not None and path.is_file():
-            record = read_noise_cache(path, runtime.provenance)
-            if not keep_trajectory or record.trajectory is not None:
+            try:
+                record = runtime.read_cache(path)
+            except InputError as error:  # damaged or foreign: never used, computed again
+                print(f"momo: ignoring the cache entry ({error}); inverting again", file=log)
+                record = None
+            if record is not None and record.source_hash == request.motion.content_hash and (
+                    not keep_trajectory or record.trajectory is not None):
                 results[index] = record
                 print(f"momo: {request.motion.path}: inversion from cache {path}", file=log)
                 continue
         missing.append(index)
+    if cache_dir is not None:
+        remove_stale_parts(cache_dir)
     if missing:
         print(f"momo: inverting {len(missing)} motion(s), {runtime.model.schedule.steps} steps", file=log)
         computed = invert_requests(runtime, [requests[i] for i in missing], keep_trajectory)

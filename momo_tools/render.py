@@ -30,19 +30,20 @@ class Clip:
     caption: str
 
 
-def read_clip(path: str | Path, caption: str | None = None) -> Clip:
-    """Joints of a features `.npy`, a joints `.npy` or any file `momo convert` reads (BVH, AMASS)."""
+def read_clip(path: str | Path, caption: str | None = None, options=None) -> Clip:
+    """Joints of a features `.npy`, a joints `.npy` or any file `momo convert` reads (BVH, AMASS; with its reading
+    `options`, a `LoadOptions`), at 20 fps."""
     path = Path(path)
     if not path.is_file():
         raise InputError(path, "no such file")
-    if path.suffix.lower() == ".npy":
+    if path.suffix.lower() == ".npy" and not (options and options.fps):
         from momo_tools.export import read_export_input
 
         joints = read_export_input(path).joints
     else:
         from momo_tools.io.motion_in import load_motion
 
-        joints = load_motion(path).joints
+        joints = load_motion(path, options).joints
     if caption is None:
         from momo_tools.io.captions import first_caption
 

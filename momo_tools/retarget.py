@@ -17,7 +17,7 @@ import numpy as np
 from momo_tools.errors import InputError
 from momo_tools.export import FPS, read_export_input
 from momo_tools.io.bvh import ROTATION_CHANNELS, read_bvh, world_positions
-from momo_tools.io.motion_in import detect_up_axis
+from momo_tools.io.motion_in import LoadOptions, detect_up_axis
 from momo_tools.io.bvh_write import BvhSkeleton, write_bvh
 from momo_tools.motion.body_ik import (BONE_CHILD, PELVIS, REST_BONE, REST_SECOND,
                                        SPINE1, SPINE2, SPINE3, NECK, frame_from, unit, global_rotations, swing)
@@ -39,8 +39,9 @@ def _rest_points(bvh) -> np.ndarray:
 
 
 def export_onto_skeleton(source: str | Path, out: str | Path, skeleton_file: str | Path,
-                         joint_map: str | Path | None = None, fps: float = FPS, foot_lock: bool = False) -> None:
-    motion = read_export_input(source)
+                         joint_map: str | Path | None = None, fps: float = FPS, foot_lock: bool = False,
+                         options: LoadOptions | None = None) -> None:
+    motion = read_export_input(source, options)
     joints = motion.joints
     if foot_lock:
         from momo_tools.motion.foot_lock import lock_feet

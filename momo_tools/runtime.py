@@ -10,7 +10,7 @@ import torch
 
 from momo_tools.errors import InputError
 from momo_tools.io.checkpoint import load_model
-from momo_tools.io.noise_cache import Provenance
+from momo_tools.io.noise_cache import NoiseRecord, Provenance, read_noise_cache
 from momo_tools.model.motion_model import ASSETS, MotionModel
 from momo_tools.model.text_encoders import PromptEncoder, build_prompt_encoder
 
@@ -24,6 +24,10 @@ class Runtime:
     encoder: PromptEncoder
     device: torch.device
     dtype: torch.dtype | None  # autocast dtype for the network; None = float32
+
+    def read_cache(self, path: str | Path) -> NoiseRecord:
+        """A noise cache made for this model (its provenance and feature width checked)."""
+        return read_noise_cache(path, self.provenance, self.model.denoiser.config.n_features)
 
     @property
     def provenance(self) -> Provenance:

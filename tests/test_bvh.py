@@ -55,7 +55,7 @@ def _truncate(text: str, where: str) -> str:
 
 
 @pytest.mark.parametrize("where, message", [("frames", "declares 162 frames"), ("hierarchy", "no MOTION"),
-                                            ("line", "declares 162 frames")])
+                                            ("line", "frame 162 holds [0-9]+ values")])
 def test_truncated_files_fail_fast_naming_the_file(zoo, tmp_path, where, message):
     broken = tmp_path / f"broken_{where}.bvh"
     broken.write_text(_truncate((zoo / "m21_walk.bvh").read_text(), where))

@@ -68,7 +68,7 @@ def test_leading_reference_pose_and_jump_are_dropped(zoo):
 
 
 def test_too_short_clip_fails_clearly(zoo):
-    with pytest.raises(InputError, match="too short.*two 20 fps frames"):
+    with pytest.raises(InputError, match="too short.*at least 3 frames at 20 fps"):
         convert_file(zoo / "cmu_mb_45_01_first6frames.bvh")
 
 

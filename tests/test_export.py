@@ -84,8 +84,10 @@ def test_other_frame_rates_resample(humanml3d_ref: Path, tmp_path: Path) -> None
 @pytest.mark.parametrize("array,problem", [
     (np.zeros((30, 251)), "shape (30, 251) is neither features"),
     (np.zeros((30, 21, 3)), "shape (30, 21, 3) is neither features"),
-    (np.full((30, 263), np.nan), "holds NaN or inf"),
-    (np.zeros((0, 263)), "the motion is empty"),
+    (np.full((30, 263), np.nan), "holds NaN, inf"),
+    (np.zeros((0, 263)), "0 row(s): a motion needs at least 2 feature rows"),
+    (np.zeros((1, 263)), "1 row(s): a motion needs at least 2 feature rows"),
+    (np.array(["a", "b"]), "holds <U1 data"),
 ])
 def test_bad_input_is_one_line_and_writes_nothing(tmp_path: Path, array: np.ndarray, problem: str) -> None:
     np.save(tmp_path / "bad.npy", array)

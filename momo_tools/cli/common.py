@@ -11,6 +11,8 @@ from typing import Annotated, Iterator, Optional
 
 import typer
 
+MAX_SECONDS = 600.0  # of a generated motion (--length)
+
 # How motion files are read (convert, export, render, invert, transfer): one definition, so every command that reads
 # a BVH or AMASS file takes the options its error messages point to.
 JointMapOption = Annotated[Optional[Path], typer.Option(

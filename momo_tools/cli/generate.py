@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
 
 from momo_tools.cli.common import (ClipOption, DeviceOption, DistilbertOption, DtypeOption, ModelOption,
-                                   TextFeaturesOption, open_runtime_from, reported)
+                                   MAX_SECONDS, TextFeaturesOption, open_runtime_from, reported)
 
 
 def generate(
@@ -29,14 +30,24 @@ def generate(
     from momo_tools import __version__
     from momo_tools.diffusion.motions import generate as run_generation
     from momo_tools.io.atomic import save_npy
-    from momo_tools.io.noise_cache import NoiseRecord, content_hash, read_noise_cache, write_noise_cache
+    from momo_tools.io.noise_cache import NoiseRecord, content_hash, write_noise_cache
+    from momo_tools.io.outputs import check_writable, refuse_duplicates, refuse_inputs_as_outputs
 
     if out.suffix != ".npy":
         raise typer.BadParameter("the output is a features .npy", param_hint="--out")
+    if not (math.isfinite(length) and 0 < length <= MAX_SECONDS):
+        raise typer.BadParameter(f"must be between 0 and {MAX_SECONDS:g} seconds", param_hint="--length")
+    if not math.isfinite(guidance):
+        raise typer.BadParameter("must be a number", param_hint="--guidance")
     with reported("generate"):
+        outputs = [out] + ([noise_out] if noise_out else [])
+        refuse_inputs_as_outputs(outputs, [noise] if noise else [])
+        refuse_duplicates(outputs)
+        for path in outputs:
+            check_writable(path)
         runtime = open_runtime_from(model, text_features, distilbert, clip, device, dtype)
         if noise is not None:
-            start = torch.from_numpy(read_noise_cache(noise, runtime.provenance).noise)
+            start = torch.from_numpy(runtime.read_cache(noise).noise)
         else:
             frames = max(2, round(length * 20))
             start = torch.randn(frames, runtime.model.denoiser.config.n_features,

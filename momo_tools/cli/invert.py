@@ -8,8 +8,10 @@ from typing import Annotated, Optional
 
 import typer
 
-from momo_tools.cli.common import (CacheOption, ClipOption, DeviceOption, DistilbertOption, DtypeOption, ModelOption,
-                                   NoCacheOption, TextFeaturesOption, cache_folder, open_runtime_from, reported)
+from momo_tools.cli.common import (BodyModelsOption, CacheOption, ClipOption, DeviceOption, DistilbertOption,
+                                   DtypeOption, JointMapOption, ModelOption, NoCacheOption, ScaleOption,
+                                   SourceFpsOption, TextFeaturesOption, TrimOption, TrustPickleOption, UpOption,
+                                   cache_folder, open_runtime_from, reading_options, reported)
 
 
 def parse_rates(text: str) -> tuple[float, ...]:
@@ -27,6 +29,8 @@ def invert(
     rotations: Annotated[bool, typer.Option("--rotations", help="Also invert copies whose path bends at the --rates turning rates.")] = False,
     rates: Annotated[str, typer.Option(metavar="DEG/S,...", help="Turning rates of --rotations copies, degrees per second.")] = "-45,-22.5,22.5,45",
     check: Annotated[bool, typer.Option("--check/--no-check", help="Re-denoise the noise and report how far it lands from the input.")] = True,
+    joint_map: JointMapOption = None, scale: ScaleOption = None, up: UpOption = None, fps: SourceFpsOption = None,
+    trim: TrimOption = None, body_models: BodyModelsOption = None, trust_pickle: TrustPickleOption = False,
     model: ModelOption = None, text_features: TextFeaturesOption = None, distilbert: DistilbertOption = None,
     clip: ClipOption = None, device: DeviceOption = "auto", dtype: DtypeOption = "float32",
     cache: CacheOption = None, no_cache: NoCacheOption = False,
@@ -38,21 +42,27 @@ def invert(
     from momo_tools.inversion import InversionRequest, cached_inversions, reconstruction_error_cm
     from momo_tools.io.motion_files import read_motion
     from momo_tools.io.noise_cache import write_noise_cache
+    from momo_tools.io.outputs import check_writable, refuse_duplicates, refuse_inputs_as_outputs
 
     single = len(motions) == 1 and out.suffix == ".h5"
     if not single and out.suffix == ".h5":
         raise typer.BadParameter("several motions need a folder, not a .h5 file", param_hint="--out")
+    options = reading_options(joint_map, up, fps, scale, trim, body_models, trust_pickle)
     with reported("invert"):
+        targets = [out] if single else [out / f"{motion_name(p)}.h5" for p in motions]
+        refuse_inputs_as_outputs(targets, motions)
+        refuse_duplicates(targets, "inverted motion")
+        for target in targets:
+            check_writable(target)
         requests = []
         for path in motions:
-            motion = read_motion(path)
+            motion = read_motion(path, options)
             caption = prompt or motion.caption
             if caption is None:
                 raise InputError(path, "no prompt: give --prompt or a caption sidecar (<name>.txt)")
             requests.append(InversionRequest(motion, caption, (0.0,) + parse_rates(rates) if rotations else ()))
         runtime = open_runtime_from(model, text_features, distilbert, clip, device, dtype)
         records = cached_inversions(runtime, requests, cache_folder(cache, no_cache), keep_trajectory)
-        targets = [out] if single else [out / f"{motion_name(p)}.h5" for p in motions]
         for target, record in zip(targets, records):
             write_noise_cache(target, record, __version__)
             print(target)

@@ -2,31 +2,36 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
 
+from momo_tools.cli.common import (BodyModelsOption, JointMapOption, ScaleOption, SourceFpsOption, TrimOption,
+                                   TrustPickleOption, UpOption, reading_options, reported)
+
 
 def render(
-    motions: Annotated[list[Path], typer.Argument(metavar="MOTION", help="Features or joints .npy, BVH or AMASS files, one panel each.")],
-    out: Annotated[Path, typer.Option("-o", "--out", metavar="FILE", help="A .gif, or .mp4 with an ffmpeg (the video extra).")],
-    caption: Annotated[Optional[list[str]], typer.Option(metavar="TEXT", help="Panel captions in order (default: caption sidecars "
-                                                              "or file names).")] = None,
-    fps: Annotated[float, typer.Option(metavar="FPS", help="Frame rate of the motions (features and joints are 20 fps).")] = 20.0,
+    motions: Annotated[list[Path], typer.Argument(metavar="MOTION", help="Features or joints .npy, BVH or AMASS "
+                                                                         "files, one panel each.")],
+    out: Annotated[Path, typer.Option("-o", "--out", metavar="FILE", help="A .gif, or .mp4 with an ffmpeg (the "
+                                                                          "video extra).")],
+    caption: Annotated[Optional[list[str]], typer.Option(metavar="TEXT", help="Panel captions in order (default: "
+                                                         "caption sidecars or file names).")] = None,
+    joint_map: JointMapOption = None, scale: ScaleOption = None, up: UpOption = None, fps: SourceFpsOption = None,
+    trim: TrimOption = None, body_models: BodyModelsOption = None, trust_pickle: TrustPickleOption = False,
 ) -> None:
-    """Render motions as stick-figure animations, side by side, with a ground grid and their captions."""
-    from momo_tools.errors import InputError
+    """Render motions as stick-figure animations at 20 fps, side by side, with a ground grid and their captions."""
+    from momo_tools.io.outputs import check_writable, refuse_inputs_as_outputs
     from momo_tools.render import read_clip, render as draw
 
     captions = list(caption or [])
     if len(captions) > len(motions):
         raise typer.BadParameter(f"{len(captions)} captions for {len(motions)} motions", param_hint="--caption")
-    try:
-        clips = [read_clip(path, captions[i] if i < len(captions) else None) for i, path in enumerate(motions)]
-        draw(clips, out, fps=fps)
-    except (InputError, ValueError, RuntimeError) as error:
-        print(f"momo render: error: {error}", file=sys.stderr)
-        raise typer.Exit(1) from None
+    options = reading_options(joint_map, up, fps, scale, trim, body_models, trust_pickle)
+    with reported("render"):
+        refuse_inputs_as_outputs([out], motions)
+        check_writable(out)
+        clips = [read_clip(path, captions[i] if i < len(captions) else None, options) for i, path in enumerate(motions)]
+        draw(clips, out)
     print(out)

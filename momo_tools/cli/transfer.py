@@ -12,12 +12,10 @@ from typing import Annotated, Optional
 import typer
 
 from momo_tools.cli.common import (BodyModelsOption, CacheOption, ClipOption, DeviceOption, DistilbertOption,
-                                   DtypeOption, JointMapOption, ModelOption, NoCacheOption, ScaleOption,
+                                   DtypeOption, JointMapOption, MAX_SECONDS, ModelOption, NoCacheOption, ScaleOption,
                                    SourceFpsOption, TextFeaturesOption, TrimOption, TrustPickleOption, UpOption,
                                    cache_folder, open_runtime_from, positive_count, reading_options, reported)
 from momo_tools.cli.invert import parse_rates
-
-MAX_SECONDS = 600.0  # of a generated member
 
 
 def parse_range(text: str, option: str) -> tuple[int, int]:

@@ -51,7 +51,12 @@ def linear_schedule(steps: int) -> NoiseSchedule:
     return NoiseSchedule(np.cumprod(1.0 - betas), "linear")
 
 
+MAX_STEPS = 10_000  # the published models use 100 (MoMo) and 1000 (MDM)
+
+
 def make_schedule(name: str, steps: int) -> NoiseSchedule:
+    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or not 1 <= steps <= MAX_STEPS:
+        raise ValueError(f"diffusion steps must be a whole number from 1 to {MAX_STEPS}, not {steps!r}")
     if name == "cosine":
         return cosine_schedule(steps)
     if name == "linear":

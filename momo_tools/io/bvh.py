@@ -6,10 +6,11 @@ first and bvhio only ever sees a complete header. `.bvh.gz` is read transparentl
 
 from __future__ import annotations
 
-import gzip
 import re
 import tempfile
-from dataclasses import dataclass
+import zlib
+from collections import Counter
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +21,13 @@ from momo_tools.errors import InputError
 END_SITE_SUFFIX = "/end"
 ROTATION_CHANNELS = ("Xrotation", "Yrotation", "Zrotation")
 _POSITION_CHANNELS = ("Xposition", "Yposition", "Zposition")
+# Bounds that no real capture reaches, so a damaged or hostile file is refused before it costs memory or time.
+MAX_TEXT_BYTES = 1 << 30        # decompressed text
+MAX_JOINTS = 2000
+MAX_DEPTH = 200                 # nesting of the hierarchy (bvhio walks it recursively)
+MIN_FRAME_TIME, MAX_FRAME_TIME = 1e-4, 10.0   # 10,000 fps to 0.1 fps
+MAX_DURATION_S = 4 * 3600.0
+_FK_CHUNK = 4_000_000           # frames x joints per forward-kinematics pass
 
 
 @dataclass(frozen=True)
@@ -53,18 +61,50 @@ class BvhMotion:
 
 def _read_text(path: Path) -> str:
     try:
-        raw = path.read_bytes()
+        with open(path, "rb") as handle:
+            raw = handle.read(MAX_TEXT_BYTES + 1)
     except OSError as error:
         raise InputError(path, f"cannot read: {error.strerror or error}") from None
     if raw[:2] == b"\x1f\x8b":
-        try:
-            raw = gzip.decompress(raw)
-        except (OSError, EOFError) as error:
-            raise InputError(path, f"corrupt gzip data: {error}") from None
+        raw = _gunzip(path, raw)
+    if len(raw) > MAX_TEXT_BYTES:
+        raise InputError(path, f"larger than {MAX_TEXT_BYTES >> 20} MiB of BVH text")
     try:
         return raw.decode("utf-8-sig")
     except UnicodeDecodeError:
         return raw.decode("latin-1")
+
+
+def _gunzip(path: Path, raw: bytes) -> bytes:
+    """Decompress gzip data (every member), refusing output beyond MAX_TEXT_BYTES rather than allocating for it."""
+    out, data = [], raw
+    total = 0
+    while data:
+        stream = zlib.decompressobj(16 + zlib.MAX_WBITS)
+        try:
+            while data:
+                chunk = stream.decompress(data, 1 << 20)
+                total += len(chunk)
+                if total > MAX_TEXT_BYTES:
+                    raise InputError(path, f"decompresses to more than {MAX_TEXT_BYTES >> 20} MiB")
+                out.append(chunk)
+                data = stream.unconsumed_tail
+                if stream.eof:
+                    break
+        except zlib.error as error:
+            raise InputError(path, f"corrupt gzip data ({error})") from None
+        if not stream.eof:
+            raise InputError(path, "corrupt gzip data (cut short)")
+        data = stream.unused_data.lstrip(b"\0")
+    return b"".join(out)
+
+
+def _nesting_depth(hierarchy: str) -> int:
+    depth = deepest = 0
+    for brace in re.findall(r"[{}]", hierarchy):
+        depth += 1 if brace == "{" else -1
+        deepest = max(deepest, depth)
+    return deepest
 
 
 def _split_header(path: Path, text: str) -> tuple[str, int, float, str]:
@@ -78,6 +118,12 @@ def _split_header(path: Path, text: str) -> tuple[str, int, float, str]:
     opened, closed = hierarchy.count("{"), hierarchy.count("}")
     if opened != closed or opened == 0:
         raise InputError(path, f"malformed BVH hierarchy: {opened} '{{' but {closed} '}}'")
+    joints = len(re.findall(r"^\s*(?:ROOT|JOINT)\b", hierarchy, flags=re.MULTILINE))
+    if joints > MAX_JOINTS:
+        raise InputError(path, f"{joints} joints: more than the {MAX_JOINTS} any rig here is expected to have")
+    depth = _nesting_depth(hierarchy)
+    if depth > MAX_DEPTH:
+        raise InputError(path, f"the hierarchy nests {depth} levels deep (at most {MAX_DEPTH})")
     rest = text[match.end():]
     frames = re.match(r"\s*Frames:\s*(\S+)\s*\n\s*Frame\s+Time:\s*(\S+)[ \t]*\r?\n?", rest)
     if frames is None:
@@ -86,8 +132,13 @@ def _split_header(path: Path, text: str) -> tuple[str, int, float, str]:
         frame_count, frame_time = int(frames.group(1)), float(frames.group(2))
     except ValueError:
         raise InputError(path, f"malformed BVH: bad frame count or frame time {frames.group(0).split()}") from None
-    if frame_count < 0 or not np.isfinite(frame_time) or frame_time <= 0:
-        raise InputError(path, f"malformed BVH: frame count {frame_count}, frame time {frame_time}")
+    if frame_count < 0:
+        raise InputError(path, f"malformed BVH: frame count {frame_count}")
+    if not (MIN_FRAME_TIME <= frame_time <= MAX_FRAME_TIME):
+        raise InputError(path, f"Frame Time {frame_time:g} s: expected {MIN_FRAME_TIME:g} to {MAX_FRAME_TIME:g} s "
+                               "(10,000 to 0.1 frames per second)")
+    if (frame_count - 1) * frame_time > MAX_DURATION_S:
+        raise InputError(path, f"{frame_count} frames of {frame_time:g} s: longer than {MAX_DURATION_S / 3600:g} hours")
     return hierarchy, frame_count, frame_time, rest[frames.end():]
 
 
@@ -123,19 +174,11 @@ def read_bvh(path: str | Path) -> BvhMotion:
         if not joint.Children:
             end_sites[index] = np.array(tuple(joint.EndSite), dtype=np.float64)
         stack.extend((child, index) for child in reversed(joint.Children))
-    if len(set(names)) != len(names):
-        duplicates = sorted({n for n in names if names.count(n) > 1})
-        raise InputError(path, f"joint names are not unique: {', '.join(duplicates)}")
+    duplicates = sorted(name for name, count in Counter(names).items() if count > 1)
+    if duplicates:
+        raise InputError(path, f"joint names are not unique: {', '.join(duplicates[:5])}")
 
-    width = sum(len(c) for c in channels)
-    try:
-        numbers = np.array(motion_text.split(), dtype=np.float64)
-    except ValueError as error:
-        raise InputError(path, f"malformed BVH motion data: {error}") from None
-    held = len(numbers) // width if width else frame_count
-    if held < frame_count:
-        raise InputError(path, f"truncated BVH: the header declares {frame_count} frames but the file holds {held}")
-    values = numbers[: frame_count * width].reshape(frame_count, width)
+    values = _motion_values(path, motion_text, frame_count, sum(len(c) for c in channels))
     if not np.all(np.isfinite(values)):
         raise InputError(path, "BVH motion data contain NaN or inf")
     return BvhMotion(
@@ -148,6 +191,26 @@ def read_bvh(path: str | Path) -> BvhMotion:
         frame_time=frame_time,
         values=values,
     )
+
+
+def _motion_values(path: Path, text: str, frame_count: int, width: int) -> np.ndarray:
+    """The first `frame_count` frame lines as an array (F, width); every one must hold exactly `width` numbers, so a
+    row that lost a value (or a joint whose channels changed) is refused instead of shifting every later channel."""
+    lines = [line for line in text.splitlines() if line.strip()]
+    if len(lines) < frame_count:
+        raise InputError(path, f"truncated BVH: the header declares {frame_count} frames but the file holds "
+                               f"{len(lines)}")
+    rows = lines[:frame_count]
+    for number, line in enumerate(rows):
+        count = len(line.split())
+        if count != width:
+            raise InputError(path, f"frame {number + 1} holds {count} values, but the hierarchy declares {width} "
+                                   "channels")
+    try:
+        numbers = np.array(" ".join(rows).split(), dtype=np.float64)
+    except ValueError as error:
+        raise InputError(path, f"malformed BVH motion data: {error}") from None
+    return numbers.reshape(frame_count, width)
 
 
 def _local_transforms(bvh: BvhMotion) -> tuple[np.ndarray, np.ndarray]:
@@ -178,7 +241,18 @@ def _local_transforms(bvh: BvhMotion) -> tuple[np.ndarray, np.ndarray]:
 
 
 def world_positions(bvh: BvhMotion) -> np.ndarray:
-    """World positions (F, P, 3) of every joint and then every end site (see `point_names`), in file units."""
+    """World positions (F, P, 3) of every joint and then every end site (see `point_names`), in file units.
+
+    Long clips are animated in chunks of frames, so the per-joint rotation matrices never all sit in memory."""
+    chunk = max(1, _FK_CHUNK // max(1, len(bvh.names)))
+    if bvh.frame_count <= chunk:
+        return _world_positions(bvh)
+    parts = [_world_positions(replace(bvh, values=bvh.values[start: start + chunk]))
+             for start in range(0, bvh.frame_count, chunk)]
+    return np.concatenate(parts)
+
+
+def _world_positions(bvh: BvhMotion) -> np.ndarray:
     local_rotations, local_translations = _local_transforms(bvh)
     frames, joints = bvh.frame_count, len(bvh.names)
     world_rotations = np.empty_like(local_rotations)

@@ -34,6 +34,8 @@ PUBLISHED_HEADS = 4
 IGNORED_PREFIXES = ("clip_model.", "bert_model.")
 POSITION_BUFFERS = ("sequence_pos_encoder.pe", "embed_timestep.sequence_pos_encoder.pe")
 # Old MDM args.json stored emb_trans_dec as a boolean; the published MoMo loader maps it so.
+TOKEN_ENCODERS = (None, "distilbert", "minilm")
+SENTENCE_ENCODERS = (None, "clip", "minilm")
 LEGACY_EMB_TRANS_DEC = {True: "cls_tcond_cross_tcond", False: "cls_none_cross_tcond"}
 
 
@@ -56,16 +58,16 @@ def load_published_model(path: Path, use_ema: bool = True, mask_frames: bool | N
     args_path = path.parent / "args.json"
     if not args_path.is_file():
         raise InputError(path, f"no args.json beside the checkpoint (expected {args_path})")
+    args = _json_object(args_path)
     try:
-        args = json.loads(args_path.read_text())
-    except json.JSONDecodeError as error:
-        raise InputError(args_path, f"not valid JSON ({error})") from None
+        schedule = make_schedule(args.get("noise_schedule", "cosine"), args.get("diffusion_steps", 1000))
+        cond_mask_prob = float(args.get("cond_mask_prob", 0.1))
+    except (TypeError, ValueError) as error:
+        raise InputError(args_path, str(error)) from None
     state = _read_state_dict(path, use_ema)
     config, text_encoder = published_config(args, state, path, mask_frames)
     denoiser = Denoiser(config)
     _load_weights(denoiser, _rename_published_keys(state, args, path), path)
-    steps = int(args.get("diffusion_steps", 1000))
-    schedule = make_schedule(args.get("noise_schedule", "cosine"), steps)
     digest = hashlib.sha256(path.read_bytes())
     digest.update(args_path.read_bytes())
     return MotionModel(
@@ -73,10 +75,20 @@ def load_published_model(path: Path, use_ema: bool = True, mask_frames: bool | N
         schedule=schedule,
         normaliser=humanml3d_normaliser(),
         text_encoder=text_encoder,
-        guidance_supported=float(args.get("cond_mask_prob", 0.1)) > 0,
+        guidance_supported=cond_mask_prob > 0,
         content_hash=digest.hexdigest(),
         source=path,
     )
+
+
+def _json_object(path: Path) -> dict[str, Any]:
+    try:
+        value = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as error:
+        raise InputError(path, f"not valid JSON ({error})") from None
+    if not isinstance(value, dict):
+        raise InputError(path, f"holds a JSON {type(value).__name__}, not an object of settings")
+    return value
 
 
 def _read_state_dict(path: Path, use_ema: bool) -> dict[str, torch.Tensor]:
@@ -189,6 +201,8 @@ def _load_weights(denoiser: Denoiser, state: dict[str, torch.Tensor], path: Path
     for key, value in state.items():
         if value.shape != expected[key].shape:
             raise InputError(path, f"{key} has shape {tuple(value.shape)}, the model needs {tuple(expected[key].shape)}")
+        if value.is_floating_point() and not torch.isfinite(value).all():
+            raise InputError(path, f"{key} holds NaN or inf weights")
     denoiser.load_state_dict(state)
 
 
@@ -225,24 +239,30 @@ def load_own_model(folder: Path) -> MotionModel:
     description_path, weights_path = folder / "model.json", folder / "weights.pt"
     if not description_path.is_file() or not weights_path.is_file():
         raise InputError(folder, "a model folder needs model.json and weights.pt")
-    try:
-        description = json.loads(description_path.read_text())
-    except json.JSONDecodeError as error:
-        raise InputError(description_path, f"not valid JSON ({error})") from None
+    description = _json_object(description_path)
     if description.get("format") != FORMAT or description.get("version") != FORMAT_VERSION:
         raise InputError(description_path, f"not a {FORMAT} version {FORMAT_VERSION} description")
     try:
         config = DenoiserConfig.from_json(description["denoiser"])
         diffusion = description["diffusion"]
-        schedule = make_schedule(diffusion["schedule"], int(diffusion["steps"]))
-        text = description["text_encoder"]
-    except (KeyError, TypeError, ValueError) as error:
+        schedule = make_schedule(diffusion["schedule"], diffusion["steps"])
+        text = TextEncoderSpec(description["text_encoder"].get("tokens"), description["text_encoder"].get("sentence"))
+    except (KeyError, TypeError, ValueError, AttributeError) as error:
         raise InputError(description_path, f"bad model description ({error})") from None
+    if text.tokens not in TOKEN_ENCODERS or text.sentence not in SENTENCE_ENCODERS:
+        raise InputError(description_path, f"unknown text encoder {text} (tokens: distilbert or minilm; "
+                                           "sentence: clip or minilm)")
     try:
         weights = torch.load(weights_path, map_location="cpu", weights_only=True)
         state, mean, std = weights["state_dict"], weights["mean"], weights["std"]
+        mean, std = np.asarray(mean, dtype=np.float32), np.asarray(std, dtype=np.float32)
     except Exception as error:
         raise InputError(weights_path, f"not a readable momo weights file ({type(error).__name__}: {error})") from None
+    if mean.shape != (config.n_features,) or std.shape != (config.n_features,):
+        raise InputError(weights_path, f"normaliser of shape {mean.shape} / {std.shape}: the model has "
+                                       f"{config.n_features} features")
+    if not (np.isfinite(mean).all() and np.isfinite(std).all() and (std > 0).all()):
+        raise InputError(weights_path, "the normaliser's mean or std holds NaN, inf or a std <= 0")
     try:
         denoiser = Denoiser(config, schedule.alphas_cumprod)
     except ValueError as error:
@@ -253,8 +273,8 @@ def load_own_model(folder: Path) -> MotionModel:
     return MotionModel(
         denoiser=denoiser,
         schedule=schedule,
-        normaliser=Normaliser(np.asarray(mean, dtype=np.float32), np.asarray(std, dtype=np.float32)),
-        text_encoder=TextEncoderSpec(text.get("tokens"), text.get("sentence")),
+        normaliser=Normaliser(mean, std),
+        text_encoder=text,
         guidance_supported=True,
         content_hash=digest.hexdigest(),
         source=folder,

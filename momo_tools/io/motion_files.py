@@ -10,7 +10,7 @@ import numpy as np
 from momo_tools.errors import InputError
 from momo_tools.io.arrays import load_npy
 from momo_tools.io.captions import first_caption
-from momo_tools.io.motion_in import LoadOptions
+from momo_tools.io.motion_in import MIN_ROWS, LoadOptions
 from momo_tools.io.noise_cache import content_hash
 
 FEATURES = 263
@@ -42,8 +42,8 @@ def read_motion(path: str | Path, options: LoadOptions | None = None) -> MotionF
 
         features, _ = convert_file(path, options)
     features = np.asarray(features, dtype=np.float32)
-    if len(features) < 2:
-        raise InputError(path, f"{len(features)} feature row(s): a motion needs at least 2")
+    if len(features) < MIN_ROWS:
+        raise InputError(path, f"{len(features)} feature row(s): a motion needs at least {MIN_ROWS}")
     if not np.isfinite(features).all():
         raise InputError(path, "features hold NaN or inf")
     return MotionFile(path, features, first_caption(path), content_hash(features.tobytes()))

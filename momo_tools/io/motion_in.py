@@ -16,6 +16,8 @@ from momo_tools.motion.resample import resample_linear
 from momo_tools.motion.units import detect_unit
 
 TARGET_FPS = 20.0
+MAX_METRES = 1e5  # farther from the origin than any capture volume: a broken file or a wrong --scale
+MIN_ROWS = 2  # feature rows (= 20 fps frames - 1) every command needs: invert and transfer refuse fewer
 BVH_SUFFIXES = (".bvh", ".bvh.gz")
 JOINTS_SUFFIX = ".npy"
 AMASS_SUFFIX = ".npz"
@@ -32,6 +34,14 @@ class LoadOptions:
     trim: tuple[int | None, int | None] | None = None
     body_models: Path | None = None
     trust_pickle: bool = False  # allow .pkl body models (a pickle is code)
+
+    def __post_init__(self) -> None:
+        for name in ("scale", "fps"):
+            value = getattr(self, name)
+            if value is not None and not (np.isfinite(value) and value > 0):
+                raise ValueError(f"--{name} must be a positive number, not {value:g}")
+        if self.up not in (None, "y", "z", "auto"):
+            raise ValueError(f"--up must be y, z or auto, not {self.up!r}")
 
 
 @dataclass
@@ -95,11 +105,17 @@ def _finish(path: Path, joints: np.ndarray, fps: float, options: LoadOptions, no
     if options.trim is not None:
         joints = joints[slice(*options.trim)]
         notes.append(f"kept source frames {options.trim[0] or 0}:{options.trim[1] if options.trim[1] is not None else source_frames}")
+        if len(joints) == 0:
+            raise InputError(path, f"--trim {options.trim[0] or ''}:{options.trim[1] if options.trim[1] is not None else ''}"
+                                   f" keeps no frame of {source_frames}")
     if options.scale is not None:
         scale = options.scale
         notes.append(f"scale {scale:g} m per unit (given)")
     else:
-        unit, scale = detect_unit(joints)
+        try:
+            unit, scale = detect_unit(joints)
+        except ValueError as error:
+            raise InputError(path, f"{error}; give --scale") from None
         notes.append(f"units: {unit} ({scale:g} m per unit, from the leg length)")
     joints = joints * scale
     if drop_glitches and options.trim is None:
@@ -107,17 +123,17 @@ def _finish(path: Path, joints: np.ndarray, fps: float, options: LoadOptions, no
         if dropped:
             joints = joints[dropped:]
             notes.append(f"dropped {dropped} leading frame(s): reference pose or a jump into the clip")
-    if len(joints) < 2 or (len(joints) - 1) / fps < 1.0 / TARGET_FPS - 1e-9:
+    if len(joints) < 2 or (len(joints) - 1) / fps < MIN_ROWS / TARGET_FPS - 1e-9:
         raise InputError(
             path,
             f"too short: {len(joints)} frame(s) at {fps:g} fps = {max(len(joints) - 1, 0) / fps:.3f} s; "
-            f"a motion needs at least two 20 fps frames ({1.0 / TARGET_FPS:.2f} s)",
+            f"a motion needs at least {MIN_ROWS + 1} frames at 20 fps ({MIN_ROWS / TARGET_FPS:.2f} s)",
         )
     joints = resample_linear(joints, fps, TARGET_FPS)
     if abs(fps - TARGET_FPS) > 1e-9:
         notes.append(f"resampled {fps:g} -> 20 fps")
-    if not np.all(np.isfinite(joints)):
-        raise InputError(path, "the motion contains NaN or inf")
+    if not np.all(np.isfinite(joints)) or np.abs(joints).max() > MAX_METRES:
+        raise InputError(path, f"the motion holds NaN, inf or positions beyond {MAX_METRES:g} m")
     return LoadedMotion(joints=joints, notes=notes)
 
 

@@ -97,32 +97,108 @@ def write_noise_cache(path: str | Path, record: NoiseRecord, toolkit_version: st
         raise
 
 
-def read_noise_cache(path: str | Path, expected: Provenance | None = None) -> NoiseRecord:
-    """Read a cache; with `expected`, refuse one made with another model, normaliser, text encoder or step count."""
+KINDS = ("inverted", "generated")
+MIN_LENGTH = 2
+
+
+def _attribute(attrs: dict, name: str, path: Path):
+    if name not in attrs:
+        raise InputError(path, f"not a complete noise cache: no {name!r} attribute")
+    value = attrs[name]
+    return value.item() if isinstance(value, np.ndarray) and value.size == 1 else value
+
+
+def _whole(value, name: str, path: Path, least: int) -> int:
+    """An attribute that must be a whole number >= `least` (refusing 100.7, '5', NaN)."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)) \
+            or not np.isfinite(value) or float(value) != int(value) or int(value) < least:
+        raise InputError(path, f"attribute {name} is {value!r}: expected a whole number of at least {least}")
+    return int(value)
+
+
+def _text_attribute(value, name: str, path: Path) -> str:
+    if isinstance(value, bytes):
+        value = value.decode("utf-8", "replace")
+    if not isinstance(value, str):
+        raise InputError(path, f"attribute {name} is {value!r}: expected text")
+    return value
+
+
+def _noise_array(dataset, name: str, path: Path, rows: int | None = None) -> np.ndarray:
+    """A [T, F] finite float array from a dataset (and T == `rows` when given)."""
+    import h5py
+
+    if not isinstance(dataset, h5py.Dataset):
+        raise InputError(path, f"{name} is not a dataset")
+    if dataset.ndim != 2 or dataset.dtype.kind != "f":
+        raise InputError(path, f"{name} has shape {dataset.shape} of {dataset.dtype}: expected a float [frames, "
+                               "features] array")
+    if rows is not None and dataset.shape[0] != rows:
+        raise InputError(path, f"{name} holds {dataset.shape[0]} frames but the cache's length is {rows}")
+    array = dataset[()]
+    if not np.isfinite(array).all():
+        raise InputError(path, f"{name} holds NaN or inf")
+    return array
+
+
+def read_noise_cache(path: str | Path, expected: Provenance | None = None, features: int | None = None) -> NoiseRecord:
+    """Read a cache, checked whole (attributes, shapes, finite values); with `expected`, refuse one made with another
+    model, normaliser, text encoder or step count. Any problem is an `InputError` naming the file."""
     import h5py
 
     path = Path(path)
     try:
         with h5py.File(path, "r") as h5:
             attrs = dict(h5.attrs)
-            if attrs.get("schema_version") != SCHEMA_VERSION or "noise" not in h5:
+            if _attribute(attrs, "schema_version", path) != SCHEMA_VERSION or "noise" not in h5:
                 raise InputError(path, f"not a momo noise cache of schema version {SCHEMA_VERSION}")
-            noise = h5["noise"][()]
-            trajectory = h5["trajectory"][()] if "trajectory" in h5 else None
-            rotations = tuple(
-                BentCopy(float(d.attrs["rate_deg_per_s"]), d[()], int(d.attrs["length"]))
-                for _, d in sorted(h5["rotations"].items(), key=lambda item: int(item[0][4:]))
-            ) if "rotations" in h5 else ()
+            length = _whole(_attribute(attrs, "length", path), "length", path, MIN_LENGTH)
+            noise = _noise_array(h5["noise"], "noise", path, length)
+            trajectory = None
+            if "trajectory" in h5:
+                data = h5["trajectory"]
+                if not isinstance(data, h5py.Dataset) or data.ndim != 3 or data.shape[1:] != noise.shape:
+                    raise InputError(path, f"trajectory does not match the noise's shape {noise.shape}")
+                trajectory = data[()]
+            rotations = ()
+            if "rotations" in h5:
+                copies = []
+                for name, data in sorted(h5["rotations"].items(), key=lambda item: item[0]):
+                    copy_length = _whole(_attribute(dict(data.attrs), "length", path), f"{name} length", path,
+                                         MIN_LENGTH)
+                    rate = _attribute(dict(data.attrs), "rate_deg_per_s", path)
+                    if not isinstance(rate, (int, float, np.integer, np.floating)) or not np.isfinite(rate):
+                        raise InputError(path, f"bent copy {name}: rate {rate!r} is not a number")
+                    copies.append((name, BentCopy(float(rate), _noise_array(data, f"bent copy {name}", path,
+                                                                             copy_length), copy_length)))
+                rotations = tuple(copy for _, copy in sorted(copies, key=lambda item: _copy_index(item[0], path)))
+            values = {name: _attribute(attrs, name, path) for name in
+                      ("model_hash", "normaliser_hash", "text_encoder", "prompt", "kind", "source_hash")}
+            steps = _whole(_attribute(attrs, "steps", path), "steps", path, 1)
+            guidance = _attribute(attrs, "guidance", path)
     except OSError as error:
         raise InputError(path, f"not a readable HDF5 noise cache ({error})") from None
-    provenance = Provenance(str(attrs["model_hash"]), str(attrs["normaliser_hash"]), str(attrs["text_encoder"]),
-                            int(attrs["steps"]))
+    text = {name: _text_attribute(value, name, path) for name, value in values.items()}
+    if text["kind"] not in KINDS:
+        raise InputError(path, f"kind {text['kind']!r}: expected {' or '.join(KINDS)}")
+    if not isinstance(guidance, (int, float, np.integer, np.floating)) or not np.isfinite(guidance):
+        raise InputError(path, f"guidance {guidance!r} is not a number")
+    if features is not None and any(array.shape[1] != features for array in
+                                    [noise] + [copy.noise for copy in rotations]):
+        raise InputError(path, f"noise of width {noise.shape[1]}: the model takes {features} features")
+    provenance = Provenance(text["model_hash"], text["normaliser_hash"], text["text_encoder"], steps)
     if expected is not None:
         for name in CHECKED:
             have, want = getattr(provenance, name), getattr(expected, name)
             if have != want:
                 raise InputError(path, f"made with another {name.replace('_', ' ')} ({str(have)[:16]}, this run uses "
                                        f"{str(want)[:16]}): invert the motion again with this model")
-    return NoiseRecord(noise=noise, length=int(attrs["length"]), prompt=str(attrs["prompt"]), provenance=provenance,
-                       guidance=float(attrs["guidance"]), kind=str(attrs["kind"]), source_hash=str(attrs["source_hash"]),
+    return NoiseRecord(noise=noise, length=length, prompt=text["prompt"], provenance=provenance,
+                       guidance=float(guidance), kind=text["kind"], source_hash=text["source_hash"],
                        trajectory=trajectory, rotations=rotations)
+
+
+def _copy_index(name: str, path: Path) -> int:
+    if not (name.startswith("copy") and name[4:].isdigit()):
+        raise InputError(path, f"unexpected entry rotations/{name}")
+    return int(name[4:])

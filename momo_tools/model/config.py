@@ -6,6 +6,9 @@ from dataclasses import asdict, dataclass
 from typing import Any, Literal
 
 TOKEN_MODES = ("none", "t", "tcond", "cond")
+# Far beyond any motion model, small enough that a corrupt description fails at once instead of allocating for it.
+SIZE_BOUNDS = {"n_features": (1, 4096), "width": (1, 8192), "layers": (1, 128), "heads": (1, 256),
+               "ff_size": (1, 65536), "token_dim": (1, 8192), "sentence_dim": (1, 8192), "max_positions": (1, 100_000)}
 
 
 @dataclass(frozen=True)
@@ -41,6 +44,16 @@ class DenoiserConfig:
     prediction: Literal["x0", "v"] = "x0"
 
     def __post_init__(self) -> None:
+        for name, (least, most) in SIZE_BOUNDS.items():
+            value = getattr(self, name)
+            if value is None and name in ("token_dim", "sentence_dim"):
+                continue
+            if isinstance(value, bool) or not isinstance(value, int) or not least <= value <= most:
+                raise ValueError(f"{name} must be a whole number from {least} to {most}, not {value!r}")
+        if not (isinstance(self.dropout, (int, float)) and 0 <= self.dropout < 1):
+            raise ValueError(f"dropout must be in [0, 1), not {self.dropout!r}")
+        if not isinstance(self.mask_frames, bool):
+            raise ValueError(f"mask_frames must be true or false, not {self.mask_frames!r}")
         if self.prediction not in ("x0", "v"):
             raise ValueError(f"unknown prediction {self.prediction!r} (x0 or v)")
         if self.arch not in ("decoder", "encoder"):

@@ -25,7 +25,6 @@ from momo_tools.io.atomic import remove_stale_parts, save_npy, save_text
 from momo_tools.io.captions import sidecar_path
 from momo_tools.io.motion_files import read_motion
 from momo_tools.io.motion_in import LoadOptions
-from momo_tools.io.noise_cache import read_noise_cache
 from momo_tools.io.outputs import check_writable, refuse_duplicates, refuse_inputs_as_outputs
 from momo_tools.runtime import Runtime
 from momo_tools.transfer.sampling import OutputSpec, sample_transfer
@@ -205,7 +204,7 @@ def _generated(runtime: Runtime, spec: MemberSpec) -> Member:
 
 
 def _from_cache(runtime: Runtime, spec: MemberSpec, rotations: tuple[float, ...]) -> Member:
-    record = read_noise_cache(spec.source, runtime.provenance)
+    record = runtime.read_cache(spec.source)
     inverted = record.kind == "inverted"
     bent = [torch.from_numpy(c.noise) for c in record.rotations] if rotations else []
     if rotations and not record.rotations:
