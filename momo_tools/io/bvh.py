@@ -235,9 +235,19 @@ def _local_transforms(bvh: BvhMotion) -> tuple[np.ndarray, np.ndarray]:
                 raise InputError(bvh.path, f"unknown channel {channel!r} on joint {bvh.names[j]}")
             column += 1
         if order and frames:
-            euler = np.stack(angles, axis=-1)
-            rotations[:, j] = Rotation.from_euler(order.upper(), euler, degrees=True).as_matrix()
+            rotations[:, j] = _compose(order, angles)
     return rotations, translations
+
+
+def _compose(order: str, angles: list[np.ndarray]) -> np.ndarray:
+    """Intrinsic rotations in channel order; an order scipy cannot take in one call (an axis repeated next to
+    itself, more than three channels) is composed one channel at a time."""
+    if len(order) <= 3 and all(a != b for a, b in zip(order, order[1:])):
+        return Rotation.from_euler(order.upper(), np.stack(angles, axis=-1), degrees=True).as_matrix()
+    matrix = np.broadcast_to(np.eye(3), (len(angles[0]), 3, 3))
+    for axis, angle in zip(order, angles):
+        matrix = matrix @ Rotation.from_euler(axis.upper(), angle[:, None], degrees=True).as_matrix()
+    return matrix
 
 
 def world_positions(bvh: BvhMotion) -> np.ndarray:
