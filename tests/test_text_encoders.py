@@ -115,6 +115,55 @@ def test_openai_checkpoint_file_gives_the_same_feature_as_the_folder(tiny_clip: 
         ClipSentence(tmp_path / "ViT-B-32.pt")
 
 
+class _Holder(torch.nn.Module):
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return x
+
+
+def _torchscript_archive(state: dict[str, torch.Tensor], path: Path) -> None:
+    """A TorchScript archive (the format of OpenAI's ViT-B-32.pt) whose modules hold `state` under its names."""
+    root = _Holder()
+    for key, value in state.items():
+        *parents, leaf = key.split(".")
+        node = root
+        for name in parents:
+            if not hasattr(node, name):
+                node.add_module(name, _Holder())
+            node = getattr(node, name)
+        node.register_parameter(leaf, torch.nn.Parameter(value.clone(), requires_grad=False))
+    torch.jit.save(torch.jit.script(root), path)
+
+
+def test_openai_torchscript_archive_is_read_as_data(tiny_clip: Path, tmp_path: Path) -> None:
+    """OpenAI ships TorchScript: its weights are read without running it, and give the folder's feature."""
+    model = transformers.CLIPTextModelWithProjection.from_pretrained(tiny_clip)
+    _torchscript_archive(openai_layout(model.state_dict(), 2), tmp_path / "ViT-B-32.pt")
+    with gzip.open(tmp_path / VOCAB_FILE, "wt", encoding="utf-8") as handle:
+        handle.write((tiny_clip / "merges.txt").read_text())
+    from_file, from_folder = ClipSentence(tmp_path / "ViT-B-32.pt"), ClipSentence(tiny_clip)
+    assert torch.equal(from_file("a person walks"), from_folder("a person walks"))
+
+
+def test_a_torchscript_archive_with_a_payload_is_refused(tmp_path: Path) -> None:
+    import pickle
+    import zipfile
+
+    marker = tmp_path / "payload-ran"
+
+    class Payload:
+        def __reduce__(self):
+            return (open, (str(marker), "w"))
+
+    with zipfile.ZipFile(tmp_path / "ViT-B-32.pt", "w") as archive:
+        archive.writestr("model/data.pkl", pickle.dumps({"token_embedding.weight": Payload()}))
+        archive.writestr("model/code/__torch__.py", "")
+    with gzip.open(tmp_path / VOCAB_FILE, "wt", encoding="utf-8") as handle:
+        handle.write("#version: 0.2\np e\n")
+    with pytest.raises(InputError, match="ViT-B-32.pt: holds a pickled .*open.*refused"):
+        ClipSentence(tmp_path / "ViT-B-32.pt")
+    assert not marker.exists()
+
+
 def test_encoder_caches_per_prompt(tiny_distilbert: Path) -> None:
     encoder = build_prompt_encoder(TextEncoderSpec("distilbert", None), distilbert=tiny_distilbert)
     calls = []

@@ -12,7 +12,6 @@ import importlib.util
 import json
 import re
 import tempfile
-import warnings
 from pathlib import Path
 
 import torch
@@ -59,18 +58,20 @@ def tokenizer_from_bpe(vocabulary: Path):
 
 
 def read_text_tower(checkpoint: Path) -> dict[str, torch.Tensor]:
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", DeprecationWarning)  # OpenAI ships TorchScript; nothing else reads it
-            state = torch.jit.load(str(checkpoint), map_location="cpu").state_dict()
-    except RuntimeError:
+    """The text tower's weights, read as data: OpenAI's TorchScript archive without running its code (see
+    io/torchscript.py), any other checkpoint through `torch.load(weights_only=True)`."""
+    from momo_tools.io.torchscript import is_torchscript, read_torchscript_tensors
+
+    if is_torchscript(checkpoint):
+        state = read_torchscript_tensors(checkpoint)
+    else:
         try:
             state = torch.load(checkpoint, map_location="cpu", weights_only=True)
         except Exception as error:
             raise InputError(checkpoint, f"not an OpenAI CLIP checkpoint ({type(error).__name__}: {error})") from None
-    if "token_embedding.weight" not in state or "text_projection" not in state:
+    if not isinstance(state, dict) or "token_embedding.weight" not in state or "text_projection" not in state:
         raise InputError(checkpoint, "no CLIP text tower in this file (token_embedding, text_projection)")
-    return {key: value.float() for key, value in state.items()}
+    return {key: value.float() for key, value in state.items() if isinstance(value, torch.Tensor)}
 
 
 def text_model_from_openai(checkpoint: Path):
