@@ -19,12 +19,12 @@ from momo_tools.model.text_features import TextFeatures
 
 
 @pytest.fixture()
-def published(shared: Path, tmp_path: Path) -> Path:
-    """A writable copy of the momo_tiny checkpoint folder."""
-    folder = tmp_path / "momo_tiny"
+def published(small_published: Path, tmp_path: Path) -> Path:
+    """A writable copy of a small checkpoint folder in the published MoMo layout."""
+    folder = tmp_path / "momo_small"
     folder.mkdir()
     for name in ("model000000000.pt", "args.json"):
-        shutil.copy(shared / "reference" / "momo_tiny" / name, folder / name)
+        shutil.copy(small_published / name, folder / name)
     return folder / "model000000000.pt"
 
 

@@ -18,10 +18,10 @@ from momo_tools.motion.humanml3d import recover_from_ric
 from momo_tools.motion.rotations import qrot, yaw_quat
 
 
-def test_bandai_bvh_reproduces_the_reference_features(humanml3d_ref, bandai1):
+def test_bandai_bvh_reproduces_the_reference_features(humanml3d_ref, bandai_cases_bvh):
     cases = json.loads((humanml3d_ref / "bandai_cases" / "cases.json").read_text())
     for name, case in cases.items():
-        features, notes = convert_file(bandai1 / case["source"])
+        features, notes = convert_file(bandai_cases_bvh / case["source"])
         reference = np.load(humanml3d_ref / "bandai_cases" / f"{name}.vecs.npy")
         assert features.shape == reference.shape == (case["frames_out"], 263)
         assert np.abs(features - reference).max() < 1e-3
@@ -48,8 +48,8 @@ def _corpus(zoo, bandai1):
     return [f for f in files if "first6frames" not in f.name]
 
 
-def test_every_corpus_file_converts_to_plausible_motion(zoo, bandai1):
-    files = _corpus(zoo, bandai1)
+def test_every_corpus_file_converts_to_plausible_motion(zoo_corpus, bandai1):
+    files = _corpus(zoo_corpus, bandai1)
     assert len(files) >= 26 + 174
     for path in files:
         motion = load_motion(path)

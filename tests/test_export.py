@@ -130,12 +130,12 @@ def _limb_angle_degrees(a: np.ndarray, b: np.ndarray) -> float:
 
 
 def test_export_onto_other_skeletons_keeps_unmapped_joints_at_rest(humanml3d_ref: Path, zoo: Path,
-                                                                    bandai1: Path, tmp_path: Path) -> None:
+                                                                    bandai_cases_bvh: Path, tmp_path: Path) -> None:
     """Onto another skeleton the spine and limbs point as in the motion; the pelvis-to-hip and spine-to-collar
     directions are the target skeleton's own (HumanML3D features keep each subject's), so positions differ by them."""
     features = np.load(humanml3d_ref / "new_joint_vecs" / "012314.npy")
     np.save(tmp_path / "m.npy", features)
-    for skeleton in (zoo / "cmu_iclone_cc_002_01.bvh", bandai1 / "dataset-1_walk_happy_001.bvh"):
+    for skeleton in (zoo / "cmu_iclone_cc_002_01.bvh", bandai_cases_bvh / "dataset-1_walk_happy_001.bvh"):
         out = tmp_path / f"{skeleton.stem}.bvh"
         export_onto = CliRunner().invoke(app, ["export", str(tmp_path / "m.npy"), "-o", str(out), "--skeleton",
                                                str(skeleton)])

@@ -1,5 +1,6 @@
-"""`momo invert`, `momo generate` and `momo transfer` end to end on the small reference checkpoint (momo_tiny) with
-its fixed text features: caches and their provenance, refusals, the manifest, and bad input."""
+"""`momo invert`, `momo generate` and `momo transfer` end to end on a small checkpoint in the published layout with
+fixed text features: caches and their provenance, refusals, the manifest, and bad input; and, with ../shared, the
+published implementation's transfer on its reference checkpoint (momo_tiny)."""
 
 from __future__ import annotations
 
@@ -25,7 +26,12 @@ JUMP = "a person jumps up and down"
 
 
 @pytest.fixture(scope="module")
-def tiny(shared: Path) -> Path:
+def tiny(small_published: Path) -> Path:
+    return small_published
+
+
+@pytest.fixture(scope="module")
+def reference_tiny(shared: Path) -> Path:
     return shared / "reference" / "momo_tiny"
 
 
@@ -42,8 +48,12 @@ def work(tmp_path: Path, humanml3d_ref: Path, tiny: Path, monkeypatch) -> Path:
     return tmp_path
 
 
+def features_of(folder: Path) -> Path:
+    return folder / "cases.npz" if (folder / "cases.npz").is_file() else folder / "features.npz"
+
+
 def momo(tiny: Path, *args: str):
-    model = ["--model", str(tiny / "model000000000.pt"), "--text-features", str(tiny / "cases.npz"), "--device", "cpu"]
+    model = ["--model", str(tiny / "model000000000.pt"), "--text-features", str(features_of(tiny)), "--device", "cpu"]
     return CliRunner().invoke(app, [*args, *model])
 
 
@@ -87,9 +97,10 @@ def test_invert_then_transfer_then_reuse_the_cache(tiny: Path, work: Path) -> No
     assert (work / "same.bvh").is_file() and (work / "same.gif").is_file()
 
 
-def test_transfer_matches_the_library_on_the_reference_case(tiny: Path, work: Path) -> None:
+def test_transfer_matches_the_library_on_the_reference_case(reference_tiny: Path, work: Path) -> None:
     """A generated leader and follower from the command line equal the reference's transfer_generated outputs when
     started from the same noise (fed through noise caches)."""
+    tiny = reference_tiny
     cases = np.load(tiny / "cases.npz")
     noise = torch.tensor(cases["transfer_generated/noise"])[..., 0, :].transpose(-1, -2)
     for name, row, prompt in (("leader", 0, WALK), ("follower", 1, CHICKEN)):
@@ -118,7 +129,7 @@ def test_a_cache_from_another_model_is_refused(tiny: Path, work: Path) -> None:
     shutil.copy(tiny / "args.json", other / "args.json")
     result = CliRunner().invoke(app, ["transfer", "--leader", "walk.h5", "--follower", "walk.h5", "-o", "x.npy",
                                       "--model", str(other / "model000000000.pt"), "--text-features",
-                                      str(tiny / "cases.npz")])
+                                      str(features_of(tiny))])
     assert result.exit_code == 1
     assert "walk.h5: made with another model hash" in result.stderr
     assert not (work / "x.npy").exists()
