@@ -109,6 +109,11 @@ def export_onto_skeleton(source: str | Path, out: str | Path, skeleton_file: str
 
     translations = np.broadcast_to(bvh.offsets, (frames,) + bvh.offsets.shape).copy()
     translations[:, 0] = joints[:, 0] * scale - relative[:, pelvis_joint]
+    contacts = motion.contacts if abs(fps - motion.fps) < 1e-9 else resample_linear(motion.contacts, motion.fps, fps)
+    feet = _foot_points(bvh, mapping, index)
+    ends = [relative[:, j, 1] + (world[:, j] @ offset)[:, 1] for j, offset in bvh.end_sites.items() if j in feet]
+    lowest = translations[:, 0, 1] + np.min(np.stack([relative[:, j, 1] for j in feet] + ends, axis=1), axis=1)
+    translations[:, 0, 1] -= floor_offsets(lowest, contacts.max(axis=1) > 0.5)
     orders, position_channels = [], []
     for channels in bvh.channels:
         order = "".join(c[0] for c in channels if c in ROTATION_CHANNELS)
@@ -119,6 +124,25 @@ def export_onto_skeleton(source: str | Path, out: str | Path, skeleton_file: str
     target = BvhSkeleton(names=bvh.names, parents=bvh.parents, offsets=bvh.offsets, end_sites=bvh.end_sites,
                          orders=tuple(orders), position_channels=tuple(position_channels))
     write_bvh(out, target, translations, local, fps)
+
+
+def _foot_points(bvh, mapping, index: dict[str, int]) -> list[int]:
+    """The user skeleton's joints that make up the feet: the mapped ankles and everything below them."""
+    ankles = {index[normalize_name(target_names(mapping.joints[f"{side}_ankle"])[0])] for side in ("left", "right")}
+    feet = []
+    for joint in range(len(bvh.names)):
+        if joint in ankles or ankles & set(_ancestors(bvh, joint)):
+            feet.append(joint)
+    return feet
+
+
+def floor_offsets(lowest: np.ndarray, in_contact: np.ndarray) -> np.ndarray:
+    """Per-frame heights to take off the root so the lowest foot point stands on the floor (y = 0) in every frame
+    with a foot in contact, eased linearly across the frames between contacts (a jump keeps its arc)."""
+    frames = np.arange(len(lowest))
+    if not in_contact.any():
+        return np.full(len(lowest), lowest.min())
+    return np.interp(frames, frames[in_contact], lowest[in_contact])
 
 
 def _leg(points: np.ndarray) -> float:

@@ -253,3 +253,35 @@ def test_corrupt_gzip_is_reported(zoo, tmp_path):
     path.write_bytes(gzip.compress((zoo / "m21_walk.bvh").read_bytes())[:5000])
     with pytest.raises(InputError, match="corrupt gzip"):
         load_motion(path)
+
+
+def test_missing_toes_are_derived_from_the_ankle_and_the_forward_direction(zoo, tmp_path):
+    """With its toe joints renamed out of reach, a rig still converts: the toes are placed ahead of and below the
+    ankles, within a few centimetres of where the real toes are, and the foot contacts barely change."""
+    text = (zoo / "m21_walk.bvh").read_text()
+    (tmp_path / "clawed.bvh").write_text(text.replace("LeftToeBase", "LeftClaw").replace("RightToeBase", "RightClaw"))
+    motion = load_motion(tmp_path / "clawed.bvh")
+    assert "left_foot, right_foot derived" in motion.notes[0]
+    real = load_motion(zoo / "m21_walk.bvh").joints
+    error = np.linalg.norm(motion.joints[:, [10, 11]] - real[:, [10, 11]], axis=-1)
+    assert np.median(error) < 0.05 and np.abs(motion.joints[:, :10] - real[:, :10]).max() < 1e-9
+    contacts = convert_file(tmp_path / "clawed.bvh")[0][:, 259:263] > 0.5
+    assert (contacts == (convert_file(zoo / "m21_walk.bvh")[0][:, 259:263] > 0.5)).mean() > 0.85
+
+
+def test_every_foreign_rig_converts_without_a_map_and_stands_on_its_feet(shared):
+    """The foreign set (held out: evaluated, never tuned on) holds rigs without toes and with a short spine."""
+    for path in sorted((shared / "data" / "foreign").glob("*.bvh")):
+        motion = load_motion(path)
+        joints = motion.joints
+        assert np.isfinite(joints).all(), path.name
+        forward = np.cross(joints[:, 1] - joints[:, 2], [0.0, 1.0, 0.0])
+        forward /= np.linalg.norm(forward, axis=-1, keepdims=True)
+        toes_ahead = np.einsum("fi,fi->f", joints[:, 10] - joints[:, 7], forward)
+        assert np.median(toes_ahead) > 0.05, path.name  # the toes point where the body faces
+        assert np.median(joints[:, 10, 1] - joints[:, 7, 1]) < 0, path.name  # and lie below the ankles
+        spine = [np.linalg.norm(joints[:, c] - joints[:, p], axis=-1).min() for p, c in ((0, 3), (3, 6), (6, 9),
+                                                                                          (9, 12), (12, 15))]
+        assert min(spine) > 0.01, (path.name, spine)  # no spine bone collapses
+        features, _ = convert_file(path)
+        assert len(features) > 10 and np.isfinite(features).all(), path.name

@@ -16,6 +16,7 @@ from momo_tools.export import export_bvh
 from momo_tools.io.bvh import read_bvh, world_positions
 from momo_tools.motion.humanml3d import recover_from_ric
 
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 ZOO_FAMILIES = ["cmu_daz_02_01.bvh", "cmu_iclone_cc_002_01.bvh", "cmu_max_131_03.bvh", "cmu_max_scaled_m_131_03.bvh",
                 "m21_walk.bvh", "xia_neutral_01_000.bvh"]
 
@@ -181,3 +182,43 @@ def test_an_unreadable_skeleton_is_named(humanml3d_ref: Path, tmp_path: Path) ->
                                       "--skeleton", str(tmp_path / "rig.bvh")])
     assert result.exit_code == 1 and "rig.bvh" in result.stderr and result.stderr.count("\n") == 1
     assert not (tmp_path / "o.bvh").exists()
+
+
+def lowest_foot_in_contact(bvh_path: Path, features: np.ndarray) -> np.ndarray:
+    """Height (m) of the lowest point of the written feet (ankles and all below them, end sites included) in each
+    frame where the features mark a foot in contact (Y up)."""
+    from momo_tools.motion.joint_map import apply_joint_map, detect_joint_map, normalize_name, target_names
+    from momo_tools.motion.units import detect_unit
+
+    bvh = read_bvh(bvh_path)
+    names = [normalize_name(n) for n in bvh.point_names]
+    mapping = detect_joint_map(bvh.point_names, bvh_path)
+    ankles = [names.index(normalize_name(target_names(mapping.joints[f"{side}_ankle"])[0])) for side in ("left", "right")]
+
+    def below(point: int) -> bool:
+        joint = point if point < len(bvh.names) else list(bvh.end_sites)[point - len(bvh.names)]
+        while joint >= 0:
+            if joint in ankles:
+                return True
+            joint = int(bvh.parents[joint])
+        return False
+
+    feet = [p for p in range(len(names)) if below(p)]
+    points = world_positions(bvh)
+    _, metres = detect_unit(apply_joint_map(points, bvh.point_names, mapping, bvh_path))
+    heights = points[:, feet, 1].min(axis=1) * metres
+    contact = np.concatenate([features[:, 259:263], features[-1:, 259:263]]).max(axis=1) > 0.5
+    return heights[contact]
+
+
+def test_exported_feet_stand_on_the_floor_of_every_foreign_rig(shared: Path, tmp_path: Path) -> None:
+    """Onto each rig of the foreign set (held out, evaluated only), the lowest foot point is on the floor (within
+    1 cm) in every frame with a foot in contact, whatever the rig's foot geometry."""
+    features, _ = convert_file(EXAMPLES / "cmu" / "walk.bvh")
+    np.save(tmp_path / "walk.npy", features)
+    for rig in sorted((shared / "data" / "foreign").glob("*.bvh")):
+        out = tmp_path / f"{rig.stem}.bvh"
+        run = CliRunner().invoke(app, ["export", str(tmp_path / "walk.npy"), "-o", str(out), "--skeleton", str(rig)])
+        assert run.exit_code == 0, (rig.name, run.output)
+        heights = lowest_foot_in_contact(out, features)
+        assert len(heights) > 10 and np.abs(heights).max() < 0.01, (rig.name, np.abs(heights).max())

@@ -6,6 +6,10 @@ A joint map (JSON, see `formats/README.md`) gives for each SMPL joint one of:
 - null or absent: interpolated along its kinematic chain between the nearest mapped joints (a spine with fewer
   segments, a collar the source lacks). Chain ends (head, wrists, feet) and the hips cannot be interpolated.
 Names match case-insensitively and ignore a namespace prefix (`mixamorig:Hips` matches `Hips`).
+
+A rig that no preset maps whole may still be read when what it lacks can be derived (`derive_missing`): toes from
+the ankle's end site, or else from the ankle and the foot's forward direction; spine and neck joints from the pelvis,
+the head and the collars (spine3 where the collars branch off, the others between).
 """
 
 from __future__ import annotations
@@ -30,10 +34,19 @@ _REQUIRED = frozenset(
 )
 
 
+# What `derive_missing` can stand in for, and what each needs from the source.
+_DERIVABLE = {"left_foot": ("left_ankle", "left_knee"), "right_foot": ("right_ankle", "right_knee"),
+              "spine1": (), "spine2": (), "spine3": (), "neck": ()}
+# Toes from the ankle, in leg lengths (hip to ankle): in HumanML3D's sample 012314 the toe joint lies a median 0.163
+# legs ahead of the ankle and 0.059 below it.
+_TOE_FORWARD, _TOE_DOWN = 0.163, 0.059
+
+
 @dataclass(frozen=True)
 class JointMap:
     name: str
     joints: dict[str, Target]
+    derived: frozenset[str] = frozenset()  # SMPL joints computed from others (see derive_missing), not mapped
 
 
 def normalize_name(name: str) -> str:
@@ -85,7 +98,7 @@ def unresolved_joints(joint_map: JointMap, point_names: tuple[str, ...]) -> list
     missing = []
     for smpl in SMPL_JOINTS:
         names = target_names(joint_map.joints.get(smpl))
-        if not names and smpl in _REQUIRED:
+        if not names and smpl in _REQUIRED and smpl not in joint_map.derived:
             missing.append(smpl)
         elif any(normalize_name(n) not in available for n in names):
             missing.append(smpl)
@@ -105,6 +118,10 @@ def detect_joint_map(point_names: tuple[str, ...], source: str | Path) -> JointM
     candidates.sort(key=lambda c: c[:3])
     best_missing, _, _, best, missing = candidates[0]
     if best_missing:
+        for _, _, _, preset, lacking in candidates:
+            derived = derive_missing(preset, lacking, point_names)
+            if derived is not None:
+                return derived
         raise InputError(
             source,
             f"cannot map the skeleton to the 22 SMPL joints: no joint found for {', '.join(missing)} "
@@ -112,6 +129,67 @@ def detect_joint_map(point_names: tuple[str, ...], source: str | Path) -> JointM
             '{"joints": {"pelvis": "Hips", "left_hip": "LeftUpLeg", ...}} (see formats/README.md)',
         )
     return best
+
+
+def derive_missing(preset: JointMap, missing: list[str], point_names: tuple[str, ...]) -> JointMap | None:
+    """`preset` with its `missing` joints derived from others, or None when one cannot be (see the module note)."""
+    if not missing or not set(missing) <= set(_DERIVABLE):
+        return None
+    available = {normalize_name(n) for n in point_names}
+    joints = dict(preset.joints)
+    derived = set()
+    for smpl in missing:
+        if smpl in ("left_foot", "right_foot"):
+            ankle = target_names(joints.get(smpl.replace("foot", "ankle")))
+            if len(ankle) == 1 and normalize_name(ankle[0] + "/end") in available:
+                joints[smpl] = ankle[0] + "/end"  # the ankle's end site is the foot's tip
+                continue
+        joints[smpl] = None
+        derived.add(smpl)
+    result = JointMap(f"{preset.name}, {', '.join(missing)} derived", joints, frozenset(derived))
+    return None if unresolved_joints(result, point_names) else result
+
+
+def _derive_feet(joints: np.ndarray, derived: frozenset[str]) -> None:
+    """Toes ahead of and below each ankle: ahead along the body's forward direction (across the hips, times the
+    leg's mean up direction), scaled by the leg's length (in place)."""
+    index = {name: j for j, name in enumerate(SMPL_JOINTS)}
+    up = np.median(joints[:, [index["left_hip"], index["right_hip"]]].mean(axis=1)
+                   - joints[:, [index["left_ankle"], index["right_ankle"]]].mean(axis=1), axis=0)
+    up /= np.linalg.norm(up)
+    across = joints[:, index["left_hip"]] - joints[:, index["right_hip"]]
+    forward = np.cross(across, up)
+    forward -= np.outer(forward @ up, up)
+    forward /= np.maximum(np.linalg.norm(forward, axis=-1, keepdims=True), 1e-9)
+    for side in ("left", "right"):
+        if f"{side}_foot" not in derived:
+            continue
+        hip, knee, ankle = (joints[:, index[f"{side}_{part}"]] for part in ("hip", "knee", "ankle"))
+        leg = np.median(np.linalg.norm(knee - hip, axis=-1) + np.linalg.norm(ankle - knee, axis=-1))
+        joints[:, index[f"{side}_foot"]] = ankle + leg * (_TOE_FORWARD * forward - _TOE_DOWN * up)
+
+
+def _derive_spine3(joints: np.ndarray, placed: np.ndarray, derived: frozenset[str]) -> None:
+    """spine3 where the collars branch off the spine: the point of the segment from the lowest placed spine joint to
+    the head nearest the collars' midpoint (median over frames), so the arms hang from the right height. A rig whose
+    two "collars" are one point on the spine (its shoulder joint) has its spine3 there, and its collars are then
+    interpolated half way to the shoulders."""
+    index = {name: j for j, name in enumerate(SMPL_JOINTS)}
+    collars = [index["left_collar"], index["right_collar"]]
+    if "spine3" not in derived or not placed[collars].all():
+        return
+    low = next(index[n] for n in ("spine2", "spine1", "pelvis") if placed[index[n]])
+    base, head = joints[:, low], joints[:, index["head"]]
+    axis = head - base
+    width = np.median(np.linalg.norm(joints[:, collars[0]] - joints[:, collars[1]], axis=-1))
+    if width < 0.05 * np.median(np.linalg.norm(axis, axis=-1)):
+        joints[:, index["spine3"]] = joints[:, collars].mean(axis=1)
+        placed[index["spine3"]] = True
+        placed[collars] = False
+        return
+    share = np.einsum("fi,fi->f", joints[:, collars].mean(axis=1) - base, axis) / np.einsum("fi,fi->f", axis, axis)
+    joints[:, index["spine3"]] = base + np.clip(np.median(share), 0.2, 0.9) * axis
+    placed[index["spine3"]] = True
 
 
 def apply_joint_map(points: np.ndarray, point_names: tuple[str, ...], joint_map: JointMap,
@@ -128,6 +206,11 @@ def apply_joint_map(points: np.ndarray, point_names: tuple[str, ...], joint_map:
         if names:
             joints[:, j] = points[:, [index[normalize_name(n)] for n in names]].mean(axis=1)
             placed[j] = True
+    _derive_spine3(joints, placed, joint_map.derived)
+    feet = [SMPL_JOINTS.index(f) for f in ("left_foot", "right_foot") if f in joint_map.derived]
+    if feet:
+        _derive_feet(joints, joint_map.derived)
+        placed[feet] = True
     _interpolate_along_chains(joints, placed, source)
     return joints
 
