@@ -200,6 +200,9 @@ def convert_job(job: ConvertJob, out: Path, options: LoadOptions, mirror: bool, 
     except InputError as error:
         return ConvertResult(job, "failed", str(error))
     except OSError as error:
+        for name in wanted:  # nothing half-written: a set of outputs is whole or absent
+            for path in _expected(out, name, wanted[name]["caption"]):
+                path.unlink(missing_ok=True)
         return ConvertResult(job, "failed", f"{error.filename or out}: cannot write: {error.strerror or error}")
     return ConvertResult(job, "written", "; ".join(motion.notes), records)
 

@@ -189,3 +189,42 @@ def test_convert_workers_stop_when_their_parent_is_killed(tmp_path: Path) -> Non
     written = len(list((tmp_path / "out" / "new_joint_vecs").glob("*.npy")))
     time.sleep(1.0)
     assert len(list((tmp_path / "out" / "new_joint_vecs").glob("*.npy"))) == written  # nothing writes any more
+
+
+def _limited_writes(limit: int):
+    """A child process whose files cannot grow past `limit` bytes: writes fail as on a full disk (EFBIG)."""
+    import resource
+
+    def limit_file_size() -> None:
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # fail the write instead of killing the process
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
+    return limit_file_size
+
+
+@pytest.mark.parametrize("command", ["convert", "convert folder", "export", "render", "invert", "transfer"])
+def test_a_full_disk_is_one_line_and_leaves_nothing(tmp_path: Path, small_published: Path, command: str) -> None:
+    inputs = tmp_path / "in"
+    inputs.mkdir()
+    shutil.copy(WALK, inputs / "walk.bvh")
+    out = tmp_path / "out"
+    out.mkdir()
+    model = ["--model", small_published / "model000000000.pt", "--text-features", small_published / "features.npz",
+             "--no-cache", "--device", "cpu"]
+    prompts = ["--leader", "prompt:a person walks forward slowly", "--follower", "prompt:a person jumps up and down"]
+    args, target = {
+        "convert": (["convert", inputs / "walk.bvh", "-o", out / "walk.npy"], out / "walk.npy"),
+        "convert folder": (["convert", inputs, "-o", out / "data"], out / "data"),
+        "export": (["export", inputs / "walk.bvh", "-o", out / "walk.bvh"], out / "walk.bvh"),
+        "render": (["render", inputs / "walk.bvh", "-o", out / "walk.gif"], out / "walk.gif"),
+        "invert": (["invert", inputs / "walk.bvh", "-o", out / "walk.h5", "--prompt", "a person walks forward slowly",
+                    "--no-check", *model], out / "walk.h5"),
+        "transfer": (["transfer", *prompts, "-o", out / "t.npy", "--length", "1", *model], out / "t.npy"),
+    }[command]
+    run = subprocess.run([sys.executable, "-m", "momo_tools.cli.main", *map(str, args)], capture_output=True,
+                         text=True, timeout=600, preexec_fn=_limited_writes(16384))
+    assert run.returncode == 1, run.stderr
+    errors = [line for line in run.stderr.splitlines() if "error:" in line or "] failed " in line]  # folder mode
+    assert len(errors) == 1 and str(target) in errors[0] and "Traceback" not in run.stderr, run.stderr  # adds a tally
+    left = [p for p in out.rglob("*") if p.is_file() and p.name != "momo-convert.json"]
+    assert left == [], left

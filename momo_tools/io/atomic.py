@@ -71,12 +71,24 @@ def publish(tmp: Path, path: str | Path) -> None:
     os.replace(tmp, path)
 
 
+def write_failure(path: str | Path, error: OSError) -> OSError:
+    """The error of a failed write, naming the output (not its temporary file), e.g. when the disk is full."""
+    reason = error.strerror or (f"short write, the disk may be full ({error})" if str(error) else "write failed")
+    return OSError(error.errno, reason, str(path))
+
+
 def write_atomically(path: str | Path, write: Callable[[Path], None], suffix: str = "") -> None:
     """Call `write(tmp)` on a temporary file beside `path`, then rename it onto `path`."""
-    tmp = temporary_path(path, suffix)
+    try:
+        tmp = temporary_path(path, suffix)
+    except OSError as error:
+        raise write_failure(path, error) from None
     try:
         write(tmp)
         publish(tmp, path)
+    except OSError as error:
+        tmp.unlink(missing_ok=True)
+        raise write_failure(path, error) from None
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise

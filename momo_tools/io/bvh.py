@@ -6,10 +6,14 @@ first and bvhio only ever sees a complete header. `.bvh.gz` is read transparentl
 
 from __future__ import annotations
 
+import os
 import re
 import tempfile
+import warnings
 import zlib
 from collections import Counter
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -22,12 +26,12 @@ END_SITE_SUFFIX = "/end"
 ROTATION_CHANNELS = ("Xrotation", "Yrotation", "Zrotation")
 _POSITION_CHANNELS = ("Xposition", "Yposition", "Zposition")
 # Bounds that no real capture reaches, so a damaged or hostile file is refused before it costs memory or time.
-MAX_TEXT_BYTES = 1 << 30        # decompressed text
+MAX_TEXT_BYTES = 512 << 20       # decompressed text (an hour at 120 fps with 100 channels is about 350 MB)
 MAX_JOINTS = 2000
 MAX_DEPTH = 200                 # nesting of the hierarchy (bvhio walks it recursively)
 MIN_FRAME_TIME, MAX_FRAME_TIME = 1e-4, 10.0   # 10,000 fps to 0.1 fps
 MAX_DURATION_S = 4 * 3600.0
-_FK_CHUNK = 4_000_000           # frames x joints per forward-kinematics pass
+_FK_CHUNK = 500_000             # frames x joints per forward-kinematics pass
 
 
 @dataclass(frozen=True)
@@ -143,17 +147,36 @@ def _split_header(path: Path, text: str) -> tuple[str, int, float, str]:
 
 
 def _parse_hierarchy(path: Path, hierarchy: str):
-    """Run bvhio on the checked header alone (it never reaches the motion lines, so it cannot hang on them)."""
+    """Run bvhio on the checked header alone (it never reaches the motion lines, so it cannot hang on them). bvhio
+    reads a path: the header goes to an in-memory file where the system has them (no disk needed), else a temporary
+    file."""
     import bvhio
 
-    with tempfile.TemporaryDirectory(prefix="momo-bvh-") as folder:
-        header = Path(folder) / "header.bvh"
-        header.write_text(hierarchy + "MOTION\nFrames: 0\nFrame Time: 1\n")
+    header = hierarchy + "MOTION\nFrames: 0\nFrame Time: 1\n"
+    try:
+        with _header_file(header) as name:
+            return bvhio.readAsBvh(name, loadKeyFrames=False).Root
+    except (SyntaxError, ValueError, IndexError) as error:
+        line = error.args[1][3].strip() if len(error.args) > 1 and len(error.args[1]) > 3 else ""
+        raise InputError(path, f"malformed BVH hierarchy: {error.args[0]} (at '{line}')") from None
+    except OSError as error:
+        raise InputError(path, f"cannot read: no room for a copy of its header ({error.strerror or error})") from None
+
+
+@contextmanager
+def _header_file(text: str) -> Iterator[str]:
+    if hasattr(os, "memfd_create") and Path("/proc/self/fd").is_dir():
+        descriptor = os.memfd_create("momo-bvh-header")
         try:
-            return bvhio.readAsBvh(str(header), loadKeyFrames=False).Root
-        except (SyntaxError, ValueError, IndexError) as error:
-            line = error.args[1][3].strip() if len(error.args) > 1 and len(error.args[1]) > 3 else ""
-            raise InputError(path, f"malformed BVH hierarchy: {error.args[0]} (at '{line}')") from None
+            os.write(descriptor, text.encode("utf-8"))
+            yield f"/proc/self/fd/{descriptor}"
+        finally:
+            os.close(descriptor)
+        return
+    with tempfile.TemporaryDirectory(prefix="momo-bvh-") as folder:
+        name = Path(folder) / "header.bvh"
+        name.write_text(text)
+        yield str(name)
 
 
 def read_bvh(path: str | Path) -> BvhMotion:
@@ -195,22 +218,40 @@ def read_bvh(path: str | Path) -> BvhMotion:
 
 def _motion_values(path: Path, text: str, frame_count: int, width: int) -> np.ndarray:
     """The first `frame_count` frame lines as an array (F, width); every one must hold exactly `width` numbers, so a
-    row that lost a value (or a joint whose channels changed) is refused instead of shifting every later channel."""
+    row that lost a value (or a joint whose channels changed) is refused instead of shifting every later channel.
+    Parsed in blocks of lines by numpy, so memory stays a small multiple of the text (no Python float per value)."""
     lines = [line for line in text.splitlines() if line.strip()]
     if len(lines) < frame_count:
         raise InputError(path, f"truncated BVH: the header declares {frame_count} frames but the file holds "
                                f"{len(lines)}")
-    rows = lines[:frame_count]
-    for number, line in enumerate(rows):
-        count = len(line.split())
-        if count != width:
-            raise InputError(path, f"frame {number + 1} holds {count} values, but the hierarchy declares {width} "
-                                   "channels")
+    values = np.empty((frame_count, width))
+    block = 4096
+    for start in range(0, frame_count, block):
+        rows = lines[start: min(start + block, frame_count)]
+        for number, line in enumerate(rows, start + 1):
+            count = len(line.split())
+            if count != width:
+                raise InputError(path, f"frame {number} holds {count} values, but the hierarchy declares {width} "
+                                       "channels")
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", DeprecationWarning)  # numpy warns, then stops, at a token it cannot read
+            try:
+                numbers = np.fromstring(" ".join(rows), sep=" ") if width else np.empty(0)
+            except (ValueError, DeprecationWarning):
+                numbers = np.empty(0)
+        if numbers.size != len(rows) * width:
+            bad = next((token for line in rows for token in line.split() if not _is_number(token)), "?")
+            raise InputError(path, f"malformed BVH motion data: {bad[:20]!r} is not a number")
+        values[start: start + len(rows)] = numbers.reshape(len(rows), width)
+    return values
+
+
+def _is_number(token: str) -> bool:
     try:
-        numbers = np.array(" ".join(rows).split(), dtype=np.float64)
-    except ValueError as error:
-        raise InputError(path, f"malformed BVH motion data: {error}") from None
-    return numbers.reshape(frame_count, width)
+        float(token)
+    except ValueError:
+        return False
+    return True
 
 
 def _local_transforms(bvh: BvhMotion) -> tuple[np.ndarray, np.ndarray]:

@@ -12,13 +12,14 @@ from __future__ import annotations
 
 import datetime as _dt
 import hashlib
+import io
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from momo_tools.errors import InputError
-from momo_tools.io.atomic import publish, temporary_path
+from momo_tools.io.atomic import write_atomically
 
 SCHEMA_VERSION = 1
 CHECKED = ("model_hash", "normaliser_hash", "text_encoder", "steps")
@@ -66,35 +67,32 @@ def cache_key(provenance: Provenance, prompt: str, source_hash: str, rotations: 
 
 
 def write_noise_cache(path: str | Path, record: NoiseRecord, toolkit_version: str) -> None:
+    """Write a cache: the HDF5 file is built in memory, then written under a temporary name and renamed, so a full
+    disk is one clean error (HDF5's own writer can crash on one) and never leaves a file that looks valid."""
     import h5py
 
-    path = Path(path)
-    tmp = temporary_path(path)
-    try:
-        with h5py.File(tmp, "w") as h5:
-            h5.create_dataset("noise", data=np.asarray(record.noise, dtype=np.float32))
-            if record.trajectory is not None:
-                h5.create_dataset("trajectory", data=np.asarray(record.trajectory, dtype=np.float32), compression="gzip")
-            if record.rotations:
-                group = h5.create_group("rotations")
-                for index, copy in enumerate(record.rotations):
-                    data = group.create_dataset(f"copy{index}", data=np.asarray(copy.noise, dtype=np.float32))
-                    data.attrs["rate_deg_per_s"], data.attrs["length"] = copy.rate_deg_per_s, copy.length
-            attrs = h5.attrs
-            attrs["schema_version"] = SCHEMA_VERSION
-            attrs["length"] = record.length
-            attrs["prompt"] = record.prompt
-            attrs["guidance"] = record.guidance
-            attrs["kind"] = record.kind
-            attrs["source_hash"] = record.source_hash
-            attrs["toolkit_version"] = toolkit_version
-            attrs["created"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
-            for name in CHECKED:
-                attrs[name] = getattr(record.provenance, name)
-        publish(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    image = io.BytesIO()
+    with h5py.File(image, "w") as h5:
+        h5.create_dataset("noise", data=np.asarray(record.noise, dtype=np.float32))
+        if record.trajectory is not None:
+            h5.create_dataset("trajectory", data=np.asarray(record.trajectory, dtype=np.float32), compression="gzip")
+        if record.rotations:
+            group = h5.create_group("rotations")
+            for index, copy in enumerate(record.rotations):
+                data = group.create_dataset(f"copy{index}", data=np.asarray(copy.noise, dtype=np.float32))
+                data.attrs["rate_deg_per_s"], data.attrs["length"] = copy.rate_deg_per_s, copy.length
+        attrs = h5.attrs
+        attrs["schema_version"] = SCHEMA_VERSION
+        attrs["length"] = record.length
+        attrs["prompt"] = record.prompt
+        attrs["guidance"] = record.guidance
+        attrs["kind"] = record.kind
+        attrs["source_hash"] = record.source_hash
+        attrs["toolkit_version"] = toolkit_version
+        attrs["created"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+        for name in CHECKED:
+            attrs[name] = getattr(record.provenance, name)
+    write_atomically(path, lambda tmp: tmp.write_bytes(image.getvalue()))
 
 
 KINDS = ("inverted", "generated")
