@@ -1,11 +1,13 @@
 """Fuzzing every reader with damaged copies of real files: each damaged file is either refused with an `InputError`
 naming it (the one line the commands print) or read into finite values, within seconds; damage that breaks the
-file's structure must be refused. The generator is seeded, so a failure names a case that can be replayed."""
+file's structure must be refused. The generator is seeded, so a failure names a case that can be replayed;
+`MOMO_FUZZ_SEEDS=200 python -m pytest tests/test_fuzz.py` runs a longer campaign (8,000 BVH files)."""
 
 from __future__ import annotations
 
 import gzip
 import json
+import os
 import random
 import re
 import time
@@ -28,6 +30,7 @@ from momo_tools.model.denoiser import Denoiser
 from momo_tools.model.motion_model import Normaliser, TextEncoderSpec
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+SEEDS = int(os.environ.get("MOMO_FUZZ_SEEDS", "8"))  # 40 damaged BVH files each; raise it for a longer campaign
 SECONDS = 10.0  # per case: generous, a guard against hangs and runaway allocations, not a timing
 
 
@@ -49,7 +52,9 @@ def _breaking(rng: random.Random, text: str) -> tuple[str, str]:
         del values[rng.randrange(len(values))]
         lines[row] = " ".join(values)
         return "row lost a value", "\n".join(lines) + "\n"
-    if kind == 1:
+    if kind == 1:  # from a row before the last (on the last row itself the count would not change)
+        row = rng.randrange(first, last - 1)
+        values = lines[row].split()
         del values[rng.randrange(len(values))]
         lines[row] = " ".join(values)
         lines[-1] += " 0.5"
@@ -120,7 +125,7 @@ def _assert_refused_or_finite(read, path: Path, must_fail: bool, case: str) -> N
     assert time.perf_counter() - start < SECONDS, f"{case}: took {time.perf_counter() - start:.1f} s"
 
 
-@pytest.mark.parametrize("seed", range(8))
+@pytest.mark.parametrize("seed", range(SEEDS))
 def test_damaged_bvh_files_are_refused_or_read_finite(tmp_path: Path, seed: int) -> None:
     rng = random.Random(seed)
     text = (EXAMPLES / "cmu" / "run.bvh").read_text()
