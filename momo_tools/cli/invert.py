@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import sys
 from pathlib import Path
 from typing import Annotated, Optional
@@ -16,9 +17,13 @@ from momo_tools.cli.common import (BodyModelsOption, CacheOption, ClipOption, De
 
 def parse_rates(text: str) -> tuple[float, ...]:
     try:
-        return tuple(float(part) for part in text.split(",") if part.strip())
+        rates = tuple(float(part) for part in text.split(",") if part.strip())
     except ValueError:
-        raise typer.BadParameter(f"comma-separated degrees per second, got {text!r}", param_hint="--rates") from None
+        rates = (math.nan,)
+    if not all(math.isfinite(rate) and abs(rate) <= 720 for rate in rates):
+        raise typer.BadParameter(f"comma-separated degrees per second (at most 720), got {text!r}",
+                                 param_hint="--rates")
+    return rates
 
 
 def invert(

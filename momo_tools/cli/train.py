@@ -9,6 +9,8 @@ from typing import Annotated, Optional
 
 import typer
 
+from momo_tools.cli.common import positive_count
+
 
 def train(
     data_dir: Annotated[Path, typer.Argument(metavar="DATA_DIR", help="A HumanML3D-layout folder: new_joint_vecs/*.npy and texts/*.txt.")],
@@ -40,8 +42,8 @@ def train(
     from momo_tools.model.text_encoders import build_prompt_encoder
     from momo_tools.train.loop import TrainSettings, train as run_training
 
-    if threads:
-        torch.set_num_threads(threads)
+    if threads is not None:
+        torch.set_num_threads(positive_count(threads, "--threads"))
     try:
         settings_file = json.loads(config.read_text()) if config else {}
     except (OSError, json.JSONDecodeError) as error:

@@ -71,6 +71,10 @@ def write_noise_cache(path: str | Path, record: NoiseRecord, toolkit_version: st
     disk is one clean error (HDF5's own writer can crash on one) and never leaves a file that looks valid."""
     import h5py
 
+    arrays = [record.noise] + [copy.noise for copy in record.rotations] + \
+        ([record.trajectory] if record.trajectory is not None else [])
+    if not all(np.isfinite(array).all() for array in arrays):
+        raise ValueError(f"{path}: refusing to write a noise cache that holds NaN or inf")
     image = io.BytesIO()
     with h5py.File(image, "w") as h5:
         h5.create_dataset("noise", data=np.asarray(record.noise, dtype=np.float32))

@@ -56,6 +56,19 @@ class TrainSettings:
     log_every: int = 25
     init: str | None = None  # a momo model folder whose weights the run starts from
 
+    def __post_init__(self) -> None:
+        least = {"steps": 1, "batch": 1, "warmup": 0, "max_frames": 2, "diffusion_steps": 1, "save_every": 1,
+                 "log_every": 1}
+        for name, minimum in least.items():
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+                raise ValueError(f"{name} must be a whole number of at least {minimum}, not {value!r}")
+        for name, (low, high) in {"lr": (0, 1), "weight_decay": (0, 1), "cond_dropout": (0, 1), "ema_decay": (0, 1),
+                                  "grad_clip": (0, 1e6), "velocity_weight": (0, 1e6)}.items():
+            value = getattr(self, name)
+            if not isinstance(value, (int, float)) or not (low <= value <= high) or (name == "lr" and value == 0):
+                raise ValueError(f"{name} must be a number from {low:g} to {high:g}, not {value!r}")
+
 
 @dataclass(frozen=True)
 class TrainSummary:
