@@ -11,6 +11,7 @@ from collections.abc import Iterable
 from pathlib import Path
 
 from momo_tools.errors import InputError
+from momo_tools.io.atomic import remove_stale_parts
 
 
 def same_path(a: str | Path, b: str | Path) -> bool:
@@ -45,7 +46,8 @@ def refuse_duplicates(outputs: Iterable[str | Path], what: str = "output") -> No
 
 
 def check_writable(path: str | Path) -> None:
-    """Raise unless a file could be created at `path` now: not a folder, in a folder that takes new files."""
+    """Raise unless a file could be created at `path` now: not a folder, in a folder that takes new files. The
+    temporary parts a killed run left in that folder are removed on the way."""
     path = Path(path)
     if path.is_dir():
         raise InputError(path, "is a folder; the output is a file")
@@ -60,6 +62,7 @@ def check_writable(path: str | Path) -> None:
         os.unlink(probe)
     except OSError as error:
         raise InputError(path, f"cannot be written in {folder}: {error.strerror or error}") from None
+    remove_stale_parts(folder)
 
 
 def file_sha256(path: str | Path) -> str:

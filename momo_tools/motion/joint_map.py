@@ -105,10 +105,9 @@ def unresolved_joints(joint_map: JointMap, point_names: tuple[str, ...]) -> list
     return missing
 
 
-def detect_joint_map(point_names: tuple[str, ...], source: str | Path) -> JointMap:
-    """The preset that maps every SMPL joint on this skeleton, the most specific first.
-
-    Fails listing the SMPL joints that the closest preset could not find.
+def detect_joint_map(point_names: tuple[str, ...], source: str | Path, option: str = "--joint-map") -> JointMap:
+    """The preset that maps every SMPL joint on this skeleton, the most specific first (or one that derives what
+    the rig lacks). Fails listing the SMPL joints that the closest preset could not find, pointing to `option`.
     """
     candidates = []
     for preset in preset_maps():
@@ -125,7 +124,7 @@ def detect_joint_map(point_names: tuple[str, ...], source: str | Path) -> JointM
         raise InputError(
             source,
             f"cannot map the skeleton to the 22 SMPL joints: no joint found for {', '.join(missing)} "
-            f"(closest preset: {best.name}); give a JSON map with --joint-map, e.g. "
+            f"(closest preset: {best.name}); give a JSON map with {option}, e.g. "
             '{"joints": {"pelvis": "Hips", "left_hip": "LeftUpLeg", ...}} (see formats/README.md)',
         )
     return best

@@ -21,7 +21,7 @@ from momo_tools import __version__
 from momo_tools.diffusion.motions import frame_mask, padded_batch
 from momo_tools.errors import InputError
 from momo_tools.inversion import InversionRequest, cached_inversions
-from momo_tools.io.atomic import remove_stale_parts, save_npy, save_text
+from momo_tools.io.atomic import save_npy, save_text
 from momo_tools.io.captions import sidecar_path
 from momo_tools.io.motion_files import read_motion
 from momo_tools.io.motion_in import LoadOptions
@@ -108,8 +108,6 @@ def check_outputs(jobs: Sequence[TransferJob], *, bvh: bool = False, gif: bool =
         if within is not None and not path.resolve().is_relative_to(within.resolve()):
             raise InputError(path, f"lies outside the manifest's folder {within}: give --outputs-anywhere to allow it")
         check_writable(path)
-    for folder in {path.parent for path in outputs}:
-        remove_stale_parts(folder)
 
 
 def share_of(jobs: Sequence[TransferJob], rank: int, world: int) -> list[TransferJob]:
