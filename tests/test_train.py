@@ -93,6 +93,46 @@ def test_resume_continues_bit_for_bit(data: Path, tmp_path: Path) -> None:
     assert steps == ["5", "10", "15", "20"]
 
 
+def _devices_seen(monkeypatch) -> set[str]:
+    """Records the device of every tensor the denoiser's forward receives and of its weights."""
+    from momo_tools.model.denoiser import Denoiser
+
+    seen: set[str] = set()
+    forward = Denoiser.forward
+
+    def spying(self, x_t, timesteps, text, frame_mask, *rest, **options):
+        seen.update({str(x_t.device), str(timesteps.device), str(frame_mask.device),
+                     str(next(self.parameters()).device)})
+        seen.update(str(part.device) for part in (text.tokens, text.sentence) if part is not None)
+        return forward(self, x_t, timesteps, text, frame_mask, *rest, **options)
+
+    monkeypatch.setattr(Denoiser, "forward", spying)
+    return seen
+
+
+def test_training_runs_on_the_device_it_is_given(data: Path, tmp_path: Path, monkeypatch) -> None:
+    """Model, batches and text features are all on the requested device, and the weights match a run with the
+    default device bit for bit (random draws are made on the CPU)."""
+    seen = _devices_seen(monkeypatch)
+    given = train(data, tmp_path / "cpu", TINY, settings(steps=10), SPEC, make_encoder, device="cpu")
+    assert seen == {"cpu"}
+    default = train(data, tmp_path / "default", TINY, settings(steps=10), SPEC, make_encoder)
+    for (name, a), b in zip(given.denoiser.state_dict().items(), default.denoiser.state_dict().values()):
+        assert torch.equal(a, b), name
+    if torch.cuda.is_available():
+        seen.clear()
+        on_gpu = train(data, tmp_path / "cuda", TINY, settings(steps=80, save_every=80), SPEC, make_encoder,
+                       device="cuda")
+        assert seen == {"cuda:0"} and np.mean(on_gpu.losses[-10:]) < 0.7 * np.mean(on_gpu.losses[:10])
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="checks the message on a machine without CUDA")
+def test_a_missing_device_is_one_line(data: Path, tmp_path: Path) -> None:
+    run = subprocess.run([sys.executable, "-m", "momo_tools.cli.main", "train", str(data), "-o", str(tmp_path / "r"),
+                          "--device", "cuda", "--steps", "1"], capture_output=True, text=True, timeout=300)
+    assert run.returncode == 1 and run.stderr.strip() == "momo train: error: --device cuda: no CUDA device is available"
+
+
 def test_a_second_run_into_the_same_folder_is_refused(data: Path, tmp_path: Path) -> None:
     train(data, tmp_path / "run", TINY, settings(steps=10), SPEC, make_encoder)
     with pytest.raises(FileExistsError, match="use --resume"):

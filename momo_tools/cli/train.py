@@ -9,7 +9,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from momo_tools.cli.common import positive_count
+from momo_tools.cli.common import DeviceOption, positive_count
 
 
 def train(
@@ -33,6 +33,7 @@ def train(
     seed: Annotated[Optional[int], typer.Option(metavar="N", help="Seed of every random draw.")] = None,
     save_every: Annotated[Optional[int], typer.Option(metavar="STEPS", help="Checkpoint every N steps.")] = None,
     threads: Annotated[Optional[int], typer.Option(metavar="N", help="CPU threads for torch.")] = None,
+    device: DeviceOption = "auto",
 ) -> None:
     """Train the MoMo decoder (MiniLM text encoder) with condition dropout, EMA and resumable checkpoints."""
     import torch
@@ -65,7 +66,10 @@ def train(
         raise typer.BadParameter(str(error)) from None
     spec = TextEncoderSpec("minilm" if model.token_dim and model.has_cross_attention else None, "minilm")
     try:
-        run_training(data_dir, out, model, settings, spec, lambda: build_prompt_encoder(spec), resume=resume)
+        from momo_tools.runtime import pick_device
+
+        run_training(data_dir, out, model, settings, spec, lambda: build_prompt_encoder(spec), resume=resume,
+                     device=pick_device(device))
     except (FileNotFoundError, FileExistsError, ValueError, RuntimeError) as error:
         print(f"momo train: error: {error}", file=sys.stderr)
         raise typer.Exit(1) from None

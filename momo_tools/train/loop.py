@@ -82,9 +82,12 @@ class TrainSummary:
 
 def train(data_dir: str | Path, run_dir: str | Path, model: DenoiserConfig, settings: TrainSettings,
           text_encoder: TextEncoderSpec, make_encoder: Callable[[], PromptEncoder], resume: bool = False,
-          ) -> TrainSummary:
+          device: torch.device | str = "cpu") -> TrainSummary:
+    """Train on `device` (the model, the optimiser state and every batch live there; random draws are made on the
+    CPU and moved, so a run gives the same weights whichever device it takes, up to the device's arithmetic)."""
     run_dir = Path(run_dir)
-    rank, world = _distributed()
+    device = torch.device(device)
+    rank, world = _distributed(device)
     if resume:
         model, settings, text_encoder = _read_settings(run_dir, settings)
     elif rank == 0:
@@ -102,6 +105,7 @@ def train(data_dir: str | Path, run_dir: str | Path, model: DenoiserConfig, sett
     denoiser = Denoiser(model, schedule.alphas_cumprod)
     if initial:
         _load_initial_weights(denoiser, initial, Path(settings.init))
+    denoiser.to(device)
     ema = copy.deepcopy(denoiser).requires_grad_(False)
     optimiser = torch.optim.AdamW(denoiser.parameters(), lr=settings.lr, weight_decay=settings.weight_decay)
     step = 0
@@ -112,15 +116,18 @@ def train(data_dir: str | Path, run_dir: str | Path, model: DenoiserConfig, sett
         optimiser.load_state_dict(state["optimiser"])
         step = int(state["step"])
         _truncate_log(run_dir / "loss.csv", step)
-    network = torch.nn.parallel.DistributedDataParallel(denoiser) if world > 1 else denoiser
+    network = denoiser
+    if world > 1:
+        ids = [device.index] if device.type == "cuda" else None
+        network = torch.nn.parallel.DistributedDataParallel(denoiser, device_ids=ids)
     encoder = make_encoder()
     if rank == 0:
         print(f"momo train: {len(clips)} clips, {sum(p.numel() for p in denoiser.parameters()) / 1e6:.2f} M parameters, "
-              f"steps {step} -> {settings.steps}, {world} process(es)", file=sys.stderr)
+              f"steps {step} -> {settings.steps}, {world} process(es) on {device}", file=sys.stderr)
     started, losses = time.perf_counter(), []
     denoiser.train()
     while step < settings.steps:
-        loss = _train_step(network, encoder, clips, normaliser, alpha_bar, settings, step, rank)
+        loss = _train_step(network, encoder, clips, normaliser, alpha_bar, settings, step, rank, device)
         for group in optimiser.param_groups:
             group["lr"] = settings.lr * min(1.0, (step + 1) / max(settings.warmup, 1))
         optimiser.zero_grad(set_to_none=True)
@@ -146,8 +153,8 @@ def train(data_dir: str | Path, run_dir: str | Path, model: DenoiserConfig, sett
 
 
 def _train_step(network: torch.nn.Module, encoder: PromptEncoder, clips, normaliser: Normaliser, alpha_bar: Tensor,
-                settings: TrainSettings, step: int, rank: int) -> Tensor:
-    """The loss of one step; every random draw is seeded by (seed, step, rank)."""
+                settings: TrainSettings, step: int, rank: int, device: torch.device) -> Tensor:
+    """The loss of one step; every random draw is seeded by (seed, step, rank) and made on the CPU."""
     batch = draw_batch(clips, normaliser, settings.batch, settings.max_frames, settings.seed, step, rank)
     torch.manual_seed(int(np.random.default_rng([settings.seed, step, rank, 1]).integers(2**62)))
     x0 = torch.from_numpy(batch.features)
@@ -155,10 +162,12 @@ def _train_step(network: torch.nn.Module, encoder: PromptEncoder, clips, normali
     mask = torch.arange(x0.shape[1])[None] < torch.from_numpy(batch.lengths)[:, None]
     t = torch.randint(0, len(alpha_bar), (size,))
     noise = torch.randn_like(x0)
-    level = alpha_bar[t][:, None, None]
+    text = _drop_conditions(encoder.encode(batch.captions), settings.cond_dropout).to(device)
+    x0, mask, t, noise = x0.to(device), mask.to(device), t.to(device), noise.to(device)
+    level = alpha_bar.to(device)[t][:, None, None]
     x_t = level.sqrt() * x0 + (1 - level).sqrt() * noise
-    text = _drop_conditions(encoder.encode(batch.captions), settings.cond_dropout)
-    with torch.autocast("cpu" if not torch.cuda.is_available() else "cuda", dtype=torch.bfloat16, enabled=settings.bf16):
+    bf16 = settings.bf16 and device.type in ("cpu", "cuda")  # autocast where the tensors are
+    with torch.autocast(device.type, dtype=torch.bfloat16, enabled=bf16):
         prediction = network(x_t, t, text, mask)
     prediction = prediction.float()
     # errors in the units of the network's output: x0 as it is; v = x0 error / sqrt(1 - alpha_bar)
@@ -257,9 +266,10 @@ def _write_json(path: Path, data: dict) -> None:
     os.replace(tmp, path)
 
 
-def _distributed() -> tuple[int, int]:
-    """(rank, world size); joins the process group that torchrun describes when there is more than one process."""
+def _distributed(device: torch.device) -> tuple[int, int]:
+    """(rank, world size); joins the process group that torchrun describes when there is more than one process:
+    nccl for processes on CUDA devices, gloo otherwise."""
     world = int(os.environ.get("WORLD_SIZE", "1"))
     if world > 1 and not dist.is_initialized():
-        dist.init_process_group("nccl" if torch.cuda.is_available() else "gloo")
+        dist.init_process_group("nccl" if device.type == "cuda" else "gloo")
     return (dist.get_rank() if world > 1 else 0), world
