@@ -195,3 +195,29 @@ def test_manifest_shares_across_ranks(tiny: Path, work: Path, monkeypatch) -> No
     for rank_outputs in written.values():
         for name, out in rank_outputs.items():
             assert np.allclose(out, alone[name], atol=1e-4), name
+
+
+def test_mixed_members_get_the_same_outputs_from_the_library_and_the_command(tiny: Path, work: Path) -> None:
+    """A generated leader with one inverted and one generated follower: one guidance rule (inverted members and
+    every output at 1, generated members at 2.5), so `momo transfer` writes what `transfer()` returns."""
+    from momo_tools.io.checkpoint import load_model
+    from momo_tools.model.text_encoders import build_prompt_encoder
+    from momo_tools.transfer.momo import Member, transfer
+
+    run = momo(tiny, "transfer", "--leader", f"prompt:{JUMP}", "--follower", "walk.npy", "--follower",
+               f"prompt:{CHICKEN}", "-o", "outs", "--direction", "none", "--seed", "3", "--length", "2")
+    assert run.exit_code == 0, run.output
+    written = sorted((work / "outs").glob("*.npy"))
+    assert [json.loads(p.with_suffix(".json").read_text())["guidance"] for p in written] == [1.0, 1.0]
+    model = load_model(tiny / "model000000000.pt")
+    encoder = build_prompt_encoder(model.text_encoder, text_features=features_of(tiny))
+    cache = read_noise_cache(next((work / "cache").glob("*.h5")))
+    def drawn() -> torch.Tensor:  # a generated member's noise: seed * 1000 + copy, 2 s at 20 fps
+        return torch.randn(40, 263, generator=torch.Generator().manual_seed(3 * 1000))
+
+    leader = Member(JUMP, 40, drawn())
+    followers = [Member(WALK, cache.length, torch.from_numpy(cache.noise), inverted=True), Member(CHICKEN, 40, drawn())]
+    result = transfer(model, encoder, leader, followers)
+    for path, output in zip(written, result.outputs):
+        expected = model.normaliser.denormalise(output[: result.length]).numpy()
+        assert np.abs(np.load(path) - expected).max() < 1e-4, path.name

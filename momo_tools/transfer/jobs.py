@@ -18,7 +18,7 @@ import numpy as np
 import torch
 
 from momo_tools import __version__
-from momo_tools.diffusion.motions import frame_mask, padded_batch
+from momo_tools.diffusion.motions import frame_mask, guidance_scales, padded_batch
 from momo_tools.errors import InputError
 from momo_tools.inversion import InversionRequest, cached_inversions
 from momo_tools.io.atomic import save_npy, save_text
@@ -27,6 +27,7 @@ from momo_tools.io.motion_files import read_motion
 from momo_tools.io.motion_in import LoadOptions
 from momo_tools.io.outputs import check_writable, refuse_duplicates, refuse_inputs_as_outputs
 from momo_tools.runtime import Runtime
+from momo_tools.transfer.momo import guidance_rule
 from momo_tools.transfer.sampling import OutputSpec, sample_transfer
 from momo_tools.transfer.window import TransferWindow
 
@@ -248,12 +249,13 @@ def _run_batch(runtime: Runtime, jobs: list[TransferJob], members: dict, setting
     outputs, output_prompts, output_scales, targets = [], [], [], []
     for job in jobs:
         leader = row(job.leader, -1)
-        for follower, path in zip(job.followers, job.outputs):
-            group = [row(spec, bent) for spec, bent in _group(follower, settings, members)]
+        groups = [[row(spec, bent) for spec, bent in _group(follower, settings, members)] for follower in job.followers]
+        _, job_scale = guidance_rule([rows[r][3] for r in [leader] + [g for group in groups for g in group]],
+                                     settings.guidance)
+        for follower, path, group in zip(job.followers, job.outputs, groups):
             outputs.append(OutputSpec(leader, tuple(group)))
             output_prompts.append(job.prompt or rows[group[0]][1])
-            inverted = rows[leader][3] or any(rows[g][3] for g in group)
-            output_scales.append(1.0 if inverted else settings.guidance)
+            output_scales.append(job_scale)
             targets.append((job, follower, path))
     frames = max(len(noise) for noise, *_ in rows)
     device = runtime.device
@@ -261,11 +263,13 @@ def _run_batch(runtime: Runtime, jobs: list[TransferJob], members: dict, setting
     lengths = torch.tensor([length for _, _, length, _ in rows])
     mask = frame_mask(lengths.tolist(), frames)
     text = runtime.encoder.encode([prompt for _, prompt, _, _ in rows]).to(device)
-    member_scales = torch.tensor([1.0 if inverted else settings.guidance for *_, inverted in rows])
+    member_scales = guidance_scales(runtime.model, guidance_rule([inverted for *_, inverted in rows],
+                                                                 settings.guidance)[0], len(rows))
     window = settings.window or TransferWindow.default(len(runtime.model.denoiser.layers), runtime.model.schedule.steps)
     keep = settings.direction == "copy" or settings.gif
     result = sample_transfer(runtime.model.denoiser, runtime.model.schedule, noise.to(device), mask.to(device), text,
-                             member_scales, outputs, torch.tensor(output_scales), window, keep_members=keep,
+                             member_scales, outputs, guidance_scales(runtime.model, output_scales, len(outputs)),
+                             window, keep_members=keep,
                              dtype=runtime.dtype, output_text=runtime.encoder.encode(output_prompts).to(device))
     features = runtime.model.normaliser.denormalise(result.float()).cpu().numpy()
     out_rows = features[len(rows):] if keep else features

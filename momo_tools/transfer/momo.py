@@ -30,6 +30,13 @@ class Member:
     inverted: bool = False
 
 
+def guidance_rule(inverted: Sequence[bool], guidance: float) -> tuple[list[float], float]:
+    """(each member's scale, the outputs' scale) for one transfer whose members (leader and followers) are inverted
+    or not: an inverted member uses 1, a generated one `guidance`; the outputs use 1 as soon as any member is
+    inverted, else `guidance`. The one place the rule lives: the library and `momo transfer` both take it here."""
+    return [1.0 if one else guidance for one in inverted], 1.0 if any(inverted) else guidance
+
+
 @dataclass(frozen=True)
 class TransferResult:
     outputs: Tensor          # [O, T, F] normalised; output j is valid for the leader's length
@@ -57,9 +64,9 @@ def transfer(
     noise = padded_batch([m.noise for m in members], frames).to(device)
     mask = frame_mask([m.length for m in members], frames, device)
     text = encoder.encode([m.prompt for m in members]).to(device, noise.dtype)
-    any_inverted = any(m.inverted for m in members)
-    member_scales = guidance_scales(model, [1.0 if m.inverted else guidance for m in members], len(members))
-    output_scales = guidance_scales(model, 1.0 if any_inverted else guidance, len(groups))
+    member_rule, output_rule = guidance_rule([m.inverted for m in members], guidance)
+    member_scales = guidance_scales(model, member_rule, len(members))
+    output_scales = guidance_scales(model, output_rule, len(groups))
     outputs, row = [], 1
     for group in groups:
         outputs.append(OutputSpec(leader=0, followers=tuple(range(row, row + len(group)))))
