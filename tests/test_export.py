@@ -222,3 +222,11 @@ def test_exported_feet_stand_on_the_floor_of_every_foreign_rig(shared: Path, tmp
         assert run.exit_code == 0, (rig.name, run.output)
         heights = lowest_foot_in_contact(out, features)
         assert len(heights) > 10 and np.abs(heights).max() < 0.01, (rig.name, np.abs(heights).max())
+
+
+def test_export_takes_any_motion_file_convert_reads(tmp_path: Path) -> None:
+    """A BVH goes through convert's reading and is exported as its features (T rows -> T + 1 frames)."""
+    run = CliRunner().invoke(app, ["export", str(EXAMPLES / "cmu" / "walk.bvh"), "-o", str(tmp_path / "w.bvh")])
+    assert run.exit_code == 0, run.output
+    features, _ = convert_file(EXAMPLES / "cmu" / "walk.bvh")
+    assert read_bvh(tmp_path / "w.bvh").frame_count == len(features) + 1

@@ -221,3 +221,27 @@ def test_mixed_members_get_the_same_outputs_from_the_library_and_the_command(tin
     for path, output in zip(written, result.outputs):
         expected = model.normaliser.denormalise(output[: result.length]).numpy()
         assert np.abs(np.load(path) - expected).max() < 1e-4, path.name
+
+
+def test_a_damaged_cache_entry_is_recomputed_with_a_note(tiny: Path, work: Path) -> None:
+    first = momo(tiny, "invert", "walk.npy", "-o", "walk.h5", "--no-check")
+    assert first.exit_code == 0, first.output
+    entry = next((work / "cache").glob("*.h5"))
+    with h5py.File(entry, "r+") as h5:
+        h5["noise"][0, 0] = np.nan
+    again = momo(tiny, "invert", "walk.npy", "-o", "again.h5", "--no-check")
+    assert again.exit_code == 0, again.output
+    assert "ignoring the cache entry" in again.stderr and "noise holds NaN or inf" in again.stderr
+    assert np.array_equal(read_noise_cache(work / "again.h5").noise, read_noise_cache(work / "walk.h5").noise)
+    assert np.isfinite(read_noise_cache(entry).noise).all(), "the entry was rewritten"
+
+
+def test_a_motion_without_a_caption_names_the_option_that_gives_its_prompt(tiny: Path, work: Path) -> None:
+    (work / "bare.npy").write_bytes((work / "walk.npy").read_bytes())
+    refused = momo(tiny, "transfer", "--leader", "bare.npy", "--follower", "chicken.npy", "-o", "o.npy")
+    assert refused.exit_code == 1 and "bare.npy: no prompt: give --leader-prompt TEXT" in refused.stderr
+    assert "error: 1" not in refused.stderr and not (work / "o.npy").exists()
+    given = momo(tiny, "transfer", "--leader", "bare.npy", "--leader-prompt", WALK, "--follower", "chicken.npy",
+                 "-o", "o.npy")
+    assert given.exit_code == 0, given.output
+    assert json.loads((work / "o.json").read_text())["leader"]["prompt"] == WALK
