@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from momo_tools.errors import InputError
-from momo_tools.io.arrays import load_npy
+from momo_tools.io.motion_files import features_or_joints
 from momo_tools.io.motion_in import MAX_METRES, MIN_ROWS, LoadOptions
 from momo_tools.io.bvh_write import BvhSkeleton, write_bvh
 from momo_tools.motion.body_ik import fitted_offsets, global_rotations, local_rotations
@@ -22,7 +22,6 @@ from momo_tools.motion.resample import resample_linear
 from momo_tools.motion.skeleton import SMPL_JOINTS, humanml3d_skeleton
 
 FPS = 20.0
-FEATURES = 263
 END_SITES = {15: (0.0, 0.12, 0.0), 20: (0.0, -0.08, 0.0), 21: (0.0, -0.08, 0.0), 10: (0.0, 0.0, 0.05),
              11: (0.0, 0.0, 0.05)}
 ORDERS = {"".join(p) for p in ("XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX")}
@@ -50,13 +49,7 @@ def read_export_input(path: str | Path, options: LoadOptions | None = None) -> E
 
         array, _ = convert_file(path, options)
         return _from_features(array.astype(np.float64))
-    array = load_npy(path)
-    if array.ndim == 2 and array.shape[1] == FEATURES:
-        kind = "features"
-    elif array.ndim == 3 and array.shape[1:] == (22, 3):
-        kind = "joints"
-    else:
-        raise InputError(path, f"shape {array.shape} is neither features (T, {FEATURES}) nor joints (T, 22, 3)")
+    kind, array = features_or_joints(path)
     rows = len(array) - 1 if kind == "joints" else len(array)
     if rows < MIN_ROWS:
         raise InputError(path, f"{len(array)} {'frame' if kind == 'joints' else 'row'}(s): a motion needs at least "
@@ -75,22 +68,28 @@ def _from_features(array: np.ndarray) -> ExportedMotion:
     return ExportedMotion(joints, contacts.astype(np.float64), FPS)
 
 
+def prepared_motion(source: str | Path, fps: float, foot_lock: bool, options: LoadOptions | None) -> ExportedMotion:
+    """The motion to write: read, its planted feet held still when asked (at 20 fps, where the contacts are), then
+    resampled to the output rate (joints and contacts)."""
+    motion = read_export_input(source, options)
+    joints, contacts = motion.joints, motion.contacts
+    if foot_lock:
+        from momo_tools.motion.foot_lock import lock_feet
+
+        joints = lock_feet(joints, contacts)
+    if abs(fps - motion.fps) > 1e-9:
+        joints, contacts = resample_linear(joints, motion.fps, fps), resample_linear(contacts, motion.fps, fps)
+    return ExportedMotion(joints, contacts, fps)
+
+
 def export_bvh(source: str | Path, out: str | Path, fps: float = FPS, order: str = "ZYX", foot_lock: bool = False,
                options: LoadOptions | None = None) -> ExportedMotion:
     """Write `out` (.bvh) for the motion in `source`; returns what was written (positions at the output rate)."""
     order = order.upper()
     if order not in ORDERS:
         raise ValueError(f"rotation order must be one of {', '.join(sorted(ORDERS))}, not {order!r}")
-    motion = read_export_input(source, options)
-    joints = motion.joints
-    if foot_lock:
-        from momo_tools.motion.foot_lock import lock_feet
-
-        joints = lock_feet(joints, motion.contacts)
-    contacts = motion.contacts
-    if abs(fps - motion.fps) > 1e-9:
-        joints = resample_linear(joints, motion.fps, fps)
-        contacts = resample_linear(contacts, motion.fps, fps)
+    motion = prepared_motion(source, fps, foot_lock, options)
+    joints, contacts = motion.joints, motion.contacts
     skeleton = humanml3d_skeleton()
     rotation = global_rotations(joints, skeleton)
     offsets = fitted_offsets(joints, rotation, skeleton)

@@ -15,14 +15,13 @@ from pathlib import Path
 import numpy as np
 
 from momo_tools.errors import InputError
-from momo_tools.export import FPS, read_export_input
+from momo_tools.export import FPS, prepared_motion
 from momo_tools.io.bvh import ROTATION_CHANNELS, read_bvh, world_positions
 from momo_tools.io.motion_in import LoadOptions, detect_up_axis
 from momo_tools.io.bvh_write import BvhSkeleton, write_bvh
 from momo_tools.motion.body_ik import (BONE_CHILD, PELVIS, REST_BONE, REST_SECOND,
                                        SPINE1, SPINE2, SPINE3, NECK, frame_from, unit, global_rotations, swing)
 from momo_tools.motion.joint_map import target_names, apply_joint_map, detect_joint_map, load_joint_map, normalize_name
-from momo_tools.motion.resample import resample_linear
 from momo_tools.motion.skeleton import SMPL_JOINTS, humanml3d_skeleton
 
 
@@ -41,14 +40,8 @@ def _rest_points(bvh) -> np.ndarray:
 def export_onto_skeleton(source: str | Path, out: str | Path, skeleton_file: str | Path,
                          joint_map: str | Path | None = None, fps: float = FPS, foot_lock: bool = False,
                          options: LoadOptions | None = None) -> None:
-    motion = read_export_input(source, options)
+    motion = prepared_motion(source, fps, foot_lock, options)
     joints = motion.joints
-    if foot_lock:
-        from momo_tools.motion.foot_lock import lock_feet
-
-        joints = lock_feet(joints, motion.contacts)
-    if abs(fps - motion.fps) > 1e-9:
-        joints = resample_linear(joints, motion.fps, fps)
     bvh = read_bvh(skeleton_file)
     names = bvh.point_names
     mapping = load_joint_map(joint_map) if joint_map else detect_joint_map(names, skeleton_file, "--skeleton-map")
@@ -109,7 +102,7 @@ def export_onto_skeleton(source: str | Path, out: str | Path, skeleton_file: str
 
     translations = np.broadcast_to(bvh.offsets, (frames,) + bvh.offsets.shape).copy()
     translations[:, 0] = joints[:, 0] * scale - relative[:, pelvis_joint]
-    contacts = motion.contacts if abs(fps - motion.fps) < 1e-9 else resample_linear(motion.contacts, motion.fps, fps)
+    contacts = motion.contacts
     feet = _foot_points(bvh, mapping, index)
     ends = [relative[:, j, 1] + (world[:, j] @ offset)[:, 1] for j, offset in bvh.end_sites.items() if j in feet]
     lowest = translations[:, 0, 1] + np.min(np.stack([relative[:, j, 1] for j in feet] + ends, axis=1), axis=1)

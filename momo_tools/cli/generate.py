@@ -9,7 +9,7 @@ from typing import Annotated, Optional
 import typer
 
 from momo_tools.cli.common import (ClipOption, DeviceOption, DistilbertOption, DtypeOption, ModelOption,
-                                   MAX_SECONDS, TextFeaturesOption, open_runtime_from, reported)
+                                   MAX_SECONDS, TextFeaturesOption, frames_of, open_runtime_from, reported)
 
 
 def generate(
@@ -49,7 +49,7 @@ def generate(
         if noise is not None:
             start = torch.from_numpy(runtime.read_cache(noise).noise)
         else:
-            frames = max(2, round(length * 20))
+            frames = frames_of(length)
             start = torch.randn(frames, runtime.model.denoiser.config.n_features,
                                 generator=torch.Generator().manual_seed(seed))
         sample = run_generation(runtime.model, runtime.encoder, [prompt], start[None].to(runtime.device), [len(start)],

@@ -12,7 +12,7 @@ import typer
 from momo_tools.cli.common import (BodyModelsOption, CacheOption, ClipOption, DeviceOption, DistilbertOption,
                                    DtypeOption, JointMapOption, ModelOption, NoCacheOption, ScaleOption,
                                    SourceFpsOption, TextFeaturesOption, TrimOption, TrustPickleOption, UpOption,
-                                   cache_folder, open_runtime_from, reading_options, reported)
+                                   DEFAULT_RATES_TEXT, cache_folder, open_runtime_from, reading_options, reported)
 
 
 def parse_rates(text: str) -> tuple[float, ...]:
@@ -32,7 +32,7 @@ def invert(
     prompt: Annotated[Optional[str], typer.Option(metavar="TEXT", help="The motions' prompt (default: each one's caption sidecar).")] = None,
     keep_trajectory: Annotated[bool, typer.Option("--keep-trajectory", help="Also store x_t after every inversion step.")] = False,
     rotations: Annotated[bool, typer.Option("--rotations", help="Also invert copies whose path bends at the --rates turning rates.")] = False,
-    rates: Annotated[str, typer.Option(metavar="DEG/S,...", help="Turning rates of --rotations copies, degrees per second.")] = "-45,-22.5,22.5,45",
+    rates: Annotated[str, typer.Option(metavar="DEG/S,...", help="Turning rates of --rotations copies, degrees per second.")] = DEFAULT_RATES_TEXT,
     check: Annotated[bool, typer.Option("--check/--no-check", help="Re-denoise the noise and report how far it lands from the input.")] = True,
     joint_map: JointMapOption = None, scale: ScaleOption = None, up: UpOption = None, fps: SourceFpsOption = None,
     trim: TrimOption = None, body_models: BodyModelsOption = None, trust_pickle: TrustPickleOption = False,

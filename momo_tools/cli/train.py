@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
 
-from momo_tools.cli.common import DeviceOption, positive_count
+from momo_tools.cli.common import DeviceOption, positive_count, reported
 
 
 def train(
@@ -48,8 +47,9 @@ def train(
     try:
         settings_file = json.loads(config.read_text()) if config else {}
     except (OSError, json.JSONDecodeError) as error:
-        print(f"momo train: error: {config}: {error}", file=sys.stderr)
-        raise typer.Exit(1) from None
+        raise typer.BadParameter(f"{config}: {error}", param_hint="--config") from None
+    if not isinstance(settings_file, dict):
+        raise typer.BadParameter(f"{config}: a JSON object with 'model' and/or 'train'", param_hint="--config")
     model_values = {"token_dim": 384, "sentence_dim": 384, "layers": 4, "width": 256, "ff_size": 1024}
     model_values |= settings_file.get("model", {})
     model_values |= {k: v for k, v in dict(arch=arch, layers=layers, width=width, ff_size=ff_size,
@@ -65,12 +65,9 @@ def train(
     except (TypeError, ValueError) as error:
         raise typer.BadParameter(str(error)) from None
     spec = TextEncoderSpec("minilm" if model.token_dim and model.has_cross_attention else None, "minilm")
-    try:
+    with reported("train"):
         from momo_tools.runtime import pick_device
 
         run_training(data_dir, out, model, settings, spec, lambda: build_prompt_encoder(spec), resume=resume,
                      device=pick_device(device))
-    except (FileNotFoundError, FileExistsError, ValueError, RuntimeError) as error:
-        print(f"momo train: error: {error}", file=sys.stderr)
-        raise typer.Exit(1) from None
     print(out / "model")

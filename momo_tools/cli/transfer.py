@@ -14,7 +14,8 @@ import typer
 from momo_tools.cli.common import (BodyModelsOption, CacheOption, ClipOption, DeviceOption, DistilbertOption,
                                    DtypeOption, JointMapOption, MAX_SECONDS, ModelOption, NoCacheOption, ScaleOption,
                                    SourceFpsOption, TextFeaturesOption, TrimOption, TrustPickleOption, UpOption,
-                                   cache_folder, open_runtime_from, positive_count, reading_options, reported)
+                                   DEFAULT_RATES_TEXT, cache_folder, frames_of, open_runtime_from, positive_count,
+                                   reading_options, reported)
 from momo_tools.cli.invert import parse_rates
 
 
@@ -56,7 +57,7 @@ def transfer(
     rotations: Annotated[bool, typer.Option("--rotations", help="Inverted followers also lend their bent copies "
                                                                 "(see momo invert).")] = False,
     rates: Annotated[str, typer.Option(metavar="DEG/S,...", help="Turning rates for --rotations, degrees per "
-                                                                 "second.")] = "-45,-22.5,22.5,45",
+                                                                 "second.")] = DEFAULT_RATES_TEXT,
     direction: Annotated[str, typer.Option(metavar="MODE", help="copy: the leader's root yaw velocity onto the "
                                                                 "output; none.")] = "copy",
     seed: Annotated[int, typer.Option(metavar="N", help="Seed of generated members.")] = 0,
@@ -92,7 +93,7 @@ def transfer(
     if batch < 2:
         raise typer.BadParameter(f"must be at least 2, not {batch}", param_hint="--batch")
     reading = reading_options(joint_map, up, fps, scale, trim, body_models, trust_pickle)
-    frames = max(2, round(length * 20))
+    frames = frames_of(length)
     with reported("transfer"):
         if manifest is not None:
             jobs = read_manifest(manifest, frames, seed)

@@ -24,6 +24,16 @@ class MotionFile:
     content_hash: str
 
 
+def features_or_joints(path: Path) -> tuple[str, np.ndarray]:
+    """("features", [T, 263]) or ("joints", [T, 22, 3]) from a `.npy`, refusing any other shape."""
+    array = load_npy(path)
+    if array.ndim == 2 and array.shape[1] == FEATURES:
+        return "features", array
+    if array.ndim == 3 and array.shape[1:] == (22, 3):
+        return "joints", array
+    raise InputError(path, f"shape {array.shape} is neither features (T, {FEATURES}) nor joints (T, 22, 3)")
+
+
 def read_motion(path: str | Path, options: LoadOptions | None = None) -> MotionFile:
     """Features of a motion: a features `.npy` (T, 263) as it is, anything else converted as `momo convert` does
     (with its reading `options`)."""
@@ -32,11 +42,8 @@ def read_motion(path: str | Path, options: LoadOptions | None = None) -> MotionF
         raise InputError(path, "no such file")
     features = None
     if path.suffix.lower() == ".npy":
-        array = load_npy(path)
-        if array.ndim == 2 and array.shape[1] == FEATURES:
-            features = array
-        elif not (array.ndim == 3 and array.shape[1:] == (22, 3)):
-            raise InputError(path, f"shape {array.shape} is neither features (T, {FEATURES}) nor joints (T, 22, 3)")
+        kind, array = features_or_joints(path)
+        features = array if kind == "features" else None
     if features is None:
         from momo_tools.convert import convert_file
 

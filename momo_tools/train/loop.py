@@ -27,6 +27,7 @@ import torch.distributed as dist
 from torch import Tensor
 
 from momo_tools.diffusion.schedule import make_schedule
+from momo_tools.io.atomic import save_text, write_atomically
 from momo_tools.io.checkpoint import load_own_model, save_own_model
 from momo_tools.model.config import DenoiserConfig
 from momo_tools.model.denoiser import Denoiser
@@ -225,9 +226,7 @@ def _update_ema(ema: torch.nn.Module, model: torch.nn.Module, decay: float, step
 def _save(run_dir: Path, step: int, model: Denoiser, ema: Denoiser, optimiser: torch.optim.Optimizer,
           normaliser: Normaliser, settings: TrainSettings, text_encoder: TextEncoderSpec) -> None:
     state = {"step": step, "model": model.state_dict(), "ema": ema.state_dict(), "optimiser": optimiser.state_dict()}
-    tmp = run_dir / "state.pt.part"
-    torch.save(state, tmp)
-    os.replace(tmp, run_dir / "state.pt")
+    write_atomically(run_dir / "state.pt", lambda tmp: torch.save(state, tmp))
     save_own_model(run_dir / "model", ema, settings.diffusion_steps, settings.noise_schedule, normaliser, text_encoder,
                    extra={"training": {"steps": step, "batch": settings.batch, "max_frames": settings.max_frames}})
 
@@ -261,9 +260,7 @@ def _read_settings(run_dir: Path, requested: TrainSettings) -> tuple[DenoiserCon
 
 
 def _write_json(path: Path, data: dict) -> None:
-    tmp = path.with_suffix(".part")
-    tmp.write_text(json.dumps(data, indent=2) + "\n")
-    os.replace(tmp, path)
+    save_text(path, json.dumps(data, indent=2) + "\n")
 
 
 def _distributed(device: torch.device) -> tuple[int, int]:
