@@ -32,6 +32,8 @@ from momo_tools.model.motion_model import Normaliser, TextEncoderSpec
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 SEEDS = int(os.environ.get("MOMO_FUZZ_SEEDS", "8"))  # 40 damaged BVH files each; raise it for a longer campaign
 SECONDS = 10.0  # per case: generous, a guard against hangs and runaway allocations, not a timing
+# A numpy warning on stderr would be a second line beside the one error line: damaged values are refused first.
+pytestmark = pytest.mark.filterwarnings("error::RuntimeWarning")
 
 
 def _motion_lines(text: str) -> tuple[int, int]:

@@ -31,6 +31,7 @@ MAX_JOINTS = 2000
 MAX_DEPTH = 200                 # nesting of the hierarchy (bvhio walks it recursively)
 MIN_FRAME_TIME, MAX_FRAME_TIME = 1e-4, 10.0   # 10,000 fps to 0.1 fps
 MAX_DURATION_S = 4 * 3600.0
+MAX_VALUE = 1e8                 # of any offset or channel value (degrees, or units of at most a few km)
 _FK_CHUNK = 500_000             # frames x joints per forward-kinematics pass
 
 
@@ -197,13 +198,17 @@ def read_bvh(path: str | Path) -> BvhMotion:
         if not joint.Children:
             end_sites[index] = np.array(tuple(joint.EndSite), dtype=np.float64)
         stack.extend((child, index) for child in reversed(joint.Children))
+    points = np.concatenate([np.array(offsets, dtype=np.float64).reshape(-1, 3)] +
+                            [offset.reshape(1, 3) for offset in end_sites.values()])
+    if not (np.isfinite(points).all() and np.abs(points).max(initial=0) <= MAX_VALUE):
+        raise InputError(path, f"an OFFSET is not a finite number below {MAX_VALUE:g}")
     duplicates = sorted(name for name, count in Counter(names).items() if count > 1)
     if duplicates:
         raise InputError(path, f"joint names are not unique: {', '.join(duplicates[:5])}")
 
     values = _motion_values(path, motion_text, frame_count, sum(len(c) for c in channels))
-    if not np.all(np.isfinite(values)):
-        raise InputError(path, "BVH motion data contain NaN or inf")
+    if not (np.all(np.isfinite(values)) and np.abs(values).max(initial=0) <= MAX_VALUE):
+        raise InputError(path, f"BVH motion data contain NaN, inf or values beyond {MAX_VALUE:g}")
     return BvhMotion(
         path=path,
         names=tuple(names),

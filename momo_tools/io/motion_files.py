@@ -10,7 +10,7 @@ import numpy as np
 from momo_tools.errors import InputError
 from momo_tools.io.arrays import load_npy
 from momo_tools.io.captions import first_caption
-from momo_tools.io.motion_in import MIN_ROWS, LoadOptions
+from momo_tools.io.motion_in import MAX_METRES, MIN_ROWS, LoadOptions
 from momo_tools.io.noise_cache import content_hash
 
 FEATURES = 263
@@ -48,9 +48,9 @@ def read_motion(path: str | Path, options: LoadOptions | None = None) -> MotionF
         from momo_tools.convert import convert_file
 
         features, _ = convert_file(path, options)
-    features = np.asarray(features, dtype=np.float32)
     if len(features) < MIN_ROWS:
         raise InputError(path, f"{len(features)} feature row(s): a motion needs at least {MIN_ROWS}")
-    if not np.isfinite(features).all():
-        raise InputError(path, "features hold NaN or inf")
+    if not np.isfinite(features).all() or np.abs(features).max() > MAX_METRES:
+        raise InputError(path, f"features hold NaN, inf or values beyond {MAX_METRES:g}")
+    features = np.asarray(features, dtype=np.float32)
     return MotionFile(path, features, first_caption(path), content_hash(features.tobytes()))
