@@ -134,6 +134,7 @@ def _torchscript_archive(state: dict[str, torch.Tensor], path: Path) -> None:
     torch.jit.save(torch.jit.script(root), path)
 
 
+@pytest.mark.filterwarnings("ignore::DeprecationWarning")  # torch.jit.script/save, to build the archive
 def test_openai_torchscript_archive_is_read_as_data(tiny_clip: Path, tmp_path: Path) -> None:
     """OpenAI ships TorchScript: its weights are read without running it, and give the folder's feature."""
     model = transformers.CLIPTextModelWithProjection.from_pretrained(tiny_clip)
