@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import pickle
+import random
 from pathlib import Path
 
 import numpy as np
@@ -14,7 +15,8 @@ import torch
 
 from momo_tools.errors import InputError
 from momo_tools.eval import t2m_metrics as metrics
-from momo_tools.eval.t2m_evaluator import caption_inputs, load_evaluator, motion_input
+from momo_tools.eval.t2m_evaluator import (caption_inputs, draw_item, load_evaluator, motion_input,
+                                           published_order)
 from momo_tools.io.word_vectors import load_word_vectors
 
 
@@ -38,6 +40,20 @@ def test_caption_and_motion_inputs_are_the_published_ones(reference) -> None:
         start, length = case["crop_start"], case["m_length"]
         crop = arrays[f"motion_raw_{index}"][start: start + length]
         assert np.array_equal(motion_input(crop, arrays["eval_mean"], arrays["eval_std"]), arrays["motion_norm"][index])
+
+
+def test_crops_are_drawn_as_the_published_loader_draws_them(reference) -> None:
+    _, cases, _ = reference
+    numpy_rng, python_rng = np.random.RandomState(2030), random.Random(2030)
+    for case in cases["cases"]:
+        caption, start, length = draw_item([case["caption"]], case["raw_motion_len"], numpy_rng, python_rng)
+        assert (caption, start, length) == (case["caption"], case["crop_start"], case["m_length"])
+
+
+def test_the_returned_order_is_the_published_one(reference) -> None:
+    _, _, arrays = reference
+    order = published_order(arrays["text_sent_len"].tolist(), arrays["motion_m_length"].tolist())
+    assert order.tolist() == arrays["returned_case_ids"].tolist()
 
 
 def test_embeddings_match_the_published_evaluator(reference) -> None:

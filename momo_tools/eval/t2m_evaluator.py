@@ -14,6 +14,7 @@ embedding), exactly as published.
 
 from __future__ import annotations
 
+import random
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -165,6 +166,28 @@ def caption_inputs(tokens: Sequence[str], vectors: WordVectors) -> tuple[np.ndar
             words[row] = vectors["unk"]
             pos[row, POS.index("OTHER")] = 1.0
     return words, pos, length
+
+
+def draw_item(captions: Sequence[str], frames: int, numpy_rng: np.random.RandomState, python_rng: random.Random,
+              ) -> tuple[str, int, int]:
+    """(caption, crop start, crop length) of a test item as the published evaluation loader draws them: a caption
+    (Python's generator), then "single" with probability 2/3 or "double" (numpy's legacy generator) for a crop of
+    floor(n / 4) or floor(n / 4) - 1 units of 4 frames, then its start (Python's generator). Ground-truth metrics
+    inherit this randomness."""
+    caption = python_rng.choice(list(captions))
+    coin = numpy_rng.choice(["single", "single", "double"])
+    units = frames // UNIT_LENGTH - (1 if coin == "double" else 0)
+    length = units * UNIT_LENGTH
+    return caption, python_rng.randint(0, frames - length), length
+
+
+def published_order(sentence_lengths: Sequence[int], motion_lengths: Sequence[int]) -> np.ndarray:
+    """The order in which the published evaluation returns a batch's embeddings: sorted by sentence length (longest
+    first, stable), then by motion length (longest first, numpy's argsort reversed, which is not stable). Embeddings
+    do not depend on it, but the order of collected activations decides which rows diversity draws."""
+    by_sentence = sorted(range(len(sentence_lengths)), key=lambda i: sentence_lengths[i], reverse=True)
+    by_motion = np.argsort(np.asarray(motion_lengths)[by_sentence])[::-1]
+    return np.asarray(by_sentence)[by_motion]
 
 
 def motion_input(features: np.ndarray, mean: np.ndarray, std: np.ndarray) -> np.ndarray:
