@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from momo_tools.convert import convert_file
+from momo_tools.io.motion_in import convert_file
 from momo_tools.diffusion.motions import generate
 from momo_tools.eval import metrics
 from momo_tools.inversion import InversionRequest, cached_inversions, reconstruction_error_cm

@@ -20,10 +20,12 @@ from momo_tools.io.captions import sidecar_path
 from momo_tools.io.motion_in import (
     AMASS_SUFFIX,
     BVH_SUFFIXES,
-    JOINTS_SUFFIX,
     LoadOptions,
+    convert_file,
+    encode_joints,
     load_motion,
     motion_kind,
+    motion_name,
 )
 from momo_tools.io.outputs import (
     check_writable,
@@ -33,7 +35,7 @@ from momo_tools.io.outputs import (
     read_record,
     refuse_inputs_as_outputs,
 )
-from momo_tools.motion.humanml3d import CodecError, joints_to_features, recover_from_ric
+from momo_tools.motion.humanml3d import recover_from_ric
 from momo_tools.motion.mirror import mirror_caption, mirror_joints
 
 FOLDER_SUFFIXES = BVH_SUFFIXES + (AMASS_SUFFIX,)
@@ -52,29 +54,6 @@ class ConvertResult:
     status: str  # "written", "skipped" or "failed"
     message: str
     records: dict = field(default_factory=dict)  # provenance of what was written, by output name
-
-
-def motion_name(path: Path) -> str:
-    """The file name without its motion suffix (`walk.bvh.gz` -> `walk`)."""
-    name = path.name
-    for suffix in FOLDER_SUFFIXES + (JOINTS_SUFFIX,):
-        if name.lower().endswith(suffix):
-            return name[: -len(suffix)]
-    return path.stem
-
-
-def _encode(path: Path, joints: np.ndarray) -> np.ndarray:
-    """The codec, with its refusals reported against the source file."""
-    try:
-        return joints_to_features(joints)
-    except CodecError as error:
-        raise InputError(path, str(error)) from None
-
-
-def convert_file(path: str | Path, options: LoadOptions | None = None) -> tuple[np.ndarray, list[str]]:
-    """Features (T-1, 263) float32 of one motion file, and notes on what was detected or done."""
-    motion = load_motion(path, options)
-    return _encode(Path(path), motion.joints), motion.notes
 
 
 def collect_jobs(inputs: list[Path], text: str | None) -> list[ConvertJob]:
@@ -195,7 +174,7 @@ def convert_job(job: ConvertJob, out: Path, options: LoadOptions, mirror: bool, 
         records = {}
         for name, record in wanted.items():
             joints = mirror_joints(motion.joints) if record["mirrored"] else motion.joints
-            written = _write_motion(out, name, _encode(job.source, joints), record["caption"])
+            written = _write_motion(out, name, encode_joints(job.source, joints), record["caption"])
             records[name] = record | {"outputs": output_hashes(written, out)}
     except InputError as error:
         return ConvertResult(job, "failed", str(error))

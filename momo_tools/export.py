@@ -14,7 +14,7 @@ import numpy as np
 
 from momo_tools.errors import InputError
 from momo_tools.io.motion_files import features_or_joints
-from momo_tools.io.motion_in import MAX_METRES, MIN_ROWS, LoadOptions
+from momo_tools.io.motion_in import MAX_METRES, MIN_ROWS, LoadOptions, convert_file
 from momo_tools.io.bvh_write import BvhSkeleton, write_bvh
 from momo_tools.motion.body_ik import fitted_offsets, global_rotations, local_rotations
 from momo_tools.motion.humanml3d import recover_with_next_frame
@@ -45,8 +45,6 @@ def read_export_input(path: str | Path, options: LoadOptions | None = None) -> E
     if not path.is_file():
         raise InputError(path, "no such file")
     if path.suffix.lower() != ".npy":
-        from momo_tools.convert import convert_file
-
         array, _ = convert_file(path, options)
         return _from_features(array.astype(np.float64))
     kind, array = features_or_joints(path)

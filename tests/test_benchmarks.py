@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from momo_tools.convert import convert_file
+from momo_tools.io.motion_in import convert_file
 from momo_tools.io.bvh import read_bvh
 
 pytestmark = pytest.mark.benchmark

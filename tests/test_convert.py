@@ -10,7 +10,7 @@ import sys
 import numpy as np
 import pytest
 
-from momo_tools.convert import convert_file
+from momo_tools.io.motion_in import convert_file
 from momo_tools.errors import InputError
 from momo_tools.io.bvh import read_bvh
 from momo_tools.io.motion_in import LoadOptions, load_motion

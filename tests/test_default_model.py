@@ -12,7 +12,7 @@ import pytest
 from typer.testing import CliRunner
 
 from momo_tools.cli.main import app
-from momo_tools.convert import convert_file
+from momo_tools.io.motion_in import convert_file
 from momo_tools.eval import metrics
 from momo_tools.io.bvh import read_bvh
 

@@ -10,7 +10,7 @@ import pytest
 from typer.testing import CliRunner
 
 from momo_tools.cli.main import app
-from momo_tools.convert import convert_file
+from momo_tools.io.motion_in import convert_file
 from momo_tools.eval.metrics import reconstruction_error_cm
 from momo_tools.export import export_bvh
 from momo_tools.io.bvh import read_bvh, world_positions

@@ -19,7 +19,7 @@ import pytest
 import torch
 
 from momo_tools.cli.transfer import read_manifest
-from momo_tools.convert import convert_file
+from momo_tools.io.motion_in import convert_file
 from momo_tools.errors import InputError
 from momo_tools.export import read_export_input
 from momo_tools.io.checkpoint import load_model, save_own_model

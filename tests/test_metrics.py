@@ -33,7 +33,7 @@ def test_leader_trajectory_distance_grows_with_turning() -> None:
     """A straight walk bent at 10 and 40 degrees per second, and the bent walk given the walk's turning back."""
     from pathlib import Path
 
-    from momo_tools.convert import convert_file
+    from momo_tools.io.motion_in import convert_file
     from momo_tools.transfer.augment import bend_path
 
     walk, _ = convert_file(Path(__file__).resolve().parents[1] / "examples" / "bandai" / "walk_giant.bvh.gz")

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 import torch
 
-from momo_tools.convert import convert_file
+from momo_tools.io.motion_in import convert_file
 from momo_tools.io.checkpoint import load_model
 from momo_tools.model.config import DenoiserConfig
 from momo_tools.model.motion_model import TextEncoderSpec

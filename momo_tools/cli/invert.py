@@ -42,7 +42,7 @@ def invert(
 ) -> None:
     """DDIM-invert motions (guidance 1, each with its prompt) into noise caches that `momo transfer` takes."""
     from momo_tools import __version__
-    from momo_tools.convert import motion_name
+    from momo_tools.io.motion_in import motion_name
     from momo_tools.errors import InputError
     from momo_tools.inversion import InversionRequest, cached_inversions, reconstruction_error_cm
     from momo_tools.io.motion_files import read_motion

@@ -5,11 +5,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from momo_tools.io.motion_in import motion_name
+
 
 def sidecar_path(motion: Path) -> Path:
     """`walk.bvh.gz` -> `walk.txt` in the same folder."""
-    from momo_tools.convert import motion_name
-
     return motion.parent / f"{motion_name(motion)}.txt"
 
 

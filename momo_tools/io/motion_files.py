@@ -10,7 +10,7 @@ import numpy as np
 from momo_tools.errors import InputError
 from momo_tools.io.arrays import load_npy
 from momo_tools.io.captions import first_caption
-from momo_tools.io.motion_in import MAX_METRES, MIN_ROWS, LoadOptions
+from momo_tools.io.motion_in import MAX_METRES, MIN_ROWS, LoadOptions, convert_file
 from momo_tools.io.noise_cache import content_hash
 
 FEATURES = 263
@@ -45,8 +45,6 @@ def read_motion(path: str | Path, options: LoadOptions | None = None) -> MotionF
         kind, array = features_or_joints(path)
         features = array if kind == "features" else None
     if features is None:
-        from momo_tools.convert import convert_file
-
         features, _ = convert_file(path, options)
     if len(features) < MIN_ROWS:
         raise InputError(path, f"{len(features)} feature row(s): a motion needs at least {MIN_ROWS}")

@@ -11,6 +11,7 @@ from momo_tools.errors import InputError
 from momo_tools.io.arrays import load_npy
 from momo_tools.io.bvh import read_bvh, world_positions
 from momo_tools.motion.cleanup import leading_glitch_frames
+from momo_tools.motion.humanml3d import CodecError, joints_to_features
 from momo_tools.motion.joint_map import apply_joint_map, detect_joint_map, load_joint_map
 from momo_tools.motion.resample import resample_linear
 from momo_tools.motion.units import detect_unit
@@ -184,3 +185,26 @@ def load_motion(path: str | Path, options: LoadOptions | None = None) -> LoadedM
     if kind == "joints":
         return load_joints_file(path, options)
     return load_amass_file(path, options)
+
+
+def motion_name(path: Path) -> str:
+    """The file name without its motion suffix (`walk.bvh.gz` -> `walk`)."""
+    name = path.name
+    for suffix in BVH_SUFFIXES + (AMASS_SUFFIX, JOINTS_SUFFIX):
+        if name.lower().endswith(suffix):
+            return name[: -len(suffix)]
+    return path.stem
+
+
+def encode_joints(path: Path, joints: np.ndarray) -> np.ndarray:
+    """The codec, with its refusals reported against the source file."""
+    try:
+        return joints_to_features(joints)
+    except CodecError as error:
+        raise InputError(path, str(error)) from None
+
+
+def convert_file(path: str | Path, options: LoadOptions | None = None) -> tuple[np.ndarray, list[str]]:
+    """Features (T-1, 263) float32 of one motion file, and notes on what was detected or done."""
+    motion = load_motion(path, options)
+    return encode_joints(Path(path), motion.joints), motion.notes
