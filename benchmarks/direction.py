@@ -8,7 +8,7 @@ and with the follower's bent copies at the default turning rates; each output is
 features). Figures: leader-trajectory distance (mean distance between the output's and the leader's root paths, m),
 heading error (mean difference of facing direction, degrees; 0 under root copy by construction), leader foot-contact
 similarity and follower rotation nearest-neighbour similarity. The rotation figure is low for every turning output:
-HumanML3D's joint rotations depend on how far a frame has turned (see `momo_tools/transfer/augment.py`), and the
+HumanML3D's joint rotations depend on how far a frame has turned (see `momo_tools/motion/bend.py`), and the
 followers go straight.
 
     python benchmarks/direction.py [--model DIR] [--pairs 12] [--rate 30]
@@ -25,7 +25,7 @@ import numpy as np
 
 from momo_tools.eval import metrics
 from momo_tools.runtime import open_runtime
-from momo_tools.transfer.augment import DEFAULT_RATES, bend_path
+from momo_tools.motion.bend import DEFAULT_RATES, bend_path
 from momo_tools.transfer.jobs import MemberSpec, TransferJob, TransferSettings, run_transfer_jobs
 
 HERE = Path(__file__).resolve().parent

@@ -34,7 +34,7 @@ def test_leader_trajectory_distance_grows_with_turning() -> None:
     from pathlib import Path
 
     from momo_tools.io.motion_in import convert_file
-    from momo_tools.transfer.augment import bend_path
+    from momo_tools.motion.bend import bend_path
 
     walk, _ = convert_file(Path(__file__).resolve().parents[1] / "examples" / "bandai" / "walk_giant.bvh.gz")
     assert metrics.leader_trajectory_distance(walk, walk) == 0.0

@@ -14,7 +14,7 @@ import typer
 MAX_SECONDS = 600.0  # of a generated motion (--length)
 
 def _default_rates() -> str:
-    from momo_tools.transfer.augment import DEFAULT_RATES
+    from momo_tools.motion.bend import DEFAULT_RATES
 
     return ",".join(f"{rate:g}" for rate in DEFAULT_RATES)
 
