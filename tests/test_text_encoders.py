@@ -62,6 +62,27 @@ def test_minilm_matches_sentence_transformers() -> None:
     assert ours.tokens(prompt).shape == (len(prompt.split()) + 2, 384)
 
 
+AWKWARD_PROMPTS = ["a person walks forward slowly", "A man jumps UP and down!", "someone's doing a cartwheel... sits",
+                   "naïve café résumé — über", "walks 3 steps, turns 180°", "一个人在走路", "x" * 150,
+                   "  tabs\tand\nnewlines  ", "supercalifragilisticexpialidocious hopping",
+                   "the person is shuffling-sideways (left/right)", "", " ".join(["walk"] * 300)]
+
+
+def test_minilm_in_plain_torch_equals_transformers() -> None:
+    """The bundled model's encoder runs without transformers: the same token ids (cut at 256) and token features
+    within 1e-5 on prompts with accents, CJK, punctuation, unknown and over-long words."""
+    ours = MiniLM()
+    folder = gt_minilm.get_model_path()
+    tokenizer = transformers.AutoTokenizer.from_pretrained(folder, local_files_only=True)
+    model = transformers.AutoModel.from_pretrained(folder, local_files_only=True).eval()
+    for prompt in AWKWARD_PROMPTS:
+        inputs = tokenizer([prompt], return_tensors="pt", truncation=True, max_length=256)
+        assert ours.tokenizer(prompt) == inputs["input_ids"][0].tolist(), prompt
+        with torch.no_grad():
+            expected = model(**inputs).last_hidden_state[0]
+        assert torch.allclose(ours.tokens(prompt), expected, atol=1e-5), prompt
+
+
 def test_distilbert_tokens_keep_cls_and_sep_and_batches_pad(tiny_distilbert: Path) -> None:
     encoder = build_prompt_encoder(TextEncoderSpec("distilbert", None), distilbert=tiny_distilbert)
     prompts = ["a person walks forward slowly", "a person jumps"]
