@@ -10,6 +10,7 @@ from momo_tools.cli.convert import convert
 from momo_tools.cli.export import export
 from momo_tools.cli.generate import generate
 from momo_tools.cli.help import PlainHelpCommand
+from momo_tools.cli.info import info
 from momo_tools.cli.invert import invert
 from momo_tools.cli.render import render
 from momo_tools.cli.train import train
@@ -48,6 +49,7 @@ app.command(no_args_is_help=True, cls=PlainHelpCommand)(invert)
 app.command(no_args_is_help=True, cls=PlainHelpCommand)(generate)
 app.command(no_args_is_help=True, cls=PlainHelpCommand)(transfer)
 app.command(no_args_is_help=True, cls=PlainHelpCommand)(train)
+app.command(no_args_is_help=True, cls=PlainHelpCommand)(info)
 
 if __name__ == "__main__":
     app()

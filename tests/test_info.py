@@ -1,0 +1,70 @@
+"""`momo info`: motion files, features, noise caches, models and sidecars described from the repository's examples."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from momo_tools.info import describe
+from momo_tools.io.checkpoint import load_model
+from momo_tools.io.motion_in import convert_file
+from momo_tools.io.noise_cache import NoiseRecord, Provenance, write_noise_cache
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+
+
+def momo(*args) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "momo_tools.cli.main", *map(str, args)], capture_output=True,
+                          text=True, timeout=300)
+
+
+def test_a_bvh_says_what_convert_would_make_of_it(tmp_path: Path) -> None:
+    walk = describe(EXAMPLES / "cmu" / "walk.bvh")
+    assert (walk["rig"], walk["joints"], walk["frames"], walk["fps"]) == ("cmu-daz", 43, 344, 120.0)
+    assert walk["converts"] and walk["feature_rows"] == len(convert_file(EXAMPLES / "cmu" / "walk.bvh")[0])
+    assert any("units: cm" in note for note in walk["convert"]) and any("dropped 5" in n for n in walk["convert"])
+    text = (EXAMPLES / "cmu" / "walk.bvh").read_text().replace("lFoot", "Paw_L")
+    (tmp_path / "odd.bvh").write_text(text)
+    odd = describe(tmp_path / "odd.bvh")
+    assert odd["rig"] is None and not odd["converts"] and "left_ankle" in odd["problem"]
+
+
+def test_features_joints_and_sidecars(tmp_path: Path) -> None:
+    run = momo("convert", EXAMPLES / "cmu" / "run.bvh", "-o", tmp_path / "run.npy")
+    assert run.returncode == 0
+    features = describe(tmp_path / "run.npy")
+    assert features["kind"] == "features" and features["rows"] == len(np.load(tmp_path / "run.npy"))
+    assert features["contacts_binary"] and features["contacts_plausible"]
+    np.save(tmp_path / "noise.npy", np.random.default_rng(0).standard_normal((30, 263)))
+    assert describe(tmp_path / "noise.npy")["contacts_plausible"] is False
+    np.save(tmp_path / "joints.npy", np.zeros((11, 22, 3)))
+    assert describe(tmp_path / "joints.npy") | {"path": ""} == {"kind": "joints", "path": "", "frames": 11,
+                                                                "seconds_at_20_fps": 0.5, "finite": True}
+    provenance = describe(tmp_path / "run.json")
+    assert provenance["kind"] == "convert provenance" and provenance["outputs"] == ["run.npy"]
+
+
+def test_a_noise_cache_says_whether_it_fits_the_model(small_published: Path, tmp_path: Path) -> None:
+    model = load_model(small_published / "model000000000.pt")
+    fits = Provenance(model.content_hash, model.normaliser.content_hash, "distilbert+clip", model.schedule.steps)
+    for name, provenance in (("fits.h5", fits), ("other.h5", Provenance("x" * 64, "y" * 64, "minilm", 100))):
+        write_noise_cache(tmp_path / name, NoiseRecord(np.zeros((20, 263), np.float32), 20, "a person walks",
+                                                       provenance, kind="generated"), "test")
+    assert describe(tmp_path / "fits.h5", model=model)["matches_model"] is True
+    other = describe(tmp_path / "other.h5", model=model)
+    assert other["matches_model"] is False and other["prompt"] == "a person walks" and other["length"] == 20
+    run = momo("info", tmp_path / "other.h5", "--json", "--model", small_published / "model000000000.pt")
+    assert run.returncode == 0 and json.loads(run.stdout)[0]["matches_model"] is False
+
+
+def test_a_model_and_bad_files(small_published: Path, tmp_path: Path) -> None:
+    model = describe(small_published / "model000000000.pt")
+    assert (model["architecture"], model["layers"], model["width"], model["diffusion_steps"]) == ("decoder", 4, 64, 100)
+    assert model["text_encoder"] == {"tokens": "distilbert", "sentence": "clip"} and len(model["content_hash"]) == 64
+    (tmp_path / "junk.h5").write_bytes(b"not hdf5")
+    run = momo("info", tmp_path / "junk.h5", "--model", small_published / "model000000000.pt")
+    assert run.returncode == 1 and run.stderr.count("\n") == 1 and "junk.h5" in run.stderr
