@@ -68,3 +68,24 @@ def test_a_model_and_bad_files(small_published: Path, tmp_path: Path) -> None:
     (tmp_path / "junk.h5").write_bytes(b"not hdf5")
     run = momo("info", tmp_path / "junk.h5", "--model", small_published / "model000000000.pt")
     assert run.returncode == 1 and run.stderr.count("\n") == 1 and "junk.h5" in run.stderr
+
+
+def test_cache_list_and_clean(tmp_path: Path) -> None:
+    import os
+
+    cache = tmp_path / "cache"
+    provenance = Provenance("m" * 64, "n" * 64, "minilm", 100)
+    for name in ("old", "new"):
+        write_noise_cache(cache / f"{name}.h5", NoiseRecord(np.zeros((20, 263), np.float32), 20, f"a {name} walk",
+                                                            provenance), "test")
+    os.utime(cache / "old.h5", (1_000_000, 1_000_000))
+    (cache / "damaged.h5").write_bytes(b"junk")
+    listed = momo("cache", "list", "--cache", cache)
+    assert listed.returncode == 0 and "a new walk" in listed.stdout and "damaged" in listed.stdout
+    assert "3 entries" in listed.stderr
+    damaged = momo("cache", "clean", "--damaged", "--cache", cache)
+    assert damaged.stdout.split() == [str(cache / "damaged.h5")]
+    old = momo("cache", "clean", "--older-than", "30", "--cache", cache)
+    assert old.stdout.split() == [str(cache / "old.h5")] and (cache / "new.h5").exists()
+    assert momo("cache", "clean", "--cache", cache).stdout.split() == [str(cache / "new.h5")]
+    assert not list(cache.iterdir())

@@ -6,6 +6,7 @@ from typing import Annotated
 
 import typer
 
+from momo_tools.cli.cache import cache_app
 from momo_tools.cli.convert import convert
 from momo_tools.cli.export import export
 from momo_tools.cli.generate import generate
@@ -50,6 +51,7 @@ app.command(no_args_is_help=True, cls=PlainHelpCommand)(generate)
 app.command(no_args_is_help=True, cls=PlainHelpCommand)(transfer)
 app.command(no_args_is_help=True, cls=PlainHelpCommand)(train)
 app.command(no_args_is_help=True, cls=PlainHelpCommand)(info)
+app.add_typer(cache_app, name="cache")
 
 if __name__ == "__main__":
     app()
