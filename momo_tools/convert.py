@@ -213,10 +213,12 @@ def convert_to_folder(jobs: list[ConvertJob], out: Path, options: LoadOptions, *
     import time
 
     log = log or sys.stderr  # looked up per call: a default bound at import would outlive a replaced stderr
+    if out.exists() and not out.is_dir():
+        raise InputError(out, "is a file: a folder output (HumanML3D layout) needs a folder, a single input a .npy")
+    check_writable(out / MANIFEST)
     out.mkdir(parents=True, exist_ok=True)
     for folder in (out, out / "new_joint_vecs", out / "new_joints", out / "texts"):
         remove_stale_parts(folder)
-    check_writable(out / MANIFEST)
     manifest = _read_manifest(out)
     results: list[ConvertResult] = []
     saved = time.monotonic()
