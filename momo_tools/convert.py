@@ -7,7 +7,10 @@ Folder layout (as HumanML3D): `new_joint_vecs/<name>.npy` (T-1, 263) float32, `n
 from __future__ import annotations
 
 import json
+import os
 import sys
+import threading
+import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -160,12 +163,12 @@ def convert_job(job: ConvertJob, out: Path, options: LoadOptions, mirror: bool, 
     what this run would make (input content, options, toolkit version) and the outputs still hold what was written.
     """
     try:
-        mirror_caption_ = mirror_caption(job.caption) if mirror and job.caption else None
         wanted = {job.name: conversion_record(job.source, options, caption=job.caption)}
-        if mirror:
-            wanted[f"M{job.name}"] = conversion_record(job.source, options, mirrored=True, caption=mirror_caption_)
     except OSError as error:
         return ConvertResult(job, "failed", f"{job.source}: cannot read: {error.strerror or error}")
+    if mirror:  # the same input and options: its record differs only in what is mirrored
+        wanted[f"M{job.name}"] = wanted[job.name] | {
+            "mirrored": True, "caption": mirror_caption(job.caption) if job.caption else None}
     if not force and all(is_current(recorded.get(name), record, _expected(out, name, record["caption"]), out)
                          for name, record in wanted.items()):
         return ConvertResult(job, "skipped", "up to date")
@@ -194,10 +197,6 @@ def _read_manifest(out: Path) -> dict:
 
 def _stop_with_parent(parent: int) -> None:
     """Worker initialiser: exit as soon as the parent process is gone (killed), so no orphan keeps writing."""
-    import os
-    import threading
-    import time
-
     def watch() -> None:
         while os.getppid() == parent:
             time.sleep(0.2)
@@ -209,15 +208,12 @@ def _stop_with_parent(parent: int) -> None:
 def convert_to_folder(jobs: list[ConvertJob], out: Path, options: LoadOptions, *, mirror: bool = False,
                       force: bool = False, workers: int = 1, log=None) -> list[ConvertResult]:
     """Convert every job into a HumanML3D-layout folder, in `workers` processes; progress lines go to `log`."""
-    import os
-    import time
-
     log = log or sys.stderr  # looked up per call: a default bound at import would outlive a replaced stderr
     if out.exists() and not out.is_dir():
         raise InputError(out, "is a file: a folder output (HumanML3D layout) needs a folder, a single input a .npy")
     check_writable(out / MANIFEST)
     out.mkdir(parents=True, exist_ok=True)
-    for folder in (out, out / "new_joint_vecs", out / "new_joints", out / "texts"):
+    for folder in (out / "new_joint_vecs", out / "new_joints", out / "texts"):  # `out` itself: check_writable
         remove_stale_parts(folder)
     manifest = _read_manifest(out)
     results: list[ConvertResult] = []

@@ -51,8 +51,8 @@ def load_npy(path: str | Path) -> np.ndarray:
         raise InputError(path, f"not a readable .npy array ({error})") from None
 
 
-def load_npz(path: str | Path, keys: tuple[str, ...] | None = None) -> dict[str, np.ndarray]:
-    """Arrays of an `.npz` (all, or those named in `keys` that it holds): numbers or text, never pickled objects,
+def load_npz(path: str | Path) -> dict[str, np.ndarray]:
+    """The arrays of an `.npz`: numbers or text, never pickled objects,
     each checked against the zip directory's sizes, and the whole bounded by MAX_NPZ_BYTES."""
     path = Path(path)
     arrays: dict[str, np.ndarray] = {}
@@ -63,8 +63,6 @@ def load_npz(path: str | Path, keys: tuple[str, ...] | None = None) -> dict[str,
                 raise InputError(path, f"its arrays unpack to more than {MAX_NPZ_BYTES >> 30} GiB")
             for info in members:
                 name = info.filename[: -len(".npy")]
-                if keys is not None and name not in keys:
-                    continue
                 with archive.open(info) as handle:
                     shape, dtype, needed = _header(handle, Path(f"{path}:{name}"), NUMERIC_KINDS + "US")
                     if needed > info.file_size:

@@ -34,9 +34,8 @@ _REQUIRED = frozenset(
 )
 
 
-# What `derive_missing` can stand in for, and what each needs from the source.
-_DERIVABLE = {"left_foot": ("left_ankle", "left_knee"), "right_foot": ("right_ankle", "right_knee"),
-              "spine1": (), "spine2": (), "spine3": (), "neck": ()}
+# What `derive_missing` can stand in for (the joints it needs are required ones, so every map has them).
+_DERIVABLE = frozenset({"left_foot", "right_foot", "spine1", "spine2", "spine3", "neck"})
 # Toes from the ankle, in leg lengths (hip to ankle): in HumanML3D's sample 012314 the toe joint lies a median 0.163
 # legs ahead of the ankle and 0.059 below it.
 _TOE_FORWARD, _TOE_DOWN = 0.163, 0.059
@@ -132,7 +131,7 @@ def detect_joint_map(point_names: tuple[str, ...], source: str | Path, option: s
 
 def derive_missing(preset: JointMap, missing: list[str], point_names: tuple[str, ...]) -> JointMap | None:
     """`preset` with its `missing` joints derived from others, or None when one cannot be (see the module note)."""
-    if not missing or not set(missing) <= set(_DERIVABLE):
+    if not missing or not set(missing) <= _DERIVABLE:
         return None
     available = {normalize_name(n) for n in point_names}
     joints = dict(preset.joints)

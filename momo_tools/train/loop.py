@@ -101,7 +101,7 @@ def train(data_dir: str | Path, run_dir: str | Path, model: DenoiserConfig, sett
     initial = load_own_model(Path(settings.init)) if settings.init and not resume else None
     normaliser = _run_normaliser(run_dir, clips, initial, resume)
     schedule = make_schedule(settings.noise_schedule, settings.diffusion_steps)
-    alpha_bar = torch.tensor(schedule.alphas_cumprod, dtype=torch.float32)
+    alpha_bar = torch.tensor(schedule.alphas_cumprod, dtype=torch.float32, device=device)
     torch.manual_seed(settings.seed)
     denoiser = Denoiser(model, schedule.alphas_cumprod)
     if initial:
@@ -161,11 +161,11 @@ def _train_step(network: torch.nn.Module, encoder: PromptEncoder, clips, normali
     x0 = torch.from_numpy(batch.features)
     size = x0.shape[0]
     mask = torch.arange(x0.shape[1])[None] < torch.from_numpy(batch.lengths)[:, None]
-    t = torch.randint(0, len(alpha_bar), (size,))
+    t = torch.randint(0, len(alpha_bar), (size,))  # on the CPU, as every draw
     noise = torch.randn_like(x0)
     text = _drop_conditions(encoder.encode(batch.captions), settings.cond_dropout).to(device)
     x0, mask, t, noise = x0.to(device), mask.to(device), t.to(device), noise.to(device)
-    level = alpha_bar.to(device)[t][:, None, None]
+    level = alpha_bar[t][:, None, None]
     x_t = level.sqrt() * x0 + (1 - level).sqrt() * noise
     bf16 = settings.bf16 and device.type in ("cpu", "cuda")  # autocast where the tensors are
     with torch.autocast(device.type, dtype=torch.bfloat16, enabled=bf16):
