@@ -16,8 +16,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from momo_tools.motion.humanml3d import joints_to_features, recover_from_ric
-
 FPS = 20.0
 DEFAULT_RATES = (-45.0, -22.5, 22.5, 45.0)  # with the original (0) these are the --rotations defaults
 
@@ -39,6 +37,9 @@ def bend_path(features: np.ndarray, rate_deg_per_s: float) -> np.ndarray:
     A positive rate raises the root yaw velocity (channel 0). Where the turned heading passes 180 degrees from the
     first frame's, the codec's heading quirk shows as a short spike in channel 0, as HumanML3D itself gives.
     """
+    # The codec (and scipy) is imported here: the command line reads DEFAULT_RATES on every start.
+    from momo_tools.motion.humanml3d import joints_to_features, recover_from_ric
+
     joints = recover_from_ric(features.astype(np.float64))
     angles = -np.deg2rad(rate_deg_per_s) * np.arange(len(joints)) / FPS
     root = joints[:, :1].copy()
