@@ -25,7 +25,7 @@ from evaluate_model import motion  # noqa: E402
 from momo_tools.diffusion.ddim import move_to_level  # noqa: E402
 from momo_tools.diffusion.motions import frame_mask, padded_batch  # noqa: E402
 from momo_tools.io.captions import read_captions  # noqa: E402
-from momo_tools.runtime import Runtime, open_runtime  # noqa: E402
+from momo_tools.pipeline.runtime import Runtime, open_runtime  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 LEVELS = (0, 2, 5, 10, 20, 50, 90, 99)

@@ -24,9 +24,9 @@ from pathlib import Path
 import numpy as np
 
 from momo_tools.eval import metrics
-from momo_tools.runtime import open_runtime
+from momo_tools.pipeline.runtime import open_runtime
 from momo_tools.motion.bend import DEFAULT_RATES, bend_path
-from momo_tools.transfer.jobs import MemberSpec, TransferJob, TransferSettings, run_transfer_jobs
+from momo_tools.pipeline.transfer import MemberSpec, TransferJob, TransferSettings, run_transfer_jobs
 
 HERE = Path(__file__).resolve().parent
 FORWARD = ("_walk_", "_run_", "_dash_")  # leaders that go forward, so bending them makes a turn

@@ -24,12 +24,12 @@ import torch
 from momo_tools.io.motion_in import convert_file
 from momo_tools.diffusion.motions import generate
 from momo_tools.eval import metrics
-from momo_tools.inversion import InversionRequest, cached_inversions, reconstruction_error_cm
+from momo_tools.pipeline.inversion import InversionRequest, cached_inversions, reconstruction_error_cm
 from momo_tools.io.motion_files import MotionFile
 from momo_tools.io.noise_cache import content_hash
-from momo_tools.runtime import open_runtime
+from momo_tools.pipeline.runtime import open_runtime
 from momo_tools.train.bandai_captions import captions_for
-from momo_tools.transfer.jobs import MemberSpec, TransferJob, TransferSettings, run_transfer_jobs
+from momo_tools.pipeline.transfer import MemberSpec, TransferJob, TransferSettings, run_transfer_jobs
 
 HERE = Path(__file__).resolve().parent
 PROMPTS = ["a person walks forward", "an elderly person walks forward", "an energetic person runs forward",

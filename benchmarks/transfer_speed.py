@@ -24,11 +24,12 @@ import torch
 from torch.utils.flop_counter import FlopCounterMode
 
 from momo_tools.diffusion.ddim import ddim_invert, ddim_sample
-from momo_tools.diffusion.schedule import cosine_schedule
+from momo_tools.diffusion.predictors import RowPredictor, autocast, every_row, mixing
+from momo_tools.model.schedule import cosine_schedule
 from momo_tools.model.config import DenoiserConfig
 from momo_tools.model.denoiser import Denoiser
 from momo_tools.model.text_features import TextFeatures
-from momo_tools.transfer.sampling import OutputSpec, sample_transfer
+from momo_tools.transfer.sampling import OutputSpec, mixed_attention, sample_transfer, with_outputs
 from momo_tools.transfer.window import TransferWindow
 
 FRAMES = 196
@@ -67,15 +68,38 @@ def text_features(batch: int) -> TextFeatures:
                         torch.randn(batch, 512, generator=g))
 
 
+def published_guidance(model: Denoiser, text: TextFeatures, mask: torch.Tensor, guidance: float,
+                       dtype: torch.dtype | None) -> RowPredictor:
+    """The published schedule's predictor: a conditional pass, then an unconditional pass of every row."""
+
+    def predict(x: torch.Tensor, t: int, rows: torch.Tensor, self_attention=None) -> torch.Tensor:
+        timesteps = torch.full((len(x),), t)
+        with autocast(x, dtype):
+            cond = model(x, timesteps, text.rows(rows), mask[rows], self_attention).float()
+            if guidance == 1.0:
+                return cond
+            uncond = model(x, timesteps, text.rows(rows).unconditional(), mask[rows]).float()
+        return uncond + guidance * (cond - uncond)
+
+    return predict
+
+
 def run_transfer(model: Denoiser, noise: torch.Tensor, guidance: float, published: bool,
                  dtype: torch.dtype | None) -> torch.Tensor:
+    """One leader (row 0), one follower (row 1), one output with the follower's prompt."""
     schedule = cosine_schedule(100)
-    mask = torch.ones(2, FRAMES, dtype=torch.bool)
     window = TransferWindow.default(12, 100)
-    scales = torch.full((2,), guidance)
-    return sample_transfer(model, schedule, noise, mask, text_features(2), scales, [OutputSpec(0, (1,))],
-                           torch.full((1,), guidance), window, keep_members=False, dtype=dtype,
-                           published_schedule=published)[-1]
+    outputs = [OutputSpec(0, (1,))]
+    text = text_features(2).rows([0, 1, 1])
+    mask = torch.ones(2, FRAMES, dtype=torch.bool)
+    if not published:
+        return sample_transfer(model, schedule, noise, mask, text, torch.full((3,), guidance), outputs, window,
+                               keep_members=False, dtype=dtype)[-1]
+    x, mask = with_outputs(noise, mask, outputs)
+    predict = mixing(published_guidance(model, text, mask, guidance, dtype), mixed_attention(outputs, 2),
+                     window.layers, window.steps, 12)
+    with torch.no_grad():
+        return ddim_sample(every_row(predict), x, schedule)[-1]
 
 
 def measure(model: Denoiser, noise: torch.Tensor, guidance: float, published: bool, dtype: torch.dtype | None,
@@ -106,7 +130,7 @@ def reconstruction(model: Denoiser, dtype: torch.dtype | None) -> tuple[torch.Te
     mask = torch.ones(1, x0.shape[1], dtype=torch.bool)
 
     def predict(x: torch.Tensor, t: int) -> torch.Tensor:
-        with torch.autocast("cpu", dtype=dtype or torch.bfloat16, enabled=dtype is not None):
+        with autocast(x, dtype):
             return model(x, torch.full((1,), t), text, mask).float()
 
     noise = ddim_invert(predict, x0, schedule)

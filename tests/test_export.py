@@ -12,7 +12,7 @@ from typer.testing import CliRunner
 from momo_tools.cli.main import app
 from momo_tools.io.motion_in import convert_file
 from momo_tools.eval.metrics import reconstruction_error_cm
-from momo_tools.export import export_bvh
+from momo_tools.pipeline.export import export_bvh
 from momo_tools.io.bvh import read_bvh, world_positions
 from momo_tools.motion.humanml3d import recover_from_ric
 
@@ -160,7 +160,7 @@ def _skating(joints: np.ndarray, contacts: np.ndarray) -> float:
 
 
 def test_foot_lock_holds_planted_feet_and_keeps_bone_lengths(zoo: Path, tmp_path: Path) -> None:
-    from momo_tools.export import read_export_input
+    from momo_tools.pipeline.export import read_export_input
 
     features, _ = convert_file(zoo / "cmu_daz_09_01.bvh")  # a run: feet slide a little within contacts
     np.save(tmp_path / "m.npy", features)

@@ -21,8 +21,8 @@ import torch
 from momo_tools.cli.transfer import read_manifest
 from momo_tools.io.motion_in import convert_file
 from momo_tools.errors import InputError
-from momo_tools.export import read_export_input
-from momo_tools.io.checkpoint import load_model, save_own_model
+from momo_tools.pipeline.export import read_export_input
+from momo_tools.model.checkpoint import load_model, save_own_model
 from momo_tools.io.motion_files import read_motion
 from momo_tools.io.noise_cache import NoiseRecord, Provenance, read_noise_cache, write_noise_cache
 from momo_tools.model.config import DenoiserConfig

@@ -9,8 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
-from momo_tools.info import describe
-from momo_tools.io.checkpoint import load_model
+from momo_tools.pipeline.info import describe
+from momo_tools.model.checkpoint import load_model
 from momo_tools.io.motion_in import convert_file
 from momo_tools.io.noise_cache import NoiseRecord, Provenance, write_noise_cache
 

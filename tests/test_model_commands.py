@@ -200,7 +200,7 @@ def test_manifest_shares_across_ranks(tiny: Path, work: Path, monkeypatch) -> No
 def test_mixed_members_get_the_same_outputs_from_the_library_and_the_command(tiny: Path, work: Path) -> None:
     """A generated leader with one inverted and one generated follower: one guidance rule (inverted members and
     every output at 1, generated members at 2.5), so `momo transfer` writes what `transfer()` returns."""
-    from momo_tools.io.checkpoint import load_model
+    from momo_tools.model.checkpoint import load_model
     from momo_tools.model.text_encoders import build_prompt_encoder
     from momo_tools.transfer.momo import Member, transfer
 

@@ -14,7 +14,7 @@ import pytest
 import torch
 
 from momo_tools.diffusion.motions import frame_mask, generate, invert
-from momo_tools.io.checkpoint import load_model
+from momo_tools.model.checkpoint import load_model
 from momo_tools.model.attention import MixedAttention
 from momo_tools.model.text_encoders import build_prompt_encoder
 from momo_tools.transfer.momo import Member, transfer
@@ -145,12 +145,16 @@ def test_transfer_without_members_skips_their_late_steps_and_gives_the_same_outp
     noise = momo.motion(f"{name}/noise")
     leader = Member(case["texts"][0], lengths[0], noise[0])
     followers = [Member(case["texts"][f], lengths[f], noise[f]) for f in (1, 2)]
-    rows_per_step = {}
-    result = transfer(momo.model, momo.encoder, leader, followers,
-                      on_step=lambda t, rows, x, x0: rows_per_step.__setitem__(t, len(rows)))
+    rows_per_step = {}  # rows through the network at each timestep: conditional and unconditional (guidance 2.5)
+    hook = momo.model.denoiser.register_forward_pre_hook(
+        lambda module, args: rows_per_step.__setitem__(int(args[1][0]), args[0].shape[0]))
+    try:
+        result = transfer(momo.model, momo.encoder, leader, followers)
+    finally:
+        hook.remove()
     assert result.members is None
     assert error(result.outputs, momo.motion(f"{name}/sample")[3:], lengths[3:]) < 1e-3
-    assert rows_per_step[10] == 5 and rows_per_step[9] == 2 and rows_per_step[0] == 2
+    assert rows_per_step[10] == 2 * 5 and rows_per_step[9] == 2 * 2 and rows_per_step[0] == 2 * 2
 
 
 def test_mdm_encoder_checkpoint_loads_as_published(mdm: Cases) -> None:

@@ -16,7 +16,7 @@ import pytest
 import torch
 
 from momo_tools.io.motion_in import convert_file
-from momo_tools.io.checkpoint import load_model
+from momo_tools.model.checkpoint import load_model
 from momo_tools.model.config import DenoiserConfig
 from momo_tools.model.motion_model import TextEncoderSpec
 from momo_tools.train.bandai_captions import captions_for

@@ -18,7 +18,7 @@ cache_app = typer.Typer(help="List or clean the noise cache (default $MOMO_CACHE
 @cache_app.command("list", cls=PlainHelpCommand)
 def list_entries(cache: CacheOption = None) -> None:
     """One line per entry: path, size, age, prompt (damaged entries say so)."""
-    from momo_tools.cache import cache_entries
+    from momo_tools.pipeline.cache import cache_entries
 
     folder = cache_folder(cache, False)
     with reported("cache"):
@@ -38,7 +38,7 @@ def clean(
     cache: CacheOption = None,
 ) -> None:
     """Remove cache entries (and parts left by killed runs); inversions are recomputed when next needed."""
-    from momo_tools.cache import clean_cache
+    from momo_tools.pipeline.cache import clean_cache
 
     folder = cache_folder(cache, False)
     with reported("cache"):

@@ -116,6 +116,6 @@ def reported(command: str) -> Iterator[None]:
 
 
 def open_runtime_from(model, text_features, distilbert, clip, device, dtype):
-    from momo_tools.runtime import open_runtime
+    from momo_tools.pipeline.runtime import open_runtime
 
     return open_runtime(model, text_features, distilbert, clip, device, dtype)

@@ -33,7 +33,7 @@ def convert(
 
     An output is skipped only when its provenance (a .json sidecar, or momo-convert.json in a folder) shows it was
     made from the same input content with the same options by this toolkit version."""
-    from momo_tools.convert import check_input_kind, collect_jobs, convert_single, convert_to_folder, parse_shard, \
+    from momo_tools.pipeline.convert import check_input_kind, collect_jobs, convert_single, convert_to_folder, parse_shard, \
         select_shard
     from momo_tools.errors import InputError
 

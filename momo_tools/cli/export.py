@@ -45,12 +45,12 @@ def export(
         refuse_inputs_as_outputs([out], [motion] + ([skeleton] if skeleton else []))
         check_writable(out)
         if skeleton is not None:
-            from momo_tools.retarget import export_onto_skeleton
+            from momo_tools.pipeline.retarget import export_onto_skeleton
 
             export_onto_skeleton(motion, out, skeleton, joint_map=skeleton_map, fps=fps, foot_lock=foot_lock,
                                  options=options)
         else:
-            from momo_tools.export import export_bvh
+            from momo_tools.pipeline.export import export_bvh
 
             export_bvh(motion, out, fps=fps, order=rotation_order, foot_lock=foot_lock, options=options)
     print(out)

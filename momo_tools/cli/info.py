@@ -23,14 +23,14 @@ def info(
 ) -> None:
     """Describe files: what momo convert would make of a motion, a cache's provenance and whether it fits the
     model in use, a model's architecture and hash."""
-    from momo_tools.info import as_lines, describe
+    from momo_tools.pipeline.info import as_lines, describe
 
     options = reading_options(joint_map, up, fps, scale, trim, body_models, trust_pickle)
     with reported("info"):
         checked_against = None
         if any(path.name.endswith(".h5") for path in files):
-            from momo_tools.io.checkpoint import load_model
-            from momo_tools.runtime import DEFAULT_MODEL
+            from momo_tools.model.checkpoint import load_model
+            from momo_tools.pipeline.runtime import DEFAULT_MODEL
 
             checked_against = load_model(model or DEFAULT_MODEL)
         descriptions = [describe(path, options, checked_against) for path in files]

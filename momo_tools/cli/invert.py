@@ -44,7 +44,7 @@ def invert(
     from momo_tools import __version__
     from momo_tools.io.motion_in import motion_name
     from momo_tools.errors import InputError
-    from momo_tools.inversion import InversionRequest, cached_inversions, reconstruction_error_cm
+    from momo_tools.pipeline.inversion import InversionRequest, cached_inversions, reconstruction_error_cm
     from momo_tools.io.motion_files import read_motion
     from momo_tools.io.noise_cache import write_noise_cache
     from momo_tools.io.outputs import check_writable, refuse_duplicates, refuse_inputs_as_outputs

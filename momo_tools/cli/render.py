@@ -23,7 +23,7 @@ def render(
 ) -> None:
     """Render motions as stick-figure animations at 20 fps, side by side, with a ground grid and their captions."""
     from momo_tools.io.outputs import check_writable, refuse_inputs_as_outputs
-    from momo_tools.render import read_clip, render as draw
+    from momo_tools.pipeline.render import read_clip, render as draw
 
     captions = list(caption or [])
     if len(captions) > len(motions):

@@ -66,7 +66,7 @@ def train(
         raise typer.BadParameter(str(error)) from None
     spec = TextEncoderSpec("minilm" if model.token_dim and model.has_cross_attention else None, "minilm")
     with reported("train"):
-        from momo_tools.runtime import pick_device
+        from momo_tools.pipeline.runtime import pick_device
 
         run_training(data_dir, out, model, settings, spec, lambda: build_prompt_encoder(spec), resume=resume,
                      device=pick_device(device))

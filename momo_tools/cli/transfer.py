@@ -79,7 +79,7 @@ def transfer(
     Every output path is checked before any work starts: none may be an input, two may not coincide, each must be
     writable."""
     from momo_tools.errors import InputError
-    from momo_tools.transfer.jobs import (MemberSpec, TransferJob, TransferSettings, check_outputs, run_transfer_jobs,
+    from momo_tools.pipeline.transfer import (MemberSpec, TransferJob, TransferSettings, check_outputs, run_transfer_jobs,
                                           share_of)
     from momo_tools.transfer.window import TransferWindow
 
@@ -148,7 +148,7 @@ def _member_name(text: str) -> str:
 def read_manifest(path: Path, frames: int, seed: int):
     """The jobs of a manifest (JSON lines); member and output paths are relative to the manifest's folder."""
     from momo_tools.errors import InputError
-    from momo_tools.transfer.jobs import MemberSpec, TransferJob
+    from momo_tools.pipeline.transfer import MemberSpec, TransferJob
 
     jobs = []
     base = path.parent

@@ -12,7 +12,7 @@ from collections.abc import Callable
 import torch
 from torch import Tensor
 
-from momo_tools.diffusion.schedule import NoiseSchedule
+from momo_tools.model.schedule import NoiseSchedule
 
 Predictor = Callable[[Tensor, int], Tensor]
 StepCallback = Callable[[int, Tensor, Tensor], None]

@@ -26,15 +26,8 @@ def guided_prediction(
     frame_mask: Tensor,
     scales: Tensor,
     self_attention: Sequence[AttentionProcessor | None] | None = None,
-    batched: bool = True,
 ) -> Tensor:
-    """x0 = uncond + s * (cond - uncond) per sample, from one forward pass.
-
-    `batched=False` is the published schedule, kept for comparison: a conditional pass, then an unconditional pass
-    of every sample (whenever any scale is not 1).
-    """
-    if not batched:
-        return _sequential_guidance(denoiser, x_t, t, text, frame_mask, scales, self_attention)
+    """x0 = uncond + s * (cond - uncond) per sample, from one forward pass."""
     batch = x_t.shape[0]
     guided = torch.nonzero(scales != 1.0).flatten()
     timesteps = torch.full((batch + len(guided),), t, dtype=torch.long, device=x_t.device)
@@ -50,13 +43,3 @@ def guided_prediction(
     result[rows] = uncond + scale * (cond[rows] - uncond)
     return result
 
-
-def _sequential_guidance(denoiser: Denoiser, x_t: Tensor, t: int, text: TextFeatures, frame_mask: Tensor,
-                         scales: Tensor, self_attention: Sequence[AttentionProcessor | None] | None) -> Tensor:
-    timesteps = torch.full((x_t.shape[0],), t, dtype=torch.long, device=x_t.device)
-    cond = denoiser(x_t, timesteps, text, frame_mask, self_attention)
-    if bool((scales == 1.0).all()):
-        return cond
-    uncond = denoiser(x_t, timesteps, text.unconditional(), frame_mask).float()
-    scale = scales.to(x_t.device, torch.float32)[:, None, None]
-    return uncond + scale * (cond.float() - uncond)

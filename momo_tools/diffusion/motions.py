@@ -12,7 +12,7 @@ import torch
 from torch import Tensor
 
 from momo_tools.diffusion.ddim import StepCallback, ddim_invert, ddim_sample
-from momo_tools.diffusion.guidance import guided_prediction
+from momo_tools.diffusion.predictors import every_row, guided
 from momo_tools.model.motion_model import MotionModel
 from momo_tools.model.text_encoders import PromptEncoder
 
@@ -34,11 +34,6 @@ def padded_batch(rows: Sequence[Tensor | np.ndarray], frames: int | None = None)
     return batch
 
 
-def autocast(like: Tensor, dtype: torch.dtype | None) -> torch.autocast:
-    """The network under autocast in `dtype` (e.g. torch.bfloat16, float32 accumulation); off when None."""
-    return torch.autocast(like.device.type, dtype=dtype or torch.bfloat16, enabled=dtype is not None)
-
-
 def guidance_scales(model: MotionModel, scale: float | Sequence[float], batch: int) -> Tensor:
     scales = torch.as_tensor(scale, dtype=torch.float32).expand(batch).clone()
     if not model.guidance_supported and bool((scales != 1).any()):
@@ -49,16 +44,11 @@ def guidance_scales(model: MotionModel, scale: float | Sequence[float], batch: i
 def generate(model: MotionModel, encoder: PromptEncoder, prompts: Sequence[str], noise: Tensor,
              lengths: Sequence[int], guidance: float | Sequence[float] = 2.5,
              on_step: StepCallback | None = None, dtype: torch.dtype | None = None) -> Tensor:
-    """DDIM (eta 0) from `noise` [B, T, F] with classifier-free guidance per sample; `dtype` as in `autocast`."""
+    """DDIM (eta 0) from `noise` [B, T, F] with classifier-free guidance per sample; `dtype` as in `predictors.autocast`."""
     text = encoder.encode(prompts).to(noise.device, noise.dtype)
     mask = frame_mask(lengths, noise.shape[1], noise.device)
     scales = guidance_scales(model, guidance, len(prompts))
-
-    def predict(x: Tensor, t: int) -> Tensor:
-        with autocast(x, dtype):
-            return guided_prediction(model.denoiser, x, t, text, mask, scales).to(x.dtype)
-
-    return ddim_sample(predict, noise, model.schedule, on_step)
+    return ddim_sample(every_row(guided(model.denoiser, text, mask, scales, dtype)), noise, model.schedule, on_step)
 
 
 def invert(model: MotionModel, encoder: PromptEncoder, prompts: Sequence[str], motions: Tensor,
@@ -66,10 +56,5 @@ def invert(model: MotionModel, encoder: PromptEncoder, prompts: Sequence[str], m
     """DDIM inversion of normalised motions [B, T, F], each with its own prompt, conditional and unguided."""
     text = encoder.encode(prompts).to(motions.device, motions.dtype)
     mask = frame_mask(lengths, motions.shape[1], motions.device)
-
-    def predict(x: Tensor, t: int) -> Tensor:
-        timesteps = torch.full((x.shape[0],), t, dtype=torch.long, device=x.device)
-        with autocast(x, dtype):
-            return model.denoiser(x, timesteps, text, mask).to(x.dtype)
-
-    return ddim_invert(predict, motions, model.schedule, on_step)
+    conditional = guided(model.denoiser, text, mask, torch.ones(len(prompts)), dtype)
+    return ddim_invert(every_row(conditional), motions, model.schedule, on_step)

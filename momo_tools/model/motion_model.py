@@ -10,7 +10,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from momo_tools.diffusion.schedule import NoiseSchedule
+from momo_tools.model.schedule import NoiseSchedule
 from momo_tools.model.denoiser import Denoiser
 
 ASSETS = Path(__file__).resolve().parents[1] / "assets"

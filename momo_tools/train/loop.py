@@ -26,9 +26,9 @@ import torch
 import torch.distributed as dist
 from torch import Tensor
 
-from momo_tools.diffusion.schedule import make_schedule
+from momo_tools.model.schedule import make_schedule
 from momo_tools.io.atomic import save_text, write_atomically
-from momo_tools.io.checkpoint import load_own_model, save_own_model
+from momo_tools.model.checkpoint import load_own_model, save_own_model
 from momo_tools.model.config import DenoiserConfig
 from momo_tools.model.denoiser import Denoiser
 from momo_tools.model.motion_model import MotionModel, Normaliser, TextEncoderSpec

@@ -116,7 +116,7 @@ def _cache(path: Path, model) -> dict:
 
 
 def _model(path: Path) -> dict:
-    from momo_tools.io.checkpoint import load_model
+    from momo_tools.model.checkpoint import load_model
 
     model = load_model(path)
     config = model.denoiser.config

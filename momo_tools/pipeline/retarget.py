@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from momo_tools.errors import InputError
-from momo_tools.export import FPS, prepared_motion
+from momo_tools.pipeline.export import FPS, prepared_motion
 from momo_tools.io.bvh import ROTATION_CHANNELS, read_bvh, world_positions
 from momo_tools.io.motion_in import LoadOptions, detect_up_axis
 from momo_tools.io.bvh_write import BvhSkeleton, write_bvh

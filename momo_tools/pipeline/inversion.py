@@ -17,7 +17,7 @@ from momo_tools.io.atomic import remove_stale_parts
 from momo_tools.io.motion_files import MotionFile
 from momo_tools.errors import InputError
 from momo_tools.io.noise_cache import BentCopy, NoiseRecord, cache_key, write_noise_cache
-from momo_tools.runtime import Runtime
+from momo_tools.pipeline.runtime import Runtime
 from momo_tools.motion.bend import bend_path
 
 

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from momo_tools.diffusion.schedule import make_schedule
+from momo_tools.model.schedule import make_schedule
 from momo_tools.errors import InputError
 from momo_tools.model.config import DenoiserConfig
 from momo_tools.model.denoiser import Denoiser

@@ -18,17 +18,15 @@ import numpy as np
 import torch
 
 from momo_tools import __version__
-from momo_tools.diffusion.motions import frame_mask, guidance_scales, padded_batch
 from momo_tools.errors import InputError
-from momo_tools.inversion import InversionRequest, cached_inversions
+from momo_tools.pipeline.inversion import InversionRequest, cached_inversions
 from momo_tools.io.atomic import save_npy, save_text
 from momo_tools.io.captions import sidecar_path
 from momo_tools.io.motion_files import read_motion
 from momo_tools.io.motion_in import LoadOptions
 from momo_tools.io.outputs import check_writable, refuse_duplicates, refuse_inputs_as_outputs
-from momo_tools.runtime import Runtime
-from momo_tools.transfer.momo import guidance_rule
-from momo_tools.transfer.sampling import OutputSpec, sample_transfer
+from momo_tools.pipeline.runtime import Runtime
+from momo_tools.transfer.momo import Member, TransferBatch, sample
 from momo_tools.transfer.window import TransferWindow
 
 PROMPT_PREFIX = "prompt:"
@@ -72,8 +70,8 @@ class TransferSettings:
 
 
 @dataclass
-class Member:
-    """A resolved member: its normalised noise, prompt, length and description for the sidecar."""
+class ResolvedMember:
+    """A member read or drawn: its normalised noise, prompt, length, bent copies and description for the sidecar."""
 
     noise: torch.Tensor
     prompt: str
@@ -149,8 +147,8 @@ def _group(spec: MemberSpec, settings: TransferSettings, members: dict) -> list[
 
 
 def _resolve_members(runtime: Runtime, jobs: Sequence[TransferJob], settings: TransferSettings, log,
-                     ) -> tuple[dict[MemberSpec, Member], dict[int, str]]:
-    members: dict[MemberSpec, Member] = {}
+                     ) -> tuple[dict[MemberSpec, ResolvedMember], dict[int, str]]:
+    members: dict[MemberSpec, ResolvedMember] = {}
     failures: dict[int, str] = {}
     motions: dict[MemberSpec, InversionRequest] = {}
     # A motion that follows in any job gets its bent copies, even where another job has it lead.
@@ -184,31 +182,31 @@ def _resolve_members(runtime: Runtime, jobs: Sequence[TransferJob], settings: Tr
         specs = list(motions)
         records = cached_inversions(runtime, [motions[s] for s in specs], settings.cache_dir, log=log)
         for spec, record in zip(specs, records):
-            members[spec] = Member(torch.from_numpy(record.noise), record.prompt, record.length, True,
+            members[spec] = ResolvedMember(torch.from_numpy(record.noise), record.prompt, record.length, True,
                                    {"source": spec.source, "kind": "inverted", "prompt": record.prompt,
                                     "source_hash": record.source_hash},
                                    [torch.from_numpy(copy.noise) for copy in record.rotations])
     return members, failures
 
 
-def _generated(runtime: Runtime, spec: MemberSpec) -> Member:
+def _generated(runtime: Runtime, spec: MemberSpec) -> ResolvedMember:
     prompt = spec.source[len(PROMPT_PREFIX):].strip()
     if not prompt:
         raise InputError(spec.source, "an empty prompt")
     generator = torch.Generator().manual_seed(spec.seed * 1000 + spec.copy)
     noise = torch.randn(spec.length, runtime.model.denoiser.config.n_features, generator=generator)
-    return Member(noise, prompt, spec.length, False,
+    return ResolvedMember(noise, prompt, spec.length, False,
                   {"source": spec.source, "kind": "generated", "prompt": prompt, "seed": spec.seed, "copy": spec.copy,
                    "frames": spec.length})
 
 
-def _from_cache(runtime: Runtime, spec: MemberSpec, rotations: tuple[float, ...]) -> Member:
+def _from_cache(runtime: Runtime, spec: MemberSpec, rotations: tuple[float, ...]) -> ResolvedMember:
     record = runtime.read_cache(spec.source)
     inverted = record.kind == "inverted"
     bent = [torch.from_numpy(c.noise) for c in record.rotations] if rotations else []
     if rotations and not record.rotations:
         raise InputError(spec.source, "has no bent copies: invert it with --rotations to use --rotations here")
-    return Member(torch.from_numpy(record.noise), record.prompt, record.length, inverted,
+    return ResolvedMember(torch.from_numpy(record.noise), record.prompt, record.length, inverted,
                   {"source": spec.source, "kind": record.kind, "prompt": record.prompt, "source_hash": record.source_hash},
                   bent)
 
@@ -234,67 +232,81 @@ def _batches(jobs: Sequence[TransferJob], settings: TransferSettings, members: d
 
 def _run_batch(runtime: Runtime, jobs: list[TransferJob], members: dict, settings: TransferSettings,
                ) -> dict[TransferJob, tuple[Path, ...]]:
+    batch, targets = _plan(jobs, members, settings)
+    features = _sample(runtime, batch, settings)
+    written: dict[TransferJob, list[Path]] = {job: [] for job in jobs}
+    for target in targets:
+        _write(runtime, batch, features, target, members, settings)
+        written[target.job].append(target.path)
+    return {job: tuple(paths) for job, paths in written.items()}
+
+
+@dataclass(frozen=True)
+class _Target:
+    """Where output `output` of a batch goes: its job, the follower it was made for, the file."""
+
+    job: TransferJob
+    follower: MemberSpec
+    path: Path
+    output: int
+
+
+def _plan(jobs: Sequence[TransferJob], members: dict, settings: TransferSettings) -> tuple[TransferBatch, list[_Target]]:
+    """The batch of the jobs' members (each distinct member row once) and outputs, and where each output goes."""
+    batch = TransferBatch(settings.guidance)
     row_of: dict[tuple[MemberSpec, int], int] = {}
-    rows: list[tuple[torch.Tensor, str, int, bool]] = []
 
     def row(spec: MemberSpec, bent: int) -> int:
-        key = (spec, bent)
-        if key not in row_of:
+        if (spec, bent) not in row_of:
             member = members[spec]
             noise = member.noise if bent < 0 else member.bent[bent]
-            row_of[key] = len(rows)
-            rows.append((noise, member.prompt, member.length if bent < 0 else len(noise), member.inverted))
-        return row_of[key]
+            length = member.length if bent < 0 else len(noise)
+            row_of[spec, bent] = batch.add_member(Member(member.prompt, length, noise, member.inverted))
+        return row_of[spec, bent]
 
-    outputs, output_prompts, output_scales, targets = [], [], [], []
+    targets = []
     for job in jobs:
         leader = row(job.leader, -1)
         groups = [[row(spec, bent) for spec, bent in _group(follower, settings, members)] for follower in job.followers]
-        _, job_scale = guidance_rule([rows[r][3] for r in [leader] + [g for group in groups for g in group]],
-                                     settings.guidance)
-        for follower, path, group in zip(job.followers, job.outputs, groups):
-            outputs.append(OutputSpec(leader, tuple(group)))
-            output_prompts.append(job.prompt or rows[group[0]][1])
-            output_scales.append(job_scale)
-            targets.append((job, follower, path))
-    frames = max(len(noise) for noise, *_ in rows)
-    device = runtime.device
-    noise = padded_batch([member_noise for member_noise, *_ in rows], frames)
-    lengths = torch.tensor([length for _, _, length, _ in rows])
-    mask = frame_mask(lengths.tolist(), frames)
-    text = runtime.encoder.encode([prompt for _, prompt, _, _ in rows]).to(device)
-    member_scales = guidance_scales(runtime.model, guidance_rule([inverted for *_, inverted in rows],
-                                                                 settings.guidance)[0], len(rows))
-    window = settings.window or TransferWindow.default(len(runtime.model.denoiser.layers), runtime.model.schedule.steps)
-    keep = settings.direction == "copy" or settings.gif
-    result = sample_transfer(runtime.model.denoiser, runtime.model.schedule, noise.to(device), mask.to(device), text,
-                             member_scales, outputs, guidance_scales(runtime.model, output_scales, len(outputs)),
-                             window, keep_members=keep,
-                             dtype=runtime.dtype, output_text=runtime.encoder.encode(output_prompts).to(device))
-    features = runtime.model.normaliser.denormalise(result.float()).cpu().numpy()
-    out_rows = features[len(rows):] if keep else features
-    written: dict[TransferJob, list[Path]] = {job: [] for job in jobs}
-    for index, (job, follower, path) in enumerate(targets):
-        leader = outputs[index].leader
-        length = int(lengths[leader])
-        out = out_rows[index, :length].copy()
-        if settings.direction == "copy":
-            out[:, 0] = features[leader, :length, 0]
-        save_npy(path, out.astype(np.float32))
-        if settings.bvh:
-            from momo_tools.export import export_bvh
+        indices = batch.add_transfer(leader, groups, [job.prompt] * len(groups))
+        targets += [_Target(job, follower, path, index) for follower, path, index in zip(job.followers, job.outputs,
+                                                                                        indices)]
+    return batch, targets
 
-            export_bvh(path, path.with_suffix(".bvh"))
-        if settings.gif:
-            follower_row = outputs[index].followers[0]
-            panels = [_panel(features[row, : int(lengths[row])], spec, members, label)
-                      for row, spec, label in ((leader, job.leader, "leader"), (follower_row, follower, "follower"))]
-            _render_panels(panels + [(out, f"output: {output_prompts[index]}")], path.with_suffix(".gif"))
-        save_text(path.with_suffix(".json"), json.dumps(_sidecar(runtime, job, follower, members, settings,
-                                                                 output_prompts[index], output_scales[index], window),
-                                                        indent=2) + "\n")
-        written[job].append(path)
-    return {job: tuple(paths) for job, paths in written.items()}
+
+def _sample(runtime: Runtime, batch: TransferBatch, settings: TransferSettings) -> np.ndarray:
+    """Denoised features [M + O, T, 263] of the batch, members first (member rows are placeholders past the window
+    unless root copy or the GIF needs them)."""
+    keep = settings.direction == "copy" or settings.gif
+    result = sample(runtime.model, runtime.encoder, batch, settings.window, keep_members=keep, dtype=runtime.dtype,
+                    device=runtime.device)
+    features = runtime.model.normaliser.denormalise(result.float()).cpu().numpy()
+    if not keep:
+        features = np.concatenate([np.zeros((len(batch.members),) + features.shape[1:], features.dtype), features])
+    return features
+
+
+def _write(runtime: Runtime, batch: TransferBatch, features: np.ndarray, target: _Target, members: dict,
+           settings: TransferSettings) -> None:
+    planned = batch.outputs[target.output]
+    length = batch.members[planned.leader].length
+    out = features[len(batch.members) + target.output, :length].copy()
+    if settings.direction == "copy":
+        out[:, 0] = features[planned.leader, :length, 0]
+    path = target.path
+    save_npy(path, out.astype(np.float32))
+    if settings.bvh:
+        from momo_tools.pipeline.export import export_bvh
+
+        export_bvh(path, path.with_suffix(".bvh"))
+    if settings.gif:
+        panels = [_panel(features[row, : batch.members[row].length], spec, members, label)
+                  for row, spec, label in ((planned.leader, target.job.leader, "leader"),
+                                           (planned.followers[0], target.follower, "follower"))]
+        _render_panels(panels + [(out, f"output: {planned.prompt}")], path.with_suffix(".gif"))
+    window = settings.window or TransferWindow.default(len(runtime.model.denoiser.layers), runtime.model.schedule.steps)
+    save_text(path.with_suffix(".json"), json.dumps(_sidecar(runtime, target.job, target.follower, members, settings,
+                                                             planned.prompt, planned.guidance, window), indent=2) + "\n")
 
 
 def _panel(denoised: np.ndarray, spec: MemberSpec, members: dict, label: str) -> tuple[np.ndarray | Path, str]:
@@ -307,7 +319,7 @@ def _panel(denoised: np.ndarray, spec: MemberSpec, members: dict, label: str) ->
 
 def _render_panels(panels: list[tuple[np.ndarray | Path, str]], out: Path) -> None:
     from momo_tools.motion.humanml3d import recover_with_next_frame
-    from momo_tools.render import Clip, read_clip, render
+    from momo_tools.pipeline.render import Clip, read_clip, render
 
     clips = [read_clip(shown, caption) if isinstance(shown, Path) else Clip(recover_with_next_frame(shown), caption)
              for shown, caption in panels]

@@ -37,7 +37,7 @@ def read_clip(path: str | Path, caption: str | None = None, options=None) -> Cli
     if not path.is_file():
         raise InputError(path, "no such file")
     if path.suffix.lower() == ".npy" and not (options and options.fps):
-        from momo_tools.export import read_export_input
+        from momo_tools.pipeline.export import read_export_input
 
         joints = read_export_input(path).joints
     else:

@@ -9,7 +9,7 @@ from pathlib import Path
 import torch
 
 from momo_tools.errors import InputError
-from momo_tools.io.checkpoint import load_model
+from momo_tools.model.checkpoint import load_model
 from momo_tools.io.noise_cache import NoiseRecord, Provenance, read_noise_cache
 from momo_tools.model.motion_model import ASSETS, MotionModel
 from momo_tools.model.text_encoders import PromptEncoder, build_prompt_encoder
