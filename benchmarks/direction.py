@@ -24,16 +24,24 @@ from pathlib import Path
 import numpy as np
 
 from momo_tools.eval import metrics
-from momo_tools.pipeline.runtime import open_runtime
 from momo_tools.motion.bend import DEFAULT_RATES, bend_path
-from momo_tools.pipeline.transfer import MemberSpec, TransferJob, TransferSettings, run_transfer_jobs
+from momo_tools.pipeline.runtime import open_runtime
+from momo_tools.pipeline.transfer import (
+    MemberSpec,
+    TransferJob,
+    TransferSettings,
+    run_transfer_jobs,
+)
 
 HERE = Path(__file__).resolve().parent
 FORWARD = ("_walk_", "_run_", "_dash_")  # leaders that go forward, so bending them makes a turn
 
 
 def main(argv: list[str] | None = None) -> None:
-    from evaluate_model import motion, write_clip  # the held-out clips as the evaluation reads them
+    from evaluate_model import (  # the held-out clips as the evaluation reads them
+        motion,
+        write_clip,
+    )
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--model", type=Path, default=None)

@@ -21,15 +21,24 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from momo_tools.io.motion_in import convert_file
 from momo_tools.diffusion.motions import generate
 from momo_tools.eval import metrics
-from momo_tools.pipeline.inversion import InversionRequest, cached_inversions, reconstruction_error_cm
 from momo_tools.io.motion_files import MotionFile
+from momo_tools.io.motion_in import convert_file
 from momo_tools.io.noise_cache import content_hash
+from momo_tools.pipeline.inversion import (
+    InversionRequest,
+    cached_inversions,
+    redenoising_errors_cm,
+)
 from momo_tools.pipeline.runtime import open_runtime
+from momo_tools.pipeline.transfer import (
+    MemberSpec,
+    TransferJob,
+    TransferSettings,
+    run_transfer_jobs,
+)
 from momo_tools.train.bandai_captions import captions_for
-from momo_tools.pipeline.transfer import MemberSpec, TransferJob, TransferSettings, run_transfer_jobs
 
 HERE = Path(__file__).resolve().parent
 PROMPTS = ["a person walks forward", "an elderly person walks forward", "an energetic person runs forward",
@@ -71,7 +80,7 @@ def main(argv: list[str] | None = None) -> None:
     chosen = [real[i] for i in np.random.default_rng(0).choice(len(real), 30, replace=False)]
     cache = args.cache or Path(tempfile.mkdtemp())
     records = cached_inversions(runtime, [InversionRequest(m, m.caption) for m in chosen], cache)
-    errors = np.array(reconstruction_error_cm(runtime, records, [m.features for m in chosen]))
+    errors = np.array(redenoising_errors_cm(runtime, records, [m.features for m in chosen]))
     report["inversion_cm"] = {"root_relative": float(errors[:, 0].mean()), "global": float(errors[:, 1].mean())}
 
     frames = 80

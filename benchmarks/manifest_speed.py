@@ -17,14 +17,23 @@ from pathlib import Path
 import torch
 
 from momo_tools import __version__
-from momo_tools.model.schedule import cosine_schedule
 from momo_tools.io.noise_cache import NoiseRecord, write_noise_cache
 from momo_tools.model.config import DenoiserConfig
 from momo_tools.model.denoiser import Denoiser
-from momo_tools.model.motion_model import MotionModel, TextEncoderSpec, humanml3d_normaliser
+from momo_tools.model.motion_model import (
+    MotionModel,
+    TextEncoderSpec,
+    humanml3d_normaliser,
+)
+from momo_tools.model.schedule import cosine_schedule
 from momo_tools.model.text_encoders import PromptEncoder
 from momo_tools.pipeline.runtime import Runtime
-from momo_tools.pipeline.transfer import MemberSpec, TransferJob, TransferSettings, run_transfer_jobs
+from momo_tools.pipeline.transfer import (
+    MemberSpec,
+    TransferJob,
+    TransferSettings,
+    run_transfer_jobs,
+)
 
 FRAMES = 120
 

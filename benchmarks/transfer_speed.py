@@ -25,11 +25,16 @@ from torch.utils.flop_counter import FlopCounterMode
 
 from momo_tools.diffusion.ddim import ddim_invert, ddim_sample
 from momo_tools.diffusion.predictors import RowPredictor, autocast, every_row, mixing
-from momo_tools.model.schedule import cosine_schedule
 from momo_tools.model.config import DenoiserConfig
 from momo_tools.model.denoiser import Denoiser
+from momo_tools.model.schedule import cosine_schedule
 from momo_tools.model.text_features import TextFeatures
-from momo_tools.transfer.sampling import OutputSpec, mixed_attention, sample_transfer, with_outputs
+from momo_tools.transfer.sampling import (
+    OutputSpec,
+    mixed_attention,
+    sample_transfer,
+    with_outputs,
+)
 from momo_tools.transfer.window import TransferWindow
 
 FRAMES = 196

@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from momo_tools.io.motion_in import convert_file
 from momo_tools.io.bvh import read_bvh
+from momo_tools.io.motion_in import convert_file
 
 pytestmark = pytest.mark.benchmark
 

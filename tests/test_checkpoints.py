@@ -9,12 +9,12 @@ from pathlib import Path
 import pytest
 import torch
 
-from momo_tools.model.schedule import make_schedule
 from momo_tools.errors import InputError
 from momo_tools.model.checkpoint import load_model, save_own_model
 from momo_tools.model.config import DenoiserConfig
 from momo_tools.model.denoiser import Denoiser
 from momo_tools.model.motion_model import TextEncoderSpec, humanml3d_normaliser
+from momo_tools.model.schedule import make_schedule
 from momo_tools.model.text_features import TextFeatures
 
 

@@ -10,10 +10,9 @@ import sys
 import numpy as np
 import pytest
 
-from momo_tools.io.motion_in import convert_file
 from momo_tools.errors import InputError
 from momo_tools.io.bvh import read_bvh
-from momo_tools.io.motion_in import LoadOptions, load_motion
+from momo_tools.io.motion_in import LoadOptions, convert_file, load_motion
 from momo_tools.motion.humanml3d import recover_from_ric
 from momo_tools.motion.rotations import qrot, yaw_quat
 

@@ -12,9 +12,9 @@ import pytest
 from typer.testing import CliRunner
 
 from momo_tools.cli.main import app
-from momo_tools.io.motion_in import convert_file
 from momo_tools.eval import metrics
 from momo_tools.io.bvh import read_bvh
+from momo_tools.io.motion_in import convert_file
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"

@@ -9,10 +9,10 @@ import math
 import pytest
 import torch
 
-from momo_tools.model.schedule import make_schedule
 from momo_tools.model.attention import CapturingAttention, MixedAttention
 from momo_tools.model.config import TOKEN_MODES, DenoiserConfig
 from momo_tools.model.denoiser import Denoiser
+from momo_tools.model.schedule import make_schedule
 from momo_tools.model.text_features import TextFeatures
 
 

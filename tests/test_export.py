@@ -10,11 +10,11 @@ import pytest
 from typer.testing import CliRunner
 
 from momo_tools.cli.main import app
-from momo_tools.io.motion_in import convert_file
 from momo_tools.eval.metrics import reconstruction_error_cm
-from momo_tools.pipeline.export import export_bvh
 from momo_tools.io.bvh import read_bvh, world_positions
+from momo_tools.io.motion_in import convert_file
 from momo_tools.motion.humanml3d import recover_from_ric
+from momo_tools.pipeline.export import export_bvh
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 ZOO_FAMILIES = ["cmu_daz_02_01.bvh", "cmu_iclone_cc_002_01.bvh", "cmu_max_131_03.bvh", "cmu_max_scaled_m_131_03.bvh",
@@ -187,7 +187,12 @@ def test_an_unreadable_skeleton_is_named(humanml3d_ref: Path, tmp_path: Path) ->
 def lowest_foot_in_contact(bvh_path: Path, features: np.ndarray) -> np.ndarray:
     """Height (m) of the lowest point of the written feet (ankles and all below them, end sites included) in each
     frame where the features mark a foot in contact (Y up)."""
-    from momo_tools.motion.joint_map import apply_joint_map, detect_joint_map, normalize_name, target_names
+    from momo_tools.motion.joint_map import (
+        apply_joint_map,
+        detect_joint_map,
+        normalize_name,
+        target_names,
+    )
     from momo_tools.motion.units import detect_unit
 
     bvh = read_bvh(bvh_path)

@@ -18,16 +18,21 @@ import numpy as np
 import pytest
 import torch
 
-from momo_tools.cli.transfer import read_manifest
-from momo_tools.io.motion_in import convert_file
 from momo_tools.errors import InputError
-from momo_tools.pipeline.export import read_export_input
-from momo_tools.model.checkpoint import load_model, save_own_model
 from momo_tools.io.motion_files import read_motion
-from momo_tools.io.noise_cache import NoiseRecord, Provenance, read_noise_cache, write_noise_cache
+from momo_tools.io.motion_in import convert_file
+from momo_tools.io.noise_cache import (
+    NoiseRecord,
+    Provenance,
+    read_noise_cache,
+    write_noise_cache,
+)
+from momo_tools.model.checkpoint import load_model, save_own_model
 from momo_tools.model.config import DenoiserConfig
 from momo_tools.model.denoiser import Denoiser
 from momo_tools.model.motion_model import Normaliser, TextEncoderSpec
+from momo_tools.pipeline.export import read_export_input
+from momo_tools.pipeline.transfer import read_manifest
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 SEEDS = int(os.environ.get("MOMO_FUZZ_SEEDS", "8"))  # 40 damaged BVH files each; raise it for a longer campaign

@@ -9,10 +9,10 @@ from pathlib import Path
 
 import numpy as np
 
-from momo_tools.pipeline.info import describe
-from momo_tools.model.checkpoint import load_model
 from momo_tools.io.motion_in import convert_file
 from momo_tools.io.noise_cache import NoiseRecord, Provenance, write_noise_cache
+from momo_tools.model.checkpoint import load_model
+from momo_tools.pipeline.info import describe
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 

@@ -239,7 +239,8 @@ def test_a_damaged_cache_entry_is_recomputed_with_a_note(tiny: Path, work: Path)
 def test_a_motion_without_a_caption_names_the_option_that_gives_its_prompt(tiny: Path, work: Path) -> None:
     (work / "bare.npy").write_bytes((work / "walk.npy").read_bytes())
     refused = momo(tiny, "transfer", "--leader", "bare.npy", "--follower", "chicken.npy", "-o", "o.npy")
-    assert refused.exit_code == 1 and "bare.npy: no prompt: give --leader-prompt TEXT" in refused.stderr
+    assert refused.exit_code == 1 and "bare.npy: no prompt" in refused.stderr
+    assert "give --leader-prompt TEXT" in refused.stderr
     assert "error: 1" not in refused.stderr and not (work / "o.npy").exists()
     given = momo(tiny, "transfer", "--leader", "bare.npy", "--leader-prompt", WALK, "--follower", "chicken.npy",
                  "-o", "o.npy")

@@ -14,8 +14,8 @@ import pytest
 import torch
 
 from momo_tools.diffusion.motions import frame_mask, generate, invert
-from momo_tools.model.checkpoint import load_model
 from momo_tools.model.attention import MixedAttention
+from momo_tools.model.checkpoint import load_model
 from momo_tools.model.text_encoders import build_prompt_encoder
 from momo_tools.transfer.momo import Member, transfer
 from momo_tools.transfer.window import TransferWindow

@@ -15,8 +15,13 @@ import torch
 
 from momo_tools.errors import InputError
 from momo_tools.eval import t2m_metrics as metrics
-from momo_tools.eval.t2m_evaluator import (caption_inputs, draw_item, load_evaluator, motion_input,
-                                           published_order)
+from momo_tools.eval.t2m_evaluator import (
+    caption_inputs,
+    draw_item,
+    load_evaluator,
+    motion_input,
+    published_order,
+)
 from momo_tools.io.word_vectors import load_word_vectors
 
 

@@ -178,15 +178,16 @@ def test_a_v_model_keeps_an_unseen_motion_at_low_noise(data: Path, tmp_path: Pat
     assert errors["v"] < 0.05 * errors["x0"], errors
 
 
-def test_corrupt_and_uncaptioned_files_are_named_and_skipped(data: Path, tmp_path: Path, capsys) -> None:
+def test_corrupt_and_uncaptioned_files_are_named_and_skipped(data: Path, tmp_path: Path, caplog) -> None:
     folder = tmp_path / "data"
     shutil.copytree(data, folder)
     (folder / "new_joint_vecs" / "broken.npy").write_bytes(b"\x93NUMPY garbage")
     np.save(folder / "new_joint_vecs" / "wide.npy", np.zeros((40, 251), np.float32))
     np.save(folder / "new_joint_vecs" / "silent.npy", np.zeros((40, 263), np.float32))
-    clips = load_training_folder(folder)
+    with caplog.at_level("WARNING", logger="momo_tools"):
+        clips = load_training_folder(folder)
     assert len(clips) == 4
-    err = capsys.readouterr().err
+    err = caplog.text
     assert f"skipped {folder / 'new_joint_vecs' / 'broken.npy'}: unreadable" in err
     assert "wide.npy: shape (40, 251) is not (T, 263)" in err
     assert "silent.npy: no caption in" in err

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import math
 import os
 import sys
@@ -97,22 +98,70 @@ def cache_folder(cache: Path | None, no_cache: bool) -> Path | None:
     return Path(os.environ.get("MOMO_CACHE", Path.home() / ".cache" / "momo" / "noise"))
 
 
+# How the command line gives what the library says is missing (`needs` of an error) or wrong (`setting`).
+HINTS = {
+    "distilbert": "give --distilbert FOLDER (a local copy of the encoder) or --text-features FILE (precomputed "
+                  "features)",
+    "clip": "give --clip PATH (ViT-B-32.pt or a local Hugging Face folder) or --text-features FILE (precomputed "
+            "features)",
+    "model": "give --model",
+    "prompt": "give --prompt TEXT or a caption sidecar",
+    "leader_prompt": "give --leader-prompt TEXT (leader_prompt in a manifest)",
+    "follower_prompt": "give --follower-prompt TEXT (follower_prompt in a manifest)",
+    "rotations": "invert it with --rotations to use --rotations here",
+    "outputs_anywhere": "give --outputs-anywhere to allow it",
+}
+
+
+def describe(error: BaseException) -> str:
+    """An error as one line in the command line's terms: settings named by their options, with how to give what
+    is missing."""
+    from momo_tools.errors import SettingError
+
+    if isinstance(error, SettingError):
+        return f"--{error.setting.replace('_', '-')} {error.value}: {error.problem}"
+    hint = HINTS.get(getattr(error, "needs", None) or "")
+    return f"{error}: {hint}" if hint else str(error)
+
+
+class _StderrHandler(logging.Handler):
+    """The library's log lines as `momo COMMAND: message` on the stderr of the moment (tests replace it)."""
+
+    def __init__(self, command: str) -> None:
+        super().__init__(logging.INFO)
+        self.command = command
+
+    def emit(self, record: logging.LogRecord) -> None:
+        args = record.args if isinstance(record.args, tuple) else ()
+        message = record.msg % tuple(describe(a) if isinstance(a, BaseException) else a for a in args) \
+            if args else str(record.msg)
+        print(f"momo {self.command}: {message}", file=sys.stderr, flush=True)
+
+
 @contextmanager
 def reported(command: str) -> Iterator[None]:
-    """Turn a user's bad input, or a file system that refuses a write, into one line on stderr and exit status 1."""
+    """Run a command's work: the library's log lines on stderr, and a user's bad input, or a file system that
+    refuses a write, as one line on stderr and exit status 1."""
     from momo_tools.errors import InputError
 
+    library = logging.getLogger("momo_tools")
+    handler = _StderrHandler(command)
+    library.addHandler(handler)
+    library.setLevel(logging.INFO)
+    library.propagate = False
     try:
         yield
     except typer.Exit:  # a RuntimeError, but the command's own exit
         raise
     except (InputError, ValueError, RuntimeError, FileNotFoundError) as error:
-        print(f"momo {command}: error: {error}", file=sys.stderr)
+        print(f"momo {command}: error: {describe(error)}", file=sys.stderr)
         raise typer.Exit(1) from None
     except OSError as error:  # disk full, read-only folder, permission denied
         where = f"{error.filename}: " if error.filename else ""
         print(f"momo {command}: error: {where}{error.strerror or error}", file=sys.stderr)
         raise typer.Exit(1) from None
+    finally:
+        library.removeHandler(handler)
 
 
 def open_runtime_from(model, text_features, distilbert, clip, device, dtype):

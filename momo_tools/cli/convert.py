@@ -8,8 +8,18 @@ from typing import Annotated, Optional
 
 import typer
 
-from momo_tools.cli.common import (BodyModelsOption, JointMapOption, ScaleOption, SourceFpsOption, TrimOption,
-                                   TrustPickleOption, UpOption, positive_count, reading_options, reported)
+from momo_tools.cli.common import (
+    BodyModelsOption,
+    JointMapOption,
+    ScaleOption,
+    SourceFpsOption,
+    TrimOption,
+    TrustPickleOption,
+    UpOption,
+    positive_count,
+    reading_options,
+    reported,
+)
 
 
 def convert(
@@ -33,9 +43,15 @@ def convert(
 
     An output is skipped only when its provenance (a .json sidecar, or momo-convert.json in a folder) shows it was
     made from the same input content with the same options by this toolkit version."""
-    from momo_tools.pipeline.convert import check_input_kind, collect_jobs, convert_single, convert_to_folder, parse_shard, \
-        select_shard
     from momo_tools.errors import InputError
+    from momo_tools.pipeline.convert import (
+        check_input_kind,
+        collect_jobs,
+        convert_single,
+        convert_to_folder,
+        parse_shard,
+        select_shard,
+    )
 
     options = reading_options(joint_map, up, fps, scale, trim, body_models, trust_pickle)
     positive_count(jobs, "--jobs")

@@ -8,8 +8,16 @@ from typing import Annotated, Optional
 
 import typer
 
-from momo_tools.cli.common import (BodyModelsOption, JointMapOption, ScaleOption, TrimOption, TrustPickleOption,
-                                   UpOption, reading_options, reported)
+from momo_tools.cli.common import (
+    BodyModelsOption,
+    JointMapOption,
+    ScaleOption,
+    TrimOption,
+    TrustPickleOption,
+    UpOption,
+    reading_options,
+    reported,
+)
 
 
 def export(

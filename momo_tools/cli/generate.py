@@ -8,8 +8,18 @@ from typing import Annotated, Optional
 
 import typer
 
-from momo_tools.cli.common import (ClipOption, DeviceOption, DistilbertOption, DtypeOption, ModelOption,
-                                   MAX_SECONDS, TextFeaturesOption, frames_of, open_runtime_from, reported)
+from momo_tools.cli.common import (
+    MAX_SECONDS,
+    ClipOption,
+    DeviceOption,
+    DistilbertOption,
+    DtypeOption,
+    ModelOption,
+    TextFeaturesOption,
+    frames_of,
+    open_runtime_from,
+    reported,
+)
 
 
 def generate(
@@ -25,13 +35,7 @@ def generate(
     clip: ClipOption = None, device: DeviceOption = "auto", dtype: DtypeOption = "float32",
 ) -> None:
     """Generate a motion from a prompt (DDIM, eta 0)."""
-    import torch
-
-    from momo_tools import __version__
-    from momo_tools.diffusion.motions import generate as run_generation
-    from momo_tools.io.atomic import save_npy
-    from momo_tools.io.noise_cache import NoiseRecord, content_hash, write_noise_cache
-    from momo_tools.io.outputs import check_writable, refuse_duplicates, refuse_inputs_as_outputs
+    from momo_tools.pipeline.generate import generate_file
 
     if out.suffix != ".npy":
         raise typer.BadParameter("the output is a features .npy", param_hint="--out")
@@ -40,24 +44,6 @@ def generate(
     if not math.isfinite(guidance):
         raise typer.BadParameter("must be a number", param_hint="--guidance")
     with reported("generate"):
-        outputs = [out] + ([noise_out] if noise_out else [])
-        refuse_inputs_as_outputs(outputs, [noise] if noise else [])
-        refuse_duplicates(outputs)
-        for path in outputs:
-            check_writable(path)
-        runtime = open_runtime_from(model, text_features, distilbert, clip, device, dtype)
-        if noise is not None:
-            start = torch.from_numpy(runtime.read_cache(noise).noise)
-        else:
-            frames = frames_of(length)
-            start = torch.randn(frames, runtime.model.denoiser.config.n_features,
-                                generator=torch.Generator().manual_seed(seed))
-        sample = run_generation(runtime.model, runtime.encoder, [prompt], start[None].to(runtime.device), [len(start)],
-                                guidance=guidance, dtype=runtime.dtype)
-        features = runtime.model.normaliser.denormalise(sample.float())[0].cpu().numpy()
-        save_npy(out, features)
-        if noise_out is not None:
-            record = NoiseRecord(start.numpy(), len(start), prompt, runtime.provenance, guidance=guidance,
-                                 kind="generated", source_hash=content_hash(features.tobytes()))
-            write_noise_cache(noise_out, record, __version__)
+        generate_file(lambda: open_runtime_from(model, text_features, distilbert, clip, device, dtype), prompt, out,
+                      frames_of(length), seed, noise, guidance, noise_out)
         print(out)

@@ -9,10 +9,28 @@ from typing import Annotated, Optional
 
 import typer
 
-from momo_tools.cli.common import (BodyModelsOption, CacheOption, ClipOption, DeviceOption, DistilbertOption,
-                                   DtypeOption, JointMapOption, ModelOption, NoCacheOption, ScaleOption,
-                                   SourceFpsOption, TextFeaturesOption, TrimOption, TrustPickleOption, UpOption,
-                                   DEFAULT_RATES_TEXT, cache_folder, open_runtime_from, reading_options, reported)
+from momo_tools.cli.common import (
+    DEFAULT_RATES_TEXT,
+    BodyModelsOption,
+    CacheOption,
+    ClipOption,
+    DeviceOption,
+    DistilbertOption,
+    DtypeOption,
+    JointMapOption,
+    ModelOption,
+    NoCacheOption,
+    ScaleOption,
+    SourceFpsOption,
+    TextFeaturesOption,
+    TrimOption,
+    TrustPickleOption,
+    UpOption,
+    cache_folder,
+    open_runtime_from,
+    reading_options,
+    reported,
+)
 
 
 def parse_rates(text: str) -> tuple[float, ...]:
@@ -41,38 +59,17 @@ def invert(
     cache: CacheOption = None, no_cache: NoCacheOption = False,
 ) -> None:
     """DDIM-invert motions (guidance 1, each with its prompt) into noise caches that `momo transfer` takes."""
-    from momo_tools import __version__
-    from momo_tools.io.motion_in import motion_name
-    from momo_tools.errors import InputError
-    from momo_tools.pipeline.inversion import InversionRequest, cached_inversions, reconstruction_error_cm
-    from momo_tools.io.motion_files import read_motion
-    from momo_tools.io.noise_cache import write_noise_cache
-    from momo_tools.io.outputs import check_writable, refuse_duplicates, refuse_inputs_as_outputs
+    from momo_tools.pipeline.inversion import invert_files
 
-    single = len(motions) == 1 and out.suffix == ".h5"
-    if not single and out.suffix == ".h5":
-        raise typer.BadParameter("several motions need a folder, not a .h5 file", param_hint="--out")
     options = reading_options(joint_map, up, fps, scale, trim, body_models, trust_pickle)
     with reported("invert"):
-        targets = [out] if single else [out / f"{motion_name(p)}.h5" for p in motions]
-        refuse_inputs_as_outputs(targets, motions)
-        refuse_duplicates(targets, "inverted motion")
-        for target in targets:
-            check_writable(target)
-        requests = []
-        for path in motions:
-            motion = read_motion(path, options)
-            caption = prompt or motion.caption
-            if caption is None:
-                raise InputError(path, "no prompt: give --prompt or a caption sidecar (<name>.txt)")
-            requests.append(InversionRequest(motion, caption, (0.0,) + parse_rates(rates) if rotations else ()))
-        runtime = open_runtime_from(model, text_features, distilbert, clip, device, dtype)
-        records = cached_inversions(runtime, requests, cache_folder(cache, no_cache), keep_trajectory)
-        for target, record in zip(targets, records):
-            write_noise_cache(target, record, __version__)
-            print(target)
-        if check:
-            errors = reconstruction_error_cm(runtime, records, [r.motion.features for r in requests])
-            for request, (relative, global_) in zip(requests, errors):
-                print(f"momo invert: {request.motion.path}: re-denoised noise lands {relative:.2f} cm from the input "
+        inverted = invert_files(lambda: open_runtime_from(model, text_features, distilbert, clip, device, dtype),
+                                motions, out, options, prompt, (0.0,) + parse_rates(rates) if rotations else (),
+                                cache_folder(cache, no_cache), keep_trajectory, check)
+        for one in inverted:
+            print(one.noise)
+        for one in inverted:
+            if one.error_cm is not None:
+                relative, global_ = one.error_cm
+                print(f"momo invert: {one.source}: re-denoised noise lands {relative:.2f} cm from the input "
                       f"(mean joint error, root-relative; {global_:.2f} cm global)", file=sys.stderr)

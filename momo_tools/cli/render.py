@@ -7,8 +7,17 @@ from typing import Annotated, Optional
 
 import typer
 
-from momo_tools.cli.common import (BodyModelsOption, JointMapOption, ScaleOption, SourceFpsOption, TrimOption,
-                                   TrustPickleOption, UpOption, reading_options, reported)
+from momo_tools.cli.common import (
+    BodyModelsOption,
+    JointMapOption,
+    ScaleOption,
+    SourceFpsOption,
+    TrimOption,
+    TrustPickleOption,
+    UpOption,
+    reading_options,
+    reported,
+)
 
 
 def render(
@@ -23,7 +32,8 @@ def render(
 ) -> None:
     """Render motions as stick-figure animations at 20 fps, side by side, with a ground grid and their captions."""
     from momo_tools.io.outputs import check_writable, refuse_inputs_as_outputs
-    from momo_tools.pipeline.render import read_clip, render as draw
+    from momo_tools.pipeline.render import read_clip
+    from momo_tools.pipeline.render import render as draw
 
     captions = list(caption or [])
     if len(captions) > len(motions):

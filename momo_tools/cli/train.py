@@ -40,7 +40,8 @@ def train(
     from momo_tools.model.config import DenoiserConfig
     from momo_tools.model.motion_model import TextEncoderSpec
     from momo_tools.model.text_encoders import build_prompt_encoder
-    from momo_tools.train.loop import TrainSettings, train as run_training
+    from momo_tools.train.loop import TrainSettings
+    from momo_tools.train.loop import train as run_training
 
     if threads is not None:
         torch.set_num_threads(positive_count(threads, "--threads"))

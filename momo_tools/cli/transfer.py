@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import sys
@@ -11,11 +10,31 @@ from typing import Annotated, Optional
 
 import typer
 
-from momo_tools.cli.common import (BodyModelsOption, CacheOption, ClipOption, DeviceOption, DistilbertOption,
-                                   DtypeOption, JointMapOption, MAX_SECONDS, ModelOption, NoCacheOption, ScaleOption,
-                                   SourceFpsOption, TextFeaturesOption, TrimOption, TrustPickleOption, UpOption,
-                                   DEFAULT_RATES_TEXT, cache_folder, frames_of, open_runtime_from, positive_count,
-                                   reading_options, reported)
+from momo_tools.cli.common import (
+    DEFAULT_RATES_TEXT,
+    MAX_SECONDS,
+    BodyModelsOption,
+    CacheOption,
+    ClipOption,
+    DeviceOption,
+    DistilbertOption,
+    DtypeOption,
+    JointMapOption,
+    ModelOption,
+    NoCacheOption,
+    ScaleOption,
+    SourceFpsOption,
+    TextFeaturesOption,
+    TrimOption,
+    TrustPickleOption,
+    UpOption,
+    cache_folder,
+    frames_of,
+    open_runtime_from,
+    positive_count,
+    reading_options,
+    reported,
+)
 from momo_tools.cli.invert import parse_rates
 
 
@@ -78,9 +97,14 @@ def transfer(
 
     Every output path is checked before any work starts: none may be an input, two may not coincide, each must be
     writable."""
-    from momo_tools.errors import InputError
-    from momo_tools.pipeline.transfer import (MemberSpec, TransferJob, TransferSettings, check_outputs, run_transfer_jobs,
-                                          share_of)
+    from momo_tools.pipeline.transfer import (
+        TransferSettings,
+        check_outputs,
+        read_manifest,
+        run_transfer_jobs,
+        share_of,
+        single_job,
+    )
     from momo_tools.transfer.window import TransferWindow
 
     if direction not in ("copy", "none"):
@@ -107,19 +131,7 @@ def transfer(
         else:
             if leader is None or not follower or out is None:
                 raise typer.BadParameter("give --leader, --follower and -o (or --manifest)")
-            prompts = list(follower_prompt or [])
-            if len(prompts) not in (0, 1, len(follower)):
-                raise typer.BadParameter(f"{len(prompts)} prompts for {len(follower)} followers: give one for all or "
-                                         "one per --follower", param_hint="--follower-prompt")
-            prompts = prompts * len(follower) if len(prompts) == 1 else prompts or [None] * len(follower)
-            followers = tuple(MemberSpec(f, seed, frames, prompt=p) for f, p in zip(follower, prompts))
-            if len(followers) == 1:
-                if out.suffix != ".npy":
-                    raise typer.BadParameter("one follower writes a .npy", param_hint="--out")
-                outputs = (out,)
-            else:
-                outputs = tuple(out / f"{i:02d}_{_member_name(f)}.npy" for i, f in enumerate(follower))
-            jobs = [TransferJob(MemberSpec(leader, seed, frames, prompt=leader_prompt), followers, outputs, prompt)]
+            jobs = [single_job(leader, follower, out, seed, frames, leader_prompt, follower_prompt, prompt)]
             check_outputs(jobs, bvh=bvh, gif=gif)
         runtime = open_runtime_from(model, text_features, distilbert, clip, device, dtype)
         n_layers, n_steps = len(runtime.model.denoiser.layers), runtime.model.schedule.steps
@@ -137,74 +149,3 @@ def transfer(
         if failed:
             print(f"momo transfer: {len(failed)} of {len(results)} job(s) failed", file=sys.stderr)
             raise typer.Exit(1)
-
-
-def _member_name(text: str) -> str:
-    if text.startswith("prompt:"):
-        return "prompt"
-    return Path(text).name.split(".")[0]
-
-
-def read_manifest(path: Path, frames: int, seed: int):
-    """The jobs of a manifest (JSON lines); member and output paths are relative to the manifest's folder."""
-    from momo_tools.errors import InputError
-    from momo_tools.pipeline.transfer import MemberSpec, TransferJob
-
-    jobs = []
-    base = path.parent
-    try:
-        lines = path.read_text().splitlines()
-    except (OSError, UnicodeDecodeError) as error:
-        raise InputError(path, f"unreadable ({error})") from None
-
-    def resolve(text: str) -> str:
-        return text if text.startswith("prompt:") or Path(text).is_absolute() else str(base / text)
-
-    for number, line in enumerate(lines, 1):
-        if not line.strip():
-            continue
-        where = f"line {number}"
-        try:
-            entry = json.loads(line)
-        except json.JSONDecodeError as error:
-            raise InputError(path, f"{where}: not JSON ({error.msg})") from None
-        if not isinstance(entry, dict):
-            raise InputError(path, f"{where}: a job is a JSON object {{leader, follower, out}}")
-        missing = [key for key in ("leader", "follower", "out") if key not in entry]
-        if missing:
-            raise InputError(path, f"{where}: no {', '.join(missing)}")
-        followers = _strings(entry["follower"], path, where, "follower")
-        outs = _strings(entry["out"], path, where, "out")
-        leader = _strings(entry["leader"], path, where, "leader")
-        if len(leader) != 1:
-            raise InputError(path, f"{where}: one leader per job")
-        if len(outs) != len(followers):
-            raise InputError(path, f"{where}: {len(followers)} follower(s) but {len(outs)} out path(s)")
-        for out in outs:
-            if not out.endswith(".npy"):
-                raise InputError(path, f"{where}: out {out!r} must end in .npy")
-        seed_value = entry.get("seed", seed)
-        if isinstance(seed_value, bool) or not isinstance(seed_value, int):
-            raise InputError(path, f"{where}: seed must be an integer, not {seed_value!r}")
-        prompts = {}
-        for key in ("prompt", "leader_prompt", "follower_prompt"):
-            value = entry.get(key)
-            if value is not None and not (isinstance(value, str) and value.strip()):
-                raise InputError(path, f"{where}: {key} must be a non-empty string, not {value!r}")
-            prompts[key] = value
-        jobs.append(TransferJob(
-            MemberSpec(resolve(leader[0]), seed_value, frames, prompt=prompts["leader_prompt"]),
-            tuple(MemberSpec(resolve(f), seed_value, frames, prompt=prompts["follower_prompt"]) for f in followers),
-            tuple(Path(resolve(o)) for o in outs), prompts["prompt"]))
-    if not jobs:
-        raise InputError(path, "holds no job (one JSON object per line: {leader, follower, out})")
-    return jobs
-
-
-def _strings(value, path: Path, where: str, key: str) -> list[str]:
-    from momo_tools.errors import InputError
-
-    values = value if isinstance(value, list) else [value]
-    if not values or not all(isinstance(v, str) and v.strip() for v in values):
-        raise InputError(path, f"{where}: {key} must be a path or prompt:TEXT (or a list of them), not {value!r}")
-    return values

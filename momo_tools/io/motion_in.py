@@ -12,7 +12,11 @@ from momo_tools.io.arrays import load_npy
 from momo_tools.io.bvh import read_bvh, world_positions
 from momo_tools.motion.cleanup import leading_glitch_frames
 from momo_tools.motion.humanml3d import CodecError, joints_to_features
-from momo_tools.motion.joint_map import apply_joint_map, detect_joint_map, load_joint_map
+from momo_tools.motion.joint_map import (
+    apply_joint_map,
+    detect_joint_map,
+    load_joint_map,
+)
 from momo_tools.motion.resample import resample_linear
 from momo_tools.motion.units import detect_unit
 

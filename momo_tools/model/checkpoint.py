@@ -22,11 +22,16 @@ from typing import Any
 import numpy as np
 import torch
 
-from momo_tools.model.schedule import make_schedule
 from momo_tools.errors import InputError
 from momo_tools.model.config import DenoiserConfig
 from momo_tools.model.denoiser import Denoiser
-from momo_tools.model.motion_model import MotionModel, Normaliser, TextEncoderSpec, humanml3d_normaliser
+from momo_tools.model.motion_model import (
+    MotionModel,
+    Normaliser,
+    TextEncoderSpec,
+    humanml3d_normaliser,
+)
+from momo_tools.model.schedule import make_schedule
 
 FORMAT = "momo-model"
 FORMAT_VERSION = 1

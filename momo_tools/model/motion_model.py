@@ -10,8 +10,8 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from momo_tools.model.schedule import NoiseSchedule
 from momo_tools.model.denoiser import Denoiser
+from momo_tools.model.schedule import NoiseSchedule
 
 ASSETS = Path(__file__).resolve().parents[1] / "assets"
 

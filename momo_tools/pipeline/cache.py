@@ -6,7 +6,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from momo_tools.errors import InputError
+from momo_tools.errors import InputError, SettingError
 from momo_tools.io.atomic import remove_stale_parts
 from momo_tools.io.noise_cache import read_noise_cache
 
@@ -40,7 +40,7 @@ def cache_entries(folder: Path) -> list[CacheEntry]:
 def clean_cache(folder: Path, older_than_days: float | None = None, damaged_only: bool = False) -> list[CacheEntry]:
     """Remove entries older than `older_than_days` (all when None), or only damaged ones; returns what went."""
     if older_than_days is not None and older_than_days < 0:
-        raise ValueError(f"--older-than takes days >= 0, not {older_than_days:g}")
+        raise SettingError("older_than", older_than_days, "takes days >= 0")
     remove_stale_parts(folder)
     removed = []
     for entry in cache_entries(folder):

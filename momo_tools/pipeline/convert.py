@@ -7,8 +7,8 @@ Folder layout (as HumanML3D): `new_joint_vecs/<name>.npy` (T-1, 263) float32, `n
 from __future__ import annotations
 
 import json
+import logging
 import os
-import sys
 import threading
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -40,6 +40,8 @@ from momo_tools.io.outputs import (
 )
 from momo_tools.motion.humanml3d import recover_from_ric
 from momo_tools.motion.mirror import mirror_caption, mirror_joints
+
+log = logging.getLogger(__name__)
 
 FOLDER_SUFFIXES = BVH_SUFFIXES + (AMASS_SUFFIX,)
 
@@ -206,9 +208,8 @@ def _stop_with_parent(parent: int) -> None:
 
 
 def convert_to_folder(jobs: list[ConvertJob], out: Path, options: LoadOptions, *, mirror: bool = False,
-                      force: bool = False, workers: int = 1, log=None) -> list[ConvertResult]:
-    """Convert every job into a HumanML3D-layout folder, in `workers` processes; progress lines go to `log`."""
-    log = log or sys.stderr  # looked up per call: a default bound at import would outlive a replaced stderr
+                      force: bool = False, workers: int = 1) -> list[ConvertResult]:
+    """Convert every job into a HumanML3D-layout folder, in `workers` processes; a progress line per job."""
     if out.exists() and not out.is_dir():
         raise InputError(out, "is a file: a folder output (HumanML3D layout) needs a folder, a single input a .npy")
     check_writable(out / MANIFEST)
@@ -229,7 +230,7 @@ def convert_to_folder(jobs: list[ConvertJob], out: Path, options: LoadOptions, *
         if result.records and time.monotonic() - saved > 2.0:
             save_manifest()
             saved = time.monotonic()
-        print(f"[{len(results)}/{len(jobs)}] {result.status} {result.job.name}: {result.message}", file=log, flush=True)
+        log.info("[%d/%d] %s %s: %s", len(results), len(jobs), result.status, result.job.name, result.message)
 
     def recorded(job: ConvertJob) -> dict:
         return {name: manifest[name] for name in (job.name, f"M{job.name}") if name in manifest}

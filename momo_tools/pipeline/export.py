@@ -13,9 +13,9 @@ from pathlib import Path
 import numpy as np
 
 from momo_tools.errors import InputError
+from momo_tools.io.bvh_write import BvhSkeleton, write_bvh
 from momo_tools.io.motion_files import features_or_joints
 from momo_tools.io.motion_in import MAX_METRES, MIN_ROWS, LoadOptions, convert_file
-from momo_tools.io.bvh_write import BvhSkeleton, write_bvh
 from momo_tools.motion.body_ik import fitted_offsets, global_rotations, local_rotations
 from momo_tools.motion.humanml3d import recover_with_next_frame
 from momo_tools.motion.resample import resample_linear

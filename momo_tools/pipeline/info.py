@@ -14,7 +14,13 @@ from pathlib import Path
 import numpy as np
 
 from momo_tools.errors import InputError
-from momo_tools.io.motion_in import AMASS_SUFFIX, BVH_SUFFIXES, TARGET_FPS, LoadOptions, load_motion
+from momo_tools.io.motion_in import (
+    AMASS_SUFFIX,
+    BVH_SUFFIXES,
+    TARGET_FPS,
+    LoadOptions,
+    load_motion,
+)
 
 
 def describe(path: str | Path, options: LoadOptions | None = None, model=None) -> dict:

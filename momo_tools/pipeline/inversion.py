@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-import sys
-from collections.abc import Sequence
+import logging
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -12,13 +12,27 @@ import torch
 
 from momo_tools import __version__
 from momo_tools.diffusion.motions import frame_mask, generate, invert, padded_batch
+from momo_tools.errors import InputError, SettingError
 from momo_tools.eval import metrics
 from momo_tools.io.atomic import remove_stale_parts
-from momo_tools.io.motion_files import MotionFile
-from momo_tools.errors import InputError
-from momo_tools.io.noise_cache import BentCopy, NoiseRecord, cache_key, write_noise_cache
-from momo_tools.pipeline.runtime import Runtime
+from momo_tools.io.captions import sidecar_path
+from momo_tools.io.motion_files import MotionFile, read_motion
+from momo_tools.io.motion_in import LoadOptions, motion_name
+from momo_tools.io.noise_cache import (
+    BentCopy,
+    NoiseRecord,
+    cache_key,
+    write_noise_cache,
+)
+from momo_tools.io.outputs import (
+    check_writable,
+    refuse_duplicates,
+    refuse_inputs_as_outputs,
+)
 from momo_tools.motion.bend import bend_path
+from momo_tools.pipeline.runtime import Runtime
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -70,10 +84,9 @@ def invert_requests(runtime: Runtime, requests: Sequence[InversionRequest], keep
 
 
 def cached_inversions(runtime: Runtime, requests: Sequence[InversionRequest], cache_dir: Path | None,
-                      keep_trajectory: bool = False, log=None) -> list[NoiseRecord]:
+                      keep_trajectory: bool = False) -> list[NoiseRecord]:
     """Inversions read from `cache_dir` when present (keyed by model, prompt, source and rotations), else computed
     in one batch and stored there."""
-    log = log or sys.stderr
     results: list[NoiseRecord | None] = [None] * len(requests)
     missing = []
     for index, request in enumerate(requests):
@@ -82,18 +95,18 @@ def cached_inversions(runtime: Runtime, requests: Sequence[InversionRequest], ca
             try:
                 record = runtime.read_cache(path)
             except InputError as error:  # damaged or foreign: never used, computed again
-                print(f"momo: ignoring the cache entry ({error}); inverting again", file=log)
+                log.warning("ignoring the cache entry (%s); inverting again", error)
                 record = None
             if record is not None and record.source_hash == request.motion.content_hash and (
                     not keep_trajectory or record.trajectory is not None):
                 results[index] = record
-                print(f"momo: {request.motion.path}: inversion from cache {path}", file=log)
+                log.info("%s: inversion from cache %s", request.motion.path, path)
                 continue
         missing.append(index)
     if cache_dir is not None:
         remove_stale_parts(cache_dir)
     if missing:
-        print(f"momo: inverting {len(missing)} motion(s), {runtime.model.schedule.steps} steps", file=log)
+        log.info("inverting %d motion(s), %d steps", len(missing), runtime.model.schedule.steps)
         computed = invert_requests(runtime, [requests[i] for i in missing], keep_trajectory)
         for index, record in zip(missing, computed):
             results[index] = record
@@ -110,7 +123,7 @@ def _cache_path(runtime: Runtime, request: InversionRequest, cache_dir: Path | N
     return cache_dir / f"{key}.h5"
 
 
-def reconstruction_error_cm(runtime: Runtime, records: Sequence[NoiseRecord], motions: Sequence[np.ndarray],
+def redenoising_errors_cm(runtime: Runtime, records: Sequence[NoiseRecord], motions: Sequence[np.ndarray],
                             ) -> list[tuple[float, float]]:
     """Re-denoise each noise (guidance 1) and compare joints with the source: (root-relative, global) mean error, cm."""
     lengths = [r.length for r in records]
@@ -121,3 +134,43 @@ def reconstruction_error_cm(runtime: Runtime, records: Sequence[NoiseRecord], mo
     return [metrics.reconstruction_error_cm(features[row, : record.length].astype(np.float64),
                                             source[: record.length].astype(np.float64))
             for row, (record, source) in enumerate(zip(records, motions))]
+
+
+def invert_files(open_runtime: Callable[[], Runtime], motions: Sequence[Path], out: Path, options: LoadOptions,
+                 prompt: str | None = None, rotations: tuple[float, ...] = (), cache_dir: Path | None = None,
+                 keep_trajectory: bool = False, check: bool = True) -> list[InvertedFile]:
+    """`momo invert`: each motion's noise into `out` (a .h5 for one motion, else a folder of `<name>.h5`).
+
+    Every input is read and every output checked before the model is opened (`open_runtime`); `check` re-denoises
+    each noise and measures how far it lands from its motion.
+    """
+    single = len(motions) == 1 and out.suffix == ".h5"
+    if not single and out.suffix == ".h5":
+        raise SettingError("out", str(out), "several motions need a folder, not a .h5 file")
+    targets = [out] if single else [out / f"{motion_name(p)}.h5" for p in motions]
+    refuse_inputs_as_outputs(targets, motions)
+    refuse_duplicates(targets, "inverted motion")
+    for target in targets:
+        check_writable(target)
+    requests = []
+    for path in motions:
+        motion = read_motion(path, options)
+        caption = prompt or motion.caption
+        if caption is None:
+            raise InputError(path, f"no prompt (no caption sidecar {sidecar_path(Path(path)).name} beside it)",
+                             needs="prompt")
+        requests.append(InversionRequest(motion, caption, rotations))
+    runtime = open_runtime()
+    records = cached_inversions(runtime, requests, cache_dir, keep_trajectory)
+    for target, record in zip(targets, records):
+        write_noise_cache(target, record, __version__)
+    errors = redenoising_errors_cm(runtime, records, [r.motion.features for r in requests]) if check \
+        else [None] * len(records)
+    return [InvertedFile(request.motion.path, target, error) for request, target, error in zip(requests, targets, errors)]
+
+
+@dataclass(frozen=True)
+class InvertedFile:
+    source: Path
+    noise: Path
+    error_cm: tuple[float, float] | None  # (root-relative, global) mean joint error of the re-denoised noise

@@ -15,14 +15,32 @@ from pathlib import Path
 import numpy as np
 
 from momo_tools.errors import InputError
-from momo_tools.pipeline.export import FPS, prepared_motion
 from momo_tools.io.bvh import ROTATION_CHANNELS, read_bvh, world_positions
-from momo_tools.io.motion_in import LoadOptions, detect_up_axis
 from momo_tools.io.bvh_write import BvhSkeleton, write_bvh
-from momo_tools.motion.body_ik import (BONE_CHILD, PELVIS, REST_BONE, REST_SECOND,
-                                       SPINE1, SPINE2, SPINE3, NECK, frame_from, unit, global_rotations, swing)
-from momo_tools.motion.joint_map import target_names, apply_joint_map, detect_joint_map, load_joint_map, normalize_name
+from momo_tools.io.motion_in import LoadOptions, detect_up_axis
+from momo_tools.motion.body_ik import (
+    BONE_CHILD,
+    NECK,
+    PELVIS,
+    REST_BONE,
+    REST_SECOND,
+    SPINE1,
+    SPINE2,
+    SPINE3,
+    frame_from,
+    global_rotations,
+    swing,
+    unit,
+)
+from momo_tools.motion.joint_map import (
+    apply_joint_map,
+    detect_joint_map,
+    load_joint_map,
+    normalize_name,
+    target_names,
+)
 from momo_tools.motion.skeleton import SMPL_JOINTS, humanml3d_skeleton
+from momo_tools.pipeline.export import FPS, prepared_motion
 
 
 def _rest_points(bvh) -> np.ndarray:

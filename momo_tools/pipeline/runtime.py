@@ -8,9 +8,9 @@ from pathlib import Path
 
 import torch
 
-from momo_tools.errors import InputError
-from momo_tools.model.checkpoint import load_model
+from momo_tools.errors import MissingInput, SettingError
 from momo_tools.io.noise_cache import NoiseRecord, Provenance, read_noise_cache
+from momo_tools.model.checkpoint import load_model
 from momo_tools.model.motion_model import ASSETS, MotionModel
 from momo_tools.model.text_encoders import PromptEncoder, build_prompt_encoder
 
@@ -44,9 +44,9 @@ def pick_device(name: str) -> torch.device:
             return torch.device("mps")
         return torch.device("cpu")
     if name == "cuda" and not torch.cuda.is_available():
-        raise ValueError("--device cuda: no CUDA device is available")
+        raise SettingError("device", name, "no CUDA device is available")
     if name not in ("cpu", "cuda", "mps"):
-        raise ValueError(f"--device must be cpu, cuda, mps or auto, not {name!r}")
+        raise SettingError("device", name, "must be cpu, cuda, mps or auto")
     return _local_cuda() if name == "cuda" else torch.device(name)
 
 
@@ -59,10 +59,10 @@ def open_runtime(model_path: Path | None = None, text_features: Path | None = No
     """Load `model_path` (default: the bundled model) with the text encoder it needs, on `device`."""
     if model_path is None:
         if not (DEFAULT_MODEL / "model.json").is_file():
-            raise InputError(DEFAULT_MODEL, "no bundled default model in this installation: give --model")
+            raise MissingInput("no bundled default model in this installation", needs="model")
         model_path = DEFAULT_MODEL
     if dtype not in DTYPES:
-        raise ValueError(f"--dtype must be one of {', '.join(DTYPES)}, not {dtype!r}")
+        raise SettingError("dtype", dtype, f"must be one of {', '.join(DTYPES)}")
     model = load_model(model_path)
     target = pick_device(device)
     model.denoiser.to(target)

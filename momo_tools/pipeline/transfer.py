@@ -9,7 +9,7 @@ or its other seeds (`followers_per_prompt`, generated members).
 from __future__ import annotations
 
 import json
-import sys
+import logging
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -18,16 +18,22 @@ import numpy as np
 import torch
 
 from momo_tools import __version__
-from momo_tools.errors import InputError
-from momo_tools.pipeline.inversion import InversionRequest, cached_inversions
+from momo_tools.errors import InputError, SettingError
 from momo_tools.io.atomic import save_npy, save_text
 from momo_tools.io.captions import sidecar_path
 from momo_tools.io.motion_files import read_motion
 from momo_tools.io.motion_in import LoadOptions
-from momo_tools.io.outputs import check_writable, refuse_duplicates, refuse_inputs_as_outputs
+from momo_tools.io.outputs import (
+    check_writable,
+    refuse_duplicates,
+    refuse_inputs_as_outputs,
+)
+from momo_tools.pipeline.inversion import InversionRequest, cached_inversions
 from momo_tools.pipeline.runtime import Runtime
 from momo_tools.transfer.momo import Member, TransferBatch, sample
 from momo_tools.transfer.window import TransferWindow
+
+log = logging.getLogger(__name__)
 
 PROMPT_PREFIX = "prompt:"
 
@@ -85,7 +91,7 @@ class ResolvedMember:
 class JobResult:
     job: TransferJob
     written: tuple[Path, ...]
-    error: str | None = None
+    error: InputError | None = None
 
 
 def written_paths(path: Path, bvh: bool = False, gif: bool = False) -> list[Path]:
@@ -105,7 +111,7 @@ def check_outputs(jobs: Sequence[TransferJob], *, bvh: bool = False, gif: bool =
     refuse_duplicates(outputs, "transfer output")
     for path in outputs:
         if within is not None and not path.resolve().is_relative_to(within.resolve()):
-            raise InputError(path, f"lies outside the manifest's folder {within}: give --outputs-anywhere to allow it")
+            raise InputError(path, f"lies outside the manifest's folder {within}", needs="outputs_anywhere")
         check_writable(path)
 
 
@@ -124,18 +130,16 @@ def share_of(jobs: Sequence[TransferJob], rank: int, world: int) -> list[Transfe
     return shares[rank]
 
 
-def run_transfer_jobs(runtime: Runtime, jobs: Sequence[TransferJob], settings: TransferSettings,
-                      log=None) -> list[JobResult]:
+def run_transfer_jobs(runtime: Runtime, jobs: Sequence[TransferJob], settings: TransferSettings) -> list[JobResult]:
     """Resolve every member once, then run the jobs in batches of at most `batch_rows` rows; failed jobs are skipped."""
-    log = log or sys.stderr
-    members, failures = _resolve_members(runtime, jobs, settings, log)
+    members, failures = _resolve_members(runtime, jobs, settings)
     results = [JobResult(job, (), failures[index]) for index, job in enumerate(jobs) if index in failures]
     runnable = [job for index, job in enumerate(jobs) if index not in failures]
     for batch in _batches(runnable, settings, members):
         written = _run_batch(runtime, batch, members, settings)
         for job in batch:
             results.append(JobResult(job, written[job]))
-            print(f"momo transfer: wrote {', '.join(map(str, written[job]))}", file=log)
+            log.info("wrote %s", ", ".join(map(str, written[job])))
     return results
 
 
@@ -146,10 +150,10 @@ def _group(spec: MemberSpec, settings: TransferSettings, members: dict) -> list[
     return [(spec, -1)] + [(spec, k) for k in range(len(members[spec].bent))]
 
 
-def _resolve_members(runtime: Runtime, jobs: Sequence[TransferJob], settings: TransferSettings, log,
-                     ) -> tuple[dict[MemberSpec, ResolvedMember], dict[int, str]]:
+def _resolve_members(runtime: Runtime, jobs: Sequence[TransferJob], settings: TransferSettings,
+                     ) -> tuple[dict[MemberSpec, ResolvedMember], dict[int, InputError]]:
     members: dict[MemberSpec, ResolvedMember] = {}
-    failures: dict[int, str] = {}
+    failures: dict[int, InputError] = {}
     motions: dict[MemberSpec, InversionRequest] = {}
     # A motion that follows in any job gets its bent copies, even where another job has it lead.
     following = {spec for job in jobs for spec in job.followers}
@@ -170,17 +174,16 @@ def _resolve_members(runtime: Runtime, jobs: Sequence[TransferJob], settings: Tr
                         motion = read_motion(one.source, settings.reading)
                         caption = one.prompt or motion.caption
                         if caption is None:
-                            option = "--follower-prompt" if is_follower else "--leader-prompt"
-                            raise InputError(one.source, f"no prompt: give {option} TEXT (follower_prompt / "
-                                                         "leader_prompt in a manifest) or a caption sidecar "
-                                                         f"{sidecar_path(Path(one.source)).name} beside it")
+                            raise InputError(one.source, "no prompt (no caption sidecar "
+                                                         f"{sidecar_path(Path(one.source)).name} beside it)",
+                                             needs="follower_prompt" if is_follower else "leader_prompt")
                         motions[one] = InversionRequest(motion, caption, settings.rotations if is_follower else ())
                 except InputError as error:
-                    failures[index] = str(error)
-                    print(f"momo transfer: skipped a job: {error}", file=log)
+                    failures[index] = error
+                    log.warning("skipped a job: %s", error)
     if motions:
         specs = list(motions)
-        records = cached_inversions(runtime, [motions[s] for s in specs], settings.cache_dir, log=log)
+        records = cached_inversions(runtime, [motions[s] for s in specs], settings.cache_dir)
         for spec, record in zip(specs, records):
             members[spec] = ResolvedMember(torch.from_numpy(record.noise), record.prompt, record.length, True,
                                    {"source": spec.source, "kind": "inverted", "prompt": record.prompt,
@@ -205,7 +208,7 @@ def _from_cache(runtime: Runtime, spec: MemberSpec, rotations: tuple[float, ...]
     inverted = record.kind == "inverted"
     bent = [torch.from_numpy(c.noise) for c in record.rotations] if rotations else []
     if rotations and not record.rotations:
-        raise InputError(spec.source, "has no bent copies: invert it with --rotations to use --rotations here")
+        raise InputError(spec.source, "has no bent copies", needs="rotations")
     return ResolvedMember(torch.from_numpy(record.noise), record.prompt, record.length, inverted,
                   {"source": spec.source, "kind": record.kind, "prompt": record.prompt, "source_hash": record.source_hash},
                   bent)
@@ -343,3 +346,89 @@ def _sidecar(runtime: Runtime, job: TransferJob, follower: MemberSpec, members: 
         "frames": members[job.leader].length,
         "fps": 20,
     }
+
+
+def single_job(leader: str, followers: Sequence[str], out: Path, seed: int = 0, frames: int = 120,
+               leader_prompt: str | None = None, follower_prompts: Sequence[str] | None = None,
+               prompt: str | None = None) -> TransferJob:
+    """The job of one leader and its followers: one follower writes `out` (a .npy), several write
+    `out/NN_<follower>.npy`. `follower_prompts` has one prompt for all followers or one each."""
+    prompts = list(follower_prompts or [])
+    if len(prompts) not in (0, 1, len(followers)):
+        raise SettingError("follower_prompt", len(prompts), f"prompts for {len(followers)} followers: give one for "
+                                                            "all or one per follower")
+    prompts = prompts * len(followers) if len(prompts) == 1 else prompts or [None] * len(followers)
+    specs = tuple(MemberSpec(f, seed, frames, prompt=p) for f, p in zip(followers, prompts))
+    if len(specs) == 1:
+        if out.suffix != ".npy":
+            raise SettingError("out", str(out), "one follower writes a .npy")
+        outputs = (out,)
+    else:
+        outputs = tuple(out / f"{i:02d}_{_member_name(f)}.npy" for i, f in enumerate(followers))
+    return TransferJob(MemberSpec(leader, seed, frames, prompt=leader_prompt), specs, outputs, prompt)
+
+
+def _member_name(text: str) -> str:
+    if text.startswith("prompt:"):
+        return "prompt"
+    return Path(text).name.split(".")[0]
+
+
+def read_manifest(path: Path, frames: int, seed: int):
+    """The jobs of a manifest (JSON lines); member and output paths are relative to the manifest's folder."""
+    jobs = []
+    base = path.parent
+    try:
+        lines = path.read_text().splitlines()
+    except (OSError, UnicodeDecodeError) as error:
+        raise InputError(path, f"unreadable ({error})") from None
+
+    def resolve(text: str) -> str:
+        return text if text.startswith("prompt:") or Path(text).is_absolute() else str(base / text)
+
+    for number, line in enumerate(lines, 1):
+        if not line.strip():
+            continue
+        where = f"line {number}"
+        try:
+            entry = json.loads(line)
+        except json.JSONDecodeError as error:
+            raise InputError(path, f"{where}: not JSON ({error.msg})") from None
+        if not isinstance(entry, dict):
+            raise InputError(path, f"{where}: a job is a JSON object {{leader, follower, out}}")
+        missing = [key for key in ("leader", "follower", "out") if key not in entry]
+        if missing:
+            raise InputError(path, f"{where}: no {', '.join(missing)}")
+        followers = _strings(entry["follower"], path, where, "follower")
+        outs = _strings(entry["out"], path, where, "out")
+        leader = _strings(entry["leader"], path, where, "leader")
+        if len(leader) != 1:
+            raise InputError(path, f"{where}: one leader per job")
+        if len(outs) != len(followers):
+            raise InputError(path, f"{where}: {len(followers)} follower(s) but {len(outs)} out path(s)")
+        for out in outs:
+            if not out.endswith(".npy"):
+                raise InputError(path, f"{where}: out {out!r} must end in .npy")
+        seed_value = entry.get("seed", seed)
+        if isinstance(seed_value, bool) or not isinstance(seed_value, int):
+            raise InputError(path, f"{where}: seed must be an integer, not {seed_value!r}")
+        prompts = {}
+        for key in ("prompt", "leader_prompt", "follower_prompt"):
+            value = entry.get(key)
+            if value is not None and not (isinstance(value, str) and value.strip()):
+                raise InputError(path, f"{where}: {key} must be a non-empty string, not {value!r}")
+            prompts[key] = value
+        jobs.append(TransferJob(
+            MemberSpec(resolve(leader[0]), seed_value, frames, prompt=prompts["leader_prompt"]),
+            tuple(MemberSpec(resolve(f), seed_value, frames, prompt=prompts["follower_prompt"]) for f in followers),
+            tuple(Path(resolve(o)) for o in outs), prompts["prompt"]))
+    if not jobs:
+        raise InputError(path, "holds no job (one JSON object per line: {leader, follower, out})")
+    return jobs
+
+
+def _strings(value, path: Path, where: str, key: str) -> list[str]:
+    values = value if isinstance(value, list) else [value]
+    if not values or not all(isinstance(v, str) and v.strip() for v in values):
+        raise InputError(path, f"{where}: {key} must be a path or prompt:TEXT (or a list of them), not {value!r}")
+    return values

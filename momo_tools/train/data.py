@@ -7,7 +7,7 @@ uninterrupted one would, with no data-loader state to save.
 
 from __future__ import annotations
 
-import sys
+import logging
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -15,6 +15,8 @@ import numpy as np
 
 from momo_tools.io.captions import read_captions
 from momo_tools.model.motion_model import Normaliser
+
+log = logging.getLogger(__name__)
 
 FEATURES = 263
 # HumanML3D averages the standard deviation within these groups: root yaw velocity, root xz velocity, root height,
@@ -54,7 +56,7 @@ def load_training_folder(folder: str | Path, min_frames: int = 16) -> list[Clip]
         if problem is None and not captions:
             problem = f"no caption in {caption_path}"
         if problem is not None:
-            print(f"momo train: skipped {path}: {problem}", file=sys.stderr)
+            log.warning("skipped %s: %s", path, problem)
             continue
         clips.append(Clip(path.stem, features.astype(np.float32), captions))
     if not clips:

@@ -13,9 +13,9 @@ from __future__ import annotations
 
 import copy
 import json
+import logging
 import math
 import os
-import sys
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
@@ -26,15 +26,22 @@ import torch
 import torch.distributed as dist
 from torch import Tensor
 
-from momo_tools.model.schedule import make_schedule
 from momo_tools.io.atomic import save_text, write_atomically
 from momo_tools.model.checkpoint import load_own_model, save_own_model
 from momo_tools.model.config import DenoiserConfig
 from momo_tools.model.denoiser import Denoiser
 from momo_tools.model.motion_model import MotionModel, Normaliser, TextEncoderSpec
+from momo_tools.model.schedule import make_schedule
 from momo_tools.model.text_encoders import PromptEncoder
 from momo_tools.model.text_features import TextFeatures
-from momo_tools.train.data import Clip, draw_batch, load_training_folder, normaliser_from_clips
+from momo_tools.train.data import (
+    Clip,
+    draw_batch,
+    load_training_folder,
+    normaliser_from_clips,
+)
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -123,8 +130,8 @@ def train(data_dir: str | Path, run_dir: str | Path, model: DenoiserConfig, sett
         network = torch.nn.parallel.DistributedDataParallel(denoiser, device_ids=ids)
     encoder = make_encoder()
     if rank == 0:
-        print(f"momo train: {len(clips)} clips, {sum(p.numel() for p in denoiser.parameters()) / 1e6:.2f} M parameters, "
-              f"steps {step} -> {settings.steps}, {world} process(es) on {device}", file=sys.stderr)
+        log.info("%d clips, %.2f M parameters, steps %d -> %d, %d process(es) on %s", len(clips),
+                 sum(p.numel() for p in denoiser.parameters()) / 1e6, step, settings.steps, world, device)
     started, losses = time.perf_counter(), []
     denoiser.train()
     while step < settings.steps:
@@ -148,8 +155,8 @@ def train(data_dir: str | Path, run_dir: str | Path, model: DenoiserConfig, sett
     summary = TrainSummary(step, losses[0] if losses else math.nan, float(np.mean(losses[-20:])) if losses else math.nan,
                            seconds, losses, denoiser)
     if rank == 0 and losses:
-        print(f"momo train: {len(losses)} steps in {seconds:.0f} s ({seconds / len(losses):.2f} s/step), "
-              f"loss {summary.first_loss:.4f} -> {summary.last_loss:.4f}; model in {run_dir / 'model'}", file=sys.stderr)
+        log.info("%d steps in %.0f s (%.2f s/step), loss %.4f -> %.4f; model in %s", len(losses), seconds,
+                 seconds / len(losses), summary.first_loss, summary.last_loss, run_dir / "model")
     return summary
 
 
@@ -237,7 +244,7 @@ def _log(path: Path, step: int, loss: float, optimiser: torch.optim.Optimizer, s
         if new:
             handle.write("step,loss,lr,seconds\n")
         handle.write(f"{step},{loss:.6f},{optimiser.param_groups[0]['lr']:.3g},{time.perf_counter() - started:.1f}\n")
-    print(f"momo train: step {step} loss {loss:.4f}", file=sys.stderr, flush=True)
+    log.info("step %d loss %.4f", step, loss)
 
 
 def _truncate_log(path: Path, step: int) -> None:
