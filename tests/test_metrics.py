@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from momo_tools.eval import metrics
+from momo_tools.motion.features import POSITIONS, ROTATIONS
 
 
 def test_metrics_on_a_real_clip(humanml3d_ref) -> None:
@@ -12,8 +13,8 @@ def test_metrics_on_a_real_clip(humanml3d_ref) -> None:
     assert metrics.leader_contact_similarity(walk, walk) == 1.0
     assert metrics.reconstruction_error_cm(walk, walk) == (0.0, 0.0)
     first, second = walk[:80], walk[80:160]
-    assert metrics.follower_similarity(first, second, first, metrics.ROTATIONS) == 1.0
-    assert metrics.follower_similarity(second, second, first, metrics.LOCATIONS) == 0.0
+    assert metrics.follower_similarity(first, second, first, ROTATIONS) == 1.0
+    assert metrics.follower_similarity(second, second, first, POSITIONS) == 0.0
     assert 0.1 < metrics.foot_skating_ratio(walk) < 0.35, "feet landing and lifting: about a fifth of real walk frames"
     assert metrics.floor_penetration(walk) < 0.02
     noisy = walk.copy()
@@ -26,7 +27,7 @@ def test_nearest_neighbour_baseline_copies_follower_frames(humanml3d_ref) -> Non
     out = metrics.nearest_neighbour_baseline(walk[:50], walk[50:120])
     assert out.shape == (50, 263)
     assert all(any(np.array_equal(row[4:], f[4:]) for f in walk[50:120]) for row in out)
-    assert metrics.follower_similarity(out, walk[:50], walk[50:120], metrics.LOCATIONS) == 1.0
+    assert metrics.follower_similarity(out, walk[:50], walk[50:120], POSITIONS) == 1.0
 
 
 def test_leader_trajectory_distance_grows_with_turning() -> None:

@@ -23,12 +23,6 @@ def _default_rates() -> str:
 DEFAULT_RATES_TEXT = _default_rates()  # --rates: the bent copies' turning rates, degrees per second
 
 
-def frames_of(seconds: float) -> int:
-    """20 fps frames of a generated motion `seconds` long (at least 2)."""
-    from momo_tools.io.motion_in import TARGET_FPS
-
-    return max(2, round(seconds * TARGET_FPS))
-
 # How motion files are read (convert, export, render, invert, transfer): one definition, so every command that reads
 # a BVH or AMASS file takes the options its error messages point to.
 JointMapOption = Annotated[Optional[Path], typer.Option(

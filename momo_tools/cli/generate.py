@@ -16,10 +16,10 @@ from momo_tools.cli.common import (
     DtypeOption,
     ModelOption,
     TextFeaturesOption,
-    frames_of,
     open_runtime_from,
     reported,
 )
+from momo_tools.motion.features import frames_of
 
 
 def generate(

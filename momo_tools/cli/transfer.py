@@ -29,13 +29,13 @@ from momo_tools.cli.common import (
     TrustPickleOption,
     UpOption,
     cache_folder,
-    frames_of,
     open_runtime_from,
     positive_count,
     reading_options,
     reported,
 )
 from momo_tools.cli.invert import parse_rates
+from momo_tools.motion.features import frames_of
 
 
 def parse_range(text: str, option: str) -> tuple[int, int]:

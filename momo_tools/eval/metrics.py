@@ -9,11 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from momo_tools.motion.features import CONTACTS, FOOT_JOINTS, FPS, POSITIONS
 from momo_tools.motion.humanml3d import recover_from_ric
-
-FPS = 20.0
-FOOT_JOINTS = (7, 8, 10, 11)
-ROTATIONS, LOCATIONS, CONTACTS = slice(67, 193), slice(4, 67), slice(259, 263)
 
 
 def leader_contact_similarity(output: np.ndarray, leader: np.ndarray) -> float:
@@ -80,7 +77,7 @@ def reconstruction_error_cm(reconstructed: np.ndarray, original: np.ndarray) -> 
 
 def nearest_neighbour_baseline(leader: np.ndarray, follower: np.ndarray) -> np.ndarray:
     """Each leader frame replaced by the follower frame nearest in root-relative positions (the root channels kept)."""
-    distance = np.linalg.norm(leader[:, None, LOCATIONS] - follower[None, :, LOCATIONS], axis=-1)
+    distance = np.linalg.norm(leader[:, None, POSITIONS] - follower[None, :, POSITIONS], axis=-1)
     out = follower[distance.argmin(axis=1)].copy()
     out[:, :4] = leader[:, :4]
     return out

@@ -25,11 +25,13 @@ from torch import Tensor, nn
 
 from momo_tools.errors import InputError
 from momo_tools.io.word_vectors import WordVectors
+from momo_tools.motion.features import (
+    POSE,  # the evaluator reads all but the four foot contacts
+)
 
 UNIT_LENGTH = 4
 MAX_MOTION_FRAMES = 196
 MAX_TEXT_TOKENS = 20
-POSE_FEATURES = 259  # of the 263: the four foot contacts are not read
 POS = ("VERB", "NOUN", "DET", "ADP", "NUM", "AUX", "PRON", "ADJ", "ADV", "Loc_VIP", "Body_VIP", "Obj_VIP", "Act_VIP",
        "Desc_VIP", "OTHER")
 # Words whose POS slot is their list's, whatever their tag; looked up in this order.
@@ -114,7 +116,7 @@ class T2MEvaluator:
     @torch.no_grad()
     def motion_embeddings(self, motions: Tensor, lengths: Sequence[int]) -> Tensor:
         """[B, 196, 263] evaluator-normalised, zero-padded motions and their lengths (multiples of 4) -> [B, 512]."""
-        movements = self.movement(motions[..., :POSE_FEATURES].float())
+        movements = self.movement(motions[..., POSE].float())
         return self.motion(movements, torch.as_tensor(lengths) // UNIT_LENGTH)
 
 

@@ -12,8 +12,7 @@ from momo_tools.io.arrays import load_npy
 from momo_tools.io.captions import first_caption
 from momo_tools.io.motion_in import MAX_METRES, MIN_ROWS, LoadOptions, convert_file
 from momo_tools.io.noise_cache import content_hash
-
-FEATURES = 263
+from momo_tools.motion.features import FEATURE_DIM
 
 
 @dataclass(frozen=True)
@@ -27,11 +26,11 @@ class MotionFile:
 def features_or_joints(path: Path) -> tuple[str, np.ndarray]:
     """("features", [T, 263]) or ("joints", [T, 22, 3]) from a `.npy`, refusing any other shape."""
     array = load_npy(path)
-    if array.ndim == 2 and array.shape[1] == FEATURES:
+    if array.ndim == 2 and array.shape[1] == FEATURE_DIM:
         return "features", array
     if array.ndim == 3 and array.shape[1:] == (22, 3):
         return "joints", array
-    raise InputError(path, f"shape {array.shape} is neither features (T, {FEATURES}) nor joints (T, 22, 3)")
+    raise InputError(path, f"shape {array.shape} is neither features (T, {FEATURE_DIM}) nor joints (T, 22, 3)")
 
 
 def read_motion(path: str | Path, options: LoadOptions | None = None) -> MotionFile:

@@ -11,6 +11,7 @@ from momo_tools.errors import InputError
 from momo_tools.io.arrays import load_npy
 from momo_tools.io.bvh import read_bvh, world_positions
 from momo_tools.motion.cleanup import leading_glitch_frames
+from momo_tools.motion.features import FEATURE_DIM, FPS
 from momo_tools.motion.humanml3d import CodecError, joints_to_features
 from momo_tools.motion.joint_map import (
     apply_joint_map,
@@ -20,7 +21,6 @@ from momo_tools.motion.joint_map import (
 from momo_tools.motion.resample import resample_linear
 from momo_tools.motion.units import detect_unit
 
-TARGET_FPS = 20.0
 MAX_METRES = 1e5  # farther from the origin than any capture volume: a broken file or a wrong --scale
 MIN_ROWS = 2  # feature rows (= 20 fps frames - 1) every command needs: invert and transfer refuse fewer
 BVH_SUFFIXES = (".bvh", ".bvh.gz")
@@ -128,14 +128,14 @@ def _finish(path: Path, joints: np.ndarray, fps: float, options: LoadOptions, no
         if dropped:
             joints = joints[dropped:]
             notes.append(f"dropped {dropped} leading frame(s): reference pose or a jump into the clip")
-    if len(joints) < 2 or (len(joints) - 1) / fps < MIN_ROWS / TARGET_FPS - 1e-9:
+    if len(joints) < 2 or (len(joints) - 1) / fps < MIN_ROWS / FPS - 1e-9:
         raise InputError(
             path,
             f"too short: {len(joints)} frame(s) at {fps:g} fps = {max(len(joints) - 1, 0) / fps:.3f} s; "
-            f"a motion needs at least {MIN_ROWS + 1} frames at 20 fps ({MIN_ROWS / TARGET_FPS:.2f} s)",
+            f"a motion needs at least {MIN_ROWS + 1} frames at 20 fps ({MIN_ROWS / FPS:.2f} s)",
         )
-    joints = resample_linear(joints, fps, TARGET_FPS)
-    if abs(fps - TARGET_FPS) > 1e-9:
+    joints = resample_linear(joints, fps, FPS)
+    if abs(fps - FPS) > 1e-9:
         notes.append(f"resampled {fps:g} -> 20 fps")
     if not np.all(np.isfinite(joints)) or np.abs(joints).max() > MAX_METRES:
         raise InputError(path, f"the motion holds NaN, inf or positions beyond {MAX_METRES:g} m")
@@ -157,11 +157,11 @@ def load_bvh(path: Path, options: LoadOptions) -> LoadedMotion:
 def load_joints_file(path: Path, options: LoadOptions) -> LoadedMotion:
     joints = load_npy(path)
     if joints.ndim != 3 or joints.shape[1:] != (22, 3):
-        hint = " (that is a features file, already converted)" if joints.ndim == 2 and joints.shape[1] == 263 else ""
+        hint = " (that is a features file, already converted)" if joints.ndim == 2 and joints.shape[1] == FEATURE_DIM else ""
         raise InputError(path, f"expected joints of shape (T, 22, 3) in SMPL order, got {joints.shape}{hint}")
     if not np.all(np.isfinite(joints)):
         raise InputError(path, "the joints contain NaN or inf")
-    fps = options.fps or TARGET_FPS
+    fps = options.fps or FPS
     scaled = replace(options, scale=options.scale or 1.0, up=options.up or "y")
     notes = [f"joints: {len(joints)} frames at {fps:g} fps"]
     return _finish(path, joints.astype(np.float64), fps, scaled, notes, drop_glitches=False)

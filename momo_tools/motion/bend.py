@@ -16,7 +16,8 @@ from __future__ import annotations
 
 import numpy as np
 
-FPS = 20.0
+from momo_tools.motion.features import FPS
+
 DEFAULT_RATES = (-45.0, -22.5, 22.5, 45.0)  # with the original (0) these are the --rotations defaults
 
 

@@ -13,30 +13,35 @@ from __future__ import annotations
 
 import numpy as np
 
+from momo_tools.motion.features import Joint as J
 from momo_tools.motion.skeleton import Skeleton, humanml3d_skeleton
 
 # joint -> (child that gives the bone direction, how the second direction is found)
-PELVIS, SPINE1, SPINE2, SPINE3, NECK = 0, 3, 6, 9, 12
-L_HIP, R_HIP, L_KNEE, R_KNEE, L_ANKLE, R_ANKLE, L_FOOT, R_FOOT = 1, 2, 4, 5, 7, 8, 10, 11
-L_COLLAR, R_COLLAR, L_SHOULDER, R_SHOULDER, L_ELBOW, R_ELBOW, L_WRIST, R_WRIST = 13, 14, 16, 17, 18, 19, 20, 21
-BONE_CHILD = {PELVIS: SPINE1, SPINE1: SPINE2, SPINE2: SPINE3, SPINE3: NECK, NECK: 15,
-              L_HIP: L_KNEE, R_HIP: R_KNEE, L_KNEE: L_ANKLE, R_KNEE: R_ANKLE, L_ANKLE: L_FOOT, R_ANKLE: R_FOOT,
-              L_COLLAR: L_SHOULDER, R_COLLAR: R_SHOULDER, L_SHOULDER: L_ELBOW, R_SHOULDER: R_ELBOW,
-              L_ELBOW: L_WRIST, R_ELBOW: R_WRIST}
-HINGES = {L_SHOULDER: (L_SHOULDER, L_ELBOW, L_WRIST), L_ELBOW: (L_SHOULDER, L_ELBOW, L_WRIST),
-          R_SHOULDER: (R_SHOULDER, R_ELBOW, R_WRIST), R_ELBOW: (R_SHOULDER, R_ELBOW, R_WRIST),
-          L_HIP: (L_HIP, L_KNEE, L_ANKLE), L_KNEE: (L_HIP, L_KNEE, L_ANKLE),
-          R_HIP: (R_HIP, R_KNEE, R_ANKLE), R_KNEE: (R_HIP, R_KNEE, R_ANKLE)}
+BONE_CHILD = {J.PELVIS: J.SPINE1, J.SPINE1: J.SPINE2, J.SPINE2: J.SPINE3, J.SPINE3: J.NECK, J.NECK: J.HEAD,
+              J.LEFT_HIP: J.LEFT_KNEE, J.RIGHT_HIP: J.RIGHT_KNEE,
+              J.LEFT_KNEE: J.LEFT_ANKLE, J.RIGHT_KNEE: J.RIGHT_ANKLE,
+              J.LEFT_ANKLE: J.LEFT_FOOT, J.RIGHT_ANKLE: J.RIGHT_FOOT,
+              J.LEFT_COLLAR: J.LEFT_SHOULDER, J.RIGHT_COLLAR: J.RIGHT_SHOULDER,
+              J.LEFT_SHOULDER: J.LEFT_ELBOW, J.RIGHT_SHOULDER: J.RIGHT_ELBOW,
+              J.LEFT_ELBOW: J.LEFT_WRIST, J.RIGHT_ELBOW: J.RIGHT_WRIST}
+_LEFT_ARM = (J.LEFT_SHOULDER, J.LEFT_ELBOW, J.LEFT_WRIST)
+_RIGHT_ARM = (J.RIGHT_SHOULDER, J.RIGHT_ELBOW, J.RIGHT_WRIST)
+_LEFT_LEG = (J.LEFT_HIP, J.LEFT_KNEE, J.LEFT_ANKLE)
+_RIGHT_LEG = (J.RIGHT_HIP, J.RIGHT_KNEE, J.RIGHT_ANKLE)
+HINGES = {J.LEFT_SHOULDER: _LEFT_ARM, J.LEFT_ELBOW: _LEFT_ARM, J.RIGHT_SHOULDER: _RIGHT_ARM, J.RIGHT_ELBOW: _RIGHT_ARM,
+          J.LEFT_HIP: _LEFT_LEG, J.LEFT_KNEE: _LEFT_LEG, J.RIGHT_HIP: _RIGHT_LEG, J.RIGHT_KNEE: _RIGHT_LEG}
 # The BVH rest pose is a T-pose (Y up, facing +Z, the body's left at +X): each joint's bone direction and the
 # direction that fixes its twist there. Elbows bend forward and knees backward about these hinge axes.
-REST_BONE = {PELVIS: (0, 1, 0), SPINE1: (0, 1, 0), SPINE2: (0, 1, 0), SPINE3: (0, 1, 0), NECK: (0, 1, 0),
-             L_HIP: (0, -1, 0), R_HIP: (0, -1, 0), L_KNEE: (0, -1, 0), R_KNEE: (0, -1, 0),
-             L_ANKLE: (0, 0, 1), R_ANKLE: (0, 0, 1), L_COLLAR: (1, 0, 0), R_COLLAR: (-1, 0, 0),
-             L_SHOULDER: (1, 0, 0), R_SHOULDER: (-1, 0, 0), L_ELBOW: (1, 0, 0), R_ELBOW: (-1, 0, 0)}
-REST_SECOND = {PELVIS: (1, 0, 0), SPINE1: (1, 0, 0), SPINE2: (1, 0, 0), SPINE3: (1, 0, 0), NECK: (1, 0, 0),
-               L_HIP: (1, 0, 0), R_HIP: (1, 0, 0), L_KNEE: (1, 0, 0), R_KNEE: (1, 0, 0),
-               L_ANKLE: (1, 0, 0), R_ANKLE: (1, 0, 0), L_COLLAR: (0, 0, 1), R_COLLAR: (0, 0, 1),
-               L_SHOULDER: (0, -1, 0), R_SHOULDER: (0, 1, 0), L_ELBOW: (0, -1, 0), R_ELBOW: (0, 1, 0)}
+REST_BONE = {J.PELVIS: (0, 1, 0), J.SPINE1: (0, 1, 0), J.SPINE2: (0, 1, 0), J.SPINE3: (0, 1, 0), J.NECK: (0, 1, 0),
+             J.LEFT_HIP: (0, -1, 0), J.RIGHT_HIP: (0, -1, 0), J.LEFT_KNEE: (0, -1, 0), J.RIGHT_KNEE: (0, -1, 0),
+             J.LEFT_ANKLE: (0, 0, 1), J.RIGHT_ANKLE: (0, 0, 1), J.LEFT_COLLAR: (1, 0, 0), J.RIGHT_COLLAR: (-1, 0, 0),
+             J.LEFT_SHOULDER: (1, 0, 0), J.RIGHT_SHOULDER: (-1, 0, 0), J.LEFT_ELBOW: (1, 0, 0),
+             J.RIGHT_ELBOW: (-1, 0, 0)}
+REST_SECOND = {J.PELVIS: (1, 0, 0), J.SPINE1: (1, 0, 0), J.SPINE2: (1, 0, 0), J.SPINE3: (1, 0, 0), J.NECK: (1, 0, 0),
+               J.LEFT_HIP: (1, 0, 0), J.RIGHT_HIP: (1, 0, 0), J.LEFT_KNEE: (1, 0, 0), J.RIGHT_KNEE: (1, 0, 0),
+               J.LEFT_ANKLE: (1, 0, 0), J.RIGHT_ANKLE: (1, 0, 0), J.LEFT_COLLAR: (0, 0, 1), J.RIGHT_COLLAR: (0, 0, 1),
+               J.LEFT_SHOULDER: (0, -1, 0), J.RIGHT_SHOULDER: (0, 1, 0), J.LEFT_ELBOW: (0, -1, 0),
+               J.RIGHT_ELBOW: (0, 1, 0)}
 STRAIGHT = np.sin(np.deg2rad(15.0))  # below this bend the hinge axis blends into the parent's
 
 
@@ -60,13 +65,14 @@ def _across(joints: np.ndarray, left: int, right: int, parent: int) -> np.ndarra
 
 def _second_direction(joint: int, joints: np.ndarray, parent_axis: np.ndarray) -> np.ndarray:
     """The twist-defining direction of `joint` in poses `joints` [F, 22, 3]; `parent_axis` is the fallback."""
-    if joint == PELVIS:
-        return _across(joints, L_HIP, R_HIP, PELVIS)
-    if joint in (SPINE3, NECK):
-        return _across(joints, L_COLLAR, R_COLLAR, SPINE3)
-    if joint in (SPINE1, SPINE2):
-        weight = 1 / 3 if joint == SPINE1 else 2 / 3
-        return (1 - weight) * _across(joints, L_HIP, R_HIP, PELVIS) + weight * _across(joints, L_COLLAR, R_COLLAR, SPINE3)
+    if joint == J.PELVIS:
+        return _across(joints, J.LEFT_HIP, J.RIGHT_HIP, J.PELVIS)
+    if joint in (J.SPINE3, J.NECK):
+        return _across(joints, J.LEFT_COLLAR, J.RIGHT_COLLAR, J.SPINE3)
+    if joint in (J.SPINE1, J.SPINE2):
+        weight = 1 / 3 if joint == J.SPINE1 else 2 / 3
+        return (1 - weight) * _across(joints, J.LEFT_HIP, J.RIGHT_HIP,
+        J.PELVIS) + weight * _across(joints, J.LEFT_COLLAR, J.RIGHT_COLLAR, J.SPINE3)
     if joint in HINGES:
         return _hinge_axes(joints, *HINGES[joint], parent_axis[0] if parent_axis.ndim > 1 else parent_axis)
     return parent_axis
@@ -100,7 +106,7 @@ def joint_frames(joints: np.ndarray, skeleton: Skeleton | None = None) -> tuple[
         rest_frames[joint] = frame_from(rest_bone[None], rest_second[None])[0]
         bone = joints[:, BONE_CHILD[joint]] - joints[:, joint]
         fallback = parent_rotation @ rest_second
-        if joint in (L_SHOULDER, R_SHOULDER, L_HIP, R_HIP):
+        if joint in (J.LEFT_SHOULDER, J.RIGHT_SHOULDER, J.LEFT_HIP, J.RIGHT_HIP):
             local_bone = unit(np.einsum("fji,fj->fi", parent_rotation, bone))
             turned = swing(np.broadcast_to(rest_bone, local_bone.shape), local_bone) @ rest_second
             fallback = np.einsum("fij,fj->fi", parent_rotation, turned)
@@ -153,17 +159,3 @@ def local_rotations(global_rotation: np.ndarray, skeleton: Skeleton | None = Non
         if parent >= 0:
             local[:, joint] = np.swapaxes(global_rotation[:, parent], -1, -2) @ global_rotation[:, joint]
     return local
-
-
-def forward_kinematics(root: np.ndarray, local: np.ndarray, offsets: np.ndarray, parents: np.ndarray) -> np.ndarray:
-    """Positions [F, J, 3] from root positions [F, 3], local rotations [F, J, 3, 3] and rest offsets [J, 3]."""
-    frames, count = local.shape[:2]
-    world = np.zeros_like(local)
-    positions = np.zeros((frames, count, 3))
-    for joint, parent in enumerate(parents):
-        if parent < 0:
-            world[:, joint], positions[:, joint] = local[:, joint], root
-        else:
-            world[:, joint] = world[:, parent] @ local[:, joint]
-            positions[:, joint] = positions[:, parent] + world[:, parent] @ offsets[joint]
-    return positions

@@ -9,7 +9,10 @@ from __future__ import annotations
 
 import numpy as np
 
-FEET = ((1, 4, 7, 10), (2, 5, 8, 11))  # hip, knee, ankle, toe of the left and right leg
+from momo_tools.motion.features import Joint
+
+FEET = ((Joint.LEFT_HIP, Joint.LEFT_KNEE, Joint.LEFT_ANKLE, Joint.LEFT_FOOT),
+        (Joint.RIGHT_HIP, Joint.RIGHT_KNEE, Joint.RIGHT_ANKLE, Joint.RIGHT_FOOT))
 CONTACT_COLUMNS = {7: 0, 10: 1, 8: 2, 11: 3}  # joint -> column of the (left ankle, left toe, right ankle, right toe) contacts
 BLEND = 3  # frames to blend into and out of a lock
 

@@ -5,15 +5,7 @@ the quirks its numbers depend on; each is marked QUIRK where it lives. Written f
 `shared/notes/humanml3d-processing.md`, in vectorised float64 numpy (the published code rounds to float32 inside its
 quaternion helpers; the difference is ~1e-5). Output features are float32 as published.
 
-Feature layout of row t (frame t and the step t -> t+1):
-
-    0        root rotation velocity about Y (half angle, radians per frame)
-    1:3      root linear velocity (x, z) in the heading frame of frame t+1, m/frame
-    3        root height, m
-    4:67     root-relative positions of joints 1..21 in the heading frame (height not subtracted)
-    67:193   6-D rotations of joints 1..21 (first two matrix columns of HumanML3D's IK rotations)
-    193:259  velocities of joints 0..21 in the heading frame of frame t, m/frame
-    259:263  foot contacts: left ankle, left foot, right ankle, right foot (0/1)
+The feature layout (which channels hold what) is in `features.py`.
 """
 
 from __future__ import annotations
@@ -21,6 +13,14 @@ from __future__ import annotations
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
+from momo_tools.motion.features import (
+    FEATURE_DIM,
+    NUM_JOINTS,
+    POSITIONS,
+    ROTATIONS,
+    VELOCITIES,
+    Joint,
+)
 from momo_tools.motion.rotations import (
     cont6d_to_matrix,
     normalize,
@@ -34,14 +34,13 @@ from momo_tools.motion.rotations import (
 )
 from momo_tools.motion.skeleton import Skeleton, humanml3d_skeleton
 
-FEATURE_DIM = 263
-NUM_JOINTS = 22
 FOOT_THRESHOLD = 0.002  # squared per-frame displacement, m^2 (0.894 m/s at 20 fps)
 HEADING_SMOOTHING_SIGMA = 20.0
-FEET_LEFT = (7, 10)
-FEET_RIGHT = (8, 11)
-_HIP_R, _HIP_L, _SHOULDER_R, _SHOULDER_L = 2, 1, 17, 16
-_LEG_BONES = (5, 8)  # right knee and right ankle: the right thigh and shin set the root's scale
+FEET_LEFT = (Joint.LEFT_ANKLE, Joint.LEFT_FOOT)
+FEET_RIGHT = (Joint.RIGHT_ANKLE, Joint.RIGHT_FOOT)
+_HIP_R, _HIP_L = Joint.RIGHT_HIP, Joint.LEFT_HIP
+_SHOULDER_R, _SHOULDER_L = Joint.RIGHT_SHOULDER, Joint.LEFT_SHOULDER
+_LEG_BONES = (Joint.RIGHT_KNEE, Joint.RIGHT_ANKLE)  # the right thigh and shin set the root's scale
 
 _CHAIN_START_JOINTS = (1, 2, 3, 13, 14)
 _CHUNK_FRAMES = 2048  # frames encoded at a time: large batches of small arrays run faster when they fit the cache
@@ -244,7 +243,7 @@ def recover_root(features: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def recover_from_ric(features: np.ndarray) -> np.ndarray:
     """Joint positions (T, 22, 3) from the root-relative position channels (HumanML3D's `recover_from_ric`)."""
     heading, root = recover_root(features)
-    relative = features[:, 4:67].astype(np.float64).reshape(len(features), 21, 3)
+    relative = features[:, POSITIONS].astype(np.float64).reshape(len(features), 21, 3)
     joints = qrot(qinv(heading)[:, None], relative)
     joints[..., 0] += root[:, None, 0]
     joints[..., 2] += root[:, None, 2]
@@ -257,7 +256,7 @@ def recover_from_rot(features: np.ndarray) -> np.ndarray:
     heading, root = recover_root(features)
     local = np.empty((len(features), NUM_JOINTS, 3, 3))
     local[:, 0] = quat_to_matrix(heading)
-    local[:, 1:] = cont6d_to_matrix(features[:, 67:193].astype(np.float64).reshape(len(features), 21, 6))
+    local[:, 1:] = cont6d_to_matrix(features[:, ROTATIONS].astype(np.float64).reshape(len(features), 21, 6))
     joints = np.empty((len(features), NUM_JOINTS, 3))
     joints[:, 0] = root
     for chain in skeleton.kinematic_chains:
@@ -273,6 +272,6 @@ def recover_with_next_frame(features: np.ndarray) -> np.ndarray:
     velocities imply (T rows come from T + 1 joint frames, so this restores the clip the features were made from)."""
     heading, _ = recover_root(features)
     joints = recover_from_ric(features)
-    velocity = np.asarray(features[-1, 193:259], dtype=np.float64).reshape(NUM_JOINTS, 3)
+    velocity = np.asarray(features[-1, VELOCITIES], dtype=np.float64).reshape(NUM_JOINTS, 3)
     following = joints[-1] + qrot(qinv(heading[-1])[None], velocity)
     return np.concatenate([joints, following[None]])

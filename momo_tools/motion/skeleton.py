@@ -9,6 +9,8 @@ from importlib import resources
 
 import numpy as np
 
+from momo_tools.motion.features import Joint
+
 
 @dataclass(frozen=True)
 class Skeleton:
@@ -39,10 +41,6 @@ def humanml3d_skeleton() -> Skeleton:
     )
 
 
-SMPL_JOINTS: tuple[str, ...] = (
-    "pelvis", "left_hip", "right_hip", "spine1", "left_knee", "right_knee", "spine2", "left_ankle", "right_ankle",
-    "spine3", "left_foot", "right_foot", "neck", "left_collar", "right_collar", "head", "left_shoulder",
-    "right_shoulder", "left_elbow", "right_elbow", "left_wrist", "right_wrist",
-)
-LEFT_JOINTS = (1, 4, 7, 10, 13, 16, 18, 20)
-RIGHT_JOINTS = (2, 5, 8, 11, 14, 17, 19, 21)
+SMPL_JOINTS: tuple[str, ...] = tuple(joint.name.lower() for joint in Joint)  # "pelvis", "left_hip", ...
+LEFT_JOINTS = tuple(joint for joint in Joint if joint.name.startswith("LEFT_"))
+RIGHT_JOINTS = tuple(Joint[joint.name.replace("LEFT_", "RIGHT_")] for joint in LEFT_JOINTS)  # each left's twin

@@ -17,13 +17,13 @@ from momo_tools.io.bvh_write import BvhSkeleton, write_bvh
 from momo_tools.io.motion_files import features_or_joints
 from momo_tools.io.motion_in import MAX_METRES, MIN_ROWS, LoadOptions, convert_file
 from momo_tools.motion.body_ik import fitted_offsets, global_rotations, local_rotations
+from momo_tools.motion.features import CONTACTS, FPS, Joint
 from momo_tools.motion.humanml3d import recover_with_next_frame
 from momo_tools.motion.resample import resample_linear
 from momo_tools.motion.skeleton import SMPL_JOINTS, humanml3d_skeleton
 
-FPS = 20.0
-END_SITES = {15: (0.0, 0.12, 0.0), 20: (0.0, -0.08, 0.0), 21: (0.0, -0.08, 0.0), 10: (0.0, 0.0, 0.05),
-             11: (0.0, 0.0, 0.05)}
+END_SITES = {Joint.HEAD: (0.0, 0.12, 0.0), Joint.LEFT_WRIST: (0.0, -0.08, 0.0), Joint.RIGHT_WRIST: (0.0, -0.08, 0.0),
+             Joint.LEFT_FOOT: (0.0, 0.0, 0.05), Joint.RIGHT_FOOT: (0.0, 0.0, 0.05)}
 ORDERS = {"".join(p) for p in ("XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX")}
 # HumanML3D's skeleton keeps each bone's direction, not rigid bodies: the hips move against the pelvis and the collars
 # against spine3 as the torso twists. These joints carry position channels (their place in the parent's frame), so
@@ -62,7 +62,7 @@ def read_export_input(path: str | Path, options: LoadOptions | None = None) -> E
 
 def _from_features(array: np.ndarray) -> ExportedMotion:
     joints = recover_with_next_frame(array)
-    contacts = np.concatenate([array[:, 259:263], array[-1:, 259:263]]) > 0.5
+    contacts = np.concatenate([array[:, CONTACTS], array[-1:, CONTACTS]]) > 0.5
     return ExportedMotion(joints, contacts.astype(np.float64), FPS)
 
 

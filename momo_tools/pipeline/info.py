@@ -17,10 +17,10 @@ from momo_tools.errors import InputError
 from momo_tools.io.motion_in import (
     AMASS_SUFFIX,
     BVH_SUFFIXES,
-    TARGET_FPS,
     LoadOptions,
     load_motion,
 )
+from momo_tools.motion.features import CONTACTS, FPS
 
 
 def describe(path: str | Path, options: LoadOptions | None = None, model=None) -> dict:
@@ -75,10 +75,10 @@ def _array(path: Path) -> dict:
 
     kind, array = features_or_joints(path)
     description = {"kind": kind, "path": str(path), "rows" if kind == "features" else "frames": len(array),
-                   "seconds_at_20_fps": round((len(array) if kind == "features" else len(array) - 1) / TARGET_FPS, 3),
+                   "seconds_at_20_fps": round((len(array) if kind == "features" else len(array) - 1) / FPS, 3),
                    "finite": bool(np.isfinite(array).all())}
     if kind == "features" and description["finite"] and len(array):
-        contacts = array[:, 259:263]
+        contacts = array[:, CONTACTS]
         description |= {
             "root_height_m": [round(float(array[:, 3].min()), 3), round(float(array[:, 3].max()), 3)],
             "value_range": [round(float(array.min()), 3), round(float(array.max()), 3)],

@@ -16,9 +16,9 @@ import numpy as np
 
 from momo_tools.errors import InputError
 from momo_tools.io.atomic import publish, temporary_path, write_failure
+from momo_tools.motion.features import FPS
 from momo_tools.motion.skeleton import humanml3d_skeleton
 
-FPS = 20.0
 CHAIN_COLOURS = ("#d62728", "#1f77b4", "#2ca02c", "#ff7f0e", "#9467bd")  # right leg, left leg, spine, arms
 PANEL_INCHES, DPI = 3.2, 80
 AZIMUTH, ELEVATION = np.deg2rad(-35.0), np.deg2rad(18.0)

@@ -20,18 +20,14 @@ from momo_tools.io.bvh_write import BvhSkeleton, write_bvh
 from momo_tools.io.motion_in import LoadOptions, detect_up_axis
 from momo_tools.motion.body_ik import (
     BONE_CHILD,
-    NECK,
-    PELVIS,
     REST_BONE,
     REST_SECOND,
-    SPINE1,
-    SPINE2,
-    SPINE3,
     frame_from,
     global_rotations,
     swing,
     unit,
 )
+from momo_tools.motion.features import Joint
 from momo_tools.motion.joint_map import (
     apply_joint_map,
     detect_joint_map,
@@ -40,6 +36,7 @@ from momo_tools.motion.joint_map import (
     target_names,
 )
 from momo_tools.motion.skeleton import SMPL_JOINTS, humanml3d_skeleton
+from momo_tools.motion.units import leg_length
 from momo_tools.pipeline.export import FPS, prepared_motion
 
 
@@ -78,9 +75,7 @@ def export_onto_skeleton(source: str | Path, out: str | Path, skeleton_file: str
     smpl = humanml3d_skeleton()
     motion_rotation = global_rotations(joints, smpl)
     frames = len(joints)
-    legs = np.array([[smpl_rest[n] for n in ("left_hip", "left_knee", "left_ankle", "right_hip", "right_knee",
-                                             "right_ankle")]])
-    scale = _leg(legs) / _leg(joints[:, [1, 4, 7, 2, 5, 8]])  # file units per metre
+    scale = leg_length(rest_joints[None]) / leg_length(joints)  # file units per metre
     named = {}  # source joint index -> the SMPL joint that the map names it for
     for s, name in enumerate(SMPL_JOINTS):
         target = mapping.joints.get(name)
@@ -156,13 +151,6 @@ def floor_offsets(lowest: np.ndarray, in_contact: np.ndarray) -> np.ndarray:
     return np.interp(frames, frames[in_contact], lowest[in_contact])
 
 
-def _leg(points: np.ndarray) -> float:
-    """Mean hip-knee-ankle length of both legs; `points` [F, 6, 3] left hip, knee, ankle, right hip, knee, ankle."""
-    bones = np.linalg.norm(np.diff(points[:, [0, 1, 2]], axis=1), axis=-1).sum(axis=1) + \
-        np.linalg.norm(np.diff(points[:, [3, 4, 5]], axis=1), axis=-1).sum(axis=1)
-    return float(bones.mean() / 2)
-
-
 def _next_mapped(s: int, smpl_rest: dict) -> int | None:
     """The SMPL joint along `s`'s bone chain that `s`'s rotation aims at: its bone child, or the next one when the
     source places both at one point (a zero-length bone has no direction)."""
@@ -183,12 +171,12 @@ def _user_second(s: int, smpl_rest: dict, user_bone: np.ndarray) -> np.ndarray:
         return unit(unit(smpl_rest[left] - origin) - unit(smpl_rest[right] - origin))
 
     hips, collars = across("left_hip", "right_hip", "pelvis"), across("left_collar", "right_collar", "spine3")
-    if s == PELVIS:
+    if s == Joint.PELVIS:
         return hips
-    if s in (SPINE3, NECK):
+    if s in (Joint.SPINE3, Joint.NECK):
         return collars
-    if s in (SPINE1, SPINE2):
-        weight = 1 / 3 if s == SPINE1 else 2 / 3
+    if s in (Joint.SPINE1, Joint.SPINE2):
+        weight = 1 / 3 if s == Joint.SPINE1 else 2 / 3
         return (1 - weight) * hips + weight * collars
     turned = swing(np.array(REST_BONE[s], float)[None], unit(user_bone)[None])[0]
     return turned @ np.array(REST_SECOND[s], float)

@@ -28,6 +28,7 @@ from momo_tools.io.outputs import (
     refuse_duplicates,
     refuse_inputs_as_outputs,
 )
+from momo_tools.motion.features import FPS
 from momo_tools.pipeline.inversion import InversionRequest, cached_inversions
 from momo_tools.pipeline.runtime import Runtime
 from momo_tools.transfer.momo import Member, TransferBatch, sample
@@ -344,7 +345,7 @@ def _sidecar(runtime: Runtime, job: TransferJob, follower: MemberSpec, members: 
         "rotations": list(settings.rotations),
         "followers_per_prompt": settings.followers_per_prompt,
         "frames": members[job.leader].length,
-        "fps": 20,
+        "fps": FPS,
     }
 
 

@@ -15,13 +15,10 @@ import numpy as np
 
 from momo_tools.io.captions import read_captions
 from momo_tools.model.motion_model import Normaliser
+from momo_tools.motion.features import FEATURE_DIM, GROUPS
 
 log = logging.getLogger(__name__)
 
-FEATURES = 263
-# HumanML3D averages the standard deviation within these groups: root yaw velocity, root xz velocity, root height,
-# joint positions, joint rotations, joint velocities, foot contacts.
-STD_GROUPS = ((0, 1), (1, 3), (3, 4), (4, 67), (67, 193), (193, 259), (259, 263))
 
 
 @dataclass(frozen=True)
@@ -45,8 +42,8 @@ def load_training_folder(folder: str | Path, min_frames: int = 16) -> list[Clip]
         except (OSError, ValueError) as error:
             problem = f"unreadable ({error})"
         else:
-            if features.ndim != 2 or features.shape[1] != FEATURES:
-                problem = f"shape {features.shape} is not (T, {FEATURES})"
+            if features.ndim != 2 or features.shape[1] != FEATURE_DIM:
+                problem = f"shape {features.shape} is not (T, {FEATURE_DIM})"
             elif not np.isfinite(features).all():
                 problem = "holds NaN or inf"
             elif len(features) < min_frames:
@@ -65,11 +62,12 @@ def load_training_folder(folder: str | Path, min_frames: int = 16) -> list[Clip]
 
 
 def normaliser_from_clips(clips: list[Clip]) -> Normaliser:
-    """Mean over all frames; standard deviation averaged within each HumanML3D feature group."""
+    """Mean over all frames; standard deviation averaged within each HumanML3D feature group (root yaw velocity,
+    root xz velocity, root height, joint positions, rotations, velocities, foot contacts), as HumanML3D does."""
     frames = np.concatenate([clip.features for clip in clips]).astype(np.float64)
     mean, std = frames.mean(axis=0), frames.std(axis=0)
-    for start, end in STD_GROUPS:
-        std[start:end] = std[start:end].mean()
+    for group in GROUPS:
+        std[group] = std[group].mean()
     return Normaliser(mean.astype(np.float32), np.maximum(std, 1e-6).astype(np.float32))
 
 
@@ -86,7 +84,7 @@ def draw_batch(clips: list[Clip], normaliser: Normaliser, batch: int, max_frames
     rng = np.random.default_rng([seed, step, rank])
     chosen = rng.integers(len(clips), size=batch)
     lengths = np.array([min(len(clips[i].features), max_frames) for i in chosen])
-    features = np.zeros((batch, int(lengths.max()), FEATURES), dtype=np.float32)
+    features = np.zeros((batch, int(lengths.max()), FEATURE_DIM), dtype=np.float32)
     captions = []
     for row, (index, length) in enumerate(zip(chosen, lengths)):
         clip = clips[index]
