@@ -228,3 +228,29 @@ def test_a_full_disk_is_one_line_and_leaves_nothing(tmp_path: Path, small_publis
     assert len(errors) == 1 and str(target) in errors[0] and "Traceback" not in run.stderr, run.stderr  # adds a tally
     left = [p for p in out.rglob("*") if p.is_file() and p.name != "momo-convert.json"]
     assert left == [], left
+
+
+def test_a_folder_written_in_place_is_old_or_new_never_half(tmp_path):
+    """A model folder is swapped in whole: a write that fails leaves the old one as it was and no parts behind."""
+    from momo_tools.io.atomic import write_folder_atomically
+
+    folder = tmp_path / "model"
+    write_folder_atomically(folder, lambda tmp: (tmp / "weights.pt").write_text("old"))
+
+    def failing(tmp):
+        (tmp / "weights.pt").write_text("new, half")
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        write_folder_atomically(folder, failing)
+    assert (folder / "weights.pt").read_text() == "old"
+    write_folder_atomically(folder, lambda tmp: (tmp / "weights.pt").write_text("new"))
+    assert (folder / "weights.pt").read_text() == "new"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["model"]
+    assert oct(folder.stat().st_mode & 0o777) == oct(0o777 & ~_umask()), "a folder gets mkdir's mode"
+
+
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask

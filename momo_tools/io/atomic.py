@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import re
+import shutil
 import tempfile
 import threading
 from collections.abc import Callable
@@ -20,12 +21,16 @@ _PART = re.compile(r"^\..+\.(\d+)\.[^.]+\.part(\.[A-Za-z0-9]+)?$")
 _umask_lock = threading.Lock()
 
 
-def _plain_mode() -> int:
-    """The mode `open(path, 'w')` gives a new file: 0666 less the process umask."""
+def _umask() -> int:
     with _umask_lock:  # the umask can only be read by setting it
         mask = os.umask(0o022)
         os.umask(mask)
-    return 0o666 & ~mask
+    return mask
+
+
+def _plain_mode() -> int:
+    """The mode `open(path, 'w')` gives a new file: 0666 less the process umask."""
+    return 0o666 & ~_umask()
 
 
 def _pid_alive(pid: int) -> bool:
@@ -56,7 +61,7 @@ def remove_stale_parts(folder: str | Path) -> list[Path]:
     return removed
 
 
-def temporary_path(path: str | Path, suffix: str = "") -> Path:
+def _temporary_path(path: str | Path, suffix: str = "") -> Path:
     """A new empty temporary file beside `path` (created, so no other writer can take the name)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -65,7 +70,7 @@ def temporary_path(path: str | Path, suffix: str = "") -> Path:
     return Path(tmp)
 
 
-def publish(tmp: Path, path: str | Path) -> None:
+def _publish(tmp: Path, path: str | Path) -> None:
     """Give `tmp` the plain mode and rename it onto `path`."""
     os.chmod(tmp, _plain_mode())
     os.replace(tmp, path)
@@ -80,17 +85,41 @@ def write_failure(path: str | Path, error: OSError) -> OSError:
 def write_atomically(path: str | Path, write: Callable[[Path], None], suffix: str = "") -> None:
     """Call `write(tmp)` on a temporary file beside `path`, then rename it onto `path`."""
     try:
-        tmp = temporary_path(path, suffix)
+        tmp = _temporary_path(path, suffix)
     except OSError as error:
         raise write_failure(path, error) from None
     try:
         write(tmp)
-        publish(tmp, path)
+        _publish(tmp, path)
     except OSError as error:
         tmp.unlink(missing_ok=True)
         raise write_failure(path, error) from None
     except BaseException:
         tmp.unlink(missing_ok=True)
+        raise
+
+
+def write_folder_atomically(folder: str | Path, write: Callable[[Path], None]) -> None:
+    """Call `write(tmp)` on a new temporary folder beside `folder`, then put it in `folder`'s place: a reader sees
+    the old folder or the new one, never a half-written one (an old folder is moved aside, then removed)."""
+    folder = Path(folder)
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.{os.getpid()}.", suffix=".part", dir=folder.parent))
+    try:
+        write(tmp)
+        os.chmod(tmp, 0o777 & ~_umask())  # what mkdir gives, not mkdtemp's 0700
+        old = None
+        if folder.exists():
+            old = Path(tempfile.mkdtemp(prefix=f".{folder.name}.{os.getpid()}.", suffix=".old", dir=folder.parent))
+            os.replace(folder, old)
+        os.replace(tmp, folder)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+    except OSError as error:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise write_failure(folder, error) from None
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
         raise
 
 

@@ -14,8 +14,6 @@ from __future__ import annotations
 import hashlib
 import json
 import re
-import shutil
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +21,7 @@ import numpy as np
 import torch
 
 from momo_tools.errors import InputError
+from momo_tools.io.atomic import write_folder_atomically
 from momo_tools.model.config import DenoiserConfig
 from momo_tools.model.denoiser import Denoiser
 from momo_tools.model.motion_model import (
@@ -215,29 +214,23 @@ def _load_weights(denoiser: Denoiser, state: dict[str, torch.Tensor], path: Path
 
 def save_own_model(folder: str | Path, denoiser: Denoiser, diffusion_steps: int, noise_schedule: str,
                    normaliser: Normaliser, text_encoder: TextEncoderSpec, extra: dict[str, Any] | None = None) -> None:
-    """Write `model.json` + `weights.pt` into a temporary folder beside `folder`, then rename it into place."""
-    folder = Path(folder)
-    folder.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", dir=folder.parent))
-    try:
-        description = {
-            "format": FORMAT,
-            "version": FORMAT_VERSION,
-            "denoiser": denoiser.config.to_json(),
-            "diffusion": {"steps": diffusion_steps, "schedule": noise_schedule},
-            "text_encoder": {"tokens": text_encoder.tokens, "sentence": text_encoder.sentence},
-            **(extra or {}),
-        }
+    """Write `model.json` + `weights.pt` into a temporary folder beside `folder`, then put it in place."""
+    description = {
+        "format": FORMAT,
+        "version": FORMAT_VERSION,
+        "denoiser": denoiser.config.to_json(),
+        "diffusion": {"steps": diffusion_steps, "schedule": noise_schedule},
+        "text_encoder": {"tokens": text_encoder.tokens, "sentence": text_encoder.sentence},
+        **(extra or {}),
+    }
+    weights = {"state_dict": {k: v.detach().cpu() for k, v in denoiser.state_dict().items()},
+               "mean": torch.as_tensor(normaliser.mean), "std": torch.as_tensor(normaliser.std)}
+
+    def write(tmp: Path) -> None:
         (tmp / "model.json").write_text(json.dumps(description, indent=2) + "\n")
-        weights = {"state_dict": {k: v.detach().cpu() for k, v in denoiser.state_dict().items()},
-                   "mean": torch.as_tensor(normaliser.mean), "std": torch.as_tensor(normaliser.std)}
         torch.save(weights, tmp / "weights.pt")
-        if folder.exists():
-            shutil.rmtree(folder)
-        tmp.rename(folder)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+
+    write_folder_atomically(folder, write)
 
 
 def load_own_model(folder: Path) -> MotionModel:

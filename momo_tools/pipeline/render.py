@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from momo_tools.errors import InputError
-from momo_tools.io.atomic import publish, temporary_path, write_failure
+from momo_tools.io.atomic import write_atomically
 from momo_tools.motion.features import FPS
 from momo_tools.motion.skeleton import humanml3d_skeleton
 
@@ -134,17 +134,8 @@ def render(clips: Sequence[Clip], out: str | Path, fps: float = FPS) -> int:
             raise RuntimeError("MP4 needs an ffmpeg: pip install 'momo-tools[video]', or write a .gif") from None
         matplotlib.rcParams["animation.ffmpeg_path"] = imageio_ffmpeg.get_ffmpeg_exe()
         writer = animation.FFMpegWriter(fps=fps)
-    try:
-        tmp = temporary_path(out, suffix)  # the writers pick the format from the suffix
-    except OSError as error:
-        plt.close(figure)
-        raise write_failure(out, error) from None
-    try:
-        movie.save(str(tmp), writer=writer)
-        publish(tmp, out)
-    except OSError as error:
-        raise write_failure(out, error) from None
+    try:  # the writers pick the format from the temporary file's suffix
+        write_atomically(out, lambda tmp: movie.save(str(tmp), writer=writer), suffix)
     finally:
-        tmp.unlink(missing_ok=True)
         plt.close(figure)
     return frames

@@ -253,7 +253,7 @@ def _truncate_log(path: Path, step: int) -> None:
         return
     lines = path.read_text().splitlines()
     kept = [lines[0]] + [line for line in lines[1:] if int(line.split(",")[0]) <= step]
-    path.write_text("\n".join(kept) + "\n")
+    save_text(path, "\n".join(kept) + "\n")
 
 
 def _read_settings(run_dir: Path, requested: TrainSettings) -> tuple[DenoiserConfig, TrainSettings, TextEncoderSpec]:
