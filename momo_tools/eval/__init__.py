@@ -1,1 +1,1 @@
-"""Benchmark metrics of motion transfer (the paper's, made precise in DESIGN.md) and baselines."""
+"""Metrics of motion transfer (the paper's, each defined where it is computed), baselines and the T2M evaluator."""

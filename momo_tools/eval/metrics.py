@@ -1,8 +1,8 @@
 """Motion-transfer metrics on unnormalised 263-d features at 20 fps, over the output's valid frames.
 
-Definitions (DESIGN.md, "Metrics"): leader foot-contact similarity, follower rotation / location nearest-neighbour
-similarity (valid frames only), foot skating ratio, floor penetration, jitter, and the inversion reconstruction error;
-and the leader-trajectory distance the direction options are judged by.
+Each function's docstring is its definition: leader foot-contact similarity, follower rotation / location
+nearest-neighbour similarity, foot skating ratio, floor penetration, jitter, the inversion reconstruction error, and
+the leader-trajectory distance and heading error the direction options are judged by.
 """
 
 from __future__ import annotations

@@ -65,11 +65,13 @@ def check_writable(path: str | Path) -> None:
     remove_stale_parts(folder)
 
 
-def file_sha256(path: str | Path) -> str:
+def file_sha256(*paths: str | Path) -> str:
+    """SHA-256 of the files' bytes one after another (one file: its usual checksum), read in blocks."""
     digest = hashlib.sha256()
-    with open(path, "rb") as handle:
-        for block in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(block)
+    for path in paths:
+        with open(path, "rb") as handle:
+            for block in iter(lambda: handle.read(1 << 20), b""):
+                digest.update(block)
     return digest.hexdigest()
 
 

@@ -11,7 +11,6 @@ Own layout: a folder with `model.json` (format, denoiser config, diffusion, text
 
 from __future__ import annotations
 
-import hashlib
 import json
 import re
 from pathlib import Path
@@ -22,6 +21,7 @@ import torch
 
 from momo_tools.errors import InputError
 from momo_tools.io.atomic import write_folder_atomically
+from momo_tools.io.outputs import file_sha256
 from momo_tools.model.config import DenoiserConfig
 from momo_tools.model.denoiser import Denoiser
 from momo_tools.model.motion_model import (
@@ -72,15 +72,13 @@ def load_published_model(path: Path, use_ema: bool = True, mask_frames: bool | N
     config, text_encoder = published_config(args, state, path, mask_frames)
     denoiser = Denoiser(config)
     _load_weights(denoiser, _rename_published_keys(state, args, path), path)
-    digest = hashlib.sha256(path.read_bytes())
-    digest.update(args_path.read_bytes())
     return MotionModel(
         denoiser=denoiser,
         schedule=schedule,
         normaliser=humanml3d_normaliser(),
         text_encoder=text_encoder,
         guidance_supported=cond_mask_prob > 0,
-        content_hash=digest.hexdigest(),
+        content_hash=file_sha256(path, args_path),
         source=path,
     )
 
@@ -266,14 +264,12 @@ def load_own_model(folder: Path) -> MotionModel:
     except ValueError as error:
         raise InputError(description_path, f"bad model description ({error})") from None
     _load_weights(denoiser, state, weights_path)
-    digest = hashlib.sha256(description_path.read_bytes())
-    digest.update(weights_path.read_bytes())
     return MotionModel(
         denoiser=denoiser,
         schedule=schedule,
         normaliser=Normaliser(mean, std),
         text_encoder=text,
         guidance_supported=True,
-        content_hash=digest.hexdigest(),
+        content_hash=file_sha256(description_path, weights_path),
         source=folder,
     )

@@ -24,7 +24,7 @@ from momo_tools.errors import InputError, MissingInput
 from momo_tools.model.motion_model import TextEncoderSpec
 from momo_tools.model.text_features import TextFeatures
 
-# Keys of a fixed-features file: text/<prompt>/<key>, as in ../shared/reference/momo_tiny/cases.npz.
+# Keys of a fixed-features file (.npz): text/<prompt>/<key>, one array per prompt and key.
 FIXED_KEYS = {("tokens", "distilbert"): "bert_tokens", ("sentence", "clip"): "clip_sentence",
               ("tokens", "minilm"): "minilm_tokens", ("sentence", "minilm"): "minilm_sentence"}
 CLIP_PROMPT_TOKENS = 20  # the published code tokenises with context 22: 20 BPE tokens + start + end

@@ -1,8 +1,8 @@
 """The HumanML3D 263-d motion features: joints (T, 22, 3) -> features (T-1, 263) and back.
 
 This reproduces the published processing (`motion_representation.ipynb` of HumanML3D, Guo et al. 2022), including
-the quirks its numbers depend on; each is marked QUIRK where it lives. Written from the specification in
-`shared/notes/humanml3d-processing.md`, in vectorised float64 numpy (the published code rounds to float32 inside its
+the quirks its numbers depend on; each is marked QUIRK where it lives. Written from a specification of that
+notebook, in vectorised float64 numpy (the published code rounds to float32 inside its
 quaternion helpers; the difference is ~1e-5). Output features are float32 as published.
 
 The feature layout (which channels hold what) is in `features.py`.

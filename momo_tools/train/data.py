@@ -22,13 +22,13 @@ log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
-class Clip:
+class TrainingClip:
     name: str
     features: np.ndarray  # [T, 263] float32, not normalised
     captions: tuple[str, ...]
 
 
-def load_training_folder(folder: str | Path, min_frames: int = 16) -> list[Clip]:
+def load_training_folder(folder: str | Path, min_frames: int = 16) -> list[TrainingClip]:
     """Every clip with features and at least one caption; a file that cannot be used is reported and skipped."""
     folder = Path(folder)
     feature_dir, text_dir = folder / "new_joint_vecs", folder / "texts"
@@ -55,13 +55,13 @@ def load_training_folder(folder: str | Path, min_frames: int = 16) -> list[Clip]
         if problem is not None:
             log.warning("skipped %s: %s", path, problem)
             continue
-        clips.append(Clip(path.stem, features.astype(np.float32), captions))
+        clips.append(TrainingClip(path.stem, features.astype(np.float32), captions))
     if not clips:
         raise ValueError(f"{folder}: no usable training clip")
     return clips
 
 
-def normaliser_from_clips(clips: list[Clip]) -> Normaliser:
+def normaliser_from_clips(clips: list[TrainingClip]) -> Normaliser:
     """Mean over all frames; standard deviation averaged within each HumanML3D feature group (root yaw velocity,
     root xz velocity, root height, joint positions, rotations, velocities, foot contacts), as HumanML3D does."""
     frames = np.concatenate([clip.features for clip in clips]).astype(np.float64)
@@ -78,7 +78,7 @@ class Batch:
     captions: list[str]
 
 
-def draw_batch(clips: list[Clip], normaliser: Normaliser, batch: int, max_frames: int, seed: int, step: int,
+def draw_batch(clips: list[TrainingClip], normaliser: Normaliser, batch: int, max_frames: int, seed: int, step: int,
                rank: int = 0) -> Batch:
     """Step `step`'s batch for data-parallel rank `rank`: random clips, random captions, random crops."""
     rng = np.random.default_rng([seed, step, rank])

@@ -35,7 +35,7 @@ from momo_tools.model.schedule import make_schedule
 from momo_tools.model.text_encoders import PromptEncoder
 from momo_tools.model.text_features import TextFeatures
 from momo_tools.train.data import (
-    Clip,
+    TrainingClip,
     draw_batch,
     load_training_folder,
     normaliser_from_clips,
@@ -194,7 +194,7 @@ def _prediction(network: torch.nn.Module) -> str:
     return getattr(network, "module", network).config.prediction
 
 
-def _run_normaliser(run_dir: Path, clips: list[Clip], initial: MotionModel | None, resume: bool) -> Normaliser:
+def _run_normaliser(run_dir: Path, clips: list[TrainingClip], initial: MotionModel | None, resume: bool) -> Normaliser:
     """A resumed run keeps the statistics it saved; a run started from a model keeps that model's, the units its
     weights were trained in (fine-tuning on other data would otherwise shift every input); a new run computes them."""
     if resume:
