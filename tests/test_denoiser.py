@@ -67,12 +67,24 @@ def test_capturing_records_what_the_mixed_attention_computes() -> None:
         expected = model(x, t, text, mask, [None, mixed])
         captured = model(x, t, text, mask, [None, capture])
     assert torch.allclose(captured, expected, atol=1e-5)
-    maps = capture.record["maps"]
-    assert maps.shape == (3, 4, 11, 11)
-    assert torch.allclose(maps.sum(-1), torch.ones(3, 4, 11))
-    assert float(maps[2, :, :, 9:].abs().max()) == 0.0, "the output never attends to its follower's padding"
-    assert torch.equal(capture.record["q"][2], capture.record["q"][0]), "the output's queries are its leader's"
-    assert torch.equal(capture.record["k"][2, :, :9], capture.record["k"][1, :, :9])
+    own, out = capture.calls  # rows 0 and 1 attending to themselves, then the output
+    assert own["maps"].shape == (2, 4, 11, 11) and out["maps"].shape == (1, 4, 11, 11)
+    for call in capture.calls:
+        assert torch.allclose(call["maps"].sum(-1), torch.ones(call["maps"].shape[:-1]))
+    assert float(out["maps"][0, :, :, 9:].abs().max()) == 0.0, "the output never attends to its follower's padding"
+    assert torch.equal(out["q"][0], own["q"][0]), "the output's queries are its leader's"
+    assert torch.equal(out["k"][0, :, :9], own["k"][1, :, :9]), "its keys are its follower's"
+
+
+def test_capturing_wraps_plain_attention_too() -> None:
+    model = tiny(leading="tcond", memory="cond")
+    x, t, text, mask = inputs()
+    capture = CapturingAttention()
+    with torch.no_grad():
+        expected = model(x, t, text, mask)
+        captured = model(x, t, text, mask, [capture, capture])
+    assert torch.allclose(captured, expected, atol=1e-5)
+    assert len(capture.calls) == 2 and capture.calls[0]["maps"].shape == (3, 4, 11, 11)
 
 
 def test_two_followers_are_concatenated_with_their_own_masks() -> None:
@@ -84,10 +96,10 @@ def test_two_followers_are_concatenated_with_their_own_masks() -> None:
     capture = CapturingAttention(inner=two)
     with torch.no_grad():
         model(x, t, text, mask, [capture, None])
-    keys = capture.record["k"][3]
-    assert keys.shape[1] == 12
-    assert float(capture.record["maps"][3, :, :, 4:6].abs().max()) == 0.0
-    assert float(capture.record["maps"][3, :, :, 6:12].sum()) > 0.0
+    out = capture.calls[-1]
+    assert out["k"][0].shape[1] == 12
+    assert float(out["maps"][0, :, :, 4:6].abs().max()) == 0.0
+    assert float(out["maps"][0, :, :, 6:12].sum()) > 0.0
 
 
 def test_a_v_prediction_denoiser_keeps_its_input_at_low_noise() -> None:

@@ -3,8 +3,10 @@
 The module holds only the weights (packed `[W_q; W_k; W_v]` as the published checkpoints store them) and the core
 `attend(query_in, key_in, value_in, key_padding)`. A processor decides *which* rows feed the queries, keys and values:
 `PlainAttention` (each sample attends to itself), `MixedAttention` (MoMo: an output's queries come from its leader,
-its keys and values from its followers) and `CapturingAttention` (records Q, K, V and the attention maps).
-The caller passes a processor per call, so nothing is patched and no module state changes during a transfer.
+its keys and values from its followers) and `CapturingAttention` (runs any other processor and records the Q, K, V
+and attention maps it computes). Every processor weighs values through `Attention.weigh`, the one place attention
+weights are computed. The caller passes a processor per call, so nothing is patched and no module state changes
+during a transfer.
 """
 
 from __future__ import annotations
@@ -41,12 +43,16 @@ class Attention(nn.Module):
         batch, _, length, _ = heads.shape
         return self.out_proj(heads.transpose(1, 2).reshape(batch, length, self.width))
 
+    def weigh(self, q: Tensor, k: Tensor, v: Tensor, allowed: Tensor | None) -> Tensor:
+        """softmax(q k^T / sqrt(d)) v per head over the keys `allowed` (broadcast to [B, H, S_q, S_k]; None: all)."""
+        dropout = self.dropout if self.training else 0.0
+        return F.scaled_dot_product_attention(q, k, v, attn_mask=allowed, dropout_p=dropout)
+
     def attend(self, query_in: Tensor, key_in: Tensor, value_in: Tensor, key_padding: Tensor | None) -> Tensor:
         """Scaled dot-product attention; `key_padding` [B, S_k] is True where a key must be ignored."""
         q, k, v = self.project(query_in, 0), self.project(key_in, 1), self.project(value_in, 2)
         allowed = None if key_padding is None else ~key_padding[:, None, None, :]
-        dropout = self.dropout if self.training else 0.0
-        return self.merge(F.scaled_dot_product_attention(q, k, v, attn_mask=allowed, dropout_p=dropout))
+        return self.merge(self.weigh(q, k, v, allowed))
 
     def attend_memory(self, x: Tensor, memory: Tensor, memory_padding: Tensor | None) -> Tensor:
         """Cross-attention of `x` [B, S, D] to `memory` [B, L, D].
@@ -112,13 +118,13 @@ class MixedAttention:
         own_rows = torch.tensor(own, device=x.device)
         q, k, v = (attn.project(x[own_rows], which) for which in range(3))
         allowed = ~padding[own_rows][:, None, None, :]
-        own_result = attn.merge(F.scaled_dot_product_attention(q, k, v, attn_mask=allowed))
+        own_result = attn.merge(attn.weigh(q, k, v, allowed))
         result = own_result.new_empty(x.shape)
         result[own_rows] = own_result
         # The outputs reuse the projections of their leaders' and followers' rows: W_q x_leader, W_k x_f, W_v x_f.
         leaders = torch.tensor([position[row] for row in self.leaders], device=x.device)
         keys, values, key_padding_rows = _concatenate_followers(k, v, padding, self.followers, position)
-        mixed = F.scaled_dot_product_attention(q[leaders], keys, values, attn_mask=~key_padding_rows[:, None, None, :])
+        mixed = attn.weigh(q[leaders], keys, values, ~key_padding_rows[:, None, None, :])
         result[torch.tensor(self.outs, device=x.device)] = attn.merge(mixed).to(result.dtype)
         return result
 
@@ -143,41 +149,36 @@ def _concatenate_followers(
 
 @dataclass
 class CapturingAttention:
-    """Computes attention explicitly through `inner`'s row choice and records Q, K, V and the attention maps.
+    """Runs `inner` (any processor) with its attention weights computed explicitly, and records each computation.
 
-    `records` receives one dict per call with tensors [B, H, S, D/H] (q, k, v) and [B, H, S_q, S_k] (maps), on the
-    CPU; the caller keys it (e.g. by step and layer). Only the plain and mixed row choices are supported.
+    `calls` receives one dict per weighing, in order, with the tensors [B', H, S, D/H] (q, k, v) and
+    [B', H, S_q, S_k] (maps) on the CPU, B' being the rows that computation covered (all rows for plain attention;
+    the other rows, then the outputs, for mixed attention). The caller keys it (e.g. by step and layer).
     """
 
-    record: dict[str, Tensor] = field(default_factory=dict)
-    inner: PlainAttention | MixedAttention = PLAIN
+    inner: AttentionProcessor = PLAIN
+    calls: list[dict[str, Tensor]] = field(default_factory=list)
 
     def __call__(self, attn: Attention, x: Tensor, key_padding: Tensor | None) -> Tensor:
-        batch, length, _ = x.shape
-        padding = key_padding if key_padding is not None else x.new_zeros(batch, length, dtype=torch.bool)
-        q, k, v = (attn.project(x, which) for which in range(3))
-        key_padding_rows = padding
-        if isinstance(self.inner, MixedAttention):
-            position = {row: row for row in range(batch)}
-            keys, values, mask = _concatenate_followers(k, v, padding, self.inner.followers, position)
-            longest = max(length, keys.shape[2])
-            outs = torch.tensor(self.inner.outs, device=x.device)
-            q = q.clone()
-            q[outs] = q[torch.tensor(self.inner.leaders, device=x.device)]
-            k, v = _pad_time(k, longest, 0.0, dim=2), _pad_time(v, longest, 0.0, dim=2)
-            key_padding_rows = _pad_time(padding, longest, True, dim=1)
-            k[outs], v[outs] = _pad_time(keys, longest, 0.0, dim=2), _pad_time(values, longest, 0.0, dim=2)
-            key_padding_rows[outs] = _pad_time(mask, longest, True, dim=1)
+        return self.inner(_Recording(attn, self.calls), x, key_padding)
+
+
+class _Recording:
+    """An `Attention` whose `weigh` computes the maps explicitly and records them; everything else is the module's."""
+
+    def __init__(self, attn: Attention, calls: list[dict[str, Tensor]]) -> None:
+        self._attn, self._calls = attn, calls
+
+    def __getattr__(self, name: str):
+        return getattr(self._attn, name)
+
+    attend = Attention.attend  # the module's attend, weighing through this object's `weigh`
+
+    def weigh(self, q: Tensor, k: Tensor, v: Tensor, allowed: Tensor | None) -> Tensor:
         scores = q @ k.transpose(-1, -2) / math.sqrt(q.shape[-1])
-        scores = scores.masked_fill(key_padding_rows[:, None, None, :], float("-inf"))
+        if allowed is not None:
+            scores = scores.masked_fill(~allowed, float("-inf"))
         maps = scores.softmax(dim=-1)
-        self.record.update(q=q.detach().cpu(), k=k.detach().cpu(), v=v.detach().cpu(), maps=maps.detach().cpu())
-        return attn.merge(maps @ v)
-
-
-def _pad_time(t: Tensor, length: int, value: float | bool, dim: int) -> Tensor:
-    if t.shape[dim] == length:
-        return t.clone()
-    shape = list(t.shape)
-    shape[dim] = length - t.shape[dim]
-    return torch.cat([t, t.new_full(shape, value)], dim=dim)
+        self._calls.append({"q": q.detach().cpu(), "k": k.detach().cpu(), "v": v.detach().cpu(),
+                            "maps": maps.detach().cpu()})
+        return maps @ v
