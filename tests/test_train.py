@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 import torch
 
+from momo_tools.errors import InputError
 from momo_tools.io.motion_in import convert_file
 from momo_tools.model.checkpoint import load_model
 from momo_tools.model.config import DenoiserConfig
@@ -135,8 +136,9 @@ def test_a_missing_device_is_one_line(data: Path, tmp_path: Path) -> None:
 
 def test_a_second_run_into_the_same_folder_is_refused(data: Path, tmp_path: Path) -> None:
     train(data, tmp_path / "run", TINY, settings(steps=10), SPEC, make_encoder)
-    with pytest.raises(FileExistsError, match="use --resume"):
+    with pytest.raises(InputError, match="holds a run already") as refused:
         train(data, tmp_path / "run", TINY, settings(steps=10), SPEC, make_encoder)
+    assert refused.value.needs == "resume"
 
 
 def test_a_run_started_from_a_model_continues_from_its_weights(data: Path, tmp_path: Path) -> None:
@@ -212,3 +214,21 @@ def test_two_data_parallel_cpu_processes_hold_identical_weights(data: Path, tmp_
     single = train(data, tmp_path / "single", TINY, settings(steps=6, save_every=6), SPEC, make_encoder)
     changed = any(not torch.equal(ranks[0][n], v) for n, v in single.denoiser.state_dict().items())
     assert changed, "two ranks see twice the data, so their weights differ from a single process's"
+
+
+def test_training_settings_come_from_defaults_then_the_config_then_the_options(tmp_path: Path) -> None:
+    from momo_tools.train.loop import DEFAULT_MODEL, read_training_config, training_setup
+
+    path = tmp_path / "run.json"
+    path.write_text(json.dumps({"model": {"layers": 2, "width": 64}, "train": {"steps": 50, "lr": 1e-3}}))
+    model, settings, spec = training_setup(read_training_config(path), {"width": 128, "layers": None}, {"steps": 7})
+    assert (model.layers, model.width, model.ff_size) == (2, 128, DEFAULT_MODEL["ff_size"])
+    assert (settings.steps, settings.lr) == (7, 1e-3)
+    assert (spec.tokens, spec.sentence) == ("minilm", "minilm")
+    encoder, _, encoder_spec = training_setup(None, {"arch": "encoder"})
+    assert encoder.memory == "none" and encoder_spec.tokens is None, "an encoder reads no token memory"
+    with pytest.raises(ValueError, match="unexpected keyword argument 'stepz'"):
+        training_setup({"train": {"stepz": 3}})
+    path.write_text("{not json")
+    with pytest.raises(InputError, match="run.json: unreadable"):
+        read_training_config(path)

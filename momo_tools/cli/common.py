@@ -104,6 +104,7 @@ HINTS = {
     "follower_prompt": "give --follower-prompt TEXT (follower_prompt in a manifest)",
     "rotations": "invert it with --rotations to use --rotations here",
     "outputs_anywhere": "give --outputs-anywhere to allow it",
+    "resume": "give --resume to continue it, or another folder",
 }
 
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Annotated, Optional
 
@@ -37,38 +36,19 @@ def train(
     """Train the MoMo decoder (MiniLM text encoder) with condition dropout, EMA and resumable checkpoints."""
     import torch
 
-    from momo_tools.model.config import DenoiserConfig
-    from momo_tools.model.motion_model import TextEncoderSpec
     from momo_tools.model.text_encoders import build_prompt_encoder
-    from momo_tools.train.loop import TrainSettings
+    from momo_tools.pipeline.runtime import pick_device
+    from momo_tools.train.loop import read_training_config, training_setup
     from momo_tools.train.loop import train as run_training
 
     if threads is not None:
         torch.set_num_threads(positive_count(threads, "--threads"))
-    try:
-        settings_file = json.loads(config.read_text()) if config else {}
-    except (OSError, json.JSONDecodeError) as error:
-        raise typer.BadParameter(f"{config}: {error}", param_hint="--config") from None
-    if not isinstance(settings_file, dict):
-        raise typer.BadParameter(f"{config}: a JSON object with 'model' and/or 'train'", param_hint="--config")
-    model_values = {"token_dim": 384, "sentence_dim": 384, "layers": 4, "width": 256, "ff_size": 1024}
-    model_values |= settings_file.get("model", {})
-    model_values |= {k: v for k, v in dict(arch=arch, layers=layers, width=width, ff_size=ff_size,
-                                                    prediction=prediction).items() if v is not None}
-    if model_values.get("arch") == "encoder":
-        model_values.setdefault("memory", "none")
-    train_values = settings_file.get("train", {}) | {
-        k: v for k, v in dict(steps=steps, batch=batch, lr=lr, max_frames=max_frames, bf16=bf16, seed=seed,
-                              save_every=save_every, init=str(init) if init else None).items() if v is not None}
-    try:
-        model = DenoiserConfig(**model_values)
-        settings = TrainSettings(**train_values)
-    except (TypeError, ValueError) as error:
-        raise typer.BadParameter(str(error)) from None
-    spec = TextEncoderSpec("minilm" if model.token_dim and model.has_cross_attention else None, "minilm")
     with reported("train"):
-        from momo_tools.pipeline.runtime import pick_device
-
+        model, settings, spec = training_setup(
+            read_training_config(config) if config else None,
+            dict(arch=arch, layers=layers, width=width, ff_size=ff_size, prediction=prediction),
+            dict(steps=steps, batch=batch, lr=lr, max_frames=max_frames, bf16=bf16, seed=seed, save_every=save_every,
+                 init=str(init) if init else None))
         run_training(data_dir, out, model, settings, spec, lambda: build_prompt_encoder(spec), resume=resume,
                      device=pick_device(device))
     print(out / "model")

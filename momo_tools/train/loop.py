@@ -20,12 +20,14 @@ import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
 import torch.distributed as dist
 from torch import Tensor
 
+from momo_tools.errors import InputError
 from momo_tools.io.atomic import save_text, write_atomically
 from momo_tools.model.checkpoint import load_own_model, save_own_model
 from momo_tools.model.config import DenoiserConfig
@@ -78,6 +80,40 @@ class TrainSettings:
                 raise ValueError(f"{name} must be a number from {low:g} to {high:g}, not {value!r}")
 
 
+# The default model: MoMo's decoder, small enough for a CPU, reading MiniLM's 384-d token and sentence features.
+DEFAULT_MODEL = {"token_dim": 384, "sentence_dim": 384, "layers": 4, "width": 256, "ff_size": 1024}
+
+
+def read_training_config(path: str | Path) -> dict[str, Any]:
+    """A training config file: a JSON object with a 'model' and/or a 'train' object of settings."""
+    try:
+        config = json.loads(Path(path).read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise InputError(path, f"unreadable ({error})") from None
+    if not isinstance(config, dict) or not all(isinstance(config.get(k, {}), dict) for k in ("model", "train")):
+        raise InputError(path, "not a JSON object with 'model' and/or 'train' objects of settings")
+    return config
+
+
+def training_setup(config: dict[str, Any] | None = None, model: dict[str, Any] | None = None,
+                   train: dict[str, Any] | None = None) -> tuple[DenoiserConfig, TrainSettings, TextEncoderSpec]:
+    """A run's model, settings and text encoder: the defaults, then `config`'s sections, then `model` and `train`
+    (their None values left out). An encoder has no cross-attention memory unless asked for; the text encoder is
+    MiniLM, its tokens only where the model reads tokens."""
+    config = config or {}
+    model_values = DEFAULT_MODEL | config.get("model", {}) | {k: v for k, v in (model or {}).items() if v is not None}
+    if model_values.get("arch") == "encoder":
+        model_values.setdefault("memory", "none")
+    train_values = config.get("train", {}) | {k: v for k, v in (train or {}).items() if v is not None}
+    try:
+        denoiser = DenoiserConfig(**model_values)
+        settings = TrainSettings(**train_values)
+    except TypeError as error:  # an unknown setting
+        raise ValueError(str(error).replace("__init__() ", "")) from None
+    spec = TextEncoderSpec("minilm" if denoiser.token_dim and denoiser.has_cross_attention else None, "minilm")
+    return denoiser, settings, spec
+
+
 @dataclass(frozen=True)
 class TrainSummary:
     steps: int
@@ -100,7 +136,7 @@ def train(data_dir: str | Path, run_dir: str | Path, model: DenoiserConfig, sett
         model, settings, text_encoder = _read_settings(run_dir, settings)
     elif rank == 0:
         if (run_dir / "state.pt").exists():
-            raise FileExistsError(f"{run_dir}: holds a run already; use --resume to continue it or another folder")
+            raise InputError(run_dir, "holds a run already", needs="resume")
         run_dir.mkdir(parents=True, exist_ok=True)
         _write_json(run_dir / "settings.json", {"model": model.to_json(), "train": asdict(settings),
                                                 "text_encoder": asdict(text_encoder)})
