@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import pickle
+import re
 
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from momo_tools.cli.common import describe
 from momo_tools.errors import InputError
 from momo_tools.io.amass import AMASS_TO_Y_UP
 from momo_tools.io.motion_in import LoadOptions, load_motion
@@ -96,8 +98,9 @@ def test_amass_joints_match_hand_written_kinematics(tmp_path, layout):
 def test_smpl_72d_poses_with_a_pickled_neutral_model(tmp_path):
     v_template, shapedirs = write_body_model(tmp_path / "models" / "smpl" / "SMPL_NEUTRAL.pkl", parents=SMPL_PARENTS)
     poses, trans, betas = write_motion(tmp_path / "clip.npz", width=72, gender="neutral", fps=30.0)
-    with pytest.raises(InputError, match="SMPL_NEUTRAL.pkl: is a pickle, which runs code.*--trust-pickle"):
+    with pytest.raises(InputError, match="SMPL_NEUTRAL.pkl: is a pickle, which runs code") as refused:
         load_motion(tmp_path / "clip.npz", LoadOptions(body_models=tmp_path / "models"))
+    assert "give --trust-pickle" in describe(refused.value)
     motion = load_motion(tmp_path / "clip.npz", LoadOptions(body_models=tmp_path / "models", trust_pickle=True))
     expected = resample_linear(reference_joints(v_template, shapedirs, poses, trans, betas, SMPL_PARENTS), 30.0, 20.0)
     assert np.abs(motion.joints - expected).max() < 1e-6
@@ -117,8 +120,9 @@ def test_either_frame_rate_key_and_the_male_model(tmp_path):
 
 def test_missing_body_model_says_which_file_and_where(tmp_path):
     write_motion(tmp_path / "clip.npz")
-    with pytest.raises(InputError, match="SMPLH female body model.*--body-models"):
+    with pytest.raises(InputError, match="SMPLH female body model") as missing:
         load_motion(tmp_path / "clip.npz")
+    assert describe(missing.value).endswith("give --body-models DIR")
     (tmp_path / "models").mkdir()
     with pytest.raises(InputError, match=r"not found in .*smplh/female/model.npz.*mano"):
         load_motion(tmp_path / "clip.npz", LoadOptions(body_models=tmp_path / "models"))
@@ -152,8 +156,9 @@ def test_body_models_never_run_their_pickles_unless_trusted(tmp_path):
     npz.parent.mkdir(parents=True)
     np.savez(npz, v_template=np.array([_Payload(marker)], dtype=object))
     for folder, problem in (("pkl", "is a pickle"), ("npz", "pickled \\(object\\) entries")):
-        with pytest.raises(InputError, match=problem + ".*--trust-pickle"):
+        with pytest.raises(InputError, match=problem) as refused:
             load_motion(tmp_path / "clip.npz", LoadOptions(body_models=tmp_path / folder))
+        assert re.search("runs? code when loaded.*give --trust-pickle", describe(refused.value))
     assert not marker.exists()
 
 

@@ -10,6 +10,7 @@ import sys
 import numpy as np
 import pytest
 
+from momo_tools.cli.common import describe
 from momo_tools.errors import InputError
 from momo_tools.io.bvh import read_bvh
 from momo_tools.io.motion_in import LoadOptions, convert_file, load_motion
@@ -129,8 +130,9 @@ def test_unmappable_skeleton_lists_missing_joints(tmp_path, zoo):
     text = (zoo / "m21_walk.bvh").read_text().replace("LeftHand", "Paw_L").replace("Head", "Skull")
     path = tmp_path / "odd.bvh"
     path.write_text(text)
-    with pytest.raises(InputError, match="head, left_wrist.*--joint-map"):
+    with pytest.raises(InputError, match="head, left_wrist") as unmapped:
         convert_file(path)
+    assert "give a JSON map with --joint-map" in describe(unmapped.value)
 
 
 def _momo(*args, cwd=None):

@@ -217,7 +217,11 @@ def test_two_data_parallel_cpu_processes_hold_identical_weights(data: Path, tmp_
 
 
 def test_training_settings_come_from_defaults_then_the_config_then_the_options(tmp_path: Path) -> None:
-    from momo_tools.train.loop import DEFAULT_MODEL, read_training_config, training_setup
+    from momo_tools.train.loop import (
+        DEFAULT_MODEL,
+        read_training_config,
+        training_setup,
+    )
 
     path = tmp_path / "run.json"
     path.write_text(json.dumps({"model": {"layers": 2, "width": 64}, "train": {"steps": 50, "lr": 1e-3}}))

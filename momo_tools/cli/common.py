@@ -63,6 +63,7 @@ def reading_options(joint_map: Path | None = None, up: str | None = None, fps: f
                     scale: float | None = None, trim: str | None = None, body_models: Path | None = None,
                     trust_pickle: bool = False, fps_option: str = "--fps"):
     """The `LoadOptions` the reading options describe, or a usage error naming the option that is wrong."""
+    from momo_tools.errors import SettingError
     from momo_tools.io.motion_in import LoadOptions, parse_trim
 
     if up is not None and up not in ("y", "z", "auto"):
@@ -72,8 +73,8 @@ def reading_options(joint_map: Path | None = None, up: str | None = None, fps: f
             raise typer.BadParameter(f"must be a positive number, not {value:g}", param_hint=name)
     try:
         trim_range = parse_trim(trim) if trim else None
-    except ValueError as error:
-        raise typer.BadParameter(str(error), param_hint="--trim") from None
+    except SettingError as error:
+        raise typer.BadParameter(error.problem, param_hint="--trim") from None
     return LoadOptions(joint_map=joint_map, scale=scale, up=up, fps=fps, trim=trim_range, body_models=body_models,
                        trust_pickle=trust_pickle)
 
@@ -105,6 +106,14 @@ HINTS = {
     "rotations": "invert it with --rotations to use --rotations here",
     "outputs_anywhere": "give --outputs-anywhere to allow it",
     "resume": "give --resume to continue it, or another folder",
+    "up": "give --up y or --up z",
+    "scale": "give --scale M (metres per file unit)",
+    "body_models": "give --body-models DIR",
+    "trust_pickle": "give --trust-pickle if you trust this file",
+    "joint_map": 'give a JSON map with --joint-map, e.g. {"joints": {"pelvis": "Hips", "left_hip": "LeftUpLeg", ...}} '
+                 "(see formats/README.md)",
+    "skeleton_map": 'give a JSON map with --skeleton-map, e.g. {"joints": {"pelvis": "Hips", "left_hip": '
+                    '"LeftUpLeg", ...}} (see formats/README.md)',
 }
 
 

@@ -43,7 +43,7 @@ def convert(
 
     An output is skipped only when its provenance (a .json sidecar, or momo-convert.json in a folder) shows it was
     made from the same input content with the same options by this toolkit version."""
-    from momo_tools.errors import InputError
+    from momo_tools.errors import InputError, SettingError
     from momo_tools.pipeline.convert import (
         check_input_kind,
         collect_jobs,
@@ -57,8 +57,8 @@ def convert(
     positive_count(jobs, "--jobs")
     try:
         shard_range = parse_shard(shard) if shard else None
-    except ValueError as error:
-        raise typer.BadParameter(str(error), param_hint="--shard") from None
+    except SettingError as error:
+        raise typer.BadParameter(error.problem, param_hint="--shard") from None
     with reported("convert"):
         for item in inputs:
             check_input_kind(item)

@@ -79,7 +79,7 @@ def find_body_model(folder: Path | None, kind: str, gender: str, source: Path) -
     """The body-model file for this model type and gender, in AMASS's or smplx's layout."""
     need = f"the {kind.upper()} {gender} body model"
     if folder is None:
-        raise InputError(source, f"needs {need}: give --body-models DIR (from {_MODEL_SOURCES[kind]})")
+        raise InputError(source, f"needs {need} (from {_MODEL_SOURCES[kind]})", needs="body_models")
     stem = f"{kind.upper()}_{gender.upper()}"
     candidates = []
     for base in (folder / kind, folder):
@@ -99,8 +99,8 @@ def _load_model_data(path: Path, trust_pickle: bool) -> dict:
     `trust_pickle`, the user's explicit word that the file is trusted."""
     if path.suffix == ".pkl":
         if not trust_pickle:
-            raise InputError(path, "is a pickle, which runs code when loaded: give --trust-pickle if you trust this "
-                                   "file, or use the .npz body models (AMASS's download)")
+            raise InputError(path, "is a pickle, which runs code when loaded (the .npz body models of AMASS's "
+                                   "download are not)", needs="trust_pickle")
         with open(path, "rb") as handle:
             return dict(pickle.load(handle, encoding="latin1"))
     if trust_pickle:
@@ -111,9 +111,9 @@ def _load_model_data(path: Path, trust_pickle: bool) -> dict:
     except InputError as error:
         if "object data" not in str(error):
             raise
-        raise InputError(path, "holds pickled (object) entries, which run code when loaded: give --trust-pickle if "
-                               "you trust this file, or re-save it with plain arrays (np.savez(out, **{k: np.asarray("
-                               "v.todense() if hasattr(v, 'todense') else v) for k, v in data.items()}))") from None
+        raise InputError(path, "holds pickled (object) entries, which run code when loaded (re-saved with plain "
+                               "arrays it would not: np.savez(out, **{k: np.asarray(v.todense() if hasattr(v, "
+                               "'todense') else v) for k, v in data.items()}))", needs="trust_pickle") from None
 
 
 def body_joints(motion: dict, model_path: Path, trust_pickle: bool = False) -> np.ndarray:

@@ -7,11 +7,11 @@ from pathlib import Path
 
 import numpy as np
 
-from momo_tools.errors import InputError
+from momo_tools.errors import InputError, SettingError
 from momo_tools.io.arrays import load_npy
 from momo_tools.io.bvh import read_bvh, world_positions
 from momo_tools.motion.cleanup import leading_glitch_frames
-from momo_tools.motion.features import FEATURE_DIM, FPS
+from momo_tools.motion.features import FEATURE_DIM, FPS, Joint
 from momo_tools.motion.humanml3d import CodecError, joints_to_features
 from momo_tools.motion.joint_map import (
     apply_joint_map,
@@ -44,9 +44,9 @@ class LoadOptions:
         for name in ("scale", "fps"):
             value = getattr(self, name)
             if value is not None and not (np.isfinite(value) and value > 0):
-                raise ValueError(f"--{name} must be a positive number, not {value:g}")
+                raise SettingError(name, value, "must be a positive number")
         if self.up not in (None, "y", "z", "auto"):
-            raise ValueError(f"--up must be y, z or auto, not {self.up!r}")
+            raise SettingError("up", self.up, "must be y, z or auto")
 
 
 @dataclass
@@ -70,16 +70,16 @@ def parse_trim(text: str) -> tuple[int | None, int | None]:
     """'START:END' in source frames, either side optional, Python slice semantics."""
     start, sep, end = text.partition(":")
     if not sep:
-        raise ValueError(f"--trim takes START:END (source frames), got {text!r}")
+        raise SettingError("trim", text, "takes START:END (source frames)")
     try:
         return (int(start) if start.strip() else None, int(end) if end.strip() else None)
     except ValueError:
-        raise ValueError(f"--trim takes integer frames START:END, got {text!r}") from None
+        raise SettingError("trim", text, "takes integer frames START:END") from None
 
 
 def detect_up_axis(joints: np.ndarray) -> str:
     """'y' or 'z': the axis the pelvis-to-head direction mostly follows (median over frames), pointing up."""
-    direction = np.median(joints[:, 15] - joints[:, 0], axis=0)
+    direction = np.median(joints[:, Joint.HEAD] - joints[:, Joint.PELVIS], axis=0)
     axis = int(np.argmax(np.abs(direction)))
     if axis == 0 or direction[axis] <= 0 or abs(direction[axis]) < 0.7 * np.linalg.norm(direction):
         raise ValueError("cannot tell the up axis from the skeleton (the head is not above the pelvis along Y or Z)")
@@ -91,7 +91,7 @@ def _to_y_up(joints: np.ndarray, up: str) -> np.ndarray:
         return joints
     if up == "z":  # a proper rotation (x, y, z) -> (x, z, -y), never a reflection
         return np.stack([joints[..., 0], joints[..., 2], -joints[..., 1]], axis=-1)
-    raise ValueError(f"--up must be y, z or auto, got {up!r}")
+    raise SettingError("up", up, "must be y, z or auto")
 
 
 def _finish(path: Path, joints: np.ndarray, fps: float, options: LoadOptions, notes: list[str],
@@ -103,7 +103,7 @@ def _finish(path: Path, joints: np.ndarray, fps: float, options: LoadOptions, no
         try:
             up = detect_up_axis(joints)
         except ValueError as error:
-            raise InputError(path, f"{error}; give --up y or --up z") from None
+            raise InputError(path, str(error), needs="up") from None
         if up != "y":
             notes.append(f"up axis: {up} (detected)")
     joints = _to_y_up(joints, up)
@@ -111,8 +111,8 @@ def _finish(path: Path, joints: np.ndarray, fps: float, options: LoadOptions, no
         joints = joints[slice(*options.trim)]
         notes.append(f"kept source frames {options.trim[0] or 0}:{options.trim[1] if options.trim[1] is not None else source_frames}")
         if len(joints) == 0:
-            raise InputError(path, f"--trim {options.trim[0] or ''}:{options.trim[1] if options.trim[1] is not None else ''}"
-                                   f" keeps no frame of {source_frames}")
+            kept = f"{options.trim[0] or ''}:{options.trim[1] if options.trim[1] is not None else ''}"
+            raise InputError(path, f"the trim {kept} keeps no frame of {source_frames}")
     if options.scale is not None:
         scale = options.scale
         notes.append(f"scale {scale:g} m per unit (given)")
@@ -120,7 +120,7 @@ def _finish(path: Path, joints: np.ndarray, fps: float, options: LoadOptions, no
         try:
             unit, scale = detect_unit(joints)
         except ValueError as error:
-            raise InputError(path, f"{error}; give --scale") from None
+            raise InputError(path, str(error), needs="scale") from None
         notes.append(f"units: {unit} ({scale:g} m per unit, from the leg length)")
     joints = joints * scale
     if drop_glitches and options.trim is None:

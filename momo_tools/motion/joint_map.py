@@ -104,9 +104,9 @@ def unresolved_joints(joint_map: JointMap, point_names: tuple[str, ...]) -> list
     return missing
 
 
-def detect_joint_map(point_names: tuple[str, ...], source: str | Path, option: str = "--joint-map") -> JointMap:
+def detect_joint_map(point_names: tuple[str, ...], source: str | Path, setting: str = "joint_map") -> JointMap:
     """The preset that maps every SMPL joint on this skeleton, the most specific first (or one that derives what
-    the rig lacks). Fails listing the SMPL joints that the closest preset could not find, pointing to `option`.
+    the rig lacks). Fails listing the SMPL joints that the closest preset could not find; the error `needs` `setting`.
     """
     candidates = []
     for preset in preset_maps():
@@ -123,8 +123,8 @@ def detect_joint_map(point_names: tuple[str, ...], source: str | Path, option: s
         raise InputError(
             source,
             f"cannot map the skeleton to the 22 SMPL joints: no joint found for {', '.join(missing)} "
-            f"(closest preset: {best.name}); give a JSON map with {option}, e.g. "
-            '{"joints": {"pelvis": "Hips", "left_hip": "LeftUpLeg", ...}} (see formats/README.md)',
+            f"(closest preset: {best.name})",
+            needs=setting,
         )
     return best
 

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from momo_tools.errors import InputError
+from momo_tools.errors import InputError, SettingError
 from momo_tools.io.atomic import remove_stale_parts, save_npy, save_text
 from momo_tools.io.captions import sidecar_path
 from momo_tools.io.motion_in import (
@@ -91,7 +91,7 @@ def parse_shard(text: str) -> tuple[int, int]:
     except ValueError:
         shard = (-1, 0)
     if not sep or not 0 <= shard[0] < shard[1]:
-        raise ValueError(f"--shard takes i/n with 0 <= i < n, got {text!r}")
+        raise SettingError("shard", text, "takes i/n with 0 <= i < n")
     return shard
 
 

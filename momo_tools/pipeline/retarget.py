@@ -59,7 +59,7 @@ def export_onto_skeleton(source: str | Path, out: str | Path, skeleton_file: str
     joints = motion.joints
     bvh = read_bvh(skeleton_file)
     names = bvh.point_names
-    mapping = load_joint_map(joint_map) if joint_map else detect_joint_map(names, skeleton_file, "--skeleton-map")
+    mapping = load_joint_map(joint_map) if joint_map else detect_joint_map(names, skeleton_file, "skeleton_map")
     index = {normalize_name(n): i for i, n in enumerate(names)}
     rest = _rest_points(bvh)
     rest_joints = apply_joint_map(rest[None], names, mapping, skeleton_file)[0]  # as `momo convert` places them
