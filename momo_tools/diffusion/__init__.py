@@ -1,1 +1,1 @@
-"""Noise schedules, DDIM sampling and inversion, classifier-free guidance."""
+"""DDIM sampling and inversion, classifier-free guidance, and predictors built by wrapping the denoiser."""

@@ -1,0 +1,1 @@
+"""File formats: motion files, noise caches, arrays, atomic writes and output checks."""

@@ -1,1 +1,1 @@
-"""The MDM/MoMo denoiser, attention processors, text encoders and checkpoint loading (torch)."""
+"""The MDM/MoMo denoiser, attention processors, text encoders, the noise schedule and model files (torch)."""
