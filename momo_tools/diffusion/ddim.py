@@ -26,10 +26,15 @@ def implied_noise(schedule: NoiseSchedule, x_t: Tensor, x0: Tensor, t: int) -> T
     return (recip * x_t - x0) / recip_minus_one
 
 
+def noised(x0: Tensor, noise: Tensor, alpha_bar: Tensor) -> Tensor:
+    """sqrt(alpha_bar) x0 + sqrt(1 - alpha_bar) noise, for one level (a 0-d tensor) or one per row ([B])."""
+    level = alpha_bar.reshape(alpha_bar.shape + (1,) * (x0.dim() - alpha_bar.dim()))
+    return x0 * torch.sqrt(level) + torch.sqrt(1 - level) * noise
+
+
 def move_to_level(schedule: NoiseSchedule, x0: Tensor, noise: Tensor, t: int) -> Tensor:
-    """sqrt(alpha_bar_t) x0 + sqrt(1 - alpha_bar_t) noise, with t = -1 meaning the clean motion."""
-    alpha_bar = schedule.coefficient(schedule.alpha_bar(t), x0)
-    return x0 * torch.sqrt(alpha_bar) + torch.sqrt(1 - alpha_bar) * noise
+    """x0 noised to level t, with t = -1 meaning the clean motion."""
+    return noised(x0, noise, schedule.coefficient(schedule.alpha_bar(t), x0))
 
 
 def ddim_step(schedule: NoiseSchedule, x_t: Tensor, x0: Tensor, t: int) -> Tensor:

@@ -27,6 +27,7 @@ import torch
 import torch.distributed as dist
 from torch import Tensor
 
+from momo_tools.diffusion.ddim import noised
 from momo_tools.errors import InputError
 from momo_tools.io.atomic import save_text, write_atomically
 from momo_tools.model.checkpoint import load_own_model, save_own_model
@@ -208,14 +209,13 @@ def _train_step(network: torch.nn.Module, encoder: PromptEncoder, clips, normali
     noise = torch.randn_like(x0)
     text = _drop_conditions(encoder.encode(batch.captions), settings.cond_dropout).to(device)
     x0, mask, t, noise = x0.to(device), mask.to(device), t.to(device), noise.to(device)
-    level = alpha_bar[t][:, None, None]
-    x_t = level.sqrt() * x0 + (1 - level).sqrt() * noise
+    x_t = noised(x0, noise, alpha_bar[t])
     bf16 = settings.bf16 and device.type in ("cpu", "cuda")  # autocast where the tensors are
     with torch.autocast(device.type, dtype=torch.bfloat16, enabled=bf16):
         prediction = network(x_t, t, text, mask)
     prediction = prediction.float()
     # errors in the units of the network's output: x0 as it is; v = x0 error / sqrt(1 - alpha_bar)
-    weight = 1 / (1 - level) if _prediction(network) == "v" else 1.0
+    weight = 1 / (1 - alpha_bar[t][:, None, None]) if _prediction(network) == "v" else 1.0
     valid = mask[:, :, None].float() * weight
     loss = ((prediction - x0) ** 2 * valid).sum() / (mask.sum() * x0.shape[2])
     if settings.velocity_weight:
