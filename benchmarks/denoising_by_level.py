@@ -13,19 +13,16 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
 import torch
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from evaluate_model import motion  # noqa: E402
-
-from momo_tools.diffusion.ddim import move_to_level  # noqa: E402
-from momo_tools.diffusion.motions import frame_mask, padded_batch  # noqa: E402
-from momo_tools.io.captions import read_captions  # noqa: E402
-from momo_tools.pipeline.runtime import Runtime, open_runtime  # noqa: E402
+from momo_tools.diffusion.ddim import move_to_level
+from momo_tools.diffusion.motions import frame_mask, padded_batch
+from momo_tools.io.captions import read_captions
+from momo_tools.pipeline.evaluation import bandai_motion
+from momo_tools.pipeline.runtime import Runtime, open_runtime
 
 HERE = Path(__file__).resolve().parent
 LEVELS = (0, 2, 5, 10, 20, 50, 90, 99)
@@ -60,7 +57,7 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     runtime = open_runtime(args.model, device="cpu")
     clips = sorted(args.dataset.glob("*.bvh"))
-    held_out = [motion(clips[i]) for i in np.random.default_rng(0).choice(len(clips), 30, replace=False)]
+    held_out = [bandai_motion(clips[i]) for i in np.random.default_rng(0).choice(len(clips), 30, replace=False)]
     report = {"held-out": errors_by_level(runtime, [m.features for m in held_out], [m.caption for m in held_out])}
     if args.train_features:
         files = sorted((args.train_features / "new_joint_vecs").glob("*.npy"))[::100]

@@ -1,6 +1,6 @@
 """Direction handling for real motions: follower augmentation (`--rotations`) against root copy (`--direction copy`).
 
-Held-out leaders from `benchmarks/heldout_pairs.json` are bent into turning walks and runs (alternately +RATE and
+Held-out leaders from the pairs of `momo eval bandai` (`momo_tools/assets/eval/bandai_heldout_pairs.json`) are bent into turning walks and runs (alternately +RATE and
 -RATE degrees per second, the same re-encoding `--rotations` uses), so their paths leave the straight line the
 followers keep. Each pair is transferred twice with the model (inverted leader and follower): without augmentation,
 and with the follower's bent copies at the default turning rates; each output is scored as sampled
@@ -25,6 +25,8 @@ import numpy as np
 
 from momo_tools.eval import metrics
 from momo_tools.motion.bend import DEFAULT_RATES, bend_path
+from momo_tools.motion.features import ROTATIONS
+from momo_tools.pipeline.evaluation import PAIRS, bandai_motion
 from momo_tools.pipeline.runtime import open_runtime
 from momo_tools.pipeline.transfer import (
     MemberSpec,
@@ -37,12 +39,16 @@ HERE = Path(__file__).resolve().parent
 FORWARD = ("_walk_", "_run_", "_dash_")  # leaders that go forward, so bending them makes a turn
 
 
-def main(argv: list[str] | None = None) -> None:
-    from evaluate_model import (  # the held-out clips as the evaluation reads them
-        motion,
-        write_clip,
-    )
+def write_clip(folder: Path, name: str, features: np.ndarray, caption: str) -> Path:
+    """`folder/name.npy` with its caption sidecar, as the model commands read motions."""
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"{name}.npy"
+    np.save(path, features)
+    path.with_suffix(".txt").write_text(caption + "\n")
+    return path
 
+
+def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--model", type=Path, default=None)
     parser.add_argument("--dataset", type=Path, default=HERE.parents[1] / "shared" / "data" / "bandai-namco" / "dataset-1")
@@ -50,12 +56,12 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--rate", type=float, default=30.0, help="the leaders' turning rate, degrees per second")
     args = parser.parse_args(argv)
     runtime = open_runtime(args.model, device="cpu")
-    pairs = [p for p in json.loads((HERE / "heldout_pairs.json").read_text())["pairs"]
+    pairs = [p for p in json.loads(PAIRS.read_text())["pairs"]
              if any(kind in p[0] for kind in FORWARD)][: args.pairs]
     work = Path(tempfile.mkdtemp())
     leaders, followers, jobs = [], [], {"none": [], "rotations": []}
     for index, (leader_name, follower_name) in enumerate(pairs):
-        lead, follow = motion(args.dataset / leader_name), motion(args.dataset / follower_name)
+        lead, follow = bandai_motion(args.dataset / leader_name), bandai_motion(args.dataset / follower_name)
         rate = args.rate if index % 2 == 0 else -args.rate
         turning = bend_path(lead.features, rate)
         leaders.append(turning)
@@ -79,7 +85,7 @@ def main(argv: list[str] | None = None) -> None:
                     out[:, 0] = lead[: len(out), 0]
                 rows.append([metrics.leader_trajectory_distance(out, lead), metrics.leader_heading_error_deg(out, lead),
                              metrics.leader_contact_similarity(out, lead),
-                             metrics.follower_similarity(out, lead, follow, metrics.ROTATIONS)])
+                             metrics.follower_similarity(out, lead, follow, ROTATIONS)])
             report[f"augmentation {condition}, direction {direction}"] = dict(zip(
                 ["trajectory_distance_m", "heading_error_deg", "leader_contact", "follower_rotation_nn"],
                 np.mean(rows, axis=0).round(4).tolist()))

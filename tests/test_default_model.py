@@ -58,3 +58,27 @@ def test_bent_follower_copies_bring_the_path_towards_a_turning_leader(shared: Pa
     print(distance)
     assert distance["rotations, direction none"] < 0.85 * distance["none, direction none"], distance
     assert distance["none, direction copy"] < distance["rotations, direction none"], distance
+
+
+def test_momo_eval_bandai_writes_a_report_and_resumes(shared: Path, tmp_path: Path, cache: Path) -> None:
+    """`momo eval bandai --limit 2` with the bundled model: every figure in report.json, finite and in range, the
+    tables in report.md; a second run reuses the outputs (no pair transferred again) and gives the same figures."""
+    command = ["eval", "bandai", "--dataset", str(shared / "data" / "bandai-namco" / "dataset-1"), "-o", "report",
+               "--limit", "2", "--device", "cpu"]
+    first = CliRunner().invoke(app, command)
+    assert first.exit_code == 0, first.output
+    report = json.loads((tmp_path / "report" / "report.json").read_text())
+    assert report["model"]["source"].endswith("default_model") and report["dataset"]["clips"] == 174
+    assert report["inversion_cm"]["clips"] == 2 and 0 < report["inversion_cm"]["root_relative"] < 50
+    assert report["generation"]["generated"]["motions"] == 2 and report["generation"]["real held-out"]["motions"] == 174
+    for method in ("momo", "nearest neighbour"):
+        row = report["transfer"][method]
+        assert row["pairs"] == 2 and all(0 <= row[name] <= 1 for name in
+                                         ("leader_contact", "follower_rotation_nn", "follower_location_nn", "skating"))
+    assert report["transfer"]["nearest neighbour"]["follower_rotation_nn"] == 1.0, "the baseline is the follower's"
+    assert len(report["transfer_pairs"]) == 4
+    table = (tmp_path / "report" / "report.md").read_text()
+    assert "| momo | 2 |" in table and "| nearest neighbour | 2 |" in table
+    again = CliRunner().invoke(app, command)
+    assert again.exit_code == 0 and "transfer: 2 pairs (2 done before)" in again.stderr, again.output
+    assert json.loads((tmp_path / "report" / "report.json").read_text())["transfer"] == report["transfer"]

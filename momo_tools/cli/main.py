@@ -8,6 +8,7 @@ import typer
 
 from momo_tools.cli.cache import cache_app
 from momo_tools.cli.convert import convert
+from momo_tools.cli.eval import eval_app
 from momo_tools.cli.export import export
 from momo_tools.cli.generate import generate
 from momo_tools.cli.help import PlainHelpCommand
@@ -52,6 +53,7 @@ app.command(no_args_is_help=True, cls=PlainHelpCommand)(transfer)
 app.command(no_args_is_help=True, cls=PlainHelpCommand)(train)
 app.command(no_args_is_help=True, cls=PlainHelpCommand)(info)
 app.add_typer(cache_app, name="cache")
+app.add_typer(eval_app, name="eval")
 
 if __name__ == "__main__":
     app()
