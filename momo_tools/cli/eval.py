@@ -51,3 +51,49 @@ def bandai(
         evaluate_bandai(runtime, dataset, out, cache_folder(cache, no_cache),
                         BandaiSettings(seed=seed, limit=limit))
     print(out / "report.md")
+
+
+@eval_app.command("mtb", cls=PlainHelpCommand)
+def mtb(
+    humanml3d: Annotated[Path, typer.Option(metavar="DIR", help="HumanML3D: new_joint_vecs/, texts/, test.txt.")],
+    out: Annotated[Path, typer.Option("-o", "--out", metavar="DIR", help="Report folder (report.json, report.md).")],
+    evaluator: Annotated[Optional[Path], typer.Option(metavar="DIR", help="The T2M evaluator: finest.tar and its "
+                                                                          "mean/std (for FID, R-precision, "
+                                                                          "matching, diversity).")] = None,
+    glove: Annotated[Optional[Path], typer.Option(metavar="DIR", help="The evaluator's word vectors "
+                                                                      "(our_vab_data.npy, words, idx).")] = None,
+    pairs: Annotated[Optional[Path], typer.Option(metavar="FILE", help="[leader_id, follower_id] pairs (default: "
+                                                                       "the 842 of MTB).")] = None,
+    mode: Annotated[str, typer.Option(metavar="MODE", help="inversion (dataset motions inverted, guidance 1) or gen "
+                                                           "(members generated from their captions).")] = "inversion",
+    layers: Annotated[str, typer.Option(metavar="START:END", help="Mixing layers (published 1:-1).")] = "1:-1",
+    steps: Annotated[str, typer.Option(metavar="START:END", help="Mixing timesteps (published 10:-10).")] = "10:-10",
+    guidance: Annotated[float, typer.Option(metavar="SCALE", help="Guidance of generated members.")] = 2.5,
+    seed: Annotated[int, typer.Option(metavar="N", help="Seed of the crops (published 10).")] = 10,
+    limit: Annotated[Optional[int], typer.Option(metavar="N", help="At most N pairs (a quick look).")] = None,
+    batch: Annotated[int, typer.Option(metavar="N", help="R-precision batch (published 32).")] = 32,
+    published_quirks: Annotated[bool, typer.Option("--published-quirks", help="Score as the published code does: 512 "
+                                                                              "pairs, caption length 22, padding in "
+                                                                              "the similarities.")] = False,
+    model: ModelOption = None, text_features: TextFeaturesOption = None, distilbert: DistilbertOption = None,
+    clip: ClipOption = None, device: DeviceOption = "auto", dtype: DtypeOption = "float32",
+    cache: CacheOption = None, no_cache: NoCacheOption = False,
+) -> None:
+    """The MoMo Transfer Benchmark: leader -> follower pairs of HumanML3D's test set, MoMo beside the
+    nearest-neighbour baseline (the data and the evaluator are the user's; nothing is downloaded)."""
+    from momo_tools.cli.transfer import parse_range
+    from momo_tools.pipeline.mtb import MTB_PAIRS, MtbSettings, evaluate_mtb
+    from momo_tools.transfer.window import TransferWindow
+
+    if limit is not None:
+        positive_count(limit, "--limit")
+    positive_count(batch, "--batch")
+    with reported("eval"):
+        settings = MtbSettings(mode=mode, guidance=guidance, seed=seed, limit=limit, batch=batch,
+                               published_quirks=published_quirks)
+        runtime = open_runtime_from(model, text_features, distilbert, clip, device, dtype)
+        window = TransferWindow.from_ranges(len(runtime.model.denoiser.layers), runtime.model.schedule.steps,
+                                            *parse_range(layers, "--layers"), *parse_range(steps, "--steps"))
+        evaluate_mtb(runtime, humanml3d, out, cache_folder(cache, no_cache), settings, window, evaluator, glove,
+                     pairs or MTB_PAIRS)
+    print(out / "report.md")
