@@ -79,6 +79,15 @@ def reading_options(joint_map: Path | None = None, up: str | None = None, fps: f
                        trust_pickle=trust_pickle)
 
 
+def parse_range(text: str, option: str) -> tuple[int, int]:
+    """'A:B' inclusive; a negative end counts from the end (the published -1 / -10)."""
+    first, sep, last = text.partition(":")
+    try:
+        return int(first), int(last)
+    except ValueError:
+        raise typer.BadParameter(f"takes START:END, got {text!r}", param_hint=option) from None
+
+
 def positive_count(value: int, option: str) -> int:
     if value < 1:
         raise typer.BadParameter(f"must be at least 1, not {value}", param_hint=option)

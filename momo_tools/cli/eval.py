@@ -18,6 +18,7 @@ from momo_tools.cli.common import (
     TextFeaturesOption,
     cache_folder,
     open_runtime_from,
+    parse_range,
     positive_count,
     reported,
 )
@@ -81,7 +82,6 @@ def mtb(
 ) -> None:
     """The MoMo Transfer Benchmark: leader -> follower pairs of HumanML3D's test set, MoMo beside the
     nearest-neighbour baseline (the data and the evaluator are the user's; nothing is downloaded)."""
-    from momo_tools.cli.transfer import parse_range
     from momo_tools.pipeline.mtb import MTB_PAIRS, MtbSettings, evaluate_mtb
     from momo_tools.transfer.window import TransferWindow
 

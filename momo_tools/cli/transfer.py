@@ -30,21 +30,13 @@ from momo_tools.cli.common import (
     UpOption,
     cache_folder,
     open_runtime_from,
+    parse_range,
     positive_count,
     reading_options,
     reported,
 )
 from momo_tools.cli.invert import parse_rates
 from momo_tools.motion.features import frames_of
-
-
-def parse_range(text: str, option: str) -> tuple[int, int]:
-    """'A:B' inclusive; a negative end counts from the end (the published -1 / -10)."""
-    first, sep, last = text.partition(":")
-    try:
-        return int(first), int(last)
-    except ValueError:
-        raise typer.BadParameter(f"takes START:END, got {text!r}", param_hint=option) from None
 
 
 def transfer(

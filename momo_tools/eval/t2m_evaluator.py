@@ -25,9 +25,7 @@ from torch import Tensor, nn
 
 from momo_tools.errors import InputError
 from momo_tools.io.word_vectors import WordVectors
-from momo_tools.motion.features import (
-    POSE,  # the evaluator reads all but the four foot contacts
-)
+from momo_tools.motion.features import POSE
 
 UNIT_LENGTH = 4
 MAX_MOTION_FRAMES = 196
@@ -116,7 +114,7 @@ class T2MEvaluator:
     @torch.no_grad()
     def motion_embeddings(self, motions: Tensor, lengths: Sequence[int]) -> Tensor:
         """[B, 196, 263] evaluator-normalised, zero-padded motions and their lengths (multiples of 4) -> [B, 512]."""
-        movements = self.movement(motions[..., POSE].float())
+        movements = self.movement(motions[..., POSE].float())  # all but the four foot contacts
         return self.motion(movements, torch.as_tensor(lengths) // UNIT_LENGTH)
 
 
