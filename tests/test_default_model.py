@@ -76,9 +76,13 @@ def test_momo_eval_bandai_writes_a_report_and_resumes(shared: Path, tmp_path: Pa
         assert row["pairs"] == 2 and all(0 <= row[name] <= 1 for name in
                                          ("leader_contact", "follower_rotation_nn", "follower_location_nn", "skating"))
     assert report["transfer"]["nearest neighbour"]["follower_rotation_nn"] == 1.0, "the baseline is the follower's"
-    assert len(report["transfer_pairs"]) == 4
+    assert len(report["transfer_pairs"]) == 2 * 4, "two pairs, MoMo and three baselines"
+    assert report["transfer"]["latent nearest neighbour"] != report["transfer"]["momo"], "hard attention differs"
+    assert report["transfer"]["softmax"]["jitter_m_s3"] < report["transfer"]["nearest neighbour"]["jitter_m_s3"], \
+        "a softmax mixture of frames moves more smoothly than frames picked one by one"
     table = (tmp_path / "report" / "report.md").read_text()
     assert "| momo | 2 |" in table and "| nearest neighbour | 2 |" in table
     again = CliRunner().invoke(app, command)
     assert again.exit_code == 0 and "transfer: 2 pairs (2 done before)" in again.stderr, again.output
+    assert "transfer (latent nearest neighbour): 2 pairs (2 done before)" in again.stderr
     assert json.loads((tmp_path / "report" / "report.json").read_text())["transfer"] == report["transfer"]

@@ -122,3 +122,23 @@ def test_a_v_prediction_denoiser_keeps_its_input_at_low_noise() -> None:
         assert torch.allclose(estimate, expected, atol=1e-5)
         if t == 0:
             assert (estimate - x).abs().max() < 0.03 * network_output.abs().max()
+
+
+def test_hard_mixed_attention_takes_the_best_matching_follower_value() -> None:
+    """The latent nearest-neighbour baseline: per head, each output query gets the follower value whose key scores
+    highest against the leader's query, computed here by hand."""
+    from momo_tools.model.attention import Attention
+
+    torch.manual_seed(0)
+    attn = Attention(width=8, heads=2).eval()
+    x = torch.randn(3, 5, 8)
+    hard = MixedAttention(outs=(2,), leaders=(0,), followers=((1,),), hard=True)
+    with torch.no_grad():
+        out = hard(attn, x, None)
+        soft = MixedAttention(outs=(2,), leaders=(0,), followers=((1,),))(attn, x, None)
+        q, k, v = (attn.project(x, which) for which in range(3))
+        best = (q[0] @ k[1].transpose(-1, -2)).argmax(dim=-1)  # [H, S]
+        chosen = torch.stack([v[1, h, best[h]] for h in range(2)])[None]
+        expected = attn.merge(chosen)[0]
+    assert torch.allclose(out[2], expected, atol=1e-6)
+    assert torch.allclose(out[:2], soft[:2]) and not torch.allclose(out[2], soft[2], atol=1e-3)

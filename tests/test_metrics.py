@@ -44,3 +44,16 @@ def test_leader_trajectory_distance_grows_with_turning() -> None:
     turned_back = bend_path(walk, 40.0)
     turned_back[:, 0] = walk[:, 0]  # root copy: the walk's turning again
     assert metrics.leader_trajectory_distance(turned_back, walk) < 0.05 * sharp
+
+
+def test_softmax_baseline_mixes_follower_frames(humanml3d_ref) -> None:
+    """Convex mixtures of the follower's frames with the leader's root: a follower that holds one pose gives that
+    pose back; any follower bounds every channel but the root's."""
+    walk = np.load(humanml3d_ref / "new_joint_vecs" / "012314.npy")
+    still = np.repeat(walk[60:61], 30, axis=0)
+    out = metrics.softmax_baseline(walk[:50], still)
+    assert np.allclose(out[:, 4:], still[0, 4:], atol=1e-6) and np.array_equal(out[:, :4], walk[:50, :4])
+    mixed = metrics.softmax_baseline(walk[:50], walk[50:120])
+    low, high = walk[50:120, 4:].min(axis=0), walk[50:120, 4:].max(axis=0)
+    assert np.all(mixed[:, 4:] >= low - 1e-6) and np.all(mixed[:, 4:] <= high + 1e-6)
+    assert not np.allclose(mixed, metrics.nearest_neighbour_baseline(walk[:50], walk[50:120]))

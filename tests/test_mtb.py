@@ -80,11 +80,14 @@ def test_mtb_inversion_end_to_end(small_published: Path, humanml3d: Path, evalua
     report = json.loads((tmp_path / "report" / "report.json").read_text())
     assert (report["data"]["pairs"], report["data"]["scored"], report["data"]["test_motions"]) == (9, 8, 8)
     assert report["evaluation"].startswith("corrected")
-    momo, baseline, truth = (report["methods"][m] for m in ("momo", "nearest neighbour", "ground truth"))
+    assert list(report["methods"]) == ["momo", "nearest neighbour", "softmax", "latent nearest neighbour",
+                                       "ground truth"]
+    momo, baseline, softmax, latent, truth = report["methods"].values()
     assert baseline["follower_rotation"] == 1.0, "the baseline's frames are the follower's"
-    for row in (momo, baseline):
+    assert latent != momo, "hard attention is not MoMo's mixture"
+    for row in (momo, baseline, softmax, latent):
         assert row["pairs"] == 8 and 0 <= row["leader_contact"] <= 1 and 0 <= row["follower_location"] <= 1
-    for row in (momo, baseline, truth):
+    for row in (momo, baseline, softmax, latent, truth):
         assert np.isfinite(row["fid"]) and row["fid"] >= 0 and row["matching_score"] > 0
         assert 0 <= row["r_precision_top1"] <= row["r_precision_top2"] <= row["r_precision_top3"] <= 1
         assert row["diversity"] > 0

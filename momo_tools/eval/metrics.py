@@ -75,6 +75,18 @@ def reconstruction_error_cm(reconstructed: np.ndarray, original: np.ndarray) -> 
     return float(relative), float(np.linalg.norm(a - b, axis=-1).mean() * 100)
 
 
+def softmax_baseline(leader: np.ndarray, follower: np.ndarray) -> np.ndarray:
+    """Each leader frame replaced by the mean of the follower's frames weighted by softmax(l . f / sqrt(63)) over
+    their root-relative positions, the form of attention (the root channels kept)."""
+    scores = leader[:, POSITIONS].astype(np.float64) @ follower[:, POSITIONS].astype(np.float64).T
+    scores /= np.sqrt(POSITIONS.stop - POSITIONS.start)
+    weights = np.exp(scores - scores.max(axis=1, keepdims=True))
+    weights /= weights.sum(axis=1, keepdims=True)
+    out = (weights @ follower.astype(np.float64)).astype(np.float32)
+    out[:, :4] = leader[:, :4]
+    return out
+
+
 def nearest_neighbour_baseline(leader: np.ndarray, follower: np.ndarray) -> np.ndarray:
     """Each leader frame replaced by the follower frame nearest in root-relative positions (the root channels kept)."""
     distance = np.linalg.norm(leader[:, None, POSITIONS] - follower[None, :, POSITIONS], axis=-1)

@@ -102,12 +102,15 @@ class MixedAttention:
 
     Output `outs[j]` takes its queries from row `leaders[j]`'s layer input and its keys and values from the layer
     inputs of the rows `followers[j]`, concatenated along time with their own padding masks (the leading tokens
-    included). Every other row, the leaders and followers themselves included, attends to itself as usual.
+    included). Every other row, the leaders and followers themselves included, attends to itself as usual. `hard`
+    gives each output query the value of its best-matching follower key alone (the paper's nearest neighbour in
+    latent space) instead of the softmax mixture.
     """
 
     outs: tuple[int, ...]
     leaders: tuple[int, ...]
     followers: tuple[tuple[int, ...], ...]
+    hard: bool = False
 
     def __call__(self, attn: Attention, x: Tensor, key_padding: Tensor | None) -> Tensor:
         batch, length, _ = x.shape
@@ -124,9 +127,18 @@ class MixedAttention:
         # The outputs reuse the projections of their leaders' and followers' rows: W_q x_leader, W_k x_f, W_v x_f.
         leaders = torch.tensor([position[row] for row in self.leaders], device=x.device)
         keys, values, key_padding_rows = _concatenate_followers(k, v, padding, self.followers, position)
-        mixed = attn.weigh(q[leaders], keys, values, ~key_padding_rows[:, None, None, :])
+        allowed = ~key_padding_rows[:, None, None, :]
+        mixed = _nearest_value(q[leaders], keys, values, allowed) if self.hard else attn.weigh(q[leaders], keys,
+                                                                                                 values, allowed)
         result[torch.tensor(self.outs, device=x.device)] = attn.merge(mixed).to(result.dtype)
         return result
+
+
+def _nearest_value(q: Tensor, k: Tensor, v: Tensor, allowed: Tensor) -> Tensor:
+    """Per query, the value of the allowed key with the highest score q . k."""
+    scores = (q @ k.transpose(-1, -2)).masked_fill(~allowed, float("-inf"))
+    best = scores.argmax(dim=-1, keepdim=True)  # [B, H, S_q, 1]
+    return torch.gather(v, 2, best.expand(-1, -1, -1, v.shape[-1]))
 
 
 def _concatenate_followers(

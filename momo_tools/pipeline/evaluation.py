@@ -4,8 +4,9 @@
 - Generation: prompts of contents seen in training, 4 s each: foot skating ratio, floor penetration and jitter,
   beside the same figures on every real held-out clip.
 - Transfer: the held-out pairs (inverted leader and follower, direction copy): leader foot-contact similarity,
-  follower rotation and location nearest-neighbour similarity, skating and jitter, beside the nearest-neighbour
-  baseline.
+  follower rotation and location nearest-neighbour similarity, skating and jitter, beside the paper's baselines:
+  nearest neighbour in motion space, its softmax variant, and nearest neighbour in latent space (MoMo with each
+  output query taking its best-matching follower value alone).
 
 The report (`report.json`, every figure and setting with the model's and the data's hashes; `report.md`, the tables)
 goes into one folder, with the transfer outputs under `outputs/`. A second run reuses the cached inversions and the
@@ -58,6 +59,7 @@ PROMPTS = ("a person walks forward", "an elderly person walks forward", "an ener
            "an energetic person waves the left hand", "a person raises the left hand up",
            "a young person raises the right hand up", "an elderly person walks while turning left",
            "a person waves the right hand", "an exhausted person raises both hands up")
+METHODS = ("momo", "nearest neighbour", "softmax", "latent nearest neighbour")
 TRANSFER_FIGURES = ("leader_contact", "follower_rotation_nn", "follower_location_nn", "skating", "jitter_m_s3")
 
 
@@ -143,21 +145,26 @@ def _generation(runtime: Runtime, real: list[MotionFile], settings: BandaiSettin
 def _transfer(runtime: Runtime, motions: dict[str, MotionFile], pairs: list[list[str]], folder: Path,
               cache_dir: Path | None) -> tuple[dict, list[dict]]:
     clips = {name: _clip_file(folder / "clips", motions[name]) for name in sorted({n for pair in pairs for n in pair})}
-    outputs = [folder / f"pair{index:02d}.npy" for index in range(len(pairs))]
-    jobs = [TransferJob(MemberSpec(str(clips[leader])), (MemberSpec(str(clips[follower])),), (path,))
-            for (leader, follower), path in zip(pairs, outputs)]
-    todo = [job for job in jobs if not _current(job.outputs[0], runtime, motions, job)]
-    log.info("transfer: %d pairs (%d done before)", len(jobs), len(jobs) - len(todo))
-    if todo:
-        failed = [r for r in run_transfer_jobs(runtime, todo, TransferSettings(cache_dir=cache_dir, batch_rows=48))
-                  if r.error]
-        if failed:
-            raise failed[0].error
+    outputs = {hard: [folder / ("latent" if hard else "") / f"pair{index:02d}.npy" for index in range(len(pairs))]
+               for hard in (False, True)}
+    for hard, paths in outputs.items():
+        jobs = [TransferJob(MemberSpec(str(clips[leader])), (MemberSpec(str(clips[follower])),), (path,))
+                for (leader, follower), path in zip(pairs, paths)]
+        todo = [job for job in jobs if not _current(job.outputs[0], runtime, motions, job)]
+        log.info("transfer%s: %d pairs (%d done before)", " (latent nearest neighbour)" if hard else "", len(jobs),
+                 len(jobs) - len(todo))
+        if todo:
+            settings = TransferSettings(cache_dir=cache_dir, batch_rows=48, hard_attention=hard)
+            failed = [r for r in run_transfer_jobs(runtime, todo, settings) if r.error]
+            if failed:
+                raise failed[0].error
     rows = []
-    for (leader, follower), path in zip(pairs, outputs):
+    for index, (leader, follower) in enumerate(pairs):
         lead, follow = motions[leader].features, motions[follower].features
-        for method, result in (("momo", np.load(path)),
-                               ("nearest neighbour", metrics.nearest_neighbour_baseline(lead, follow))):
+        for method, result in (("momo", np.load(outputs[False][index])),
+                               ("nearest neighbour", metrics.nearest_neighbour_baseline(lead, follow)),
+                               ("softmax", metrics.softmax_baseline(lead, follow)),
+                               ("latent nearest neighbour", np.load(outputs[True][index]))):
             values = (metrics.leader_contact_similarity(result, lead),
                       metrics.follower_similarity(result, lead, follow, ROTATIONS),
                       metrics.follower_similarity(result, lead, follow, POSITIONS),
@@ -166,7 +173,7 @@ def _transfer(runtime: Runtime, motions: dict[str, MotionFile], pairs: list[list
                          **{name: float(value) for name, value in zip(TRANSFER_FIGURES, values)}})
     summary = {method: {"pairs": len(pairs), **{name: float(np.mean([r[name] for r in rows if r["method"] == method]))
                                                 for name in TRANSFER_FIGURES}}
-               for method in ("momo", "nearest neighbour")}
+               for method in METHODS}
     return summary, rows
 
 
@@ -188,7 +195,9 @@ def _current(path: Path, runtime: Runtime, motions: dict[str, MotionFile], job: 
         return False
     hashes = [motions[Path(spec.source).with_suffix(".bvh").name].content_hash
               for spec in (job.leader, job.followers[0])]
+    hard = path.parent.name == "latent"
     return (sidecar.get("model", {}).get("hash") == runtime.model.content_hash
+            and sidecar.get("attention", "mixed").startswith("hard") == hard
             and [sidecar.get(role, {}).get("source_hash") for role in ("leader", "follower")] == hashes)
 
 
@@ -207,7 +216,8 @@ def report_markdown(report: dict) -> str:
         lines.append(f"| {name} | {row['motions']} | {row['skating']:.3f} | {row['penetration_m']:.4f} | "
                      f"{row['jitter_m_s3']:.1f} |")
     lines += ["", "## Transfer (held-out pairs, direction copy)", "",
-              "| method | pairs | leader contact | follower rotation NN | follower location NN | skating | jitter m/s³ |",
+              "| method | pairs | leader contact | follower rotation NN | follower location NN | skating | "
+              "jitter m/s³ |",
               "|---|---:|---:|---:|---:|---:|---:|"]
     for method, row in transfer.items():
         lines.append(f"| {method} | {row['pairs']} | {row['leader_contact']:.3f} | {row['follower_rotation_nn']:.3f} | "

@@ -3,8 +3,9 @@
 Each pair's motions are cropped as the published evaluation loader crops them (a multiple of 4 frames, one unit
 shorter with probability 1/3, a random start; the first caption), then transferred: `inversion` mode inverts both
 and transfers at guidance 1, `gen` mode generates both from their captions and transfers at the given guidance.
-The figures, for MoMo and for the nearest-neighbour baseline (each leader frame replaced by the follower frame
-nearest in root-relative positions):
+The figures, for MoMo and for the paper's baselines (nearest neighbour in motion space: each leader frame replaced by
+the follower frame nearest in root-relative positions; its softmax variant; nearest neighbour in latent space: MoMo
+with each output query taking its best-matching follower value alone):
 
 - leader foot-contact similarity, follower rotation and location similarity, leader trajectory distance, against
   the dataset motions (inversion) or the generated members (gen), over the output's valid frames;
@@ -110,8 +111,12 @@ def evaluate_mtb(runtime: Runtime, humanml3d: Path, out: Path, cache_dir: Path |
     crops = [tuple(_crop(items[name], numpy_rng, python_rng) for name in pair) for pair in usable]
     log.info("%d of %d pairs (%s mode)", len(usable), len(pairs), settings.mode)
     window = window or TransferWindow.default(len(runtime.model.denoiser.layers), runtime.model.schedule.steps)
-    outputs, references = _transfers(runtime, crops, settings, window, cache_dir)
-    baselines = [metrics.nearest_neighbour_baseline(lead, follow) for lead, follow in references]
+    noise, references = _members(runtime, crops, settings, cache_dir)
+    outputs = {"momo": _transfers(runtime, crops, noise, references, settings, window)}
+    outputs["nearest neighbour"] = [metrics.nearest_neighbour_baseline(lead, follow) for lead, follow in references]
+    outputs["softmax"] = [metrics.softmax_baseline(lead, follow) for lead, follow in references]
+    outputs["latent nearest neighbour"] = _transfers(runtime, crops, noise, list(references), settings, window,
+                                                     hard_attention=True)
     padding = runtime.model.normaliser.mean if settings.published_quirks else None
     report = {
         "suite": "mtb",
@@ -123,8 +128,7 @@ def evaluate_mtb(runtime: Runtime, humanml3d: Path, out: Path, cache_dir: Path |
         "settings": asdict(settings) | {"window": {"layers": sorted(window.layers), "steps": sorted(window.steps)}},
         "evaluation": "published (512 pairs, caption length 22, padding in the similarities)"
                       if settings.published_quirks else "corrected (every pair, true caption lengths, valid frames)",
-        "methods": {"momo": _figures(outputs, references, padding),
-                    "nearest neighbour": _figures(baselines, references, padding)},
+        "methods": {method: _figures(motions, references, padding) for method, motions in outputs.items()},
     }
     if evaluator is not None:
         t2m = _T2M(evaluator, glove, settings)
@@ -132,7 +136,7 @@ def evaluate_mtb(runtime: Runtime, humanml3d: Path, out: Path, cache_dir: Path |
         negatives = t2m.motions([_crop(items[n], numpy_rng, python_rng) for n in test if n in items])
         negatives = negatives[np.random.RandomState(settings.seed).permutation(len(negatives))]
         captions = [follower.caption for _, follower in crops]
-        for method, motions in (("momo", outputs), ("nearest neighbour", baselines)):
+        for method, motions in outputs.items():
             report["methods"][method] |= t2m.figures(motions, captions, truth, negatives)
         report["methods"]["ground truth"] = t2m.figures([f.features for _, f in crops], captions, truth, negatives)
     out.mkdir(parents=True, exist_ok=True)
@@ -157,10 +161,11 @@ def _crop(item: Item, numpy_rng: np.random.RandomState, python_rng: random.Rando
     return Crop(item, start, length)
 
 
-def _transfers(runtime: Runtime, crops: Sequence[tuple[Crop, Crop]], settings: MtbSettings, window: TransferWindow,
-               cache_dir: Path | None) -> tuple[list[np.ndarray], list[tuple[np.ndarray, np.ndarray]]]:
-    """Each pair's output (features, the leader's length) and the leader and follower it is judged against."""
-    noise, references = _members(runtime, crops, settings, cache_dir)
+def _transfers(runtime: Runtime, crops: Sequence[tuple[Crop, Crop]], noise: Sequence[tuple[torch.Tensor, torch.Tensor]],
+               references: list[tuple[np.ndarray, np.ndarray]], settings: MtbSettings, window: TransferWindow,
+               hard_attention: bool = False) -> list[np.ndarray]:
+    """Each pair's output (features, the leader's length); in gen mode `references` become the generated leader and
+    follower the output is judged against."""
     outputs: list[np.ndarray] = []
     for first in range(0, len(crops), settings.pairs_per_pass):
         chunk = range(first, min(first + settings.pairs_per_pass, len(crops)))
@@ -176,15 +181,17 @@ def _transfers(runtime: Runtime, crops: Sequence[tuple[Crop, Crop]], settings: M
         keep = settings.mode == "gen"
         result = runtime.model.normaliser.denormalise(
             sample(runtime.model, runtime.encoder, batch, window, keep_members=keep, dtype=runtime.dtype,
-                   device=runtime.device).float()).cpu().numpy()
+                   device=runtime.device, hard_attention=hard_attention).float()).cpu().numpy()
         members = len(batch.members) if keep else 0
         for slot, index in enumerate(chunk):
             outputs.append(result[members + slot, : crops[index][0].length])
             if keep:
                 leader, follower = (rows[k] for k in _keys(crops[index], index, settings.mode))
-                references[index] = (result[leader, : crops[index][0].length], result[follower, : crops[index][1].length])
-        log.info("transferred %d of %d pairs", chunk.stop, len(crops))
-    return outputs, references
+                lead, follow = crops[index]
+                references[index] = (result[leader, : lead.length], result[follower, : follow.length])
+        log.info("transferred %d of %d pairs%s", chunk.stop, len(crops),
+                 " (latent nearest neighbour)" if hard_attention else "")
+    return outputs
 
 
 def _keys(pair: tuple[Crop, Crop], index: int, mode: str) -> list[tuple]:
@@ -200,7 +207,8 @@ def _members(runtime: Runtime, crops: Sequence[tuple[Crop, Crop]], settings: Mtb
     if settings.mode == "gen":
         width = runtime.model.denoiser.config.n_features
         draws = [tuple(torch.randn(c.length, width, generator=torch.Generator().manual_seed(
-            settings.seed * 100_003 + 2 * index + role)) for role, c in enumerate(pair)) for index, pair in enumerate(crops)]
+                           settings.seed * 100_003 + 2 * index + role)) for role, c in enumerate(pair))
+                 for index, pair in enumerate(crops)]
         return draws, references
     unique = {}
     for pair in crops:

@@ -74,6 +74,7 @@ class TransferSettings:
     bvh: bool = False   # also write <out>.bvh (momo export)
     gif: bool = False   # also write <out>.gif: leader | follower | output (momo render)
     reading: LoadOptions = LoadOptions()  # how motion files are read (momo convert's options)
+    hard_attention: bool = False  # the latent nearest-neighbour baseline (MixedAttention.hard), for evaluation
 
 
 @dataclass
@@ -283,7 +284,7 @@ def _sample(runtime: Runtime, batch: TransferBatch, settings: TransferSettings) 
     unless root copy or the GIF needs them)."""
     keep = settings.direction == "copy" or settings.gif
     result = sample(runtime.model, runtime.encoder, batch, settings.window, keep_members=keep, dtype=runtime.dtype,
-                    device=runtime.device)
+                    device=runtime.device, hard_attention=settings.hard_attention)
     features = runtime.model.normaliser.denormalise(result.float()).cpu().numpy()
     if not keep:
         features = np.concatenate([np.zeros((len(batch.members),) + features.shape[1:], features.dtype), features])
@@ -344,6 +345,7 @@ def _sidecar(runtime: Runtime, job: TransferJob, follower: MemberSpec, members: 
         "direction": settings.direction,
         "rotations": list(settings.rotations),
         "followers_per_prompt": settings.followers_per_prompt,
+        "attention": "hard (latent nearest neighbour)" if settings.hard_attention else "mixed",
         "frames": members[job.leader].length,
         "fps": FPS,
     }

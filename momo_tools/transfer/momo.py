@@ -86,12 +86,13 @@ class TransferBatch:
 
 def sample(model: MotionModel, encoder: PromptEncoder, batch: TransferBatch, window: TransferWindow | None = None,
            keep_members: bool = False, on_step: StepCallback | None = None, dtype: torch.dtype | None = None,
-           device: torch.device | str | None = None) -> Tensor:
+           device: torch.device | str | None = None, hard_attention: bool = False) -> Tensor:
     """Denoise a batch: normalised [M + O, T, F] (members first) with `keep_members`, else the outputs [O, T, F].
 
     T is the longest member; output j is valid for its leader's length. `on_step(t, x_t, x0)` sees each step of the
     whole [M + O] batch (without `keep_members`, member rows below the window are placeholders). `dtype` (e.g.
-    torch.bfloat16) runs the network under autocast; `device` defaults to the noise's.
+    torch.bfloat16) runs the network under autocast; `device` defaults to the noise's. `hard_attention`: each output
+    query takes the best-matching follower value alone (the latent nearest-neighbour baseline).
     """
     members = batch.members
     device = device or members[0].noise.device
@@ -104,7 +105,7 @@ def sample(model: MotionModel, encoder: PromptEncoder, batch: TransferBatch, win
     window = window or TransferWindow.default(len(model.denoiser.layers), model.schedule.steps)
     outputs = [OutputSpec(o.leader, o.followers) for o in batch.outputs]
     return sample_transfer(model.denoiser, model.schedule, noise, mask, text, scales, outputs, window,
-                           keep_members=keep_members, on_step=on_step, dtype=dtype)
+                           keep_members=keep_members, on_step=on_step, dtype=dtype, hard_attention=hard_attention)
 
 
 @dataclass(frozen=True)

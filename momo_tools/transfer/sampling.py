@@ -38,12 +38,13 @@ def with_outputs(noise: Tensor, frame_mask: Tensor, outputs: Sequence[OutputSpec
             torch.cat([frame_mask, frame_mask[leaders.to(frame_mask.device)]]))
 
 
-def mixed_attention(outputs: Sequence[OutputSpec], members: int) -> MixedAttention:
+def mixed_attention(outputs: Sequence[OutputSpec], members: int, hard: bool = False) -> MixedAttention:
     """The attention processor of outputs appended after `members` member rows."""
     return MixedAttention(
         outs=tuple(members + j for j in range(len(outputs))),
         leaders=tuple(o.leader for o in outputs),
         followers=tuple(tuple(o.followers) for o in outputs),
+        hard=hard,
     )
 
 
@@ -60,16 +61,18 @@ def sample_transfer(
     keep_members: bool = True,
     on_step: StepCallback | None = None,
     dtype: torch.dtype | None = None,
+    hard_attention: bool = False,
 ) -> Tensor:
     """Denoise members and outputs; returns [M + O, T, F] (members first) or [O, T, F] without `keep_members`.
 
     `noise` and `frame_mask` are the members'; `text` and `scales` have M + O rows (the outputs' prompts and guidance
     scales after the members'). `dtype` (e.g. torch.bfloat16) runs the network under autocast; the DDIM updates
-    stay float32. `on_step(t, x_t, x0)` sees every step of the whole batch.
+    stay float32. `on_step(t, x_t, x0)` sees every step of the whole batch. `hard_attention` makes the outputs take
+    the single best-matching follower value (`MixedAttention.hard`), the latent nearest-neighbour baseline.
     """
     members = noise.shape[0]
     x, mask = with_outputs(noise, frame_mask, outputs)
-    predict = mixing(guided(denoiser, text, mask, scales, dtype), mixed_attention(outputs, members), window.layers,
+    predict = mixing(guided(denoiser, text, mask, scales, dtype), mixed_attention(outputs, members, hard_attention), window.layers,
                      window.steps, len(denoiser.layers))
     if keep_members:
         full = every_row(predict)
