@@ -81,10 +81,13 @@ def captions_for(name: str) -> list[str]:
 
 
 def write_captions(folder: str | Path) -> int:
-    """Write `texts/<name>.txt` for every `new_joint_vecs/<name>.npy` of a converted folder; returns how many."""
+    """Write `texts/<name>.txt` for every Bandai clip (`dataset-N_...`, `Mdataset-N_...`) of a converted folder;
+    returns how many. Clips of other corpora in the same folder are left alone."""
     folder = Path(folder)
     count = 0
     for path in sorted((folder / "new_joint_vecs").glob("*.npy")):
+        if not path.stem.removeprefix("M").startswith("dataset-"):
+            continue
         save_text(folder / "texts" / f"{path.stem}.txt", "\n".join(captions_for(path.stem)) + "\n")
         count += 1
     return count

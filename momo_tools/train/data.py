@@ -79,10 +79,17 @@ class Batch:
 
 
 def draw_batch(clips: list[TrainingClip], normaliser: Normaliser, batch: int, max_frames: int, seed: int, step: int,
-               rank: int = 0) -> Batch:
-    """Step `step`'s batch for data-parallel rank `rank`: random clips, random captions, random crops."""
+               rank: int = 0, by_frames: bool = False) -> Batch:
+    """Step `step`'s batch for data-parallel rank `rank`: random clips, random captions, random crops.
+
+    `by_frames` draws a clip in proportion to its length, so that a corpus of few long clips (CMU's takes of 10-30 s)
+    weighs by its motion rather than by its count against many short ones."""
     rng = np.random.default_rng([seed, step, rank])
-    chosen = rng.integers(len(clips), size=batch)
+    if by_frames:
+        weights = np.array([len(clip.features) for clip in clips], dtype=np.float64)
+        chosen = rng.choice(len(clips), size=batch, p=weights / weights.sum())
+    else:
+        chosen = rng.integers(len(clips), size=batch)
     lengths = np.array([min(len(clips[i].features), max_frames) for i in chosen])
     features = np.zeros((batch, int(lengths.max()), FEATURE_DIM), dtype=np.float32)
     captions = []

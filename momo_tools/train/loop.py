@@ -47,6 +47,9 @@ from momo_tools.train.data import (
 log = logging.getLogger(__name__)
 
 
+CLIP_WEIGHTINGS = ("uniform", "frames")
+
+
 @dataclass(frozen=True)
 class TrainSettings:
     steps: int = 20000
@@ -55,6 +58,7 @@ class TrainSettings:
     warmup: int = 500
     weight_decay: float = 0.0
     max_frames: int = 120
+    clip_weighting: str = "uniform"  # "uniform": every clip as likely; "frames": in proportion to its length
     cond_dropout: float = 0.1
     ema_decay: float = 0.999
     grad_clip: float = 1.0
@@ -68,6 +72,8 @@ class TrainSettings:
     init: str | None = None  # a momo model folder whose weights the run starts from
 
     def __post_init__(self) -> None:
+        if self.clip_weighting not in CLIP_WEIGHTINGS:
+            raise ValueError(f"clip_weighting must be one of {', '.join(CLIP_WEIGHTINGS)}, not {self.clip_weighting!r}")
         least = {"steps": 1, "batch": 1, "warmup": 0, "max_frames": 2, "diffusion_steps": 1, "save_every": 1,
                  "log_every": 1}
         for name, minimum in least.items():
@@ -200,7 +206,8 @@ def train(data_dir: str | Path, run_dir: str | Path, model: DenoiserConfig, sett
 def _train_step(network: torch.nn.Module, encoder: PromptEncoder, clips, normaliser: Normaliser, alpha_bar: Tensor,
                 settings: TrainSettings, step: int, rank: int, device: torch.device) -> Tensor:
     """The loss of one step; every random draw is seeded by (seed, step, rank) and made on the CPU."""
-    batch = draw_batch(clips, normaliser, settings.batch, settings.max_frames, settings.seed, step, rank)
+    batch = draw_batch(clips, normaliser, settings.batch, settings.max_frames, settings.seed, step, rank,
+                       by_frames=settings.clip_weighting == "frames")
     torch.manual_seed(int(np.random.default_rng([settings.seed, step, rank, 1]).integers(2**62)))
     x0 = torch.from_numpy(batch.features)
     size = x0.shape[0]

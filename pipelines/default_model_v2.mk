@@ -1,0 +1,31 @@
+# Default model v2: Bandai-Namco dataset-2 and the CMU clips of cmu-extra, both with their left/right mirrored copies,
+# captioned (Bandai from the file names, CMU from its trial descriptions), clips drawn in proportion to their length
+# (CMU has few long takes), crops of up to 196 frames; the x0 model starts from the bundled v1 weights (and keeps
+# v1's normalisation statistics). Resumes where it stopped:
+#   make -f pipelines/default_model_v2.mk WORK=/path/to/work [STEPS=20000]
+# dataset-1 and ../shared/data/foreign/ stay held out: nothing here reads them.
+SHARED ?= ../shared/data
+WORK ?= build/default-model-v2
+STEPS ?= 20000
+INIT ?= momo_tools/assets/default_model
+
+all: $(WORK)/features/.captioned
+	if [ -f $(WORK)/run/state.pt ]; then \
+	  momo train $(WORK)/features -o $(WORK)/run --resume --steps $(STEPS); \
+	else \
+	  momo train $(WORK)/features -o $(WORK)/run --config pipelines/default_model_v2.json --init $(INIT) \
+	    --steps $(STEPS); \
+	fi
+
+$(WORK)/bandai/.unpacked: $(SHARED)/bandai-namco/dataset-2.tar.xz
+	mkdir -p $(WORK)/bandai && tar -xJf $< -C $(WORK)/bandai && touch $@
+
+$(WORK)/cmu/.unpacked: $(SHARED)/cmu-extra/cmu-extra.tar.xz
+	mkdir -p $(WORK)/cmu && tar -xJf $< -C $(WORK)/cmu && touch $@
+
+$(WORK)/features/.captioned: $(WORK)/bandai/.unpacked $(WORK)/cmu/.unpacked
+	momo convert $(WORK)/bandai/data $(WORK)/cmu -o $(WORK)/features --jobs 2 --mirror
+	python -m momo_tools.train.bandai_captions $(WORK)/features
+	python -m momo_tools.train.cmu_captions $(WORK)/features $(SHARED)/cmu-extra/MANIFEST.tsv && touch $@
+
+.PHONY: all
