@@ -97,3 +97,31 @@ def mtb(
         evaluate_mtb(runtime, humanml3d, out, cache_folder(cache, no_cache), settings, window, evaluator, glove,
                      pairs or MTB_PAIRS)
     print(out / "report.md")
+
+
+@eval_app.command("foreign", cls=PlainHelpCommand)
+def foreign(
+    foreign: Annotated[Path, typer.Option(metavar="DIR", help="The foreign clips (../shared/data/foreign; held out: "
+                                                              "never train or tune on them).")],
+    out: Annotated[Path, typer.Option("-o", "--out", metavar="DIR", help="Report folder (report.json, report.md, "
+                                                                         "clips/, outputs/).")],
+    examples: Annotated[Optional[Path], typer.Option(metavar="DIR", help="The repository's examples/ folder (its "
+                                                                         "pairs are left out without it).")] = None,
+    limit: Annotated[Optional[int], typer.Option(metavar="N", help="At most N pairs (a quick look).")] = None,
+    rotations: Annotated[bool, typer.Option("--rotations/--no-rotations", help="Also run every direction with the "
+                                                                               "followers' bent copies.")] = True,
+    model: ModelOption = None, text_features: TextFeaturesOption = None, distilbert: DistilbertOption = None,
+    clip: ClipOption = None, device: DeviceOption = "auto", dtype: DtypeOption = "float32",
+    cache: CacheOption = None, no_cache: NoCacheOption = False,
+) -> None:
+    """Transfers between clips of rigs nobody tuned on: for each --direction, with and without --rotations, path
+    and pace against the leader, steps, planted-foot speed with and without the foot lock, seams."""
+    from momo_tools.pipeline.foreign import ForeignSettings, evaluate_foreign
+
+    if limit is not None:
+        positive_count(limit, "--limit")
+    with reported("eval"):
+        runtime = open_runtime_from(model, text_features, distilbert, clip, device, dtype)
+        evaluate_foreign(runtime, foreign, examples, out, cache_folder(cache, no_cache),
+                         ForeignSettings(limit=limit, rotations=rotations))
+    print(out / "report.md")

@@ -70,7 +70,8 @@ def transfer(
     rates: Annotated[str, typer.Option(metavar="DEG/S,...", help="Turning rates for --rotations, degrees per "
                                                                  "second.")] = DEFAULT_RATES_TEXT,
     direction: Annotated[str, typer.Option(metavar="MODE", help="copy: the leader's root yaw velocity onto the "
-                                                                "output; none.")] = "copy",
+                                                                "output; path: its yaw and planar velocity (the "
+                                                                "leader's trajectory at its pace); none.")] = "copy",
     seed: Annotated[int, typer.Option(metavar="N", help="Seed of generated members.")] = 0,
     length: Annotated[float, typer.Option(metavar="SECONDS", help="Seconds of generated members.")] = 6.0,
     batch: Annotated[int, typer.Option(metavar="N", help="Most motions per network pass (members + outputs, at "
@@ -99,8 +100,8 @@ def transfer(
     )
     from momo_tools.transfer.window import TransferWindow
 
-    if direction not in ("copy", "none"):
-        raise typer.BadParameter("copy or none", param_hint="--direction")
+    if direction not in ("copy", "path", "none"):
+        raise typer.BadParameter("copy, path or none", param_hint="--direction")
     if not (math.isfinite(length) and 0 < length <= MAX_SECONDS):
         raise typer.BadParameter(f"must be between 0 and {MAX_SECONDS:g} seconds", param_hint="--length")
     if not math.isfinite(guidance):

@@ -1,6 +1,7 @@
 """Generation and inversion of motion batches with a loaded model: prompts and lengths in, tensors out.
 
-Tensors are normalised features [B, T, F]; T is the longest length, shorter motions are padded and masked.
+Tensors are normalised features [B, T, F]; T is the longest length, shorter motions are padded and masked. A motion
+longer than the model's training crops is denoised as overlapping windows (`windows.py`).
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from torch import Tensor
 
 from momo_tools.diffusion.ddim import StepCallback, ddim_invert, ddim_sample
 from momo_tools.diffusion.predictors import every_row, guided
+from momo_tools.diffusion.windows import WindowPlan
 from momo_tools.model.motion_model import MotionModel
 from momo_tools.model.text_encoders import PromptEncoder
 
@@ -46,15 +48,25 @@ def generate(model: MotionModel, encoder: PromptEncoder, prompts: Sequence[str],
              on_step: StepCallback | None = None, dtype: torch.dtype | None = None) -> Tensor:
     """DDIM (eta 0) from `noise` [B, T, F] with classifier-free guidance per sample; `dtype` as in `predictors.autocast`."""
     text = encoder.encode(prompts).to(noise.device, noise.dtype)
-    mask = frame_mask(lengths, noise.shape[1], noise.device)
     scales = guidance_scales(model, guidance, len(prompts))
-    return ddim_sample(every_row(guided(model.denoiser, text, mask, scales, dtype)), noise, model.schedule, on_step)
+    plan = WindowPlan.of(lengths, noise.shape[1], model.training_frames)
+    if plan.is_identity:
+        mask = frame_mask(lengths, noise.shape[1], noise.device)
+        return ddim_sample(every_row(guided(model.denoiser, text, mask, scales, dtype)), noise, model.schedule, on_step)
+    windows = guided(model.denoiser, text.rows(plan.owner), plan.frame_mask(noise.device), scales[list(plan.owner)],
+                     dtype)
+    return ddim_sample(plan.around(every_row(windows)), noise, model.schedule, on_step)
 
 
 def invert(model: MotionModel, encoder: PromptEncoder, prompts: Sequence[str], motions: Tensor,
            lengths: Sequence[int], on_step: StepCallback | None = None, dtype: torch.dtype | None = None) -> Tensor:
     """DDIM inversion of normalised motions [B, T, F], each with its own prompt, conditional and unguided."""
     text = encoder.encode(prompts).to(motions.device, motions.dtype)
-    mask = frame_mask(lengths, motions.shape[1], motions.device)
-    conditional = guided(model.denoiser, text, mask, torch.ones(len(prompts)), dtype)
-    return ddim_invert(every_row(conditional), motions, model.schedule, on_step)
+    plan = WindowPlan.of(lengths, motions.shape[1], model.training_frames)
+    if plan.is_identity:
+        mask = frame_mask(lengths, motions.shape[1], motions.device)
+        conditional = guided(model.denoiser, text, mask, torch.ones(len(prompts)), dtype)
+        return ddim_invert(every_row(conditional), motions, model.schedule, on_step)
+    windows = guided(model.denoiser, text.rows(plan.owner), plan.frame_mask(motions.device),
+                     torch.ones(len(plan.owner)), dtype)
+    return ddim_invert(plan.around(every_row(windows)), motions, model.schedule, on_step)

@@ -59,10 +59,13 @@ def content_hash(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
-def cache_key(provenance: Provenance, prompt: str, source_hash: str, rotations: tuple[float, ...]) -> str:
-    """The file name a cache directory stores this inversion under."""
-    text = "\n".join([provenance.model_hash, provenance.normaliser_hash, provenance.text_encoder,
-                      str(provenance.steps), prompt, source_hash, ",".join(f"{r:g}" for r in rotations)])
+def cache_key(provenance: Provenance, prompt: str, source_hash: str, rotations: tuple[float, ...],
+              window: int | None = None) -> str:
+    """The file name a cache directory stores this inversion under. `window`: the frames of the overlapping windows a
+    motion longer than the model's training crops is inverted in (None for a motion inverted whole)."""
+    parts = [provenance.model_hash, provenance.normaliser_hash, provenance.text_encoder, str(provenance.steps), prompt,
+             source_hash, ",".join(f"{r:g}" for r in rotations)] + ([f"windows of {window}"] if window else [])
+    text = "\n".join(parts)
     return hashlib.sha256(text.encode()).hexdigest()[:32]
 
 

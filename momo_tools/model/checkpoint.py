@@ -25,6 +25,7 @@ from momo_tools.io.outputs import file_sha256
 from momo_tools.model.config import DenoiserConfig
 from momo_tools.model.denoiser import Denoiser
 from momo_tools.model.motion_model import (
+    HUMANML3D_MAX_FRAMES,
     MotionModel,
     Normaliser,
     TextEncoderSpec,
@@ -272,4 +273,13 @@ def load_own_model(folder: Path) -> MotionModel:
         guidance_supported=True,
         content_hash=file_sha256(description_path, weights_path),
         source=folder,
+        training_frames=_training_frames(description, description_path),
     )
+
+
+def _training_frames(description: dict, path: Path) -> int:
+    """The longest training crop a model folder records (folders written before it was recorded: HumanML3D's)."""
+    frames = (description.get("training") or {}).get("max_frames", HUMANML3D_MAX_FRAMES)
+    if isinstance(frames, bool) or not isinstance(frames, int) or frames < 2:
+        raise InputError(path, f"bad model description (training max_frames {frames!r} is not a whole number >= 2)")
+    return frames

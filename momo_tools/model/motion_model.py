@@ -54,6 +54,9 @@ def humanml3d_normaliser() -> Normaliser:
     return Normaliser(np.load(folder / "Mean.npy").astype(np.float32), np.load(folder / "Std.npy").astype(np.float32))
 
 
+HUMANML3D_MAX_FRAMES = 196  # HumanML3D's longest motion (9.8 s), MDM's and MoMo's training length
+
+
 @dataclass(frozen=True)
 class MotionModel:
     denoiser: Denoiser
@@ -63,3 +66,5 @@ class MotionModel:
     guidance_supported: bool
     content_hash: str
     source: Path
+    # The longest crop it was trained on: longer motions are denoised as overlapping windows of this many frames.
+    training_frames: int = HUMANML3D_MAX_FRAMES

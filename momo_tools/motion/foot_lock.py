@@ -52,14 +52,26 @@ def _two_bone(hip: np.ndarray, knee: np.ndarray, ankle: np.ndarray, goal: np.nda
     return new_knee, hip + distance[:, None] * direction
 
 
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-9)
+
+
 def lock_feet(joints: np.ndarray, contacts: np.ndarray) -> np.ndarray:
-    """Joints [F, 22, 3] with the feet held during contacts [F, 4] (> 0.5 = in contact)."""
+    """Joints [F, 22, 3] with the feet held during contacts [F, 4] (> 0.5 = in contact).
+
+    Where only the toe is planted (the heel lifting off), the foot pivots about the held toe: the ankle's goal is the
+    toe's held place plus the foot as the motion holds it, so a planted toe does not drag with the ankle."""
     out = joints.copy()
     for hip, knee, ankle, toe in FEET:
-        goal_ankle = _held_positions(joints[:, ankle], contacts[:, CONTACT_COLUMNS[ankle]] > 0.5)
+        ankle_planted = contacts[:, CONTACT_COLUMNS[ankle]] > 0.5
+        toe_planted = contacts[:, CONTACT_COLUMNS[toe]] > 0.5
+        goal_ankle = _held_positions(joints[:, ankle], ankle_planted)
+        goal_toe = _held_positions(joints[:, toe], toe_planted)
+        foot = joints[:, ankle] - joints[:, toe]
+        pivoting = toe_planted & ~ankle_planted
+        goal_ankle[pivoting] = goal_toe[pivoting] + foot[pivoting]
         out[:, knee], out[:, ankle] = _two_bone(joints[:, hip], joints[:, knee], joints[:, ankle], goal_ankle)
-        goal_toe = _held_positions(joints[:, toe], contacts[:, CONTACT_COLUMNS[toe]] > 0.5)
-        foot = np.linalg.norm(joints[:, toe] - joints[:, ankle], axis=-1, keepdims=True)
-        pointing = goal_toe - out[:, ankle]
-        out[:, toe] = out[:, ankle] + foot * pointing / np.maximum(np.linalg.norm(pointing, axis=-1, keepdims=True), 1e-9)
+        length = np.linalg.norm(foot, axis=-1, keepdims=True)
+        pointing = np.where(toe_planted[:, None], goal_toe - out[:, ankle], -foot)
+        out[:, toe] = out[:, ankle] + length * _unit(pointing)
     return out

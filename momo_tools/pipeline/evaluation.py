@@ -93,8 +93,7 @@ def evaluate_bandai(runtime: Runtime, dataset: Path, out: Path, cache_dir: Path 
     report = {
         "suite": "bandai",
         "toolkit_version": __version__,
-        "model": {"source": str(runtime.model.source), "hash": runtime.model.content_hash,
-                  "normaliser_hash": runtime.model.normaliser.content_hash, "text_encoder": runtime.encoder.name},
+        "model": runtime.model_description,
         "dataset": {"path": str(dataset), "clips": len(clips), "hash": _dataset_hash(motions)},
         "settings": asdict(settings),
         "inversion_cm": _inversion(runtime, list(motions.values()), cache_dir, settings),
@@ -144,7 +143,7 @@ def _generation(runtime: Runtime, real: list[MotionFile], settings: BandaiSettin
 
 def _transfer(runtime: Runtime, motions: dict[str, MotionFile], pairs: list[list[str]], folder: Path,
               cache_dir: Path | None) -> tuple[dict, list[dict]]:
-    clips = {name: _clip_file(folder / "clips", motions[name]) for name in sorted({n for pair in pairs for n in pair})}
+    clips = {name: clip_file(folder / "clips", motions[name]) for name in sorted({n for pair in pairs for n in pair})}
     outputs = {hard: [folder / ("latent" if hard else "") / f"pair{index:02d}.npy" for index in range(len(pairs))]
                for hard in (False, True)}
     for hard, paths in outputs.items():
@@ -177,7 +176,7 @@ def _transfer(runtime: Runtime, motions: dict[str, MotionFile], pairs: list[list
     return summary, rows
 
 
-def _clip_file(folder: Path, motion: MotionFile) -> Path:
+def clip_file(folder: Path, motion: MotionFile) -> Path:
     """The clip's features and caption sidecar, as the transfer command reads a motion (written once)."""
     path = folder / f"{motion.path.stem}.npy"
     if not path.is_file() or content_hash(np.load(path).tobytes()) != motion.content_hash:

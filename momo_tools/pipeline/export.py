@@ -66,11 +66,17 @@ def _from_features(array: np.ndarray) -> ExportedMotion:
     return ExportedMotion(joints, contacts.astype(np.float64), FPS)
 
 
-def prepared_motion(source: str | Path, fps: float, foot_lock: bool, options: LoadOptions | None) -> ExportedMotion:
-    """The motion to write: read, its planted feet held still when asked (at 20 fps, where the contacts are), then
-    resampled to the output rate (joints and contacts)."""
+def prepared_motion(source: str | Path, fps: float, foot_lock: bool, options: LoadOptions | None,
+                    lock_contacts: np.ndarray | None = None) -> ExportedMotion:
+    """The motion to write: read, its planted feet held still when asked (at 20 fps, where the contacts are; by
+    `lock_contacts` [T, 4] when given, else the motion's own), then resampled to the output rate."""
     motion = read_export_input(source, options)
     joints, contacts = motion.joints, motion.contacts
+    if lock_contacts is not None:  # rows of features: the frame after the last row keeps its contacts, as above
+        planted = np.asarray(lock_contacts) > 0.5
+        contacts = np.concatenate([planted, planted[-1:]]).astype(np.float64)
+        if len(contacts) != len(joints):
+            raise ValueError(f"{len(lock_contacts)} rows of contacts for a motion of {len(joints) - 1} rows")
     if foot_lock:
         from momo_tools.motion.foot_lock import lock_feet
 
@@ -81,12 +87,13 @@ def prepared_motion(source: str | Path, fps: float, foot_lock: bool, options: Lo
 
 
 def export_bvh(source: str | Path, out: str | Path, fps: float = FPS, order: str = "ZYX", foot_lock: bool = False,
-               options: LoadOptions | None = None) -> ExportedMotion:
-    """Write `out` (.bvh) for the motion in `source`; returns what was written (positions at the output rate)."""
+               options: LoadOptions | None = None, lock_contacts: np.ndarray | None = None) -> ExportedMotion:
+    """Write `out` (.bvh) for the motion in `source`; returns what was written (positions at the output rate).
+    `lock_contacts`: the contacts [T, 4] the foot lock follows instead of the motion's own."""
     order = order.upper()
     if order not in ORDERS:
         raise ValueError(f"rotation order must be one of {', '.join(sorted(ORDERS))}, not {order!r}")
-    motion = prepared_motion(source, fps, foot_lock, options)
+    motion = prepared_motion(source, fps, foot_lock, options, lock_contacts)
     joints, contacts = motion.joints, motion.contacts
     skeleton = humanml3d_skeleton()
     rotation = global_rotations(joints, skeleton)

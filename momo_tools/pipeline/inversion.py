@@ -119,7 +119,9 @@ def cached_inversions(runtime: Runtime, requests: Sequence[InversionRequest], ca
 def _cache_path(runtime: Runtime, request: InversionRequest, cache_dir: Path | None) -> Path | None:
     if cache_dir is None:
         return None
-    key = cache_key(runtime.provenance, request.prompt, request.motion.content_hash, tuple(request.rotations))
+    frames = runtime.model.training_frames
+    window = frames if len(request.motion.features) > frames else None
+    key = cache_key(runtime.provenance, request.prompt, request.motion.content_hash, tuple(request.rotations), window)
     return cache_dir / f"{key}.h5"
 
 

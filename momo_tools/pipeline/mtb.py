@@ -121,8 +121,7 @@ def evaluate_mtb(runtime: Runtime, humanml3d: Path, out: Path, cache_dir: Path |
     report = {
         "suite": "mtb",
         "toolkit_version": __version__,
-        "model": {"source": str(runtime.model.source), "hash": runtime.model.content_hash,
-                  "text_encoder": runtime.encoder.name},
+        "model": runtime.model_description,
         "data": {"humanml3d": str(humanml3d), "pairs_file": str(pairs_file), "pairs": len(pairs),
                  "scored": len(usable), "test_motions": len([n for n in test if n in items])},
         "settings": asdict(settings) | {"window": {"layers": sorted(window.layers), "steps": sorted(window.steps)}},

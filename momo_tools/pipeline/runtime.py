@@ -34,6 +34,12 @@ class Runtime:
         return Provenance(self.model.content_hash, self.model.normaliser.content_hash, self.encoder.name,
                           self.model.schedule.steps)
 
+    @property
+    def model_description(self) -> dict:
+        """The model as sidecars and reports name it: where it came from, its hashes, its text encoder."""
+        return {"source": str(self.model.source), "hash": self.model.content_hash,
+                "normaliser_hash": self.model.normaliser.content_hash, "text_encoder": self.encoder.name}
+
 
 def pick_device(name: str) -> torch.device:
     """The device `name` names; under torchrun each process takes the GPU of its LOCAL_RANK."""

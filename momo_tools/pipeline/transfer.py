@@ -31,6 +31,7 @@ from momo_tools.io.outputs import (
 from momo_tools.motion.features import FPS
 from momo_tools.pipeline.inversion import InversionRequest, cached_inversions
 from momo_tools.pipeline.runtime import Runtime
+from momo_tools.transfer.direction import apply_direction
 from momo_tools.transfer.momo import Member, TransferBatch, sample
 from momo_tools.transfer.window import TransferWindow
 
@@ -66,7 +67,7 @@ class TransferJob:
 class TransferSettings:
     guidance: float = 2.5
     window: TransferWindow | None = None
-    direction: str = "copy"          # copy: the leader's root yaw velocity (channel 0) onto the output; none
+    direction: str = "copy"          # none, copy or path: the leader's root channels onto the output (direction.py)
     rotations: tuple[float, ...] = ()
     followers_per_prompt: int = 1
     cache_dir: Path | None = None
@@ -79,7 +80,8 @@ class TransferSettings:
 
 @dataclass
 class ResolvedMember:
-    """A member read or drawn: its normalised noise, prompt, length, bent copies and description for the sidecar."""
+    """A member read or drawn: its normalised noise, prompt, length, bent copies and description for the sidecar, and
+    for a motion file its features (the root motion that `direction path` copies)."""
 
     noise: torch.Tensor
     prompt: str
@@ -87,6 +89,7 @@ class ResolvedMember:
     inverted: bool
     description: dict
     bent: list[torch.Tensor] = field(default_factory=list)
+    features: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -190,7 +193,8 @@ def _resolve_members(runtime: Runtime, jobs: Sequence[TransferJob], settings: Tr
             members[spec] = ResolvedMember(torch.from_numpy(record.noise), record.prompt, record.length, True,
                                    {"source": spec.source, "kind": "inverted", "prompt": record.prompt,
                                     "source_hash": record.source_hash},
-                                   [torch.from_numpy(copy.noise) for copy in record.rotations])
+                                   [torch.from_numpy(copy.noise) for copy in record.rotations],
+                                   motions[spec].motion.features)
     return members, failures
 
 
@@ -282,7 +286,7 @@ def _plan(jobs: Sequence[TransferJob], members: dict, settings: TransferSettings
 def _sample(runtime: Runtime, batch: TransferBatch, settings: TransferSettings) -> np.ndarray:
     """Denoised features [M + O, T, 263] of the batch, members first (member rows are placeholders past the window
     unless root copy or the GIF needs them)."""
-    keep = settings.direction == "copy" or settings.gif
+    keep = settings.direction != "none" or settings.gif
     result = sample(runtime.model, runtime.encoder, batch, settings.window, keep_members=keep, dtype=runtime.dtype,
                     device=runtime.device, hard_attention=settings.hard_attention)
     features = runtime.model.normaliser.denormalise(result.float()).cpu().numpy()
@@ -295,9 +299,9 @@ def _write(runtime: Runtime, batch: TransferBatch, features: np.ndarray, target:
            settings: TransferSettings) -> None:
     planned = batch.outputs[target.output]
     length = batch.members[planned.leader].length
-    out = features[len(batch.members) + target.output, :length].copy()
-    if settings.direction == "copy":
-        out[:, 0] = features[planned.leader, :length, 0]
+    out = apply_direction(features[len(batch.members) + target.output, :length],
+                          _root_source(features[planned.leader, :length], members[target.job.leader], settings)[0],
+                          settings.direction)
     path = target.path
     save_npy(path, out.astype(np.float32))
     if settings.bvh:
@@ -312,6 +316,18 @@ def _write(runtime: Runtime, batch: TransferBatch, features: np.ndarray, target:
     window = settings.window or TransferWindow.default(len(runtime.model.denoiser.layers), runtime.model.schedule.steps)
     save_text(path.with_suffix(".json"), json.dumps(_sidecar(runtime, target.job, target.follower, members, settings,
                                                              planned.prompt, planned.guidance, window), indent=2) + "\n")
+
+
+def _root_source(denoised: np.ndarray | None, leader: ResolvedMember, settings: TransferSettings,
+                 ) -> tuple[np.ndarray | None, str | None]:
+    """(features, what they are) whose root channels `direction` copies: `copy` takes the denoised leader's yaw rate,
+    as the published code does; `path` takes the leader's own root motion, from its file when it is one (a long
+    leader's re-denoising can drift by metres), else the denoised leader's."""
+    if settings.direction == "none":
+        return denoised, None
+    if settings.direction == "path" and leader.features is not None:
+        return leader.features, "leader motion"
+    return denoised, "denoised leader"
 
 
 def _panel(denoised: np.ndarray, spec: MemberSpec, members: dict, label: str) -> tuple[np.ndarray | Path, str]:
@@ -335,14 +351,14 @@ def _sidecar(runtime: Runtime, job: TransferJob, follower: MemberSpec, members: 
              prompt: str, scale: float, window: TransferWindow) -> dict:
     return {
         "toolkit_version": __version__,
-        "model": {"source": str(runtime.model.source), "hash": runtime.model.content_hash,
-                  "normaliser_hash": runtime.model.normaliser.content_hash, "text_encoder": runtime.encoder.name},
+        "model": runtime.model_description,
         "leader": members[job.leader].description,
         "follower": members[follower if not follower.is_prompt else replace(follower, copy=0)].description,
         "prompt": prompt,
         "guidance": scale,
         "window": {"layers": sorted(window.layers), "steps": sorted(window.steps)},
         "direction": settings.direction,
+        "root_from": _root_source(None, members[job.leader], settings)[1],
         "rotations": list(settings.rotations),
         "followers_per_prompt": settings.followers_per_prompt,
         "attention": "hard (latent nearest neighbour)" if settings.hard_attention else "mixed",

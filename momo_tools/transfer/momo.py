@@ -89,7 +89,8 @@ def sample(model: MotionModel, encoder: PromptEncoder, batch: TransferBatch, win
            device: torch.device | str | None = None, hard_attention: bool = False) -> Tensor:
     """Denoise a batch: normalised [M + O, T, F] (members first) with `keep_members`, else the outputs [O, T, F].
 
-    T is the longest member; output j is valid for its leader's length. `on_step(t, x_t, x0)` sees each step of the
+    T is the longest member; output j is valid for its leader's length. Members longer than the model's training
+    crops are denoised as overlapping windows (`diffusion/windows.py`). `on_step(t, x_t, x0)` sees each step of the
     whole [M + O] batch (without `keep_members`, member rows below the window are placeholders). `dtype` (e.g.
     torch.bfloat16) runs the network under autocast; `device` defaults to the noise's. `hard_attention`: each output
     query takes the best-matching follower value alone (the latent nearest-neighbour baseline).
@@ -105,7 +106,8 @@ def sample(model: MotionModel, encoder: PromptEncoder, batch: TransferBatch, win
     window = window or TransferWindow.default(len(model.denoiser.layers), model.schedule.steps)
     outputs = [OutputSpec(o.leader, o.followers) for o in batch.outputs]
     return sample_transfer(model.denoiser, model.schedule, noise, mask, text, scales, outputs, window,
-                           keep_members=keep_members, on_step=on_step, dtype=dtype, hard_attention=hard_attention)
+                           keep_members=keep_members, on_step=on_step, dtype=dtype, hard_attention=hard_attention,
+                           window_frames=model.training_frames)
 
 
 @dataclass(frozen=True)

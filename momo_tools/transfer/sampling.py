@@ -4,6 +4,10 @@ A batch holds M members (rows 0..M-1, each from its own noise: generated or inve
 `OutputSpec`, appended after them. An output starts from its leader's noise with its leader's frame mask, and inside
 the window takes queries from its leader and keys/values from its followers. Members are only denoised while an
 output still needs them, unless `keep_members` asks for their results.
+
+Rows longer than the model's training crops are denoised as overlapping windows (`diffusion/windows.py`): an output
+window takes its queries from the same frames of its leader and its keys and values from every window of its
+followers, as a short output takes them from its followers' every frame.
 """
 
 from __future__ import annotations
@@ -16,6 +20,7 @@ from torch import Tensor
 
 from momo_tools.diffusion.ddim import StepCallback, ddim_sample
 from momo_tools.diffusion.predictors import every_row, guided, mixing, rows_from
+from momo_tools.diffusion.windows import WindowPlan
 from momo_tools.model.attention import MixedAttention
 from momo_tools.model.denoiser import Denoiser
 from momo_tools.model.schedule import NoiseSchedule
@@ -62,22 +67,45 @@ def sample_transfer(
     on_step: StepCallback | None = None,
     dtype: torch.dtype | None = None,
     hard_attention: bool = False,
+    window_frames: int | None = None,
 ) -> Tensor:
     """Denoise members and outputs; returns [M + O, T, F] (members first) or [O, T, F] without `keep_members`.
 
     `noise` and `frame_mask` are the members'; `text` and `scales` have M + O rows (the outputs' prompts and guidance
     scales after the members'). `dtype` (e.g. torch.bfloat16) runs the network under autocast; the DDIM updates
     stay float32. `on_step(t, x_t, x0)` sees every step of the whole batch. `hard_attention` makes the outputs take
-    the single best-matching follower value (`MixedAttention.hard`), the latent nearest-neighbour baseline.
+    the single best-matching follower value (`MixedAttention.hard`), the latent nearest-neighbour baseline. Rows
+    longer than `window_frames` (None: no limit) are denoised as overlapping windows of that many frames.
     """
     members = noise.shape[0]
     x, mask = with_outputs(noise, frame_mask, outputs)
-    predict = mixing(guided(denoiser, text, mask, scales, dtype), mixed_attention(outputs, members, hard_attention), window.layers,
-                     window.steps, len(denoiser.layers))
+    lengths = [int(n) for n in mask.sum(dim=1)]
+    plan = WindowPlan.of(lengths, x.shape[1], window_frames or x.shape[1])
+    if plan.is_identity:
+        processor, kept = mixed_attention(outputs, members, hard_attention), torch.arange(members, len(x))
+    else:
+        processor, kept = windowed_attention(plan, outputs, members, hard_attention)
+        text, mask, scales = text.rows(plan.owner), plan.frame_mask(x.device), scales[list(plan.owner)]
+    predict = mixing(guided(denoiser, text, mask, scales, dtype), processor, window.layers, window.steps,
+                     len(denoiser.layers))
     if keep_members:
-        full = every_row(predict)
+        rows = every_row(predict)
     else:
         last = window.last_mixing_step
-        full = rows_from(predict, torch.arange(members, len(x)), schedule.steps if last is None else last)
-    result = ddim_sample(full, x, schedule, on_step)
+        rows = rows_from(predict, kept, schedule.steps if last is None else last)
+    result = ddim_sample(rows if plan.is_identity else plan.around(rows), x, schedule, on_step)
     return result if keep_members else result[members:]
+
+
+def windowed_attention(plan: WindowPlan, outputs: Sequence[OutputSpec], members: int, hard: bool,
+                        ) -> tuple[MixedAttention, Tensor]:
+    """The mixed attention of window rows (each output window led by its leader's window of the same frames and
+    following every window of its followers) and the output windows' indices."""
+    outs, leaders, followers = [], [], []
+    for j, output in enumerate(outputs):
+        following = tuple(w for row in output.followers for w in plan.windows_of(row))
+        for out_window, leader_window in zip(plan.windows_of(members + j), plan.windows_of(output.leader)):
+            outs.append(out_window)
+            leaders.append(leader_window)
+            followers.append(following)
+    return MixedAttention(tuple(outs), tuple(leaders), tuple(followers), hard), torch.tensor(outs)

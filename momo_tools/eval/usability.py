@@ -1,0 +1,88 @@
+"""What an animator checks in a transfer output, on unnormalised 263-d features at 20 fps.
+
+Each function's docstring is its definition (DESIGN.md's "Path and pace", made precise): how far and how fast the
+output walks against its leader, how many steps it takes, how still its feet are while planted, and whether
+overlapping windows left a seam.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from momo_tools.motion.features import CONTACTS, FPS, Joint
+from momo_tools.motion.humanml3d import recover_from_ric
+
+PATH_SAMPLE_FRAMES = int(FPS) // 2  # the path is measured every 0.5 s, so that the body's sway does not count as distance
+FOOT_COLUMNS = ((Joint.LEFT_ANKLE, 0), (Joint.LEFT_FOOT, 1), (Joint.RIGHT_ANKLE, 2), (Joint.RIGHT_FOOT, 3))
+SEAM_FRAMES = 4  # frames either side of a window edge in which the seam's jitter is measured
+
+
+def _root_path(features: np.ndarray) -> np.ndarray:
+    return recover_from_ric(features.astype(np.float64))[:, 0, [0, 2]]
+
+
+def path_length(features: np.ndarray) -> float:
+    """Length (m) of the root's path on the floor, sampled every 0.5 s (and at the last frame)."""
+    path = _root_path(features)
+    samples = path[np.unique(np.r_[np.arange(0, len(path), PATH_SAMPLE_FRAMES), len(path) - 1])]
+    return float(np.linalg.norm(np.diff(samples, axis=0), axis=-1).sum())
+
+
+def path_length_ratio(output: np.ndarray, leader: np.ndarray) -> float:
+    """The output's path length over the leader's (1 = as far; nan where the leader stands still)."""
+    n = min(len(output), len(leader))
+    walked = path_length(leader[:n])
+    return path_length(output[:n]) / walked if walked > 0.05 else float("nan")
+
+
+def speed_ratio(output: np.ndarray, leader: np.ndarray) -> float:
+    """Mean planar root speed of the output over the leader's (1 = the leader's pace; nan where the leader stands)."""
+    n = min(len(output), len(leader))
+
+    def mean_speed(features: np.ndarray) -> float:
+        return float(np.linalg.norm(np.diff(_root_path(features[:n]), axis=0), axis=-1).mean()) * FPS
+
+    walked = mean_speed(leader)
+    return mean_speed(output) / walked if walked > 0.01 else float("nan")
+
+
+def step_count(features: np.ndarray) -> int:
+    """Swing phases of both feet: a foot's contact label (its ankle or toe channel > 0.5) going 1 -> 0 -> 1."""
+    contacts = features[:, CONTACTS] > 0.5
+    steps = 0
+    for foot in (contacts[:, :2].any(axis=1), contacts[:, 2:].any(axis=1)):
+        edges = np.diff(foot.astype(int))
+        lifts, lands = np.nonzero(edges == -1)[0], np.nonzero(edges == 1)[0]
+        steps += int(sum(bool((lands > lift).any()) for lift in lifts))
+    return steps
+
+
+def contact_foot_speed(joints: np.ndarray, contacts: np.ndarray) -> float:
+    """Mean horizontal speed (m/s) of each ankle and toe from frame to frame while its contact channel marks it planted
+    in both (joints [F, 22, 3] at 20 fps, contacts [F, 4] > 0.5); 0 where nothing is planted."""
+    speeds = []
+    frames = min(len(joints), len(contacts))
+    for joint, column in FOOT_COLUMNS:
+        moved = np.linalg.norm(np.diff(joints[:frames, joint][:, [0, 2]], axis=0), axis=-1) * FPS
+        planted = contacts[:frames, column] > 0.5
+        speeds.append(moved[planted[:-1] & planted[1:]])
+    planted_speeds = np.concatenate(speeds)
+    return float(planted_speeds.mean()) if planted_speeds.size else 0.0
+
+
+def feature_contact_foot_speed(features: np.ndarray) -> float:
+    """`contact_foot_speed` of the features' own joints and contact channels."""
+    return contact_foot_speed(recover_from_ric(features.astype(np.float64)), features[:, CONTACTS])
+
+
+def _jerk(joints: np.ndarray) -> np.ndarray:
+    """Per frame, the mean over joints of the third difference's norm (m/s^3)."""
+    return np.linalg.norm(np.diff(joints, n=3, axis=0), axis=-1).mean(axis=1) * FPS**3
+
+
+def seam_jitter_ratio(features: np.ndarray, edges: list[int]) -> float:
+    """The highest jitter within 4 frames of a window edge (frames where one window starts or ends inside the
+    clip) over the clip's own mean jitter; nan without edges. 1 = no seam."""
+    jerk = _jerk(recover_from_ric(features.astype(np.float64)))
+    near = [jerk[max(0, edge - SEAM_FRAMES): edge + SEAM_FRAMES].mean() for edge in edges if 0 < edge < len(features)]
+    return float(max(near) / jerk.mean()) if near and jerk.mean() > 0 else float("nan")

@@ -1,0 +1,191 @@
+"""`momo eval foreign`: what an animator sees in transfers of clips nobody tuned on.
+
+Leaders and followers come from `../shared/data/foreign/` (rigs and studios the project was not built against; held
+out) and the repository's `examples/`; the pairs and their captions are `assets/eval/foreign_pairs.json`. Every pair
+is transferred with each `--direction` (none, copy, path), with and without the followers' bent copies
+(`--rotations`), through the same code as `momo transfer`. Per setting the report gives the paper's two similarity
+figures and the usability figures of `eval/usability.py`: path length and speed against the leader, step count,
+leader-trajectory distance, planted-foot speed of the BVH as written without and with the foot lock (driven by the
+output's own contacts or the leader's), skating, jitter, and the seam jitter of leaders longer than the model's
+training crops.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from momo_tools import __version__
+from momo_tools.diffusion.windows import window_edges
+from momo_tools.errors import InputError
+from momo_tools.eval import metrics, usability
+from momo_tools.io.atomic import save_text
+from momo_tools.io.motion_files import MotionFile, read_motion
+from momo_tools.io.motion_in import LoadOptions
+from momo_tools.model.motion_model import ASSETS
+from momo_tools.motion.bend import DEFAULT_RATES
+from momo_tools.motion.features import CONTACTS, ROTATIONS, Joint
+from momo_tools.pipeline.evaluation import clip_file
+from momo_tools.pipeline.export import prepared_motion
+from momo_tools.pipeline.runtime import Runtime
+from momo_tools.pipeline.transfer import MemberSpec, TransferJob, TransferSettings, run_transfer_jobs
+
+log = logging.getLogger(__name__)
+
+PAIRS = ASSETS / "eval" / "foreign_pairs.json"
+DIRECTIONS = ("none", "copy", "path")
+LOCKS = ("none", "own", "leader")  # the foot lock off, driven by the output's contacts, or by the leader's
+LEGS = (Joint.LEFT_KNEE, Joint.RIGHT_KNEE, Joint.LEFT_ANKLE, Joint.RIGHT_ANKLE, Joint.LEFT_FOOT, Joint.RIGHT_FOOT)
+FIGURES = ("leader_contact", "follower_rotation_nn", "path_ratio", "speed_ratio", "step_difference",
+           "trajectory_m", "foot_speed", "foot_speed_lock_own", "foot_speed_lock_leader", "knee_moved_cm_lock_own",
+           "knee_moved_cm_lock_leader", "skating", "jitter_m_s3", "seam_jitter")
+
+
+@dataclass(frozen=True)
+class ForeignSettings:
+    limit: int | None = None  # at most this many pairs (a quick look)
+    rotations: bool = True    # also run every direction with the followers' bent copies
+
+
+def evaluate_foreign(runtime: Runtime, foreign: Path, examples: Path | None, out: Path, cache_dir: Path | None,
+                     settings: ForeignSettings = ForeignSettings()) -> dict:
+    """Every figure of the suite, written to `out/report.json` and `out/report.md`; returns the report."""
+    suite = json.loads(PAIRS.read_text())
+    roots = {"foreign": Path(foreign), "examples": examples}
+    pairs = [pair for pair in suite["pairs"] if all(roots[name.split("/")[0]] is not None for name in pair)]
+    pairs = pairs[: settings.limit]
+    motions = {name: _motion(roots, name, suite["clips"][name]) for name in sorted({n for p in pairs for n in p})}
+    clips = {name: clip_file(out / "clips", motion) for name, motion in motions.items()}
+    rows = []
+    for rotations in (False, True) if settings.rotations else (False,):
+        for direction in DIRECTIONS:
+            setting = f"{direction}{' +rotations' if rotations else ''}"
+            paths = _transfer(runtime, clips, pairs, out / "outputs" / setting.replace(" +", "-"), cache_dir,
+                              TransferSettings(direction=direction, rotations=(0.0,) + DEFAULT_RATES if rotations
+                                               else (), cache_dir=cache_dir, batch_rows=48))
+            for (leader, follower), path in zip(pairs, paths):
+                figures = pair_figures(path, motions[leader].features, motions[follower].features,
+                                       runtime.model.training_frames)
+                rows.append({"setting": setting, "leader": leader, "follower": follower, **figures})
+    settings_run = list(dict.fromkeys(row["setting"] for row in rows))
+    report = {
+        "suite": "foreign",
+        "toolkit_version": __version__,
+        "model": runtime.model_description,
+        "clips": {name: {"caption": suite["clips"][name], "frames": len(m.features), "hash": m.content_hash}
+                  for name, m in motions.items()},
+        "settings": asdict(settings),
+        "summary": {setting: _summary([r for r in rows if r["setting"] == setting]) for setting in settings_run},
+        "pairs": rows,
+    }
+    out.mkdir(parents=True, exist_ok=True)
+    save_text(out / "report.json", json.dumps(report, indent=2) + "\n")
+    save_text(out / "report.md", report_markdown(report))
+    return report
+
+
+def _motion(roots: dict[str, Path | None], name: str, caption: str) -> MotionFile:
+    folder, _, rest = name.partition("/")
+    path = roots[folder] / rest
+    if not path.is_file():
+        raise InputError(roots[folder], f"lacks {rest}, a clip of the suite's pairs")
+    motion = read_motion(str(path), LoadOptions())
+    return MotionFile(motion.path, motion.features, caption, motion.content_hash)
+
+
+def _transfer(runtime: Runtime, clips: dict[str, Path], pairs: list[list[str]], folder: Path,
+              cache_dir: Path | None, settings: TransferSettings) -> list[Path]:
+    """The pairs' outputs in `folder` for one setting; outputs whose sidecar matches are not made again."""
+    paths = [folder / f"pair{index:02d}.npy" for index in range(len(pairs))]
+    jobs = [TransferJob(MemberSpec(str(clips[leader])), (MemberSpec(str(clips[follower])),), (path,))
+            for (leader, follower), path in zip(pairs, paths)]
+    todo = [job for job in jobs if not _current(job, runtime, settings)]
+    log.info("%s: %d pairs (%d done before)", folder.name, len(jobs), len(jobs) - len(todo))
+    if todo:
+        failed = [result for result in run_transfer_jobs(runtime, todo, settings) if result.error]
+        if failed:
+            raise failed[0].error
+    return paths
+
+
+def _current(job: TransferJob, runtime: Runtime, settings: TransferSettings) -> bool:
+    """Whether the job's output was made by this model from these clips with this setting (its sidecar says so)."""
+    path = job.outputs[0]
+    try:
+        sidecar = json.loads(path.with_suffix(".json").read_text())
+    except (OSError, ValueError):
+        return False
+    return (path.is_file() and sidecar.get("model", {}).get("hash") == runtime.model.content_hash
+            and sidecar.get("direction") == settings.direction
+            and sidecar.get("rotations") == list(settings.rotations)
+            and [sidecar.get(role, {}).get("source") for role in ("leader", "follower")]
+            == [job.leader.source, job.followers[0].source])
+
+
+def pair_figures(path: Path, leader: np.ndarray, follower: np.ndarray, training_frames: int) -> dict:
+    """The figures of one output (features at `path`) against its leader's and follower's features."""
+    output = np.load(path)
+    figures = {
+        "leader_contact": metrics.leader_contact_similarity(output, leader),
+        "follower_rotation_nn": metrics.follower_similarity(output, leader, follower, ROTATIONS),
+        "path_ratio": usability.path_length_ratio(output, leader),
+        "speed_ratio": usability.speed_ratio(output, leader),
+        "step_difference": abs(usability.step_count(output) - usability.step_count(leader)),
+        "trajectory_m": metrics.leader_trajectory_distance(output, leader),
+        "skating": metrics.foot_skating_ratio(output),
+        "jitter_m_s3": metrics.jitter(output),
+        "seam_jitter": usability.seam_jitter_ratio(output, window_edges(len(output), training_frames)),
+    }
+    free = prepared_motion(path, 20.0, False, None)
+    figures["foot_speed"] = usability.contact_foot_speed(free.joints, free.contacts)
+    for lock, contacts in (("own", None), ("leader", leader[: len(output), CONTACTS])):
+        locked = prepared_motion(path, 20.0, True, None, contacts)
+        figures[f"foot_speed_lock_{lock}"] = usability.contact_foot_speed(locked.joints, locked.contacts)
+        moved = np.linalg.norm(locked.joints - free.joints, axis=-1)
+        figures[f"knee_moved_cm_lock_{lock}"] = float(moved[:, [Joint.LEFT_KNEE, Joint.RIGHT_KNEE]].mean() * 100)
+        others = [j for j in range(moved.shape[1]) if j not in LEGS]
+        if moved[:, others].max() > 1e-9:
+            raise AssertionError(f"{path}: the foot lock moved a joint outside the legs")
+    return {name: float(figures[name]) for name in FIGURES}
+
+
+def _summary(rows: list[dict]) -> dict:
+    """Means over the pairs (nan-aware: a leader that stands still has no path ratio), and how many pairs meet the
+    usability targets: path >= 0.8 of the leader's, steps within 1, planted feet under 0.1 m/s."""
+    summary = {"pairs": len(rows)}
+    for name in FIGURES:
+        values = np.array([row[name] for row in rows], dtype=np.float64)
+        summary[name] = float(np.nanmean(values)) if np.isfinite(values).any() else float("nan")
+    summary["pairs_path_at_least_0.8"] = sum(row["path_ratio"] >= 0.8 for row in rows)
+    summary["pairs_steps_within_1"] = sum(row["step_difference"] <= 1 for row in rows)
+    for lock in LOCKS[1:]:
+        summary[f"pairs_foot_speed_under_0.1_lock_{lock}"] = sum(row[f"foot_speed_lock_{lock}"] <= 0.1 for row in rows)
+    return summary
+
+
+def report_markdown(report: dict) -> str:
+    """The report's tables, as a person reads them."""
+    model = report["model"]
+    lines = [f"# momo eval foreign — {Path(model['source']).name}", "",
+             f"Model `{model['hash'][:12]}` ({model['text_encoder']}), {len(report['clips'])} clips, "
+             f"toolkit {report['toolkit_version']}. Means over the pairs; the targets' pair counts in brackets.", "",
+             "| setting | pairs | leader contact | follower rotation NN | path ratio (>= 0.8) | speed ratio | "
+             "step diff (<= 1) | trajectory m | foot speed m/s: free / lock own / lock leader (<= 0.1) | "
+             "knee moved cm: own / leader | skating | jitter m/s³ | seam jitter |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---|---|---:|---:|---:|"]
+    for setting, row in report["summary"].items():
+        n = row["pairs"]
+        lines.append(
+            f"| {setting} | {n} | {row['leader_contact']:.3f} | {row['follower_rotation_nn']:.3f} | "
+            f"{row['path_ratio']:.2f} ({row['pairs_path_at_least_0.8']}/{n}) | {row['speed_ratio']:.2f} | "
+            f"{row['step_difference']:.1f} ({row['pairs_steps_within_1']}/{n}) | {row['trajectory_m']:.2f} | "
+            f"{row['foot_speed']:.2f} / {row['foot_speed_lock_own']:.2f} "
+            f"({row['pairs_foot_speed_under_0.1_lock_own']}/{n}) / {row['foot_speed_lock_leader']:.2f} "
+            f"({row['pairs_foot_speed_under_0.1_lock_leader']}/{n}) | {row['knee_moved_cm_lock_own']:.1f} / "
+            f"{row['knee_moved_cm_lock_leader']:.1f} | {row['skating']:.3f} | {row['jitter_m_s3']:.1f} | "
+            f"{row['seam_jitter']:.2f} |")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,98 @@
+"""The usability figures of a transfer (eval/usability.py) on hand-made motions whose answers are known, the foot
+lock's pivot about a planted toe, and the direction modes' root channels."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from momo_tools.eval import usability
+from momo_tools.motion.features import CONTACTS, ROOT_VELOCITY, ROOT_YAW_VELOCITY, Joint
+from momo_tools.motion.foot_lock import lock_feet
+from momo_tools.transfer.direction import apply_direction
+
+DATA = Path(__file__).resolve().parent / "data"
+
+
+def walk(speed: float, rows: int = 100) -> np.ndarray:
+    """A real pose (HumanML3D 012314's first row) carried straight ahead at `speed` m/s: root velocity only."""
+    pose = np.load(DATA / "humanml3d" / "new_joint_vecs" / "012314.npy")[0]
+    features = np.repeat(pose[None], rows, axis=0).astype(np.float64)
+    features[:, ROOT_YAW_VELOCITY] = 0
+    features[:, ROOT_VELOCITY] = [0, speed / 20]
+    features[:, CONTACTS] = 0
+    return features
+
+
+def test_path_and_speed_of_a_straight_walk() -> None:
+    leader, output = walk(1.2), walk(0.6)
+    assert usability.path_length(leader) == pytest.approx(1.2 * 99 / 20, rel=1e-6)
+    assert usability.path_length_ratio(output, leader) == pytest.approx(0.5, rel=1e-6)
+    assert usability.speed_ratio(output, leader) == pytest.approx(0.5, rel=1e-6)
+    assert np.isnan(usability.path_length_ratio(leader, walk(0.0)))
+
+
+def test_steps_are_swings_between_contacts() -> None:
+    features = walk(1.0, rows=40)
+    left = [1] * 5 + [0] * 5 + [1] * 5 + [0] * 5 + [1] * 20   # two swings, each landed
+    right = [0] * 3 + [1] * 30 + [0] * 7                          # lifts at the end without landing: no step
+    features[:, CONTACTS] = np.array([left, left, right, right]).T
+    assert usability.step_count(features) == 2
+    features[:, CONTACTS.start + 1] = 1  # the left toe stays down: that foot never swings
+    assert usability.step_count(features) == 0
+
+
+def test_planted_foot_speed_counts_only_frames_planted_on_both_sides() -> None:
+    joints = np.zeros((6, 22, 3))
+    joints[:, Joint.LEFT_ANKLE, 0] = [0, 0, 0, 0, 0.1, 0.2]  # still for 4 frames, then 2 m/s
+    contacts = np.zeros((6, 4))
+    contacts[:4, 0] = 1
+    assert usability.contact_foot_speed(joints, contacts) == 0.0
+    contacts[:5, 0] = 1
+    assert usability.contact_foot_speed(joints, contacts) == pytest.approx(2.0 / 4)
+
+
+def test_a_seam_shows_as_jitter_at_a_window_edge() -> None:
+    features = walk(1.0, rows=80)
+    features[:, 4:67] += np.random.default_rng(0).normal(0, 0.001, (80, 63))
+    assert usability.seam_jitter_ratio(features, [40]) < 1.5
+    features[40:, 4:67] += 0.05  # a 5 cm jump of every joint at frame 40
+    assert usability.seam_jitter_ratio(features, [40]) > 3
+    assert np.isnan(usability.seam_jitter_ratio(features, []))
+
+
+def test_a_planted_toe_stays_put_while_the_heel_lifts() -> None:
+    """Joints from a real frame, the left foot rolling forward over its toe: the heel lifts and the ankle travels
+    while the toe is marked planted; the lock keeps the toe where it was and the foot its length."""
+    from momo_tools.motion.humanml3d import recover_from_ric
+
+    frame = recover_from_ric(np.load(DATA / "humanml3d" / "new_joint_vecs" / "012314.npy")[:1].astype(np.float64))[0]
+    joints = np.repeat(frame[None], 10, axis=0)
+    joints[:, Joint.LEFT_ANKLE] += np.linspace(0, 0.04, 10)[:, None] * [0, 1, 1]  # heel up and forward
+    joints[:, Joint.LEFT_FOOT] += np.linspace(0, 0.06, 10)[:, None] * [0, 0, 1]   # toe dragged forward
+    contacts = np.zeros((10, 4))
+    contacts[:, 1] = 1  # left toe planted, left ankle not
+    locked = lock_feet(joints, contacts)
+    toe = locked[:, Joint.LEFT_FOOT]
+    assert np.abs(toe[:, [0, 2]] - toe[:1, [0, 2]]).max() < 2e-3
+    foot = np.linalg.norm(locked[:, Joint.LEFT_FOOT] - locked[:, Joint.LEFT_ANKLE], axis=-1)
+    assert np.allclose(foot, np.linalg.norm(joints[:, Joint.LEFT_FOOT] - joints[:, Joint.LEFT_ANKLE], axis=-1))
+    legs = [Joint.LEFT_KNEE, Joint.LEFT_ANKLE, Joint.LEFT_FOOT, Joint.RIGHT_KNEE, Joint.RIGHT_ANKLE, Joint.RIGHT_FOOT]
+    others = [j for j in range(22) if j not in legs]
+    assert np.array_equal(locked[:, others], joints[:, others])
+    assert np.allclose(locked[:, legs[3:]], joints[:, legs[3:]], atol=1e-9)  # the right foot, not planted
+
+
+def test_directions_take_the_leaders_root_channels() -> None:
+    leader, output = walk(1.3), walk(0.4)
+    leader[:, ROOT_YAW_VELOCITY] = 0.01
+    assert np.array_equal(apply_direction(output, leader, "none"), output)
+    copied = apply_direction(output, leader, "copy")
+    assert np.array_equal(copied[:, 0], leader[:, 0]) and np.array_equal(copied[:, 1:], output[:, 1:])
+    path = apply_direction(output, leader, "path")
+    assert np.array_equal(path[:, :3], leader[:, :3]) and np.array_equal(path[:, 3:], output[:, 3:])
+    assert usability.path_length_ratio(path, leader) == pytest.approx(1.0)
+    with pytest.raises(ValueError, match="direction must be one of none, copy, path"):
+        apply_direction(output, leader, "follow")
