@@ -12,9 +12,11 @@ import pytest
 from typer.testing import CliRunner
 
 from momo_tools.cli.main import app
-from momo_tools.eval import metrics
-from momo_tools.io.bvh import read_bvh
+from momo_tools.eval import metrics, usability
+from momo_tools.io.bvh import read_bvh, world_positions
 from momo_tools.io.motion_in import convert_file
+from momo_tools.motion.features import CONTACTS
+from momo_tools.motion.skeleton import SMPL_JOINTS
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
@@ -30,7 +32,8 @@ def cache(tmp_path: Path, monkeypatch) -> Path:
 
 def test_the_main_job(tmp_path: Path, cache: Path) -> None:
     """`momo transfer --leader examples/cmu/walk.bvh --follower examples/bandai/walk_giant.bvh.gz -o out.npy --bvh
-    --gif`: an output as long as the leader with its steps, a BVH of it, the three-panel GIF, the sidecar."""
+    --gif`: an output as long as the leader with its steps along its path, a BVH of it whose planted feet stay
+    put, the three-panel GIF, the sidecar."""
     result = CliRunner().invoke(app, ["transfer", "--leader", str(LEADER), "--follower", str(FOLLOWER), "-o", "out.npy",
                                       "--bvh", "--gif", "--device", "cpu"])
     assert result.exit_code == 0, result.output
@@ -38,7 +41,12 @@ def test_the_main_job(tmp_path: Path, cache: Path) -> None:
     out = np.load(tmp_path / "out.npy")
     assert out.shape == leader.shape and np.isfinite(out).all()
     assert metrics.leader_contact_similarity(out, leader) > 0.6, "the output keeps the leader's steps"
-    assert len(read_bvh(tmp_path / "out.bvh").values) == len(out) + 1
+    bvh = read_bvh(tmp_path / "out.bvh")
+    assert len(bvh.values) == len(out) + 1
+    assert usability.path_length_ratio(out, leader) == pytest.approx(1.0), "direction path: the leader's trajectory"
+    joints = world_positions(bvh)[:, [bvh.names.index(joint) for joint in SMPL_JOINTS]]
+    contacts = np.concatenate([leader[:, CONTACTS], leader[-1:, CONTACTS]])
+    assert usability.contact_foot_speed(joints, contacts) < 0.1, "the BVH's feet stay where the leader plants them"
     assert (tmp_path / "out.gif").stat().st_size > 10_000
     sidecar = json.loads((tmp_path / "out.json").read_text())
     assert sidecar["model"]["source"].endswith("default_model") and sidecar["follower"]["kind"] == "inverted"

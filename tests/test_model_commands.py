@@ -76,8 +76,9 @@ def test_invert_then_transfer_then_reuse_the_cache(tiny: Path, work: Path) -> No
     sidecar = json.loads((work / "out.json").read_text())
     assert sidecar["prompt"] == CHICKEN and sidecar["guidance"] == 1.0 and sidecar["leader"]["kind"] == "inverted"
     assert sidecar["window"]["layers"] == [1, 2, 3] and sidecar["window"]["steps"] == list(range(10, 91))
-    assert np.array_equal(out[:, 0], np.load(work / "walk.npy")[:, 0]) is False  # denoised leader, not the source
-    exported = CliRunner().invoke(app, ["export", "out.npy", "-o", "out.bvh"])
+    assert np.array_equal(out[:, :3], np.load(work / "walk.npy")[:, :3])  # direction path: the leader file's root
+    assert sidecar["direction"] == "path" and sidecar["root_from"] == "leader motion"
+    exported = CliRunner().invoke(app, ["export", "out.npy", "-o", "out.bvh", "--no-foot-lock"])
     assert exported.exit_code == 0, exported.output
     bvh = read_bvh(work / "out.bvh")
     positions = world_positions(bvh)[:, [bvh.names.index(name) for name in SMPL_JOINTS]]
@@ -93,8 +94,34 @@ def test_invert_then_transfer_then_reuse_the_cache(tiny: Path, work: Path) -> No
     from_caches = momo(tiny, "transfer", "--leader", "inv/walk.h5", "--follower", "inv/chicken.h5", "-o", "same.npy",
                        "--bvh", "--gif")
     assert from_caches.exit_code == 0, from_caches.output
-    assert np.allclose(np.load(work / "same.npy"), out, atol=1e-5)
+    same = np.load(work / "same.npy")  # a cache holds no motion: path takes the denoised leader's root
+    assert np.allclose(same[:, 3:], out[:, 3:], atol=1e-5) and not np.allclose(same[:, :3], out[:, :3], atol=1e-5)
+    assert json.loads((work / "same.json").read_text())["root_from"] == "denoised leader"
     assert (work / "same.bvh").is_file() and (work / "same.gif").is_file()
+
+
+def test_transfer_bvh_feet_stay_planted_and_export_of_the_output_locks_them_alike(tiny: Path, work: Path) -> None:
+    """The BVH of a transfer locks the feet by the leader's contacts (recorded in the sidecar); `momo export` of the
+    output locks the same way, and --no-foot-lock writes the output as it is."""
+    from momo_tools.eval.usability import contact_foot_speed
+
+    result = momo(tiny, "transfer", "--leader", "walk.npy", "--follower", "chicken.npy", "-o", "out.npy", "--bvh")
+    assert result.exit_code == 0, result.output
+    leader_contacts = np.load(work / "walk.npy")[:, 259:263]
+    record = json.loads((work / "out.json").read_text())["foot_lock"]
+    assert record["on"] and record["by"] == "leader"
+    assert record["contacts"][0] == "".join("1" if c > 0.5 else "0" for c in leader_contacts[:, 0])
+    for args in (["--no-foot-lock"], []):
+        exported = CliRunner().invoke(app, ["export", "out.npy", "-o", f"export{len(args)}.bvh", *args])
+        assert exported.exit_code == 0, exported.output
+
+    def planted_speed(name: str) -> float:
+        bvh = read_bvh(work / name)
+        joints = world_positions(bvh)[:, [bvh.names.index(joint) for joint in SMPL_JOINTS]]
+        return contact_foot_speed(joints, np.concatenate([leader_contacts, leader_contacts[-1:]]))
+
+    assert (work / "out.bvh").read_bytes() == (work / "export0.bvh").read_bytes()
+    assert planted_speed("out.bvh") < 0.5 * planted_speed("export1.bvh")  # a random model: not every goal in reach
 
 
 def test_transfer_matches_the_library_on_the_reference_case(reference_tiny: Path, work: Path) -> None:

@@ -28,8 +28,10 @@ def export(
                                                            "20 fps).")] = 20.0,
     rotation_order: Annotated[str, typer.Option(metavar="ORDER", help="Euler channel order of every joint, e.g. ZYX "
                                                                       "or XYZ.")] = "ZYX",
-    foot_lock: Annotated[bool, typer.Option("--foot-lock", help="Hold each foot still where the features mark it in "
-                                                                "contact.")] = False,
+    foot_lock: Annotated[Optional[bool], typer.Option("--foot-lock/--no-foot-lock", help="Hold each foot still "
+                                                      "where it is planted (default: on for a transfer output, by "
+                                                      "the contacts its transfer chose; off otherwise).",
+                                                      show_default=False)] = None,
     skeleton: Annotated[Optional[Path], typer.Option(metavar="FILE", help="Write onto this BVH's skeleton (its "
                                                      "joints, channels and rotation orders; unmapped joints keep "
                                                      "their rest pose).")] = None,
@@ -50,15 +52,20 @@ def export(
         raise typer.BadParameter("must be a frame rate from 0 to 1000", param_hint="--fps")
     options = reading_options(joint_map, up, source_fps, scale, trim, body_models, trust_pickle, "--source-fps")
     with reported("export"):
+        from momo_tools.pipeline.export import transfer_foot_lock
+
         refuse_inputs_as_outputs([out], [motion] + ([skeleton] if skeleton else []))
         check_writable(out)
+        transfer_lock, lock_contacts = transfer_foot_lock(motion)
+        foot_lock = transfer_lock if foot_lock is None else foot_lock
         if skeleton is not None:
             from momo_tools.pipeline.retarget import export_onto_skeleton
 
             export_onto_skeleton(motion, out, skeleton, joint_map=skeleton_map, fps=fps, foot_lock=foot_lock,
-                                 options=options)
+                                 options=options, lock_contacts=lock_contacts)
         else:
             from momo_tools.pipeline.export import export_bvh
 
-            export_bvh(motion, out, fps=fps, order=rotation_order, foot_lock=foot_lock, options=options)
+            export_bvh(motion, out, fps=fps, order=rotation_order, foot_lock=foot_lock, options=options,
+                       lock_contacts=lock_contacts)
     print(out)

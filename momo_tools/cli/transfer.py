@@ -69,15 +69,20 @@ def transfer(
                                                                 "(see momo invert).")] = False,
     rates: Annotated[str, typer.Option(metavar="DEG/S,...", help="Turning rates for --rotations, degrees per "
                                                                  "second.")] = DEFAULT_RATES_TEXT,
-    direction: Annotated[str, typer.Option(metavar="MODE", help="copy: the leader's root yaw velocity onto the "
-                                                                "output; path: its yaw and planar velocity (the "
-                                                                "leader's trajectory at its pace); none.")] = "copy",
+    direction: Annotated[str, typer.Option(metavar="MODE", help="path: the leader's root yaw and planar velocity "
+                                                                "onto the output (its trajectory at its pace); "
+                                                                "copy: the yaw velocity only (the paper's); "
+                                                                "none.")] = "path",
     seed: Annotated[int, typer.Option(metavar="N", help="Seed of generated members.")] = 0,
     length: Annotated[float, typer.Option(metavar="SECONDS", help="Seconds of generated members.")] = 6.0,
     batch: Annotated[int, typer.Option(metavar="N", help="Most motions per network pass (members + outputs, at "
                                                          "least 2).")] = 64,
     bvh: Annotated[bool, typer.Option("--bvh", help="Also write each output as BVH (<out>.bvh, see momo "
                                                     "export).")] = False,
+    foot_lock: Annotated[bool, typer.Option("--foot-lock/--no-foot-lock", help="Hold the BVH's feet where they "
+                                                                              "are planted.")] = True,
+    lock_by: Annotated[str, typer.Option(metavar="WHOSE", help="Contacts the foot lock follows: leader or own (the "
+                                                               "output's).")] = "leader",
     gif: Annotated[bool, typer.Option("--gif", help="Also write <out>.gif: leader | follower | output (see momo "
                                                     "render).")] = False,
     joint_map: JointMapOption = None, scale: ScaleOption = None, up: UpOption = None, fps: SourceFpsOption = None,
@@ -102,6 +107,8 @@ def transfer(
 
     if direction not in ("copy", "path", "none"):
         raise typer.BadParameter("copy, path or none", param_hint="--direction")
+    if lock_by not in ("leader", "own"):
+        raise typer.BadParameter("leader or own", param_hint="--lock-by")
     if not (math.isfinite(length) and 0 < length <= MAX_SECONDS):
         raise typer.BadParameter(f"must be between 0 and {MAX_SECONDS:g} seconds", param_hint="--length")
     if not math.isfinite(guidance):
@@ -133,7 +140,8 @@ def transfer(
         settings = TransferSettings(guidance=guidance, window=window, direction=direction,
                                     rotations=(0.0,) + parse_rates(rates) if rotations else (),
                                     followers_per_prompt=followers_per_prompt, cache_dir=cache_folder(cache, no_cache),
-                                    batch_rows=batch, bvh=bvh, gif=gif, reading=reading)
+                                    batch_rows=batch, bvh=bvh, foot_lock=foot_lock, lock_by=lock_by, gif=gif,
+                                    reading=reading)
         results = run_transfer_jobs(runtime, jobs, settings)
         for result in results:
             for path in result.written:

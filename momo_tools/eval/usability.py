@@ -81,8 +81,9 @@ def _jerk(joints: np.ndarray) -> np.ndarray:
 
 
 def seam_jitter_ratio(features: np.ndarray, edges: list[int]) -> float:
-    """The highest jitter within 4 frames of a window edge (frames where one window starts or ends inside the
-    clip) over the clip's own mean jitter; nan without edges. 1 = no seam."""
+    """Jitter within 4 frames of a window edge (a frame where one window starts or ends inside the clip), averaged
+    over the edges, over the clip's own mean jitter; nan without edges. About 1: no seam. (Real motion jerks too:
+    compare with the same figure of the leader at the same frames.)"""
     jerk = _jerk(recover_from_ric(features.astype(np.float64)))
     near = [jerk[max(0, edge - SEAM_FRAMES): edge + SEAM_FRAMES].mean() for edge in edges if 0 < edge < len(features)]
-    return float(max(near) / jerk.mean()) if near and jerk.mean() > 0 else float("nan")
+    return float(np.mean(near) / jerk.mean()) if near and jerk.mean() > 0 else float("nan")

@@ -153,7 +153,7 @@ def _transfer(runtime: Runtime, motions: dict[str, MotionFile], pairs: list[list
         log.info("transfer%s: %d pairs (%d done before)", " (latent nearest neighbour)" if hard else "", len(jobs),
                  len(jobs) - len(todo))
         if todo:
-            settings = TransferSettings(cache_dir=cache_dir, batch_rows=48, hard_attention=hard)
+            settings = TransferSettings(direction="copy", cache_dir=cache_dir, batch_rows=48, hard_attention=hard)
             failed = [r for r in run_transfer_jobs(runtime, todo, settings) if r.error]
             if failed:
                 raise failed[0].error
@@ -196,6 +196,7 @@ def _current(path: Path, runtime: Runtime, motions: dict[str, MotionFile], job: 
               for spec in (job.leader, job.followers[0])]
     hard = path.parent.name == "latent"
     return (sidecar.get("model", {}).get("hash") == runtime.model.content_hash
+            and sidecar.get("direction") == "copy"
             and sidecar.get("attention", "mixed").startswith("hard") == hard
             and [sidecar.get(role, {}).get("source_hash") for role in ("leader", "follower")] == hashes)
 

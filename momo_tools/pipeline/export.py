@@ -7,6 +7,7 @@ and the frame after them that the last row's velocities imply, so `momo convert`
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -64,6 +65,32 @@ def _from_features(array: np.ndarray) -> ExportedMotion:
     joints = recover_with_next_frame(array)
     contacts = np.concatenate([array[:, CONTACTS], array[-1:, CONTACTS]]) > 0.5
     return ExportedMotion(joints, contacts.astype(np.float64), FPS)
+
+
+def foot_lock_record(on: bool, contacts: np.ndarray | None) -> dict:
+    """What a transfer sidecar says about the foot lock of its output's BVH, so that `momo export` of the output
+    locks the same way: whether it is on, and the contacts [T, 4] it follows (one '0'/'1' string per channel) unless
+    the output's own."""
+    record: dict = {"on": on, "by": "own" if contacts is None else "leader"}
+    if contacts is not None:
+        record["contacts"] = ["".join("1" if value > 0.5 else "0" for value in channel) for channel in contacts.T]
+    return record
+
+
+def transfer_foot_lock(motion: Path) -> tuple[bool, np.ndarray | None]:
+    """(lock by default, the contacts to lock by or None for the motion's own) for a motion file: a transfer output
+    (its `.json` sidecar holds a foot-lock record) locks as its transfer did; anything else is not locked by default."""
+    try:
+        record = json.loads(motion.with_suffix(".json").read_text()).get("foot_lock")
+    except (OSError, ValueError, AttributeError):
+        return False, None
+    if not isinstance(record, dict):
+        return False, None
+    channels = record.get("contacts")
+    if not (isinstance(channels, list) and len(channels) == 4 and all(isinstance(c, str) for c in channels)
+            and len({len(c) for c in channels}) == 1):
+        return bool(record.get("on")), None
+    return bool(record.get("on")), np.array([[c == "1" for c in channel] for channel in channels], np.float64).T
 
 
 def prepared_motion(source: str | Path, fps: float, foot_lock: bool, options: LoadOptions | None,

@@ -42,7 +42,9 @@ LOCKS = ("none", "own", "leader")  # the foot lock off, driven by the output's c
 LEGS = (Joint.LEFT_KNEE, Joint.RIGHT_KNEE, Joint.LEFT_ANKLE, Joint.RIGHT_ANKLE, Joint.LEFT_FOOT, Joint.RIGHT_FOOT)
 FIGURES = ("leader_contact", "follower_rotation_nn", "path_ratio", "speed_ratio", "step_difference",
            "trajectory_m", "foot_speed", "foot_speed_lock_own", "foot_speed_lock_leader", "knee_moved_cm_lock_own",
-           "knee_moved_cm_lock_leader", "skating", "jitter_m_s3", "seam_jitter")
+           "knee_moved_cm_lock_leader", "skating", "jitter_m_s3", "seam_jitter",
+           "seam_jitter_leader")
+RATIOS = ("path_ratio", "speed_ratio")  # summed up by their median: a leader that hardly moves gives a huge ratio
 
 
 @dataclass(frozen=True)
@@ -139,6 +141,8 @@ def pair_figures(path: Path, leader: np.ndarray, follower: np.ndarray, training_
         "skating": metrics.foot_skating_ratio(output),
         "jitter_m_s3": metrics.jitter(output),
         "seam_jitter": usability.seam_jitter_ratio(output, window_edges(len(output), training_frames)),
+        "seam_jitter_leader": usability.seam_jitter_ratio(leader[: len(output)],
+                                                          window_edges(len(output), training_frames)),
     }
     free = prepared_motion(path, 20.0, False, None)
     figures["foot_speed"] = usability.contact_foot_speed(free.joints, free.contacts)
@@ -154,12 +158,14 @@ def pair_figures(path: Path, leader: np.ndarray, follower: np.ndarray, training_
 
 
 def _summary(rows: list[dict]) -> dict:
-    """Means over the pairs (nan-aware: a leader that stands still has no path ratio), and how many pairs meet the
-    usability targets: path >= 0.8 of the leader's, steps within 1, planted feet under 0.1 m/s."""
+    """Means over the pairs (medians for the ratios; nan-aware: a leader that stands still has no path ratio, a leader
+    within the training length no seam), and how many pairs meet the usability targets: path >= 0.8 of the leader's,
+    steps within 1, planted feet under 0.1 m/s."""
     summary = {"pairs": len(rows)}
     for name in FIGURES:
         values = np.array([row[name] for row in rows], dtype=np.float64)
-        summary[name] = float(np.nanmean(values)) if np.isfinite(values).any() else float("nan")
+        average = np.nanmedian if name in RATIOS else np.nanmean
+        summary[name] = float(average(values)) if np.isfinite(values).any() else float("nan")
     summary["pairs_path_at_least_0.8"] = sum(row["path_ratio"] >= 0.8 for row in rows)
     summary["pairs_steps_within_1"] = sum(row["step_difference"] <= 1 for row in rows)
     for lock in LOCKS[1:]:
@@ -172,10 +178,12 @@ def report_markdown(report: dict) -> str:
     model = report["model"]
     lines = [f"# momo eval foreign — {Path(model['source']).name}", "",
              f"Model `{model['hash'][:12]}` ({model['text_encoder']}), {len(report['clips'])} clips, "
-             f"toolkit {report['toolkit_version']}. Means over the pairs; the targets' pair counts in brackets.", "",
+             f"toolkit {report['toolkit_version']}. Means over the pairs (ratios: medians); the targets' pair counts in "
+             "brackets; seam jitter over the leaders longer than the model's training crops, the leader's own at the "
+             "same frames beside it.", "",
              "| setting | pairs | leader contact | follower rotation NN | path ratio (>= 0.8) | speed ratio | "
              "step diff (<= 1) | trajectory m | foot speed m/s: free / lock own / lock leader (<= 0.1) | "
-             "knee moved cm: own / leader | skating | jitter m/s³ | seam jitter |",
+             "knee moved cm: own / leader | skating | jitter m/s³ | seam jitter (leader) |",
              "|---|---:|---:|---:|---:|---:|---:|---:|---|---|---:|---:|---:|"]
     for setting, row in report["summary"].items():
         n = row["pairs"]
@@ -187,5 +195,5 @@ def report_markdown(report: dict) -> str:
             f"({row['pairs_foot_speed_under_0.1_lock_own']}/{n}) / {row['foot_speed_lock_leader']:.2f} "
             f"({row['pairs_foot_speed_under_0.1_lock_leader']}/{n}) | {row['knee_moved_cm_lock_own']:.1f} / "
             f"{row['knee_moved_cm_lock_leader']:.1f} | {row['skating']:.3f} | {row['jitter_m_s3']:.1f} | "
-            f"{row['seam_jitter']:.2f} |")
+            f"{row['seam_jitter']:.2f} ({row['seam_jitter_leader']:.2f}) |")
     return "\n".join(lines) + "\n"

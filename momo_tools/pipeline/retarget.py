@@ -54,8 +54,8 @@ def _rest_points(bvh) -> np.ndarray:
 
 def export_onto_skeleton(source: str | Path, out: str | Path, skeleton_file: str | Path,
                          joint_map: str | Path | None = None, fps: float = FPS, foot_lock: bool = False,
-                         options: LoadOptions | None = None) -> None:
-    motion = prepared_motion(source, fps, foot_lock, options)
+                         options: LoadOptions | None = None, lock_contacts: np.ndarray | None = None) -> None:
+    motion = prepared_motion(source, fps, foot_lock, options, lock_contacts)
     joints = motion.joints
     bvh = read_bvh(skeleton_file)
     names = bvh.point_names

@@ -28,7 +28,8 @@ from momo_tools.io.outputs import (
     refuse_duplicates,
     refuse_inputs_as_outputs,
 )
-from momo_tools.motion.features import FPS
+from momo_tools.motion.features import CONTACTS, FPS
+from momo_tools.pipeline.export import foot_lock_record
 from momo_tools.pipeline.inversion import InversionRequest, cached_inversions
 from momo_tools.pipeline.runtime import Runtime
 from momo_tools.transfer.direction import apply_direction
@@ -67,12 +68,14 @@ class TransferJob:
 class TransferSettings:
     guidance: float = 2.5
     window: TransferWindow | None = None
-    direction: str = "copy"          # none, copy or path: the leader's root channels onto the output (direction.py)
+    direction: str = "path"          # none, copy or path: the leader's root channels onto the output (direction.py)
     rotations: tuple[float, ...] = ()
     followers_per_prompt: int = 1
     cache_dir: Path | None = None
     batch_rows: int = 64
     bvh: bool = False   # also write <out>.bvh (momo export)
+    foot_lock: bool = True  # the BVH's feet held where planted
+    lock_by: str = "leader"  # whose contacts the foot lock follows: the leader's or the output's own
     gif: bool = False   # also write <out>.gif: leader | follower | output (momo render)
     reading: LoadOptions = LoadOptions()  # how motion files are read (momo convert's options)
     hard_attention: bool = False  # the latent nearest-neighbour baseline (MixedAttention.hard), for evaluation
@@ -242,7 +245,10 @@ def _batches(jobs: Sequence[TransferJob], settings: TransferSettings, members: d
 def _run_batch(runtime: Runtime, jobs: list[TransferJob], members: dict, settings: TransferSettings,
                ) -> dict[TransferJob, tuple[Path, ...]]:
     batch, targets = _plan(jobs, members, settings)
-    features = _sample(runtime, batch, settings)
+    # The denoised leaders are kept for root copy, the GIF, and a foot lock by the contacts of a leader without a file.
+    keep = settings.direction != "none" or settings.gif or (
+        settings.lock_by == "leader" and any(members[job.leader].features is None for job in jobs))
+    features = _sample(runtime, batch, settings, keep)
     written: dict[TransferJob, list[Path]] = {job: [] for job in jobs}
     for target in targets:
         _write(runtime, batch, features, target, members, settings)
@@ -283,10 +289,9 @@ def _plan(jobs: Sequence[TransferJob], members: dict, settings: TransferSettings
     return batch, targets
 
 
-def _sample(runtime: Runtime, batch: TransferBatch, settings: TransferSettings) -> np.ndarray:
+def _sample(runtime: Runtime, batch: TransferBatch, settings: TransferSettings, keep: bool) -> np.ndarray:
     """Denoised features [M + O, T, 263] of the batch, members first (member rows are placeholders past the window
-    unless root copy or the GIF needs them)."""
-    keep = settings.direction != "none" or settings.gif
+    unless `keep`)."""
     result = sample(runtime.model, runtime.encoder, batch, settings.window, keep_members=keep, dtype=runtime.dtype,
                     device=runtime.device, hard_attention=settings.hard_attention)
     features = runtime.model.normaliser.denormalise(result.float()).cpu().numpy()
@@ -304,18 +309,22 @@ def _write(runtime: Runtime, batch: TransferBatch, features: np.ndarray, target:
                           settings.direction)
     path = target.path
     save_npy(path, out.astype(np.float32))
+    leader = members[target.job.leader].features
+    lock_contacts = (features[planned.leader, :length] if leader is None else leader)[:length, CONTACTS] \
+        if settings.lock_by == "leader" else None
     if settings.bvh:
         from momo_tools.pipeline.export import export_bvh
 
-        export_bvh(path, path.with_suffix(".bvh"))
+        export_bvh(path, path.with_suffix(".bvh"), foot_lock=settings.foot_lock, lock_contacts=lock_contacts)
     if settings.gif:
         panels = [_panel(features[row, : batch.members[row].length], spec, members, label)
                   for row, spec, label in ((planned.leader, target.job.leader, "leader"),
                                            (planned.followers[0], target.follower, "follower"))]
         _render_panels(panels + [(out, f"output: {planned.prompt}")], path.with_suffix(".gif"))
     window = settings.window or TransferWindow.default(len(runtime.model.denoiser.layers), runtime.model.schedule.steps)
-    save_text(path.with_suffix(".json"), json.dumps(_sidecar(runtime, target.job, target.follower, members, settings,
-                                                             planned.prompt, planned.guidance, window), indent=2) + "\n")
+    sidecar = _sidecar(runtime, target.job, target.follower, members, settings, planned.prompt, planned.guidance,
+                       window) | {"foot_lock": foot_lock_record(settings.foot_lock, lock_contacts)}
+    save_text(path.with_suffix(".json"), json.dumps(sidecar, indent=2) + "\n")
 
 
 def _root_source(denoised: np.ndarray | None, leader: ResolvedMember, settings: TransferSettings,
