@@ -94,3 +94,21 @@ def test_momo_eval_bandai_writes_a_report_and_resumes(shared: Path, tmp_path: Pa
     assert again.exit_code == 0 and "transfer: 2 pairs (2 done before)" in again.stderr, again.output
     assert "transfer (latent nearest neighbour): 2 pairs (2 done before)" in again.stderr
     assert json.loads((tmp_path / "report" / "report.json").read_text())["transfer"] == report["transfer"]
+
+
+def test_momo_eval_foreign_on_a_long_leader_and_resumes(shared: Path, tmp_path: Path, cache: Path) -> None:
+    """The suite's first pair (an 8.9 s figure-eight walk, past the model's 6 s crops, onto an old man's walk), each
+    direction: path follows the leader's trajectory exactly, none does not; a second run makes nothing again."""
+    args = ["eval", "foreign", "--foreign", str(shared / "data" / "foreign"), "--examples", str(EXAMPLES), "-o",
+            "foreign", "--limit", "1", "--no-rotations", "--device", "cpu"]
+    first = CliRunner().invoke(app, args)
+    assert first.exit_code == 0, first.output
+    report = json.loads((tmp_path / "foreign" / "report.json").read_text())
+    summary = report["summary"]
+    assert list(summary) == ["none", "copy", "path"] and report["summary_long_leaders"]["path"]["pairs"] == 1
+    assert summary["path"]["path_ratio"] == pytest.approx(1.0) and summary["path"]["trajectory_m"] < 1e-3
+    assert summary["none"]["trajectory_m"] > 0.3
+    assert 0 < summary["path"]["seam_jitter"] < 10 and summary["path"]["foot_speed_lock_leader"] < 0.1
+    assert "| path | 1 |" in (tmp_path / "foreign" / "report.md").read_text()
+    again = CliRunner().invoke(app, args)
+    assert again.exit_code == 0 and again.stderr.count("(1 done before)") == 3, again.output

@@ -28,7 +28,7 @@ from momo_tools.io.motion_files import MotionFile, read_motion
 from momo_tools.io.motion_in import LoadOptions
 from momo_tools.model.motion_model import ASSETS
 from momo_tools.motion.bend import DEFAULT_RATES
-from momo_tools.motion.features import CONTACTS, ROTATIONS, Joint
+from momo_tools.motion.features import CONTACTS, ROTATIONS, Joint, frames_of
 from momo_tools.pipeline.evaluation import clip_file
 from momo_tools.pipeline.export import prepared_motion
 from momo_tools.pipeline.runtime import Runtime
@@ -44,6 +44,7 @@ FIGURES = ("leader_contact", "follower_rotation_nn", "path_ratio", "speed_ratio"
            "trajectory_m", "foot_speed", "foot_speed_lock_own", "foot_speed_lock_leader", "knee_moved_cm_lock_own",
            "knee_moved_cm_lock_leader", "skating", "jitter_m_s3", "seam_jitter",
            "seam_jitter_leader")
+LONG = frames_of(6.0)  # leaders of 6 s and more: the issue's "any length" targets are set on them
 RATIOS = ("path_ratio", "speed_ratio")  # summed up by their median: a leader that hardly moves gives a huge ratio
 
 
@@ -82,6 +83,9 @@ def evaluate_foreign(runtime: Runtime, foreign: Path, examples: Path | None, out
                   for name, m in motions.items()},
         "settings": asdict(settings),
         "summary": {setting: _summary([r for r in rows if r["setting"] == setting]) for setting in settings_run},
+        "summary_long_leaders": {setting: _summary([r for r in rows if r["setting"] == setting
+                                                    and len(motions[r["leader"]].features) >= LONG])
+                                 for setting in settings_run},
         "pairs": rows,
     }
     out.mkdir(parents=True, exist_ok=True)
@@ -178,17 +182,23 @@ def report_markdown(report: dict) -> str:
     model = report["model"]
     lines = [f"# momo eval foreign — {Path(model['source']).name}", "",
              f"Model `{model['hash'][:12]}` ({model['text_encoder']}), {len(report['clips'])} clips, "
-             f"toolkit {report['toolkit_version']}. Means over the pairs (ratios: medians); the targets' pair counts in "
-             "brackets; seam jitter over the leaders longer than the model's training crops, the leader's own at the "
-             "same frames beside it.", "",
-             "| setting | pairs | leader contact | follower rotation NN | path ratio (>= 0.8) | speed ratio | "
-             "step diff (<= 1) | trajectory m | foot speed m/s: free / lock own / lock leader (<= 0.1) | "
-             "knee moved cm: own / leader | skating | jitter m/s³ | seam jitter (leader) |",
-             "|---|---:|---:|---:|---:|---:|---:|---:|---|---|---:|---:|---:|"]
-    for setting, row in report["summary"].items():
-        n = row["pairs"]
-        lines.append(
-            f"| {setting} | {n} | {row['leader_contact']:.3f} | {row['follower_rotation_nn']:.3f} | "
+             f"toolkit {report['toolkit_version']}. Means over the pairs (ratios: medians); the targets' pair counts "
+             "in brackets; seam jitter over the leaders longer than the model's training crops, the leader's own at "
+             "the same frames beside it."]
+    for title, summary in (("All pairs", report["summary"]),
+                           ("Leaders of 6 s and more", report["summary_long_leaders"])):
+        lines += ["", f"## {title}", "",
+                  "| setting | pairs | leader contact | follower rotation NN | path ratio (>= 0.8) | speed ratio | "
+                  "step diff (<= 1) | trajectory m | foot speed m/s: free / lock own / lock leader (<= 0.1) | "
+                  "knee moved cm: own / leader | skating | jitter m/s³ | seam jitter (leader) |",
+                  "|---|---:|---:|---:|---:|---:|---:|---:|---|---|---:|---:|---:|"]
+        lines += [_row(setting, row) for setting, row in summary.items()]
+    return "\n".join(lines) + "\n"
+
+
+def _row(setting: str, row: dict) -> str:
+    n = row["pairs"]
+    return (f"| {setting} | {n} | {row['leader_contact']:.3f} | {row['follower_rotation_nn']:.3f} | "
             f"{row['path_ratio']:.2f} ({row['pairs_path_at_least_0.8']}/{n}) | {row['speed_ratio']:.2f} | "
             f"{row['step_difference']:.1f} ({row['pairs_steps_within_1']}/{n}) | {row['trajectory_m']:.2f} | "
             f"{row['foot_speed']:.2f} / {row['foot_speed_lock_own']:.2f} "
@@ -196,4 +206,3 @@ def report_markdown(report: dict) -> str:
             f"({row['pairs_foot_speed_under_0.1_lock_leader']}/{n}) | {row['knee_moved_cm_lock_own']:.1f} / "
             f"{row['knee_moved_cm_lock_leader']:.1f} | {row['skating']:.3f} | {row['jitter_m_s3']:.1f} | "
             f"{row['seam_jitter']:.2f} ({row['seam_jitter_leader']:.2f}) |")
-    return "\n".join(lines) + "\n"
