@@ -211,6 +211,26 @@ def test_command_single_file_and_errors(zoo, tmp_path):
     assert shaped.returncode == 1 and "features file" in shaped.stderr
 
 
+def test_a_single_file_keeps_its_caption_where_the_model_commands_look(zoo, tmp_path):
+    """`-o x.npy --text T` writes x.txt (the caption sidecar invert and transfer read); a new caption makes the
+    output stale; a caption that would overwrite the input's own sidecar is refused."""
+    out = tmp_path / "out" / "leader.npy"
+    first = _momo("convert", zoo / "m21_walk.bvh", "-o", out, "--text", "a person walks")
+    assert first.returncode == 0, first.stderr
+    assert (tmp_path / "out" / "leader.txt").read_text() == "a person walks\n"
+    assert json.loads((tmp_path / "out" / "leader.json").read_text())["caption"] == "a person walks"
+    again = _momo("convert", zoo / "m21_walk.bvh", "-o", out, "--text", "a person walks slowly")
+    assert "up to date" not in again.stderr and (tmp_path / "out" / "leader.txt").read_text() == "a person walks slowly\n"
+    beside = tmp_path / "walk.bvh"
+    beside.write_bytes((zoo / "m21_walk.bvh").read_bytes())
+    (tmp_path / "walk.txt").write_text("a person strolls\n")
+    inherited = _momo("convert", beside, "-o", tmp_path / "walk.npy")  # the source's sidecar is already the caption
+    assert inherited.returncode == 0 and (tmp_path / "walk.txt").read_text() == "a person strolls\n"
+    refused = _momo("convert", beside, "-o", tmp_path / "walk.npy", "--text", "a person runs")
+    assert refused.returncode == 1 and "walk.txt" in refused.stderr and "overwrite" in refused.stderr
+    assert (tmp_path / "walk.txt").read_text() == "a person strolls\n"
+
+
 def test_convert_never_imports_torch(zoo, tmp_path):
     code = ("import sys; from momo_tools.cli.main import app\n"
             "try:\n app(['convert', sys.argv[1], '-o', sys.argv[2]])\n"

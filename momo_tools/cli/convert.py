@@ -67,7 +67,7 @@ def convert(
                 raise typer.BadParameter("a .npy output takes exactly one input file (and no --mirror); give a folder",
                                          param_hint="-o")
             source = inputs[0]
-            written, notes, rows = convert_single(source, out, options, force)
+            written, notes, rows = convert_single(source, out, options, force, text)
             print(f"{source}: {'; '.join(notes)}" + (f"; {rows} rows" if written else f" ({out})"), file=sys.stderr)
             print(out)
             return

@@ -129,16 +129,29 @@ def sidecar_of(out: Path) -> Path:
     return out.with_suffix(".json")
 
 
-def convert_single(source: Path, out: Path, options: LoadOptions, force: bool = False) -> tuple[bool, list[str], int]:
-    """Convert one file to `out` (.npy) unless its provenance sidecar says it is current: (written, notes, rows)."""
+def convert_single(source: Path, out: Path, options: LoadOptions, force: bool = False,
+                   text: str | None = None) -> tuple[bool, list[str], int]:
+    """Convert one file to `out` (.npy) unless its provenance sidecar says it is current: (written, notes, rows).
+
+    The caption (`text`, else the source's `.txt` sidecar) goes into `out`'s own caption sidecar (`x.npy` ->
+    `x.txt`), where the model commands look for a motion's prompt."""
+    source_caption, caption_file = sidecar_path(source), sidecar_path(out)
+    caption = text if text is not None else (source_caption.read_text().strip() if source_caption.is_file() else None)
+    shared = caption_file.resolve() == source_caption.resolve() and source_caption.is_file()
+    if shared and caption != source_caption.read_text().strip():
+        raise InputError(caption_file, "is the input's caption sidecar, and --text would overwrite it: write the "
+                                       "output to another folder or name")
+    outputs = [out] + ([caption_file] if caption is not None and not shared else [])
     refuse_inputs_as_outputs([out, sidecar_of(out)], [source])
-    wanted = conversion_record(source, options)
-    if not force and is_current(read_record(sidecar_of(out)), wanted, [out], out.parent):
+    wanted = conversion_record(source, options, caption=caption)
+    if not force and is_current(read_record(sidecar_of(out)), wanted, outputs, out.parent):
         return False, ["up to date"], 0
     check_writable(out)
     features, notes = convert_file(source, options)
     save_npy(out, features)
-    save_text(sidecar_of(out), json.dumps(wanted | {"outputs": output_hashes([out], out.parent)}, indent=2) + "\n")
+    if len(outputs) > 1:
+        save_text(caption_file, caption + "\n")
+    save_text(sidecar_of(out), json.dumps(wanted | {"outputs": output_hashes(outputs, out.parent)}, indent=2) + "\n")
     return True, notes, len(features)
 
 
