@@ -45,7 +45,7 @@ def test_features_joints_and_sidecars(tmp_path: Path) -> None:
     assert describe(tmp_path / "joints.npy") | {"path": ""} == {"kind": "joints", "path": "", "frames": 11,
                                                                 "seconds_at_20_fps": 0.5, "finite": True}
     provenance = describe(tmp_path / "run.json")
-    assert provenance["kind"] == "convert provenance" and provenance["outputs"] == ["run.npy"]
+    assert provenance["kind"] == "convert provenance" and provenance["outputs"] == ["run.npy", "run.txt"]
 
 
 def test_a_noise_cache_says_whether_it_fits_the_model(small_published: Path, tmp_path: Path) -> None:
