@@ -12,11 +12,12 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from momo_tools.diffusion.ddim import StepCallback, ddim_invert, ddim_sample
+from momo_tools.diffusion.ddim import Predictor, StepCallback, ddim_invert, ddim_sample
 from momo_tools.diffusion.predictors import every_row, guided
 from momo_tools.diffusion.windows import WindowPlan
 from momo_tools.model.motion_model import MotionModel
 from momo_tools.model.text_encoders import PromptEncoder
+from momo_tools.model.text_features import TextFeatures
 
 
 def frame_mask(lengths: Sequence[int], frames: int | None = None, device: torch.device | str = "cpu") -> Tensor:
@@ -43,30 +44,31 @@ def guidance_scales(model: MotionModel, scale: float | Sequence[float], batch: i
     return scales
 
 
+def _guided_predictor(model: MotionModel, text: TextFeatures, scales: Tensor, batch: Tensor, lengths: Sequence[int],
+                      dtype: torch.dtype | None) -> Predictor:
+    """The guided predictor of a batch [B, T, F] whose rows have `lengths`; rows longer than the model's training
+    crops are predicted as overlapping windows blended back (`windows.py`)."""
+    plan = WindowPlan.of(lengths, batch.shape[1], model.training_frames)
+    if plan.is_identity:
+        mask = frame_mask(lengths, batch.shape[1], batch.device)
+        return every_row(guided(model.denoiser, text, mask, scales, dtype))
+    windows = guided(model.denoiser, text.rows(plan.owner), plan.frame_mask(batch.device), scales[list(plan.owner)],
+                     dtype)
+    return plan.around(every_row(windows))
+
+
 def generate(model: MotionModel, encoder: PromptEncoder, prompts: Sequence[str], noise: Tensor,
              lengths: Sequence[int], guidance: float | Sequence[float] = 2.5,
              on_step: StepCallback | None = None, dtype: torch.dtype | None = None) -> Tensor:
     """DDIM (eta 0) from `noise` [B, T, F] with classifier-free guidance per sample; `dtype` as in `predictors.autocast`."""
     text = encoder.encode(prompts).to(noise.device, noise.dtype)
     scales = guidance_scales(model, guidance, len(prompts))
-    plan = WindowPlan.of(lengths, noise.shape[1], model.training_frames)
-    if plan.is_identity:
-        mask = frame_mask(lengths, noise.shape[1], noise.device)
-        return ddim_sample(every_row(guided(model.denoiser, text, mask, scales, dtype)), noise, model.schedule, on_step)
-    windows = guided(model.denoiser, text.rows(plan.owner), plan.frame_mask(noise.device), scales[list(plan.owner)],
-                     dtype)
-    return ddim_sample(plan.around(every_row(windows)), noise, model.schedule, on_step)
+    return ddim_sample(_guided_predictor(model, text, scales, noise, lengths, dtype), noise, model.schedule, on_step)
 
 
 def invert(model: MotionModel, encoder: PromptEncoder, prompts: Sequence[str], motions: Tensor,
            lengths: Sequence[int], on_step: StepCallback | None = None, dtype: torch.dtype | None = None) -> Tensor:
     """DDIM inversion of normalised motions [B, T, F], each with its own prompt, conditional and unguided."""
     text = encoder.encode(prompts).to(motions.device, motions.dtype)
-    plan = WindowPlan.of(lengths, motions.shape[1], model.training_frames)
-    if plan.is_identity:
-        mask = frame_mask(lengths, motions.shape[1], motions.device)
-        conditional = guided(model.denoiser, text, mask, torch.ones(len(prompts)), dtype)
-        return ddim_invert(every_row(conditional), motions, model.schedule, on_step)
-    windows = guided(model.denoiser, text.rows(plan.owner), plan.frame_mask(motions.device),
-                     torch.ones(len(plan.owner)), dtype)
-    return ddim_invert(plan.around(every_row(windows)), motions, model.schedule, on_step)
+    predictor = _guided_predictor(model, text, torch.ones(len(prompts)), motions, lengths, dtype)
+    return ddim_invert(predictor, motions, model.schedule, on_step)

@@ -309,9 +309,8 @@ def _write(runtime: Runtime, batch: TransferBatch, features: np.ndarray, target:
                           settings.direction)
     path = target.path
     save_npy(path, out.astype(np.float32))
-    leader = members[target.job.leader].features
-    lock_contacts = (features[planned.leader, :length] if leader is None else leader)[:length, CONTACTS] \
-        if settings.lock_by == "leader" else None
+    leader = _leader_motion(features[planned.leader, :length], members[target.job.leader])
+    lock_contacts = leader[:length, CONTACTS] if settings.lock_by == "leader" else None
     if settings.bvh:
         from momo_tools.pipeline.export import export_bvh
 
@@ -334,9 +333,14 @@ def _root_source(denoised: np.ndarray | None, leader: ResolvedMember, settings: 
     leader's re-denoising can drift by metres), else the denoised leader's."""
     if settings.direction == "none":
         return denoised, None
-    if settings.direction == "path" and leader.features is not None:
-        return leader.features, "leader motion"
+    if settings.direction == "path":
+        return _leader_motion(denoised, leader), "leader motion" if leader.features is not None else "denoised leader"
     return denoised, "denoised leader"
+
+
+def _leader_motion(denoised: np.ndarray | None, leader: ResolvedMember) -> np.ndarray | None:
+    """The leader's own features when it is a motion file, else its denoising in the batch."""
+    return denoised if leader.features is None else leader.features
 
 
 def _panel(denoised: np.ndarray, spec: MemberSpec, members: dict, label: str) -> tuple[np.ndarray | Path, str]:
