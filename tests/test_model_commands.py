@@ -273,3 +273,25 @@ def test_a_motion_without_a_caption_names_the_option_that_gives_its_prompt(tiny:
                  "-o", "o.npy")
     assert given.exit_code == 0, given.output
     assert json.loads((work / "o.json").read_text())["leader"]["prompt"] == WALK
+
+
+def test_transfer_html_shows_leader_follower_and_output(tiny: Path, work: Path) -> None:
+    """`--html` writes the page beside the output: leader | follower | output with their prompts and the settings;
+    `momo view` of the output finds the same three through its sidecar."""
+    from test_view import page_data
+
+    result = momo(tiny, "transfer", "--leader", "walk.npy", "--follower", "chicken.npy", "-o", "out.npy", "--html")
+    assert result.exit_code == 0, result.output
+    data = page_data(work / "out.html")
+    assert [(f["role"], f["caption"]) for f in data["figures"]] == [("leader", WALK), ("follower", CHICKEN),
+                                                                     ("output", CHICKEN)]
+    output = np.array(data["figures"][2]["joints"]).reshape(-1, 22, 3)
+    np.testing.assert_allclose(output, recover_with_next_frame(np.load(work / "out.npy").astype(np.float64)),
+                               atol=5.1e-4)
+    assert data["settings"]["direction"] == "path" and data["settings"]["foot_lock"]["by"] == "leader"
+    viewed = CliRunner().invoke(app, ["view", "out.npy", "-o", "again.html"])
+    assert viewed.exit_code == 0, viewed.output
+    again = page_data(work / "again.html")
+    assert [f["role"] for f in again["figures"]] == ["leader", "follower", "output"]
+    assert again["figures"][0]["joints"] == data["figures"][0]["joints"]
+    assert again["settings"] == data["settings"]

@@ -17,6 +17,7 @@ from momo_tools.cli.invert import invert
 from momo_tools.cli.render import render
 from momo_tools.cli.train import train
 from momo_tools.cli.transfer import transfer
+from momo_tools.cli.view import view
 
 app = typer.Typer(
     name="momo",
@@ -52,6 +53,7 @@ app.command(no_args_is_help=True, cls=PlainHelpCommand)(generate)
 app.command(no_args_is_help=True, cls=PlainHelpCommand)(transfer)
 app.command(no_args_is_help=True, cls=PlainHelpCommand)(train)
 app.command(no_args_is_help=True, cls=PlainHelpCommand)(info)
+app.command(no_args_is_help=True, cls=PlainHelpCommand)(view)
 app.add_typer(cache_app, name="cache")
 app.add_typer(eval_app, name="eval")
 

@@ -85,6 +85,8 @@ def transfer(
                                                                "output's).")] = "leader",
     gif: Annotated[bool, typer.Option("--gif", help="Also write <out>.gif: leader | follower | output (see momo "
                                                     "render).")] = False,
+    html: Annotated[bool, typer.Option("--html", help="Also write <out>.html: leader | follower | output in 3-D "
+                                                      "(see momo view).")] = False,
     joint_map: JointMapOption = None, scale: ScaleOption = None, up: UpOption = None, fps: SourceFpsOption = None,
     trim: TrimOption = None, body_models: BodyModelsOption = None, trust_pickle: TrustPickleOption = False,
     model: ModelOption = None, text_features: TextFeaturesOption = None, distilbert: DistilbertOption = None,
@@ -118,10 +120,11 @@ def transfer(
         raise typer.BadParameter(f"must be at least 2, not {batch}", param_hint="--batch")
     reading = reading_options(joint_map, up, fps, scale, trim, body_models, trust_pickle)
     frames = frames_of(length)
+    extras = tuple(suffix for suffix, wanted in ((".bvh", bvh), (".gif", gif), (".html", html)) if wanted)
     with reported("transfer"):
         if manifest is not None:
             jobs = read_manifest(manifest, frames, seed)
-            check_outputs(jobs, bvh=bvh, gif=gif, extra_inputs=[manifest],
+            check_outputs(jobs, extras=extras, extra_inputs=[manifest],
                           within=None if outputs_anywhere else manifest.parent)
             rank, world = int(os.environ.get("RANK", "0")), int(os.environ.get("WORLD_SIZE", "1"))
             jobs = share_of(jobs, rank, world)
@@ -132,7 +135,7 @@ def transfer(
             if leader is None or not follower or out is None:
                 raise typer.BadParameter("give --leader, --follower and -o (or --manifest)")
             jobs = [single_job(leader, follower, out, seed, frames, leader_prompt, follower_prompt, prompt)]
-            check_outputs(jobs, bvh=bvh, gif=gif)
+            check_outputs(jobs, extras=extras)
         runtime = open_runtime_from(model, text_features, distilbert, clip, device, dtype)
         n_layers, n_steps = len(runtime.model.denoiser.layers), runtime.model.schedule.steps
         window = TransferWindow.from_ranges(n_layers, n_steps, *parse_range(layers, "--layers"),
@@ -140,7 +143,7 @@ def transfer(
         settings = TransferSettings(guidance=guidance, window=window, direction=direction,
                                     rotations=(0.0,) + parse_rates(rates) if rotations else (),
                                     followers_per_prompt=followers_per_prompt, cache_dir=cache_folder(cache, no_cache),
-                                    batch_rows=batch, bvh=bvh, foot_lock=foot_lock, lock_by=lock_by, gif=gif,
+                                    batch_rows=batch, bvh=bvh, foot_lock=foot_lock, lock_by=lock_by, gif=gif, html=html,
                                     reading=reading)
         results = run_transfer_jobs(runtime, jobs, settings)
         for result in results:

@@ -77,6 +77,7 @@ class TransferSettings:
     foot_lock: bool = True  # the BVH's feet held where planted
     lock_by: str = "leader"  # whose contacts the foot lock follows: the leader's or the output's own
     gif: bool = False   # also write <out>.gif: leader | follower | output (momo render)
+    html: bool = False  # also write <out>.html: leader | follower | output in 3-D (momo view)
     reading: LoadOptions = LoadOptions()  # how motion files are read (momo convert's options)
     hard_attention: bool = False  # the latent nearest-neighbour baseline (MixedAttention.hard), for evaluation
 
@@ -102,19 +103,19 @@ class JobResult:
     error: InputError | None = None
 
 
-def written_paths(path: Path, bvh: bool = False, gif: bool = False) -> list[Path]:
-    """Every file one output writes: the features, their JSON sidecar, and the BVH and GIF when asked for."""
-    return [path, path.with_suffix(".json")] + ([path.with_suffix(".bvh")] if bvh else []) + \
-        ([path.with_suffix(".gif")] if gif else [])
+def written_paths(path: Path, extras: Sequence[str] = ()) -> list[Path]:
+    """Every file one output writes: the features, their JSON sidecar, and the extras asked for (".bvh", ".gif",
+    ".html")."""
+    return [path, path.with_suffix(".json")] + [path.with_suffix(suffix) for suffix in extras]
 
 
-def check_outputs(jobs: Sequence[TransferJob], *, bvh: bool = False, gif: bool = False,
+def check_outputs(jobs: Sequence[TransferJob], *, extras: Sequence[str] = (),
                   extra_inputs: Sequence[Path] = (), within: Path | None = None) -> None:
     """Before any work: no output is an input (a member file, its cache, the manifest), no two outputs coincide,
     outputs stay inside `within` (a manifest's folder) when it is given, and every one can be written."""
     inputs = list(extra_inputs) + [Path(spec.source) for job in jobs for spec in (job.leader,) + job.followers
                                    if not spec.is_prompt]
-    outputs = [written for job in jobs for path in job.outputs for written in written_paths(path, bvh, gif)]
+    outputs = [written for job in jobs for path in job.outputs for written in written_paths(path, extras)]
     refuse_inputs_as_outputs(outputs, inputs)
     refuse_duplicates(outputs, "transfer output")
     for path in outputs:
@@ -315,15 +316,18 @@ def _write(runtime: Runtime, batch: TransferBatch, features: np.ndarray, target:
         from momo_tools.pipeline.export import export_bvh
 
         export_bvh(path, path.with_suffix(".bvh"), foot_lock=settings.foot_lock, lock_contacts=lock_contacts)
+    panels = [_panel(features[row, : batch.members[row].length], spec, members, label)
+              for row, spec, label in ((planned.leader, target.job.leader, "leader"),
+                                       (planned.followers[0], target.follower, "follower"))]
+    panels.append((out, "output", planned.prompt))
     if settings.gif:
-        panels = [_panel(features[row, : batch.members[row].length], spec, members, label)
-                  for row, spec, label in ((planned.leader, target.job.leader, "leader"),
-                                           (planned.followers[0], target.follower, "follower"))]
-        _render_panels(panels + [(out, f"output: {planned.prompt}")], path.with_suffix(".gif"))
+        _render_panels(panels, path.with_suffix(".gif"))
     window = settings.window or TransferWindow.default(len(runtime.model.denoiser.layers), runtime.model.schedule.steps)
     sidecar = _sidecar(runtime, target.job, target.follower, members, settings, planned.prompt, planned.guidance,
                        window) | {"foot_lock": foot_lock_record(settings.foot_lock, lock_contacts)}
-    save_text(path.with_suffix(".json"), json.dumps(sidecar, indent=2) + "\n")
+    if settings.html:
+        _write_view(panels, sidecar, path)
+    save_text(path.with_suffix(".json"), json.dumps(sidecar, indent=2) + "\n")  # last: the output is complete
 
 
 def _root_source(denoised: np.ndarray | None, leader: ResolvedMember, settings: TransferSettings,
@@ -343,21 +347,30 @@ def _leader_motion(denoised: np.ndarray | None, leader: ResolvedMember) -> np.nd
     return denoised if leader.features is None else leader.features
 
 
-def _panel(denoised: np.ndarray, spec: MemberSpec, members: dict, label: str) -> tuple[np.ndarray | Path, str]:
-    """A motion file is shown as it is; a cache or a prompt as the model denoised it in this batch."""
+def _panel(denoised: np.ndarray, spec: MemberSpec, members: dict, role: str) -> tuple[np.ndarray | Path, str, str]:
+    """(what to show, role, prompt): a motion file as it is; a cache or a prompt as the model denoised it in this
+    batch."""
     member = members.get(spec) or members[replace(spec, copy=0)]
     source = Path(spec.source)
     shown: np.ndarray | Path = source if not spec.is_prompt and source.suffix != ".h5" else denoised
-    return shown, f"{label}: {member.prompt}"
+    return shown, role, member.prompt
 
 
-def _render_panels(panels: list[tuple[np.ndarray | Path, str]], out: Path) -> None:
+def _render_panels(panels: list[tuple[np.ndarray | Path, str, str]], out: Path) -> None:
     from momo_tools.motion.humanml3d import recover_with_next_frame
     from momo_tools.pipeline.render import Clip, read_clip, render
 
-    clips = [read_clip(shown, caption) if isinstance(shown, Path) else Clip(recover_with_next_frame(shown), caption)
-             for shown, caption in panels]
+    clips = [read_clip(shown, f"{role}: {prompt}") if isinstance(shown, Path)
+             else Clip(recover_with_next_frame(shown), f"{role}: {prompt}") for shown, role, prompt in panels]
     render(clips, out)
+
+
+def _write_view(panels: list[tuple[np.ndarray | Path, str, str]], sidecar: dict, path: Path) -> None:
+    from momo_tools.pipeline.view import features_figure, read_figure, transfer_settings, write_view
+
+    figures = [read_figure(shown, role, role, prompt) if isinstance(shown, Path)
+               else features_figure(shown, role, role, prompt) for shown, role, prompt in panels]
+    write_view(figures, path.with_suffix(".html"), f"{path.name}: {sidecar['prompt']}", transfer_settings(sidecar))
 
 
 def _sidecar(runtime: Runtime, job: TransferJob, follower: MemberSpec, members: dict, settings: TransferSettings,
