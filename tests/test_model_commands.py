@@ -295,3 +295,37 @@ def test_transfer_html_shows_leader_follower_and_output(tiny: Path, work: Path) 
     assert [f["role"] for f in again["figures"]] == ["leader", "follower", "output"]
     assert again["figures"][0]["joints"] == data["figures"][0]["joints"]
     assert again["settings"] == data["settings"]
+
+
+def test_long_work_reports_progress_and_quiet_silences_it(tiny: Path, work: Path) -> None:
+    """Inversion and transfer report every denoising step (momo_tools.progress), the command line draws them, and
+    --quiet leaves only warnings and errors on stderr."""
+    import logging
+
+    from momo_tools.progress import ProgressState
+
+    states: list[ProgressState] = []
+
+    class Collect(logging.Handler):
+        def emit(self, record: logging.LogRecord) -> None:
+            states.append(record.progress)
+
+    collect = Collect()
+    logging.getLogger("momo_tools.progress").addHandler(collect)
+    try:
+        result = momo(tiny, "transfer", "--leader", "walk.npy", "--follower", "chicken.npy", "-o", "out.npy")
+    finally:
+        logging.getLogger("momo_tools.progress").removeHandler(collect)
+    assert result.exit_code == 0, result.output
+    by_task: dict[int, list[ProgressState]] = {}
+    for state in states:
+        by_task.setdefault(state.task, []).append(state)
+    works = {runs[0].what: runs for runs in by_task.values()}
+    assert set(works) == {"inverting 2 motion(s)", "transferring 1 output(s), batch 1/1"}
+    for runs in works.values():
+        assert [s.done for s in runs[:-1]] == list(range(101)) and runs[-1].finished and runs[-1].total == 100
+
+    quiet = momo(tiny, "transfer", "--leader", "walk.npy", "--follower", "chicken.npy", "-o", "again.npy", "--quiet")
+    assert quiet.exit_code == 0 and quiet.stderr == "" and quiet.stdout.split() == ["again.npy"]
+    refused = momo(tiny, "transfer", "--leader", "walk.npy", "--follower", "nothing.npy", "-o", "x.npy", "--quiet")
+    assert refused.exit_code == 1 and "nothing.npy" in refused.stderr

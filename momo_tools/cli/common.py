@@ -138,27 +138,39 @@ def describe(error: BaseException) -> str:
 
 
 class _StderrHandler(logging.Handler):
-    """The library's log lines as `momo COMMAND: message` on the stderr of the moment (tests replace it)."""
+    """The library's log lines as `momo COMMAND: message` on the stderr of the moment (tests replace it), and its
+    progress reports as bars or periodic lines (cli/progress.py)."""
 
-    def __init__(self, command: str) -> None:
-        super().__init__(logging.INFO)
+    def __init__(self, command: str, quiet: bool) -> None:
+        from momo_tools.cli.progress import ProgressDisplay
+
+        super().__init__(logging.WARNING if quiet else logging.INFO)
         self.command = command
+        self.display = ProgressDisplay(command)
 
     def emit(self, record: logging.LogRecord) -> None:
+        state = getattr(record, "progress", None)
+        if state is not None:
+            self.display.show(state)
+            return
         args = record.args if isinstance(record.args, tuple) else ()
         message = record.msg % tuple(describe(a) if isinstance(a, BaseException) else a for a in args) \
             if args else str(record.msg)
-        print(f"momo {self.command}: {message}", file=sys.stderr, flush=True)
+        self.display.write(f"momo {self.command}: {message}")
+
+
+QuietOption = Annotated[bool, typer.Option("--quiet", "-q", help="Only warnings and errors on stderr: no progress "
+                                                                 "bars or lines.")]
 
 
 @contextmanager
-def reported(command: str) -> Iterator[None]:
-    """Run a command's work: the library's log lines on stderr, and a user's bad input, or a file system that
-    refuses a write, as one line on stderr and exit status 1."""
+def reported(command: str, quiet: bool = False) -> Iterator[None]:
+    """Run a command's work: the library's log lines and progress on stderr (only its warnings when `quiet`), and a
+    user's bad input, or a file system that refuses a write, as one line on stderr and exit status 1."""
     from momo_tools.errors import InputError
 
     library = logging.getLogger("momo_tools")
-    handler = _StderrHandler(command)
+    handler = _StderrHandler(command, quiet)
     library.addHandler(handler)
     library.setLevel(logging.INFO)
     library.propagate = False
@@ -167,13 +179,16 @@ def reported(command: str) -> Iterator[None]:
     except typer.Exit:  # a RuntimeError, but the command's own exit
         raise
     except (InputError, ValueError, RuntimeError, FileNotFoundError) as error:
+        handler.display.close()
         print(f"momo {command}: error: {describe(error)}", file=sys.stderr)
         raise typer.Exit(1) from None
     except OSError as error:  # disk full, read-only folder, permission denied
+        handler.display.close()
         where = f"{error.filename}: " if error.filename else ""
         print(f"momo {command}: error: {where}{error.strerror or error}", file=sys.stderr)
         raise typer.Exit(1) from None
     finally:
+        handler.display.close()
         library.removeHandler(handler)
 
 

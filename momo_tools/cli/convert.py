@@ -11,6 +11,7 @@ import typer
 from momo_tools.cli.common import (
     BodyModelsOption,
     JointMapOption,
+    QuietOption,
     ScaleOption,
     SourceFpsOption,
     TrimOption,
@@ -38,6 +39,7 @@ def convert(
                                                         "input content, options and toolkit version).")] = False,
     shard: Annotated[Optional[str], typer.Option(metavar="I/N", help="Convert only every N-th input from the I-th "
                                                                      "(0-based), to split a corpus over machines.")] = None,
+    quiet: QuietOption = False,
 ) -> None:
     """Convert motion files to HumanML3D 263-d features (20 fps), exactly as the published processing does.
 
@@ -59,7 +61,7 @@ def convert(
         shard_range = parse_shard(shard) if shard else None
     except SettingError as error:
         raise typer.BadParameter(error.problem, param_hint="--shard") from None
-    with reported("convert"):
+    with reported("convert", quiet):
         for item in inputs:
             check_input_kind(item)
         if out.suffix.lower() == ".npy":

@@ -15,6 +15,7 @@ from momo_tools.cli.common import (
     DtypeOption,
     ModelOption,
     NoCacheOption,
+    QuietOption,
     TextFeaturesOption,
     cache_folder,
     open_runtime_from,
@@ -40,6 +41,7 @@ def bandai(
     model: ModelOption = None, text_features: TextFeaturesOption = None, distilbert: DistilbertOption = None,
     clip: ClipOption = None, device: DeviceOption = "auto", dtype: DtypeOption = "float32",
     cache: CacheOption = None, no_cache: NoCacheOption = False,
+    quiet: QuietOption = False,
 ) -> None:
     """Held-out Bandai-Namco clips: inversion error, generation quality beside real clips, transfer on the
     held-out pairs beside the nearest-neighbour baseline."""
@@ -47,7 +49,7 @@ def bandai(
 
     if limit is not None:
         positive_count(limit, "--limit")
-    with reported("eval"):
+    with reported("eval", quiet):
         runtime = open_runtime_from(model, text_features, distilbert, clip, device, dtype)
         evaluate_bandai(runtime, dataset, out, cache_folder(cache, no_cache),
                         BandaiSettings(seed=seed, limit=limit))
@@ -79,6 +81,7 @@ def mtb(
     model: ModelOption = None, text_features: TextFeaturesOption = None, distilbert: DistilbertOption = None,
     clip: ClipOption = None, device: DeviceOption = "auto", dtype: DtypeOption = "float32",
     cache: CacheOption = None, no_cache: NoCacheOption = False,
+    quiet: QuietOption = False,
 ) -> None:
     """The MoMo Transfer Benchmark: leader -> follower pairs of HumanML3D's test set, MoMo beside the
     nearest-neighbour baseline (the data and the evaluator are the user's; nothing is downloaded)."""
@@ -88,7 +91,7 @@ def mtb(
     if limit is not None:
         positive_count(limit, "--limit")
     positive_count(batch, "--batch")
-    with reported("eval"):
+    with reported("eval", quiet):
         settings = MtbSettings(mode=mode, guidance=guidance, seed=seed, limit=limit, batch=batch,
                                published_quirks=published_quirks)
         runtime = open_runtime_from(model, text_features, distilbert, clip, device, dtype)
@@ -113,6 +116,7 @@ def foreign(
     model: ModelOption = None, text_features: TextFeaturesOption = None, distilbert: DistilbertOption = None,
     clip: ClipOption = None, device: DeviceOption = "auto", dtype: DtypeOption = "float32",
     cache: CacheOption = None, no_cache: NoCacheOption = False,
+    quiet: QuietOption = False,
 ) -> None:
     """Transfers between clips of rigs nobody tuned on: for each --direction, with and without --rotations, path
     and pace against the leader, steps, planted-foot speed with and without the foot lock, seams."""
@@ -120,7 +124,7 @@ def foreign(
 
     if limit is not None:
         positive_count(limit, "--limit")
-    with reported("eval"):
+    with reported("eval", quiet):
         runtime = open_runtime_from(model, text_features, distilbert, clip, device, dtype)
         evaluate_foreign(runtime, foreign, examples, out, cache_folder(cache, no_cache),
                          ForeignSettings(limit=limit, rotations=rotations))

@@ -11,6 +11,7 @@ import typer
 from momo_tools.cli.common import (
     BodyModelsOption,
     JointMapOption,
+    QuietOption,
     ScaleOption,
     TrimOption,
     TrustPickleOption,
@@ -42,6 +43,7 @@ def export(
     source_fps: Annotated[Optional[float], typer.Option(metavar="FPS", help="Source frame rate of MOTION when it is "
                                                         "not features (momo convert's --fps).")] = None,
     trim: TrimOption = None, body_models: BodyModelsOption = None, trust_pickle: TrustPickleOption = False,
+    quiet: QuietOption = False,
 ) -> None:
     """Write a motion as BVH, rotations solved from the joint positions with twists that follow the body."""
     from momo_tools.io.outputs import check_writable, refuse_inputs_as_outputs
@@ -51,7 +53,7 @@ def export(
     if not (math.isfinite(fps) and 0 < fps <= 1000):
         raise typer.BadParameter("must be a frame rate from 0 to 1000", param_hint="--fps")
     options = reading_options(joint_map, up, source_fps, scale, trim, body_models, trust_pickle, "--source-fps")
-    with reported("export"):
+    with reported("export", quiet):
         from momo_tools.pipeline.export import transfer_foot_lock
 
         refuse_inputs_as_outputs([out], [motion] + ([skeleton] if skeleton else []))

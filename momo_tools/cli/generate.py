@@ -15,6 +15,7 @@ from momo_tools.cli.common import (
     DistilbertOption,
     DtypeOption,
     ModelOption,
+    QuietOption,
     TextFeaturesOption,
     open_runtime_from,
     reported,
@@ -33,6 +34,7 @@ def generate(
                                                            "the motion can lead or follow a transfer.")] = None,
     model: ModelOption = None, text_features: TextFeaturesOption = None, distilbert: DistilbertOption = None,
     clip: ClipOption = None, device: DeviceOption = "auto", dtype: DtypeOption = "float32",
+    quiet: QuietOption = False,
 ) -> None:
     """Generate a motion from a prompt (DDIM, eta 0)."""
     from momo_tools.pipeline.generate import generate_file
@@ -43,7 +45,7 @@ def generate(
         raise typer.BadParameter(f"must be between 0 and {MAX_SECONDS:g} seconds", param_hint="--length")
     if not math.isfinite(guidance):
         raise typer.BadParameter("must be a number", param_hint="--guidance")
-    with reported("generate"):
+    with reported("generate", quiet):
         generate_file(lambda: open_runtime_from(model, text_features, distilbert, clip, device, dtype), prompt, out,
                       frames_of(length), seed, noise, guidance, noise_out)
         print(out)

@@ -7,7 +7,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from momo_tools.cli.common import DeviceOption, positive_count, reported
+from momo_tools.cli.common import DeviceOption, QuietOption, positive_count, reported
 
 
 def train(
@@ -32,6 +32,7 @@ def train(
     save_every: Annotated[Optional[int], typer.Option(metavar="STEPS", help="Checkpoint every N steps.")] = None,
     threads: Annotated[Optional[int], typer.Option(metavar="N", help="CPU threads for torch.")] = None,
     device: DeviceOption = "auto",
+    quiet: QuietOption = False,
 ) -> None:
     """Train the MoMo decoder (MiniLM text encoder) with condition dropout, EMA and resumable checkpoints."""
     import torch
@@ -43,7 +44,7 @@ def train(
 
     if threads is not None:
         torch.set_num_threads(positive_count(threads, "--threads"))
-    with reported("train"):
+    with reported("train", quiet):
         model, settings, spec = training_setup(
             read_training_config(config) if config else None,
             dict(arch=arch, layers=layers, width=width, ff_size=ff_size, prediction=prediction),

@@ -22,6 +22,7 @@ from momo_tools.cli.common import (
     JointMapOption,
     ModelOption,
     NoCacheOption,
+    QuietOption,
     ScaleOption,
     SourceFpsOption,
     TextFeaturesOption,
@@ -92,6 +93,7 @@ def transfer(
     model: ModelOption = None, text_features: TextFeaturesOption = None, distilbert: DistilbertOption = None,
     clip: ClipOption = None, device: DeviceOption = "auto", dtype: DtypeOption = "float32",
     cache: CacheOption = None, no_cache: NoCacheOption = False,
+    quiet: QuietOption = False,
 ) -> None:
     """Transfer the leader's outline onto each follower's style (Monkey See, Monkey Do).
 
@@ -121,7 +123,7 @@ def transfer(
     reading = reading_options(joint_map, up, fps, scale, trim, body_models, trust_pickle)
     frames = frames_of(length)
     extras = tuple(suffix for suffix, wanted in ((".bvh", bvh), (".gif", gif), (".html", html)) if wanted)
-    with reported("transfer"):
+    with reported("transfer", quiet):
         if manifest is not None:
             jobs = read_manifest(manifest, frames, seed)
             check_outputs(jobs, extras=extras, extra_inputs=[manifest],

@@ -40,6 +40,7 @@ from momo_tools.io.outputs import (
 )
 from momo_tools.motion.humanml3d import recover_from_ric
 from momo_tools.motion.mirror import mirror_caption, mirror_joints
+from momo_tools.progress import progress
 
 log = logging.getLogger(__name__)
 
@@ -248,18 +249,22 @@ def convert_to_folder(jobs: list[ConvertJob], out: Path, options: LoadOptions, *
     def recorded(job: ConvertJob) -> dict:
         return {name: manifest[name] for name in (job.name, f"M{job.name}") if name in manifest}
 
-    try:
-        if workers > 1 and len(jobs) > 1:
-            with ProcessPoolExecutor(max_workers=workers, initializer=_stop_with_parent,
-                                     initargs=(os.getpid(),)) as pool:
-                futures = [pool.submit(convert_job, job, out, options, mirror, force, recorded(job)) for job in jobs]
-                for future in futures:
-                    report(future.result())
-        else:
-            for job in jobs:
-                report(convert_job(job, out, options, mirror, force, recorded(job)))
-    finally:
-        save_manifest()
+    with progress(f"converting {len(jobs)} file(s)", len(jobs), "file") as advance:
+        try:
+            if workers > 1 and len(jobs) > 1:
+                with ProcessPoolExecutor(max_workers=workers, initializer=_stop_with_parent,
+                                         initargs=(os.getpid(),)) as pool:
+                    futures = [pool.submit(convert_job, job, out, options, mirror, force, recorded(job))
+                               for job in jobs]
+                    for future in futures:
+                        report(future.result())
+                        advance()
+            else:
+                for job in jobs:
+                    report(convert_job(job, out, options, mirror, force, recorded(job)))
+                    advance()
+        finally:
+            save_manifest()
     return results
 
 

@@ -18,6 +18,7 @@ from momo_tools.io.outputs import (
     refuse_inputs_as_outputs,
 )
 from momo_tools.pipeline.runtime import Runtime
+from momo_tools.progress import progress
 
 
 def generate_file(open_runtime: Callable[[], Runtime], prompt: str, out: Path, frames: int, seed: int = 0,
@@ -35,8 +36,9 @@ def generate_file(open_runtime: Callable[[], Runtime], prompt: str, out: Path, f
     else:
         start = torch.randn(frames, runtime.model.denoiser.config.n_features,
                             generator=torch.Generator().manual_seed(seed))
-    sample = generate(runtime.model, runtime.encoder, [prompt], start[None].to(runtime.device), [len(start)],
-                      guidance=guidance, dtype=runtime.dtype)
+    with progress("generating", runtime.model.schedule.steps) as advance:
+        sample = generate(runtime.model, runtime.encoder, [prompt], start[None].to(runtime.device), [len(start)],
+                          guidance=guidance, dtype=runtime.dtype, on_step=lambda t, x, x0: advance())
     features = runtime.model.normaliser.denormalise(sample.float())[0].cpu().numpy()
     save_npy(out, features)
     if noise_out is not None:

@@ -31,6 +31,7 @@ from momo_tools.io.outputs import (
 )
 from momo_tools.motion.bend import bend_path
 from momo_tools.pipeline.runtime import Runtime
+from momo_tools.progress import progress
 
 log = logging.getLogger(__name__)
 
@@ -65,8 +66,13 @@ def invert_requests(runtime: Runtime, requests: Sequence[InversionRequest], keep
                 owners.append((index, rate))
     x0, lengths = _normalised_batch(runtime, rows)
     trajectory: list[torch.Tensor] = []
-    on_step = (lambda t, x, prediction: trajectory.append(x.detach().cpu())) if keep_trajectory else None
-    noise = invert(runtime.model, runtime.encoder, prompts, x0, lengths, on_step=on_step, dtype=runtime.dtype).cpu()
+    with progress(f"inverting {len(requests)} motion(s)", runtime.model.schedule.steps) as advance:
+        def on_step(t: int, x: torch.Tensor, prediction: torch.Tensor) -> None:
+            advance()
+            if keep_trajectory:
+                trajectory.append(x.detach().cpu())
+
+        noise = invert(runtime.model, runtime.encoder, prompts, x0, lengths, on_step=on_step, dtype=runtime.dtype).cpu()
     if keep_trajectory:
         trajectory = trajectory[1:] + [noise]  # x_t after each step t = 0 .. S-1
     records = []
@@ -130,8 +136,9 @@ def redenoising_errors_cm(runtime: Runtime, records: Sequence[NoiseRecord], moti
     """Re-denoise each noise (guidance 1) and compare joints with the source: (root-relative, global) mean error, cm."""
     lengths = [r.length for r in records]
     noise = padded_batch([r.noise[: r.length] for r in records])
-    again = generate(runtime.model, runtime.encoder, [r.prompt for r in records], noise.to(runtime.device), lengths,
-                     guidance=1.0, dtype=runtime.dtype)
+    with progress(f"re-denoising {len(records)} noise(s) as a check", runtime.model.schedule.steps) as advance:
+        again = generate(runtime.model, runtime.encoder, [r.prompt for r in records], noise.to(runtime.device),
+                         lengths, guidance=1.0, dtype=runtime.dtype, on_step=lambda t, x, x0: advance())
     features = runtime.model.normaliser.denormalise(again).cpu().numpy()
     return [metrics.reconstruction_error_cm(features[row, : record.length].astype(np.float64),
                                             source[: record.length].astype(np.float64))

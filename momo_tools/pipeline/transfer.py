@@ -32,6 +32,7 @@ from momo_tools.motion.features import CONTACTS, FPS
 from momo_tools.pipeline.export import foot_lock_record
 from momo_tools.pipeline.inversion import InversionRequest, cached_inversions
 from momo_tools.pipeline.runtime import Runtime
+from momo_tools.progress import progress
 from momo_tools.transfer.direction import apply_direction
 from momo_tools.transfer.momo import Member, TransferBatch, sample
 from momo_tools.transfer.window import TransferWindow
@@ -144,8 +145,9 @@ def run_transfer_jobs(runtime: Runtime, jobs: Sequence[TransferJob], settings: T
     members, failures = _resolve_members(runtime, jobs, settings)
     results = [JobResult(job, (), failures[index]) for index, job in enumerate(jobs) if index in failures]
     runnable = [job for index, job in enumerate(jobs) if index not in failures]
-    for batch in _batches(runnable, settings, members):
-        written = _run_batch(runtime, batch, members, settings)
+    batches = _batches(runnable, settings, members)
+    for number, batch in enumerate(batches, 1):
+        written = _run_batch(runtime, batch, members, settings, f"batch {number}/{len(batches)}")
         for job in batch:
             results.append(JobResult(job, written[job]))
             log.info("wrote %s", ", ".join(map(str, written[job])))
@@ -243,13 +245,13 @@ def _batches(jobs: Sequence[TransferJob], settings: TransferSettings, members: d
     return batches
 
 
-def _run_batch(runtime: Runtime, jobs: list[TransferJob], members: dict, settings: TransferSettings,
+def _run_batch(runtime: Runtime, jobs: list[TransferJob], members: dict, settings: TransferSettings, name: str,
                ) -> dict[TransferJob, tuple[Path, ...]]:
     batch, targets = _plan(jobs, members, settings)
     # The denoised leaders are kept for root copy, the GIF, and a foot lock by the contacts of a leader without a file.
     keep = settings.direction != "none" or settings.gif or (
         settings.lock_by == "leader" and any(members[job.leader].features is None for job in jobs))
-    features = _sample(runtime, batch, settings, keep)
+    features = _sample(runtime, batch, settings, keep, name)
     written: dict[TransferJob, list[Path]] = {job: [] for job in jobs}
     for target in targets:
         _write(runtime, batch, features, target, members, settings)
@@ -290,11 +292,13 @@ def _plan(jobs: Sequence[TransferJob], members: dict, settings: TransferSettings
     return batch, targets
 
 
-def _sample(runtime: Runtime, batch: TransferBatch, settings: TransferSettings, keep: bool) -> np.ndarray:
+def _sample(runtime: Runtime, batch: TransferBatch, settings: TransferSettings, keep: bool, name: str) -> np.ndarray:
     """Denoised features [M + O, T, 263] of the batch, members first (member rows are placeholders past the window
     unless `keep`)."""
-    result = sample(runtime.model, runtime.encoder, batch, settings.window, keep_members=keep, dtype=runtime.dtype,
-                    device=runtime.device, hard_attention=settings.hard_attention)
+    with progress(f"transferring {len(batch.outputs)} output(s), {name}", runtime.model.schedule.steps) as advance:
+        result = sample(runtime.model, runtime.encoder, batch, settings.window, keep_members=keep,
+                        on_step=lambda t, x, x0: advance(), dtype=runtime.dtype, device=runtime.device,
+                        hard_attention=settings.hard_attention)
     features = runtime.model.normaliser.denormalise(result.float()).cpu().numpy()
     if not keep:
         features = np.concatenate([np.zeros((len(batch.members),) + features.shape[1:], features.dtype), features])

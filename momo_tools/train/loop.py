@@ -18,6 +18,7 @@ import math
 import os
 import time
 from collections.abc import Callable
+from contextlib import nullcontext
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -37,6 +38,7 @@ from momo_tools.model.motion_model import MotionModel, Normaliser, TextEncoderSp
 from momo_tools.model.schedule import make_schedule
 from momo_tools.model.text_encoders import PromptEncoder
 from momo_tools.model.text_features import TextFeatures
+from momo_tools.progress import progress
 from momo_tools.train.data import (
     TrainingClip,
     draw_batch,
@@ -177,21 +179,24 @@ def train(data_dir: str | Path, run_dir: str | Path, model: DenoiserConfig, sett
                  sum(p.numel() for p in denoiser.parameters()) / 1e6, step, settings.steps, world, device)
     started, losses = time.perf_counter(), []
     denoiser.train()
-    while step < settings.steps:
-        loss = _train_step(network, encoder, clips, normaliser, alpha_bar, settings, step, rank, device)
-        for group in optimiser.param_groups:
-            group["lr"] = settings.lr * min(1.0, (step + 1) / max(settings.warmup, 1))
-        optimiser.zero_grad(set_to_none=True)
-        loss.backward()
-        torch.nn.utils.clip_grad_norm_(denoiser.parameters(), settings.grad_clip)
-        optimiser.step()
-        _update_ema(ema, denoiser, settings.ema_decay, step)
-        step += 1
-        losses.append(float(loss.detach()))
-        if rank == 0 and (step % settings.log_every == 0 or step == settings.steps):
-            _log(run_dir / "loss.csv", step, float(np.mean(losses[-settings.log_every:])), optimiser, started)
-        if rank == 0 and (step % settings.save_every == 0 or step == settings.steps):
-            _save(run_dir, step, denoiser, ema, optimiser, normaliser, settings, text_encoder)
+    reporting = progress("training", settings.steps - step) if rank == 0 else nullcontext(lambda count=1: None)
+    with reporting as advance:
+        while step < settings.steps:
+            loss = _train_step(network, encoder, clips, normaliser, alpha_bar, settings, step, rank, device)
+            for group in optimiser.param_groups:
+                group["lr"] = settings.lr * min(1.0, (step + 1) / max(settings.warmup, 1))
+            optimiser.zero_grad(set_to_none=True)
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(denoiser.parameters(), settings.grad_clip)
+            optimiser.step()
+            _update_ema(ema, denoiser, settings.ema_decay, step)
+            step += 1
+            advance()
+            losses.append(float(loss.detach()))
+            if rank == 0 and (step % settings.log_every == 0 or step == settings.steps):
+                _log(run_dir / "loss.csv", step, float(np.mean(losses[-settings.log_every:])), optimiser, started)
+            if rank == 0 and (step % settings.save_every == 0 or step == settings.steps):
+                _save(run_dir, step, denoiser, ema, optimiser, normaliser, settings, text_encoder)
     if world > 1:
         dist.barrier()
     seconds = time.perf_counter() - started
