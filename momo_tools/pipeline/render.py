@@ -1,9 +1,9 @@
 """`momo render`: stick-figure animations of motions side by side (e.g. leader | follower | output), GIF or MP4.
 
 Headless (matplotlib's Agg backend); GIFs are written by Pillow, so no ffmpeg is needed for them; MP4 needs an
-ffmpeg, e.g. the one the `imageio-ffmpeg` package ships (`pip install 'momo-tools[video]'`). Each panel's camera
-follows its figure along the floor (the floor grid slides past), so a long walk stays as large as a
-motion in place; all panels share one scale, set by the largest body, and the frame rate of the motion.
+ffmpeg, e.g. the one the `imageio-ffmpeg` package ships (`pip install 'momo-tools[video]'`). Each panel (400 pixels
+square) frames its clip's whole path, drawn on the floor; all panels share one scale (the largest clip's), planted
+feet are marked, and a clip that has ended stays greyed at its last frame while the longest plays on.
 """
 
 from __future__ import annotations
@@ -17,10 +17,12 @@ import numpy as np
 from momo_tools.errors import InputError
 from momo_tools.io.atomic import write_atomically
 from momo_tools.motion.features import FPS
+from momo_tools.motion.humanml3d import FEET_LEFT, FEET_RIGHT, foot_contacts
 from momo_tools.motion.skeleton import humanml3d_skeleton
 
 CHAIN_COLOURS = ("#d62728", "#1f77b4", "#2ca02c", "#ff7f0e", "#9467bd")  # right leg, left leg, spine, arms
-PANEL_INCHES, DPI = 3.2, 80
+ENDED_COLOUR, CONTACT_COLOUR, PATH_COLOUR = "#b5b5b5", "#f2b705", "#9ab8d8"
+PANEL_INCHES, DPI = 5.0, 80  # 400 pixels a panel
 AZIMUTH, ELEVATION = np.deg2rad(-35.0), np.deg2rad(18.0)
 
 
@@ -28,6 +30,12 @@ AZIMUTH, ELEVATION = np.deg2rad(-35.0), np.deg2rad(18.0)
 class Clip:
     joints: np.ndarray  # [T, 22, 3] metres, Y up
     caption: str
+
+    @property
+    def contacts(self) -> np.ndarray:
+        """[T, 4] planted feet (left ankle, left toe, right ankle, right toe) by HumanML3D's velocity rule."""
+        labels = foot_contacts(self.joints) > 0.5
+        return np.concatenate([labels, labels[-1:]]) if len(labels) else np.zeros((len(self.joints), 4), bool)
 
 
 def read_clip(path: str | Path, caption: str | None = None, options=None) -> Clip:
@@ -60,9 +68,9 @@ def _project(points: np.ndarray) -> np.ndarray:
     return np.stack([u, v], axis=-1)
 
 
-def _grid(joints: np.ndarray, step: float = 0.5) -> list[np.ndarray]:
-    """Floor lines (world coordinates) under everywhere the clip goes, with a margin of the view's size."""
-    low, high = joints[..., [0, 2]].min(axis=(0, 1)) - 4.0, joints[..., [0, 2]].max(axis=(0, 1)) + 4.0
+def _grid(joints: np.ndarray, step: float = 0.5, margin: float = 1.0) -> list[np.ndarray]:
+    """Floor lines (world coordinates) under everywhere the clip goes, with a margin."""
+    low, high = joints[..., [0, 2]].min(axis=(0, 1)) - margin, joints[..., [0, 2]].max(axis=(0, 1)) + margin
     lines = []
     for x in np.arange(np.floor(low[0] / step) * step, high[0] + step, step):
         lines.append(np.array([[x, 0, low[1]], [x, 0, high[1]]]))
@@ -71,17 +79,16 @@ def _grid(joints: np.ndarray, step: float = 0.5) -> list[np.ndarray]:
     return lines
 
 
-def _camera(joints: np.ndarray) -> np.ndarray:
-    """[T, 2] view centres: the root's floor point, projected, with the body's mid-height."""
-    floor = joints[:, 0].copy()
-    floor[:, 1] = 0.0
-    centre = _project(floor)
-    centre[:, 1] += 0.5 * np.median(joints[..., 1].max(axis=1))
-    return centre
+def _floor_path(joints: np.ndarray) -> np.ndarray:
+    """[T, 3] the root's track on the floor."""
+    path = joints[:, 0].copy()
+    path[:, 1] = 0.0
+    return path
 
 
 def render(clips: Sequence[Clip], out: str | Path, fps: float = FPS) -> int:
-    """Write the animation; returns the number of frames (the longest clip's; shorter ones hold their last pose)."""
+    """Write the animation; returns the number of frames (the longest clip's; shorter ones hold their last pose,
+    greyed)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -93,34 +100,41 @@ def render(clips: Sequence[Clip], out: str | Path, fps: float = FPS) -> int:
     if suffix not in (".gif", ".mp4"):
         raise ValueError(f"{out}: the output is a .gif or .mp4")
     chains = humanml3d_skeleton().kinematic_chains
+    feet = list(FEET_LEFT + FEET_RIGHT)
     frames = max(len(c.joints) for c in clips)
     projected = [_project(c.joints) for c in clips]
-    cameras = [_camera(c.joints) for c in clips]
-    grids = [[_project(line) for line in _grid(c.joints)] for c in clips]
-    half = max(np.abs(p - cam[:, None]).max() for p, cam in zip(projected, cameras)) + 0.15
+    # Each panel frames its clip's whole path (every joint of every frame); one scale for all panels.
+    centres = [(p.min(axis=(0, 1)) + p.max(axis=(0, 1))) / 2 for p in projected]
+    half = max(float((p.max(axis=(0, 1)) - p.min(axis=(0, 1))).max()) / 2 for p in projected) + 0.15
     figure, axes = plt.subplots(1, len(clips), figsize=(PANEL_INCHES * len(clips), PANEL_INCHES), dpi=DPI, squeeze=False)
-    bones, floors = [], []
-    for axis, clip, grid in zip(axes[0], clips, grids):
-        axis.set_xlim(-half, half)
-        axis.set_ylim(-half, half)
+    figure.subplots_adjust(left=0.01, right=0.99, bottom=0.01, top=0.93, wspace=0.02)
+    bones, planted = [], []
+    for axis, clip, points, centre in zip(axes[0], clips, projected, centres):
+        axis.set_xlim(centre[0] - half, centre[0] + half)
+        axis.set_ylim(centre[1] - half, centre[1] + half)
         axis.set_aspect("equal")
         axis.axis("off")
-        axis.set_title(clip.caption[:48], fontsize=8)
-        floors.append([axis.plot([], [], color="#cccccc", linewidth=0.6, zorder=0)[0] for _ in grid])
-        bones.append([axis.plot([], [], color=CHAIN_COLOURS[i % len(CHAIN_COLOURS)], linewidth=2.2)[0]
+        axis.set_title(clip.caption[:60], fontsize=9)
+        for line in _grid(clip.joints):
+            floor = _project(line)
+            axis.plot(floor[:, 0], floor[:, 1], color="#e2e2e2", linewidth=0.6, zorder=0)
+        track = _project(_floor_path(clip.joints))
+        axis.plot(track[:, 0], track[:, 1], color=PATH_COLOUR, linewidth=1.2, zorder=1)
+        planted.append(axis.scatter([], [], s=28, color=CONTACT_COLOUR, zorder=2))
+        bones.append([axis.plot([], [], color=CHAIN_COLOURS[i % len(CHAIN_COLOURS)], linewidth=2.2, zorder=3)[0]
                       for i in range(len(chains))])
-    figure.tight_layout()
 
     def draw(frame: int):
         changed = []
-        for lines, floor, points, camera, grid in zip(bones, floors, projected, cameras, grids):
+        for lines, marks, points, clip in zip(bones, planted, projected, clips):
             index = min(frame, len(points) - 1)
-            pose, centre = points[index] - camera[index], camera[index]
-            for line, chain in zip(lines, chains):
-                line.set_data(pose[list(chain), 0], pose[list(chain), 1])
-            for line, segment in zip(floor, grid):
-                line.set_data(segment[:, 0] - centre[0], segment[:, 1] - centre[1])
-            changed += lines + floor
+            ended = frame >= len(points)
+            for i, (line, chain) in enumerate(zip(lines, chains)):
+                line.set_data(points[index, list(chain), 0], points[index, list(chain), 1])
+                line.set_color(ENDED_COLOUR if ended else CHAIN_COLOURS[i % len(CHAIN_COLOURS)])
+            down = [] if ended else [foot for foot, on in zip(feet, clip.contacts[index]) if on]
+            marks.set_offsets(points[index, down] if down else np.empty((0, 2)))
+            changed += lines + [marks]
         return changed
 
     movie = animation.FuncAnimation(figure, draw, frames=frames, interval=1000 / fps, blit=True)
