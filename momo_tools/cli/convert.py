@@ -70,7 +70,9 @@ def convert(
                                          param_hint="-o")
             source = inputs[0]
             written, notes, rows = convert_single(source, out, options, force, text)
-            print(f"{source}: {'; '.join(notes)}" + (f"; {rows} rows" if written else f" ({out})"), file=sys.stderr)
+            if not quiet:
+                print(f"{source}: {'; '.join(notes)}" + (f"; {rows} rows" if written else f" ({out})"),
+                      file=sys.stderr)
             print(out)
             return
         job_list = select_shard(collect_jobs(inputs, text), shard_range)

@@ -137,16 +137,30 @@ def _unique_names(figures: list[ViewFigure]) -> list[ViewFigure]:
     return named
 
 
+def travel_axes(figures: list[ViewFigure]) -> tuple[np.ndarray, np.ndarray]:
+    """(along, across): unit floor vectors (x, z) of the figures' main direction of travel and the one across it."""
+    travel = sum((f.joints[-1, 0, [0, 2]] - f.joints[0, 0, [0, 2]] for f in figures), np.zeros(2))
+    along = travel / np.linalg.norm(travel) if np.linalg.norm(travel) > 0.5 else np.array([0.0, 1.0])
+    return along, np.array([along[1], -along[0]])
+
+
 def side_offsets(figures: list[ViewFigure]) -> np.ndarray:
     """[N, 2] floor offsets (x, z) that set the figures side by side across their main direction of travel."""
+    _, across = travel_axes(figures)
     roots = [f.joints[:, 0, [0, 2]] for f in figures]
-    travel = sum((r[-1] - r[0] for r in roots), np.zeros(2))
-    along = travel / np.linalg.norm(travel) if np.linalg.norm(travel) > 0.5 else np.array([0.0, 1.0])
-    across = np.array([along[1], -along[0]])
     widths = [np.ptp(r @ across) + 0.6 for r in roots]  # the path's width across, with a body's breadth
     spacing = max(widths) + SIDE_GAP
     centres = [(r @ across).mean() for r in roots]
     return np.array([(i * spacing - centre) * across for i, centre in enumerate(centres)])
+
+
+def camera_yaw(figures: list[ViewFigure], turn_deg: float = 35.0) -> float:
+    """The camera's start: in front of the figures (they come towards it), turned `turn_deg` to one side, so figures
+    set side by side are seen side by side."""
+    along, across = travel_axes(figures)
+    turn = np.deg2rad(turn_deg)
+    eye = np.cos(turn) * along - np.sin(turn) * across
+    return float(np.arctan2(eye[0], eye[1]))
 
 
 def page_data(figures: list[ViewFigure], title: str, settings: dict | None = None) -> dict:
@@ -168,7 +182,7 @@ def page_data(figures: list[ViewFigure], title: str, settings: dict | None = Non
         "title": title, "fps": FPS, "figures": entries, "layout": "side" if len(figures) > 1 else "overlay",
         "chains": [list(chain) for chain in humanml3d_skeleton().kinematic_chains],
         "joints_per_frame": 22, "head": int(Joint.HEAD), "feet": [int(j) for j in FEET_LEFT + FEET_RIGHT],
-        "camera": {"yaw": 0.6, "pitch": 0.3, "distance": round(max(4.5, 1.4 * spread + 3.5), 3)},
+        "camera": {"yaw": round(camera_yaw(figures), 4), "pitch": 0.3, "distance": round(max(4.5, 1.4 * spread + 3.5), 3)},
         "settings": settings,
     }
 
