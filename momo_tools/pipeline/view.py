@@ -182,7 +182,8 @@ def page_data(figures: list[ViewFigure], title: str, settings: dict | None = Non
         "title": title, "fps": FPS, "figures": entries, "layout": "side" if len(figures) > 1 else "overlay",
         "chains": [list(chain) for chain in humanml3d_skeleton().kinematic_chains],
         "joints_per_frame": 22, "head": int(Joint.HEAD), "feet": [int(j) for j in FEET_LEFT + FEET_RIGHT],
-        "camera": {"yaw": round(camera_yaw(figures), 4), "pitch": 0.3, "distance": round(max(4.5, 1.4 * spread + 3.5), 3)},
+        "camera": {"yaw": round(camera_yaw(figures), 4), "pitch": 0.3,
+                   "distance": round(max(4.5, 1.4 * spread + 3.5), 3)},
         "settings": settings,
     }
 
