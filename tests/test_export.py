@@ -235,3 +235,24 @@ def test_export_takes_any_motion_file_convert_reads(tmp_path: Path) -> None:
     assert run.exit_code == 0, run.output
     features, _ = convert_file(EXAMPLES / "cmu" / "walk.bvh")
     assert read_bvh(tmp_path / "w.bvh").frame_count == len(features) + 1
+
+
+def test_many_motions_go_into_a_folder_as_one_by_one(humanml3d_ref: Path, tmp_path: Path) -> None:
+    features = np.load(humanml3d_ref / "new_joint_vecs" / "012314.npy")
+    np.save(tmp_path / "first.npy", features[:40])
+    np.save(tmp_path / "second.npy", features[40:90])
+    many = CliRunner().invoke(app, ["export", str(tmp_path / "first.npy"), str(tmp_path / "second.npy"),
+                                    str(EXAMPLES / "cmu" / "jump.bvh.gz"), "-o", str(tmp_path / "bvh")])
+    assert many.exit_code == 0, many.output
+    assert many.stdout.split() == [str(tmp_path / "bvh" / f"{name}.bvh") for name in ("first", "second", "jump")]
+    one = CliRunner().invoke(app, ["export", str(tmp_path / "second.npy"), "-o", str(tmp_path / "second.bvh")])
+    assert one.exit_code == 0, one.output
+    assert (tmp_path / "bvh" / "second.bvh").read_bytes() == (tmp_path / "second.bvh").read_bytes()
+    (tmp_path / "other").mkdir()
+    np.save(tmp_path / "other" / "first.npy", features[:30])
+    clash = CliRunner().invoke(app, ["export", str(tmp_path / "first.npy"), str(tmp_path / "other" / "first.npy"),
+                                     "-o", str(tmp_path / "clash")])
+    assert clash.exit_code == 1 and "first.bvh" in clash.stderr and not (tmp_path / "clash").exists()
+    two_into_one = CliRunner().invoke(app, ["export", str(tmp_path / "first.npy"), str(tmp_path / "second.npy"),
+                                            "-o", str(tmp_path / "both.bvh")])
+    assert two_into_one.exit_code == 1 and "give a folder" in two_into_one.stderr

@@ -1,4 +1,4 @@
-"""`momo export MOTION -o out.bvh`: any motion -> BVH (SMPL-22 skeleton, or the user's own)."""
+"""`momo export MOTION... -o out.bvh|DIR`: any motion -> BVH (SMPL-22 skeleton, or the user's own)."""
 
 from __future__ import annotations
 
@@ -22,9 +22,11 @@ from momo_tools.cli.common import (
 
 
 def export(
-    motion: Annotated[Path, typer.Argument(metavar="MOTION", help="Features .npy (T, 263) from convert/generate/"
-                                           "transfer, joints (T, 22, 3), or any file momo convert reads.")],
-    out: Annotated[Path, typer.Option("-o", "--out", metavar="FILE", help="The BVH file to write.")],
+    motions: Annotated[list[Path], typer.Argument(metavar="MOTION", help="Features .npy (T, 263) from convert/"
+                                                  "generate/transfer, joints (T, 22, 3), or any file momo convert "
+                                                  "reads.")],
+    out: Annotated[Path, typer.Option("-o", "--out", metavar="FILE|DIR", help="The BVH file to write, or for "
+                                                                              "several motions a folder.")],
     fps: Annotated[float, typer.Option(metavar="FPS", help="Frame rate of the BVH (the motion is resampled from "
                                                            "20 fps).")] = 20.0,
     rotation_order: Annotated[str, typer.Option(metavar="ORDER", help="Euler channel order of every joint, e.g. ZYX "
@@ -45,29 +47,16 @@ def export(
     trim: TrimOption = None, body_models: BodyModelsOption = None, trust_pickle: TrustPickleOption = False,
     quiet: QuietOption = False,
 ) -> None:
-    """Write a motion as BVH, rotations solved from the joint positions with twists that follow the body."""
-    from momo_tools.io.outputs import check_writable, refuse_inputs_as_outputs
+    """Write motions as BVH, rotations solved from the joint positions with twists that follow the body."""
+    from momo_tools.pipeline.export import ExportSettings, export_files
 
-    if out.suffix.lower() != ".bvh":
-        raise typer.BadParameter("the output is a .bvh file", param_hint="--out")
+    if len(motions) == 1 and out.suffix.lower() != ".bvh":
+        raise typer.BadParameter("one motion is written to a .bvh file", param_hint="--out")
     if not (math.isfinite(fps) and 0 < fps <= 1000):
         raise typer.BadParameter("must be a frame rate from 0 to 1000", param_hint="--fps")
     options = reading_options(joint_map, up, source_fps, scale, trim, body_models, trust_pickle, "--source-fps")
+    settings = ExportSettings(fps, rotation_order, foot_lock, skeleton, skeleton_map, options)
     with reported("export", quiet):
-        from momo_tools.pipeline.export import transfer_foot_lock
-
-        refuse_inputs_as_outputs([out], [motion] + ([skeleton] if skeleton else []))
-        check_writable(out)
-        transfer_lock, lock_contacts = transfer_foot_lock(motion)
-        foot_lock = transfer_lock if foot_lock is None else foot_lock
-        if skeleton is not None:
-            from momo_tools.pipeline.retarget import export_onto_skeleton
-
-            export_onto_skeleton(motion, out, skeleton, joint_map=skeleton_map, fps=fps, foot_lock=foot_lock,
-                                 options=options, lock_contacts=lock_contacts)
-        else:
-            from momo_tools.pipeline.export import export_bvh
-
-            export_bvh(motion, out, fps=fps, order=rotation_order, foot_lock=foot_lock, options=options,
-                       lock_contacts=lock_contacts)
-    print(out)
+        written = export_files(motions, out, settings)
+    for path in written:
+        print(path)
