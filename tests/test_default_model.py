@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from PIL import Image
 from typer.testing import CliRunner
 
 from momo_tools.cli.main import app
@@ -90,10 +91,21 @@ def test_momo_eval_bandai_writes_a_report_and_resumes(shared: Path, tmp_path: Pa
         "a softmax mixture of frames moves more smoothly than frames picked one by one"
     table = (tmp_path / "report" / "report.md").read_text()
     assert "| momo | 2 |" in table and "| nearest neighbour | 2 |" in table
+    pictures = report["pictures"]
+    assert Image.open(tmp_path / "report" / pictures["plot"]).size[0] >= 800 and "](pairs.png)" in table
+    assert len(pictures["best"]) == len(pictures["worst"]) == 1
+    assert pictures["best"][0]["score"] >= pictures["worst"][0]["score"]
+    momo_rows = [r for r in report["transfer_pairs"] if r["method"] == "momo"]
+    assert {pictures["best"][0]["score"], pictures["worst"][0]["score"]} == \
+        {(r["leader_contact"] + r["follower_rotation_nn"]) / 2 for r in momo_rows}
+    for entry in pictures["best"] + pictures["worst"]:
+        assert Image.open(tmp_path / "report" / entry["gif"]).size == (1200, 400), "leader | follower | output"
+    drawn = (tmp_path / "report" / pictures["best"][0]["gif"]).stat().st_mtime_ns
     again = CliRunner().invoke(app, command)
     assert again.exit_code == 0 and "transfer: 2 pairs (2 done before)" in again.stderr, again.output
     assert "transfer (latent nearest neighbour): 2 pairs (2 done before)" in again.stderr
     assert json.loads((tmp_path / "report" / "report.json").read_text())["transfer"] == report["transfer"]
+    assert (tmp_path / "report" / pictures["best"][0]["gif"]).stat().st_mtime_ns == drawn, "not redrawn"
 
 
 def test_momo_eval_foreign_on_a_long_leader_and_resumes(shared: Path, tmp_path: Path, cache: Path) -> None:
@@ -110,5 +122,10 @@ def test_momo_eval_foreign_on_a_long_leader_and_resumes(shared: Path, tmp_path: 
     assert summary["none"]["trajectory_m"] > 0.3
     assert 0 < summary["path"]["seam_jitter"] < 10 and summary["path"]["foot_speed_lock_leader"] < 0.1
     assert "| path | 1 |" in (tmp_path / "foreign" / "report.md").read_text()
+    pictures = report["pictures"]
+    assert (tmp_path / "foreign" / "pairs.png").is_file() and len(pictures["best"]) == 1 and not pictures["worst"]
+    leader_rows = report["clips"][report["pairs"][0]["leader"]]["frames"]
+    assert Image.open(tmp_path / "foreign" / pictures["best"][0]["gif"]).n_frames == leader_rows + 1, \
+        "the 8.9 s leader, whole"
     again = CliRunner().invoke(app, args)
     assert again.exit_code == 0 and again.stderr.count("(1 done before)") == 3, again.output

@@ -39,6 +39,7 @@ from momo_tools.pipeline.inversion import (
     cached_inversions,
     redenoising_errors_cm,
 )
+from momo_tools.pipeline.report_figures import pictures_markdown, report_pictures
 from momo_tools.pipeline.runtime import Runtime
 from momo_tools.pipeline.transfer import (
     MemberSpec,
@@ -61,6 +62,9 @@ PROMPTS = ("a person walks forward", "an elderly person walks forward", "an ener
            "a person waves the right hand", "an exhausted person raises both hands up")
 METHODS = ("momo", "nearest neighbour", "softmax", "latent nearest neighbour")
 TRANSFER_FIGURES = ("leader_contact", "follower_rotation_nn", "follower_location_nn", "skating", "jitter_m_s3")
+FIGURE_LABELS = {"leader_contact": "leader foot-contact similarity", "follower_rotation_nn": "follower rotation NN",
+                 "follower_location_nn": "follower location NN", "skating": "foot skating ratio",
+                 "jitter_m_s3": "jitter m/s³"}
 
 
 @dataclass(frozen=True)
@@ -101,6 +105,7 @@ def evaluate_bandai(runtime: Runtime, dataset: Path, out: Path, cache_dir: Path 
     }
     report["transfer"], report["transfer_pairs"] = _transfer(runtime, motions, pairs, out / "outputs", cache_dir)
     out.mkdir(parents=True, exist_ok=True)
+    report["pictures"] = _pictures(report["transfer_pairs"], motions, out)
     save_text(out / "report.json", json.dumps(report, indent=2) + "\n")
     save_text(out / "report.md", report_markdown(report))
     return report
@@ -176,6 +181,22 @@ def _transfer(runtime: Runtime, motions: dict[str, MotionFile], pairs: list[list
     return summary, rows
 
 
+def _pictures(rows: list[dict], motions: dict[str, MotionFile], out: Path) -> dict:
+    """Per-pair distributions of every method, and GIFs of MoMo's best and worst pairs by the mean of leader contact
+    and follower rotation similarity."""
+    momo = [row | {"index": index} for index, row in enumerate(r for r in rows if r["method"] == "momo")]
+
+    def show(row: dict):
+        leader, follower = motions[row["leader"]], motions[row["follower"]]
+        return (leader.features, follower.features, out / "outputs" / f"pair{row['index']:02d}.npy",
+                [f"leader: {leader.caption}", f"follower: {follower.caption}", "output"])
+
+    return report_pictures(out, rows, "method", [(name, FIGURE_LABELS[name]) for name in TRANSFER_FIGURES],
+                           "Held-out Bandai transfer by method", momo,
+                           lambda row: (row["leader_contact"] + row["follower_rotation_nn"]) / 2,
+                           "the mean of leader contact and follower rotation similarity (MoMo)", show)
+
+
 def clip_file(folder: Path, motion: MotionFile) -> Path:
     """The clip's features and caption sidecar, as the transfer command reads a motion (written once)."""
     path = folder / f"{motion.path.stem}.npy"
@@ -222,4 +243,6 @@ def report_markdown(report: dict) -> str:
     for method, row in transfer.items():
         lines.append(f"| {method} | {row['pairs']} | {row['leader_contact']:.3f} | {row['follower_rotation_nn']:.3f} | "
                      f"{row['follower_location_nn']:.3f} | {row['skating']:.3f} | {row['jitter_m_s3']:.1f} |")
+    if "pictures" in report:
+        lines += pictures_markdown(report["pictures"])
     return "\n".join(lines) + "\n"

@@ -31,6 +31,7 @@ from momo_tools.motion.bend import DEFAULT_RATES
 from momo_tools.motion.features import CONTACTS, ROTATIONS, Joint, frames_of
 from momo_tools.pipeline.evaluation import clip_file
 from momo_tools.pipeline.export import prepared_motion
+from momo_tools.pipeline.report_figures import pictures_markdown, report_pictures
 from momo_tools.pipeline.runtime import Runtime
 from momo_tools.pipeline.transfer import MemberSpec, TransferJob, TransferSettings, run_transfer_jobs
 
@@ -45,6 +46,10 @@ FIGURES = ("leader_contact", "follower_rotation_nn", "path_ratio", "speed_ratio"
            "knee_moved_cm_lock_leader", "skating", "jitter_m_s3", "seam_jitter",
            "seam_jitter_leader")
 LONG = frames_of(6.0)  # leaders of 6 s and more: the issue's "any length" targets are set on them
+PLOTTED = (("leader_contact", "leader foot-contact similarity"), ("path_ratio", "path length / leader's"),
+           ("step_difference", "steps: difference from the leader's"), ("trajectory_m", "distance from the leader's "
+           "trajectory m"), ("foot_speed_lock_leader", "planted-foot speed m/s (locked)"),
+           ("seam_jitter", "seam jitter / the clip's"))
 RATIOS = ("path_ratio", "speed_ratio")  # summed up by their median: a leader that hardly moves gives a huge ratio
 
 
@@ -73,7 +78,8 @@ def evaluate_foreign(runtime: Runtime, foreign: Path, examples: Path | None, out
             for (leader, follower), path in zip(pairs, paths):
                 figures = pair_figures(path, motions[leader].features, motions[follower].features,
                                        runtime.model.training_frames)
-                rows.append({"setting": setting, "leader": leader, "follower": follower, **figures})
+                rows.append({"setting": setting, "leader": leader, "follower": follower,
+                             "output": str(path.relative_to(out)), **figures})
     settings_run = list(dict.fromkeys(row["setting"] for row in rows))
     report = {
         "suite": "foreign",
@@ -89,6 +95,7 @@ def evaluate_foreign(runtime: Runtime, foreign: Path, examples: Path | None, out
         "pairs": rows,
     }
     out.mkdir(parents=True, exist_ok=True)
+    report["pictures"] = _pictures(rows, motions, out)
     save_text(out / "report.json", json.dumps(report, indent=2) + "\n")
     save_text(out / "report.md", report_markdown(report))
     return report
@@ -161,6 +168,19 @@ def pair_figures(path: Path, leader: np.ndarray, follower: np.ndarray, training_
     return {name: float(figures[name]) for name in FIGURES}
 
 
+def _pictures(rows: list[dict], motions: dict[str, MotionFile], out: Path) -> dict:
+    """Per-pair distributions of every setting, and GIFs of the default setting's best and worst pairs by leader
+    contact similarity."""
+    def show(row: dict):
+        leader, follower = motions[row["leader"]], motions[row["follower"]]
+        return (leader.features, follower.features, out / row["output"],
+                [f"leader: {leader.caption}", f"follower: {follower.caption}", f"output ({row['setting']})"])
+
+    return report_pictures(out, rows, "setting", PLOTTED, "Transfers between clips nobody tuned on, by setting",
+                           [row for row in rows if row["setting"] == "path"], lambda row: row["leader_contact"],
+                           "leader contact similarity (direction path)", show)
+
+
 def _summary(rows: list[dict]) -> dict:
     """Means over the pairs (medians for the ratios; nan-aware: a leader that stands still has no path ratio, a leader
     within the training length no seam), and how many pairs meet the usability targets: path >= 0.8 of the leader's,
@@ -193,6 +213,8 @@ def report_markdown(report: dict) -> str:
                   "knee moved cm: own / leader | skating | jitter m/s³ | seam jitter (leader) |",
                   "|---|---:|---:|---:|---:|---:|---:|---:|---|---|---:|---:|---:|"]
         lines += [_row(setting, row) for setting, row in summary.items()]
+    if "pictures" in report:
+        lines += pictures_markdown(report["pictures"])
     return "\n".join(lines) + "\n"
 
 
