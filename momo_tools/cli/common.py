@@ -192,7 +192,12 @@ def reported(command: str, quiet: bool = False) -> Iterator[None]:
         library.removeHandler(handler)
 
 
-def open_runtime_from(model, text_features, distilbert, clip, device, dtype):
+def open_runtime_from(model, text_features, distilbert, clip, device, dtype, sampling_steps=None):
     from momo_tools.pipeline.runtime import open_runtime
 
-    return open_runtime(model, text_features, distilbert, clip, device, dtype)
+    return open_runtime(model, text_features, distilbert, clip, device, dtype, sampling_steps)
+
+
+SamplingStepsOption = Annotated[Optional[int], typer.Option(
+    metavar="N", help="DDIM steps: N of the model's trained steps, evenly spaced (default: all of them; a cache, "
+                      "a transfer window and an output record which).")]

@@ -16,6 +16,7 @@ from momo_tools.cli.common import (
     ModelOption,
     NoCacheOption,
     QuietOption,
+    SamplingStepsOption,
     TextFeaturesOption,
     cache_folder,
     open_runtime_from,
@@ -41,7 +42,7 @@ def bandai(
     model: ModelOption = None, text_features: TextFeaturesOption = None, distilbert: DistilbertOption = None,
     clip: ClipOption = None, device: DeviceOption = "auto", dtype: DtypeOption = "float32",
     cache: CacheOption = None, no_cache: NoCacheOption = False,
-    quiet: QuietOption = False,
+    sampling_steps: SamplingStepsOption = None, quiet: QuietOption = False,
 ) -> None:
     """Held-out Bandai-Namco clips: inversion error, generation quality beside real clips, transfer on the
     held-out pairs beside the nearest-neighbour baseline."""
@@ -50,7 +51,7 @@ def bandai(
     if limit is not None:
         positive_count(limit, "--limit")
     with reported("eval", quiet):
-        runtime = open_runtime_from(model, text_features, distilbert, clip, device, dtype)
+        runtime = open_runtime_from(model, text_features, distilbert, clip, device, dtype, sampling_steps)
         evaluate_bandai(runtime, dataset, out, cache_folder(cache, no_cache),
                         BandaiSettings(seed=seed, limit=limit))
     print(out / "report.md")
@@ -81,7 +82,7 @@ def mtb(
     model: ModelOption = None, text_features: TextFeaturesOption = None, distilbert: DistilbertOption = None,
     clip: ClipOption = None, device: DeviceOption = "auto", dtype: DtypeOption = "float32",
     cache: CacheOption = None, no_cache: NoCacheOption = False,
-    quiet: QuietOption = False,
+    sampling_steps: SamplingStepsOption = None, quiet: QuietOption = False,
 ) -> None:
     """The MoMo Transfer Benchmark: leader -> follower pairs of HumanML3D's test set, MoMo beside the
     nearest-neighbour baseline (the data and the evaluator are the user's; nothing is downloaded)."""
@@ -94,8 +95,8 @@ def mtb(
     with reported("eval", quiet):
         settings = MtbSettings(mode=mode, guidance=guidance, seed=seed, limit=limit, batch=batch,
                                published_quirks=published_quirks)
-        runtime = open_runtime_from(model, text_features, distilbert, clip, device, dtype)
-        window = TransferWindow.from_ranges(len(runtime.model.denoiser.layers), runtime.model.schedule.steps,
+        runtime = open_runtime_from(model, text_features, distilbert, clip, device, dtype, sampling_steps)
+        window = TransferWindow.from_ranges(len(runtime.model.denoiser.layers), runtime.model.schedule.trained_steps,
                                             *parse_range(layers, "--layers"), *parse_range(steps, "--steps"))
         evaluate_mtb(runtime, humanml3d, out, cache_folder(cache, no_cache), settings, window, evaluator, glove,
                      pairs or MTB_PAIRS)
@@ -116,7 +117,7 @@ def foreign(
     model: ModelOption = None, text_features: TextFeaturesOption = None, distilbert: DistilbertOption = None,
     clip: ClipOption = None, device: DeviceOption = "auto", dtype: DtypeOption = "float32",
     cache: CacheOption = None, no_cache: NoCacheOption = False,
-    quiet: QuietOption = False,
+    sampling_steps: SamplingStepsOption = None, quiet: QuietOption = False,
 ) -> None:
     """Transfers between clips of rigs nobody tuned on: for each --direction, with and without --rotations, path
     and pace against the leader, steps, planted-foot speed with and without the foot lock, seams."""
@@ -125,7 +126,7 @@ def foreign(
     if limit is not None:
         positive_count(limit, "--limit")
     with reported("eval", quiet):
-        runtime = open_runtime_from(model, text_features, distilbert, clip, device, dtype)
+        runtime = open_runtime_from(model, text_features, distilbert, clip, device, dtype, sampling_steps)
         evaluate_foreign(runtime, foreign, examples, out, cache_folder(cache, no_cache),
                          ForeignSettings(limit=limit, rotations=rotations))
     print(out / "report.md")

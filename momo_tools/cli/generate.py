@@ -16,6 +16,7 @@ from momo_tools.cli.common import (
     DtypeOption,
     ModelOption,
     QuietOption,
+    SamplingStepsOption,
     TextFeaturesOption,
     open_runtime_from,
     reported,
@@ -34,7 +35,7 @@ def generate(
                                                            "the motion can lead or follow a transfer.")] = None,
     model: ModelOption = None, text_features: TextFeaturesOption = None, distilbert: DistilbertOption = None,
     clip: ClipOption = None, device: DeviceOption = "auto", dtype: DtypeOption = "float32",
-    quiet: QuietOption = False,
+    sampling_steps: SamplingStepsOption = None, quiet: QuietOption = False,
 ) -> None:
     """Generate a motion from a prompt (DDIM, eta 0)."""
     from momo_tools.pipeline.generate import generate_file
@@ -46,6 +47,6 @@ def generate(
     if not math.isfinite(guidance):
         raise typer.BadParameter("must be a number", param_hint="--guidance")
     with reported("generate", quiet):
-        generate_file(lambda: open_runtime_from(model, text_features, distilbert, clip, device, dtype), prompt, out,
-                      frames_of(length), seed, noise, guidance, noise_out)
+        generate_file(lambda: open_runtime_from(model, text_features, distilbert, clip, device, dtype, sampling_steps),
+                      prompt, out, frames_of(length), seed, noise, guidance, noise_out)
         print(out)

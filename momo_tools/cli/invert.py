@@ -21,6 +21,7 @@ from momo_tools.cli.common import (
     ModelOption,
     NoCacheOption,
     QuietOption,
+    SamplingStepsOption,
     ScaleOption,
     SourceFpsOption,
     TextFeaturesOption,
@@ -58,15 +59,18 @@ def invert(
     model: ModelOption = None, text_features: TextFeaturesOption = None, distilbert: DistilbertOption = None,
     clip: ClipOption = None, device: DeviceOption = "auto", dtype: DtypeOption = "float32",
     cache: CacheOption = None, no_cache: NoCacheOption = False,
-    quiet: QuietOption = False,
+    sampling_steps: SamplingStepsOption = None, quiet: QuietOption = False,
 ) -> None:
     """DDIM-invert motions (guidance 1, each with its prompt) into noise caches that `momo transfer` takes."""
     from momo_tools.pipeline.inversion import invert_files
 
     options = reading_options(joint_map, up, fps, scale, trim, body_models, trust_pickle)
     with reported("invert", quiet):
-        inverted = invert_files(lambda: open_runtime_from(model, text_features, distilbert, clip, device, dtype),
-                                motions, out, options, prompt, (0.0,) + parse_rates(rates) if rotations else (),
+        def open_model():
+            return open_runtime_from(model, text_features, distilbert, clip, device, dtype, sampling_steps)
+
+        inverted = invert_files(open_model, motions, out, options, prompt,
+                                (0.0,) + parse_rates(rates) if rotations else (),
                                 cache_folder(cache, no_cache), keep_trajectory, check)
         for one in inverted:
             print(one.noise)

@@ -23,6 +23,7 @@ from momo_tools.cli.common import (
     ModelOption,
     NoCacheOption,
     QuietOption,
+    SamplingStepsOption,
     ScaleOption,
     SourceFpsOption,
     TextFeaturesOption,
@@ -93,7 +94,7 @@ def transfer(
     model: ModelOption = None, text_features: TextFeaturesOption = None, distilbert: DistilbertOption = None,
     clip: ClipOption = None, device: DeviceOption = "auto", dtype: DtypeOption = "float32",
     cache: CacheOption = None, no_cache: NoCacheOption = False,
-    quiet: QuietOption = False,
+    sampling_steps: SamplingStepsOption = None, quiet: QuietOption = False,
 ) -> None:
     """Transfer the leader's outline onto each follower's style (Monkey See, Monkey Do).
 
@@ -138,8 +139,8 @@ def transfer(
                 raise typer.BadParameter("give --leader, --follower and -o (or --manifest)")
             jobs = [single_job(leader, follower, out, seed, frames, leader_prompt, follower_prompt, prompt)]
             check_outputs(jobs, extras=extras)
-        runtime = open_runtime_from(model, text_features, distilbert, clip, device, dtype)
-        n_layers, n_steps = len(runtime.model.denoiser.layers), runtime.model.schedule.steps
+        runtime = open_runtime_from(model, text_features, distilbert, clip, device, dtype, sampling_steps)
+        n_layers, n_steps = len(runtime.model.denoiser.layers), runtime.model.schedule.trained_steps
         window = TransferWindow.from_ranges(n_layers, n_steps, *parse_range(layers, "--layers"),
                                             *parse_range(steps, "--steps"))
         settings = TransferSettings(guidance=guidance, window=window, direction=direction,

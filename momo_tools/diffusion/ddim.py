@@ -1,6 +1,7 @@
 """Deterministic DDIM (eta = 0): sampling from noise to motion and inversion from motion to noise.
 
-A predictor maps (x_t, t) to the model's x0 estimate; everything else is the closed-form DDIM update. The numbers
+A predictor maps (x_t, t) to the model's x0 estimate, t being the network's timestep (on a respaced schedule, the
+trained timestep of the step: `NoiseSchedule.timestep`); everything else is the closed-form DDIM update. The numbers
 follow the published code: schedule values as float32, square roots taken in float32. Inversion runs t = 0 .. S-1 with
 alpha_bar_S = 0, so its last step returns the implied noise, which sampling then uses as x_{S-1}.
 """
@@ -51,11 +52,12 @@ def ddim_reverse_step(schedule: NoiseSchedule, x_t: Tensor, x0: Tensor, t: int) 
 def ddim_sample(predict: Predictor, noise: Tensor, schedule: NoiseSchedule, on_step: StepCallback | None = None) -> Tensor:
     """Denoise from x_{S-1} = `noise` down to x0; `on_step(t, x_t, x0_prediction)` sees every step."""
     x = noise
-    for t in reversed(range(schedule.steps)):
+    for step in reversed(range(schedule.steps)):
+        t = schedule.timestep(step)
         x0 = predict(x, t)
         if on_step is not None:
             on_step(t, x, x0)
-        x = ddim_step(schedule, x, x0, t)
+        x = ddim_step(schedule, x, x0, step)
     return x
 
 
@@ -63,9 +65,10 @@ def ddim_sample(predict: Predictor, noise: Tensor, schedule: NoiseSchedule, on_s
 def ddim_invert(predict: Predictor, x0: Tensor, schedule: NoiseSchedule, on_step: StepCallback | None = None) -> Tensor:
     """Run DDIM backwards from the clean motion to its noise; `on_step(t, x_t, x0_prediction)` sees every step."""
     x = x0
-    for t in range(schedule.steps):
+    for step in range(schedule.steps):
+        t = schedule.timestep(step)
         prediction = predict(x, t)
         if on_step is not None:
             on_step(t, x, prediction)
-        x = ddim_reverse_step(schedule, x, prediction, t)
+        x = ddim_reverse_step(schedule, x, prediction, step)
     return x

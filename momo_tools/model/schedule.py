@@ -12,14 +12,39 @@ from torch import Tensor
 
 @dataclass(frozen=True)
 class NoiseSchedule:
-    """The cumulative signal level alpha_bar_t for t = 0 .. steps-1 (float64)."""
+    """The cumulative signal level alpha_bar_t for t = 0 .. steps-1 (float64).
+
+    A respaced schedule (`respaced`) walks a subset of a trained schedule's levels: step i is the network's timestep
+    `timesteps[i]`, which is what the network sees and what mixing windows are written in."""
 
     alphas_cumprod: np.ndarray
     name: str
+    timesteps: tuple[int, ...] | None = None  # the trained timestep of each step; None: step i is timestep i
 
     @property
     def steps(self) -> int:
         return len(self.alphas_cumprod)
+
+    @property
+    def trained_steps(self) -> int:
+        """The steps of the schedule the network was trained with (mixing windows count these)."""
+        return self.timesteps[-1] + 1 if self.timesteps else self.steps
+
+    def timestep(self, step: int) -> int:
+        """The network's timestep at step `step`."""
+        return self.timesteps[step] if self.timesteps else step
+
+    def respaced(self, steps: int) -> NoiseSchedule:
+        """`steps` of this schedule's levels, evenly spaced from the cleanest to the noisiest (both kept), for DDIM
+        with fewer network passes; the schedule itself when `steps` is all of them."""
+        if self.timesteps is not None:
+            raise ValueError("a respaced schedule is respaced from the trained one")
+        if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or not 2 <= steps <= self.steps:
+            raise ValueError(f"sampling steps must be a whole number from 2 to {self.steps}, not {steps!r}")
+        if steps == self.steps:
+            return self
+        chosen = np.round(np.linspace(0, self.steps - 1, steps)).astype(int)
+        return NoiseSchedule(self.alphas_cumprod[chosen], self.name, tuple(int(t) for t in chosen))
 
     def alpha_bar(self, t: int) -> float:
         """alpha_bar_t; alpha_bar_{-1} = 1 (the clean motion) and alpha_bar_{steps} = 0 (pure noise)."""

@@ -216,7 +216,7 @@ def _current(path: Path, runtime: Runtime, motions: dict[str, MotionFile], job: 
     hashes = [motions[Path(spec.source).with_suffix(".bvh").name].content_hash
               for spec in (job.leader, job.followers[0])]
     hard = path.parent.name == "latent"
-    return (sidecar.get("model", {}).get("hash") == runtime.model.content_hash
+    return (runtime.made(sidecar.get("model", {}))
             and sidecar.get("direction") == "copy"
             and sidecar.get("attention", "mixed").startswith("hard") == hard
             and [sidecar.get(role, {}).get("source_hash") for role in ("leader", "follower")] == hashes)

@@ -132,7 +132,7 @@ def _current(job: TransferJob, runtime: Runtime, settings: TransferSettings) -> 
         sidecar = json.loads(path.with_suffix(".json").read_text())
     except (OSError, ValueError):
         return False
-    return (path.is_file() and sidecar.get("model", {}).get("hash") == runtime.model.content_hash
+    return (path.is_file() and runtime.made(sidecar.get("model", {}))
             and sidecar.get("direction") == settings.direction
             and sidecar.get("rotations") == list(settings.rotations)
             and [sidecar.get(role, {}).get("source") for role in ("leader", "follower")]

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import torch
@@ -38,7 +38,14 @@ class Runtime:
     def model_description(self) -> dict:
         """The model as sidecars and reports name it: where it came from, its hashes, its text encoder."""
         return {"source": str(self.model.source), "hash": self.model.content_hash,
-                "normaliser_hash": self.model.normaliser.content_hash, "text_encoder": self.encoder.name}
+                "normaliser_hash": self.model.normaliser.content_hash, "text_encoder": self.encoder.name,
+                "sampling_steps": self.model.schedule.steps}
+
+    def made(self, description: dict) -> bool:
+        """Whether a sidecar's or report's model `description` is this model at these sampling steps (outputs
+        written before respacing existed were made with every trained step)."""
+        return (description.get("hash") == self.model.content_hash
+                and description.get("sampling_steps", self.model.schedule.trained_steps) == self.model.schedule.steps)
 
 
 def pick_device(name: str) -> torch.device:
@@ -61,8 +68,10 @@ def _local_cuda() -> torch.device:
 
 
 def open_runtime(model_path: Path | None = None, text_features: Path | None = None, distilbert: Path | None = None,
-                 clip: Path | None = None, device: str = "auto", dtype: str = "float32") -> Runtime:
-    """Load `model_path` (default: the bundled model) with the text encoder it needs, on `device`."""
+                 clip: Path | None = None, device: str = "auto", dtype: str = "float32",
+                 sampling_steps: int | None = None) -> Runtime:
+    """Load `model_path` (default: the bundled model) with the text encoder it needs, on `device`; with
+    `sampling_steps`, DDIM walks that many of its trained steps (a respaced schedule)."""
     if model_path is None:
         if not (DEFAULT_MODEL / "model.json").is_file():
             raise MissingInput("no bundled default model in this installation", needs="model")
@@ -70,6 +79,11 @@ def open_runtime(model_path: Path | None = None, text_features: Path | None = No
     if dtype not in DTYPES:
         raise SettingError("dtype", dtype, f"must be one of {', '.join(DTYPES)}")
     model = load_model(model_path)
+    if sampling_steps is not None:
+        try:
+            model = replace(model, schedule=model.schedule.respaced(sampling_steps))
+        except ValueError as error:
+            raise SettingError("sampling_steps", sampling_steps, str(error)) from None
     target = pick_device(device)
     model.denoiser.to(target)
     encoder = build_prompt_encoder(model.text_encoder, text_features=text_features, distilbert=distilbert, clip=clip)

@@ -92,7 +92,7 @@ def sample_transfer(
         rows = every_row(predict)
     else:
         last = window.last_mixing_step
-        rows = rows_from(predict, kept, schedule.steps if last is None else last)
+        rows = rows_from(predict, kept, schedule.trained_steps if last is None else last)
     result = ddim_sample(rows if plan.is_identity else plan.around(rows), x, schedule, on_step)
     return result if keep_members else result[members:]
 
