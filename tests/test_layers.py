@@ -1,6 +1,6 @@
 """The package's layers, checked from the source: every import (function-level ones included) goes down.
 
-errors < motion (numpy) < io (file formats) < model (torch networks) < diffusion (DDIM, predictors)
+errors, progress < motion (numpy) < io (file formats) < model (torch networks) < diffusion (DDIM, predictors)
 < transfer | eval | train < pipeline (one module per command) < cli. A module imports its own package or a lower
 layer; packages of one layer do not import each other; no two modules import each other, however indirectly.
 """
@@ -11,7 +11,7 @@ import ast
 from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parents[1] / "momo_tools"
-LAYERS = {"": 0, "errors": 0, "assets": 0, "motion": 1, "io": 2, "model": 3, "diffusion": 4,
+LAYERS = {"": 0, "errors": 0, "progress": 0, "assets": 0, "motion": 1, "io": 2, "model": 3, "diffusion": 4,
           "transfer": 5, "eval": 5, "train": 5, "pipeline": 6, "cli": 7}
 TORCH_FREE = ("motion",)  # besides the convert path, which test_convert runs with torch absent
 

@@ -48,7 +48,7 @@ def export(
     quiet: QuietOption = False,
 ) -> None:
     """Write motions as BVH, rotations solved from the joint positions with twists that follow the body."""
-    from momo_tools.pipeline.export import ExportSettings, export_files
+    from momo_tools.pipeline.export_files import ExportSettings, export_files
 
     if len(motions) == 1 and out.suffix.lower() != ".bvh":
         raise typer.BadParameter("one motion is written to a .bvh file", param_hint="--out")

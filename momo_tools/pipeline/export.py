@@ -8,7 +8,6 @@ and the frame after them that the last row's velocities imply, so `momo convert`
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -17,14 +16,12 @@ import numpy as np
 from momo_tools.errors import InputError
 from momo_tools.io.bvh_write import BvhSkeleton, write_bvh
 from momo_tools.io.motion_files import features_or_joints
-from momo_tools.io.motion_in import MAX_METRES, MIN_ROWS, LoadOptions, convert_file, motion_name
-from momo_tools.io.outputs import check_writable, refuse_duplicates, refuse_inputs_as_outputs
+from momo_tools.io.motion_in import MAX_METRES, MIN_ROWS, LoadOptions, convert_file
 from momo_tools.motion.body_ik import fitted_offsets, global_rotations, local_rotations
 from momo_tools.motion.features import CONTACTS, FPS, Joint
 from momo_tools.motion.humanml3d import recover_with_next_frame
 from momo_tools.motion.resample import resample_linear
 from momo_tools.motion.skeleton import SMPL_JOINTS, humanml3d_skeleton
-from momo_tools.progress import progress
 
 END_SITES = {Joint.HEAD: (0.0, 0.12, 0.0), Joint.LEFT_WRIST: (0.0, -0.08, 0.0), Joint.RIGHT_WRIST: (0.0, -0.08, 0.0),
              Joint.LEFT_FOOT: (0.0, 0.0, 0.05), Joint.RIGHT_FOOT: (0.0, 0.0, 0.05)}
@@ -139,46 +136,3 @@ def export_bvh(source: str | Path, out: str | Path, fps: float = FPS, order: str
                       position_channels=tuple(j in TRANSLATING for j in range(len(SMPL_JOINTS))))
     write_bvh(out, bvh, translations, local, fps)
     return ExportedMotion(joints, contacts, fps)
-
-
-@dataclass(frozen=True)
-class ExportSettings:
-    fps: float = FPS
-    order: str = "ZYX"
-    foot_lock: bool | None = None  # None: as a transfer output's sidecar says, else off
-    skeleton: Path | None = None   # write onto this BVH's skeleton (pipeline/retarget.py)
-    skeleton_map: Path | None = None
-    reading: LoadOptions | None = None
-
-
-def export_targets(motions: Sequence[Path], out: Path) -> list[Path]:
-    """Where each motion goes: `out` itself (a .bvh) for one motion, else `out/<name>.bvh` (a folder)."""
-    if out.suffix.lower() == ".bvh":
-        if len(motions) != 1:
-            raise InputError(out, f"is one .bvh file for {len(motions)} motions: give a folder")
-        return [out]
-    return [out / f"{motion_name(motion)}.bvh" for motion in motions]
-
-
-def export_files(motions: Sequence[Path], out: Path, settings: ExportSettings) -> list[Path]:
-    """`momo export`: each motion as BVH; every output is checked before the first is written."""
-    targets = export_targets(motions, out)
-    refuse_inputs_as_outputs(targets, list(motions) + ([settings.skeleton] if settings.skeleton else []))
-    refuse_duplicates(targets, "export output")
-    for target in targets:
-        check_writable(target)
-    with progress(f"exporting {len(motions)} motion(s)", len(motions), "file") as advance:
-        for motion, target in zip(motions, targets):
-            transfer_lock, lock_contacts = transfer_foot_lock(motion)
-            foot_lock = transfer_lock if settings.foot_lock is None else settings.foot_lock
-            if settings.skeleton is not None:
-                from momo_tools.pipeline.retarget import export_onto_skeleton
-
-                export_onto_skeleton(motion, target, settings.skeleton, joint_map=settings.skeleton_map,
-                                     fps=settings.fps, foot_lock=foot_lock, options=settings.reading,
-                                     lock_contacts=lock_contacts)
-            else:
-                export_bvh(motion, target, fps=settings.fps, order=settings.order, foot_lock=foot_lock,
-                           options=settings.reading, lock_contacts=lock_contacts)
-            advance()
-    return targets
