@@ -27,7 +27,8 @@ def view(
     out: Annotated[Path, typer.Option("-o", "--out", metavar="FILE", help="The .html page to write.")],
     caption: Annotated[Optional[list[str]], typer.Option(metavar="TEXT", help="Captions in order (default: caption "
                                                          "sidecars or file names).")] = None,
-    title: Annotated[Optional[str], typer.Option(help="The page's title (default: the file names).")] = None,
+    title: Annotated[Optional[str], typer.Option(metavar="TEXT", help="The page's title (default: the file "
+                                                 "names).")] = None,
     joint_map: JointMapOption = None, scale: ScaleOption = None, up: UpOption = None, fps: SourceFpsOption = None,
     trim: TrimOption = None, body_models: BodyModelsOption = None, trust_pickle: TrustPickleOption = False,
 ) -> None:
