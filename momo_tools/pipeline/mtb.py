@@ -110,7 +110,7 @@ def evaluate_mtb(runtime: Runtime, humanml3d: Path, out: Path, cache_dir: Path |
     numpy_rng, python_rng = np.random.RandomState(settings.seed), random.Random(settings.seed)
     crops = [tuple(_crop(items[name], numpy_rng, python_rng) for name in pair) for pair in usable]
     log.info("%d of %d pairs (%s mode)", len(usable), len(pairs), settings.mode)
-    window = window or TransferWindow.default(len(runtime.model.denoiser.layers), runtime.model.schedule.trained_steps)
+    window = window or TransferWindow.of_model(runtime.model)
     noise, references = _members(runtime, crops, settings, cache_dir)
     outputs = {"momo": _transfers(runtime, crops, noise, references, settings, window)}
     outputs["nearest neighbour"] = [metrics.nearest_neighbour_baseline(lead, follow) for lead, follow in references]

@@ -326,8 +326,7 @@ def _write(runtime: Runtime, batch: TransferBatch, features: np.ndarray, target:
     panels.append((out, "output", planned.prompt))
     if settings.gif:
         _render_panels(panels, path.with_suffix(".gif"))
-    window = settings.window or TransferWindow.default(len(runtime.model.denoiser.layers),
-                                                       runtime.model.schedule.trained_steps)
+    window = settings.window or TransferWindow.of_model(runtime.model)
     sidecar = _sidecar(runtime, target.job, target.follower, members, settings, planned.prompt, planned.guidance,
                        window) | {"foot_lock": foot_lock_record(settings.foot_lock, lock_contacts)}
     if settings.html:

@@ -103,7 +103,7 @@ def sample(model: MotionModel, encoder: PromptEncoder, batch: TransferBatch, win
     text = encoder.encode([m.prompt for m in members] + [o.prompt for o in batch.outputs]).to(device, noise.dtype)
     member_scales, _ = guidance_rule([m.inverted for m in members], batch.guidance)
     scales = guidance_scales(model, member_scales + [o.guidance for o in batch.outputs], batch.rows)
-    window = window or TransferWindow.default(len(model.denoiser.layers), model.schedule.trained_steps)
+    window = window or TransferWindow.of_model(model)
     outputs = [OutputSpec(o.leader, o.followers) for o in batch.outputs]
     return sample_transfer(model.denoiser, model.schedule, noise, mask, text, scales, outputs, window,
                            keep_members=keep_members, on_step=on_step, dtype=dtype, hard_attention=hard_attention,

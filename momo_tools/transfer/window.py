@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from momo_tools.model.motion_model import MotionModel
 
 
 @dataclass(frozen=True)
@@ -16,6 +20,11 @@ class TransferWindow:
     def default(cls, n_layers: int, n_steps: int) -> TransferWindow:
         """The published defaults: every layer but the first, timesteps 10 .. n_steps-10 (10..90 of 100)."""
         return cls.from_ranges(n_layers, n_steps, first_layer=1, last_layer=-1, first_step=10, last_step=-10)
+
+    @classmethod
+    def of_model(cls, model: MotionModel) -> TransferWindow:
+        """The published defaults for `model`: its layers, the timesteps it was trained with."""
+        return cls.default(len(model.denoiser.layers), model.schedule.trained_steps)
 
     @classmethod
     def from_ranges(cls, n_layers: int, n_steps: int, first_layer: int, last_layer: int, first_step: int,
