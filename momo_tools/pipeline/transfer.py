@@ -248,8 +248,9 @@ def _batches(jobs: Sequence[TransferJob], settings: TransferSettings, members: d
 def _run_batch(runtime: Runtime, jobs: list[TransferJob], members: dict, settings: TransferSettings, name: str,
                ) -> dict[TransferJob, tuple[Path, ...]]:
     batch, targets = _plan(jobs, members, settings)
-    # The denoised leaders are kept for root copy, the GIF, and a foot lock by the contacts of a leader without a file.
-    keep = settings.direction != "none" or settings.gif or (
+    # The denoised members are kept for root copy, the GIF and the page (a cache or prompt member is shown as
+    # denoised), and a foot lock by the contacts of a leader without a file.
+    keep = settings.direction != "none" or settings.gif or settings.html or (
         settings.lock_by == "leader" and any(members[job.leader].features is None for job in jobs))
     features = _sample(runtime, batch, settings, keep, name)
     written: dict[TransferJob, list[Path]] = {job: [] for job in jobs}
