@@ -15,9 +15,11 @@ import torch
 from typer.testing import CliRunner
 
 from momo_tools.cli.main import app
+from momo_tools.eval.usability import contact_foot_speed
 from momo_tools.io.bvh import read_bvh, world_positions
 from momo_tools.io.noise_cache import read_noise_cache
-from momo_tools.motion.humanml3d import recover_with_next_frame
+from momo_tools.motion.features import CONTACTS, Joint
+from momo_tools.motion.humanml3d import recover_from_ric, recover_with_next_frame
 from momo_tools.motion.skeleton import SMPL_JOINTS, humanml3d_skeleton
 
 WALK = "a person walks forward slowly"
@@ -329,3 +331,27 @@ def test_long_work_reports_progress_and_quiet_silences_it(tiny: Path, work: Path
     assert quiet.exit_code == 0 and quiet.stderr == "" and quiet.stdout.split() == ["again.npy"]
     refused = momo(tiny, "transfer", "--leader", "walk.npy", "--follower", "nothing.npy", "-o", "x.npy", "--quiet")
     assert refused.exit_code == 1 and "nothing.npy" in refused.stderr
+
+
+
+def test_plant_holds_the_feet_in_the_features_on_the_leaders_path_with_the_legs_whole(tiny: Path, work: Path) -> None:
+    common = ["transfer", "--leader", "walk.npy", "--follower", "chicken.npy"]
+    assert momo(tiny, *common, "-o", "plain.npy").exit_code == 0
+    result = momo(tiny, *common, "-o", "planted.npy", "--plant")
+    assert result.exit_code == 0, result.output
+    walk, plain, planted = (np.load(work / name) for name in ("walk.npy", "plain.npy", "planted.npy"))
+
+    def planted_speed(features: np.ndarray) -> float:  # m/s of feet the leader plants
+        return contact_foot_speed(recover_from_ric(features.astype(np.float64)), walk[:, CONTACTS])
+
+    def shin_variation(features: np.ndarray) -> float:
+        joints = recover_from_ric(features.astype(np.float64))
+        shin = np.linalg.norm(joints[:, Joint.LEFT_KNEE] - joints[:, Joint.LEFT_ANKLE], axis=-1)
+        return float(shin.std() / shin.mean())
+
+    # This small checkpoint's legs change length from frame to frame, so the lock cannot always reach: 1.1 -> 0.13 m/s
+    assert planted_speed(planted) < 0.2 * planted_speed(plain)
+    assert np.array_equal(planted[:, :3], walk[:, :3])  # on the leader's path, as --direction path puts it
+    assert shin_variation(planted) < 1.5 * shin_variation(plain)  # the legs bent to reach, not stretched
+    assert json.loads((work / "planted.json").read_text())["planted"] is True
+    assert json.loads((work / "plain.json").read_text())["planted"] is False

@@ -96,3 +96,17 @@ def test_directions_take_the_leaders_root_channels() -> None:
     assert usability.path_length_ratio(path, leader) == pytest.approx(1.0)
     with pytest.raises(ValueError, match="direction must be one of none, copy, path"):
         apply_direction(output, leader, "follow")
+
+
+def test_contacts_from_the_feet_motion_reproduce_a_clips_labels() -> None:
+    """The rule that labelled a real clip's contacts gives them back from its joints, so a step count of the feet's
+    motion is the step count of its labels where the labels are honest."""
+    features = np.load(DATA / "humanml3d" / "new_joint_vecs" / "012314.npy")
+    feet = usability.motion_contacts(features)
+    assert feet.shape == (len(features), 4)
+    assert np.mean((feet > 0.5) == (features[:, CONTACTS] > 0.5)) > 0.98
+    assert abs(usability.step_count(features, feet) - usability.step_count(features)) <= 1
+    assert usability.step_count(features) >= 4
+    frozen = features.copy()
+    frozen[:, CONTACTS] = 1  # labels saying "planted" throughout do not stop the feet's motion from counting
+    assert usability.step_count(frozen) == 0 and usability.step_count(frozen, usability.motion_contacts(frozen)) >= 4

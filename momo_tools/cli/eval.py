@@ -111,6 +111,8 @@ def foreign(
                                                                          "clips/, outputs/).")],
     examples: Annotated[Optional[Path], typer.Option(metavar="DIR", help="The repository's examples/ folder (its "
                                                                          "pairs are left out without it).")] = None,
+    bandai: Annotated[Optional[Path], typer.Option(metavar="DIR", help="Bandai-Namco's dataset-1 folder: adds its 60 "
+                                                                       "held-out pairs.")] = None,
     limit: Annotated[Optional[int], typer.Option(metavar="N", help="At most N pairs (a quick look).")] = None,
     rotations: Annotated[bool, typer.Option("--rotations/--no-rotations", help="Also run every direction with the "
                                                                                "followers' bent copies.")] = True,
@@ -128,5 +130,5 @@ def foreign(
     with reported("eval", quiet):
         runtime = open_runtime_from(model, text_features, distilbert, clip, device, dtype, sampling_steps)
         evaluate_foreign(runtime, foreign, examples, out, cache_folder(cache, no_cache),
-                         ForeignSettings(limit=limit, rotations=rotations))
+                         ForeignSettings(limit=limit, rotations=rotations), bandai)
     print(out / "report.md")

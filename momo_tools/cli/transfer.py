@@ -75,6 +75,10 @@ def transfer(
                                                                 "onto the output (its trajectory at its pace); "
                                                                 "copy: the yaw velocity only (the paper's); "
                                                                 "none.")] = "path",
+    plant: Annotated[bool, typer.Option("--plant/--no-plant", help="Plant the output's feet (by --lock-by's "
+                                                                  "contacts, on --direction's path) while "
+                                                                  "denoising, so the body is generated around feet "
+                                                                  "that stick.")] = False,
     seed: Annotated[int, typer.Option(metavar="N", help="Seed of generated members.")] = 0,
     length: Annotated[float, typer.Option(metavar="SECONDS", help="Seconds of generated members.")] = 6.0,
     batch: Annotated[int, typer.Option(metavar="N", help="Most motions per network pass (members + outputs, at "
@@ -147,7 +151,7 @@ def transfer(
                                     rotations=(0.0,) + parse_rates(rates) if rotations else (),
                                     followers_per_prompt=followers_per_prompt, cache_dir=cache_folder(cache, no_cache),
                                     batch_rows=batch, bvh=bvh, foot_lock=foot_lock, lock_by=lock_by, gif=gif, html=html,
-                                    reading=reading)
+                                    reading=reading, plant=plant)
         results = run_transfer_jobs(runtime, jobs, settings)
         for result in results:
             for path in result.written:
@@ -156,3 +160,4 @@ def transfer(
         if failed:
             print(f"momo transfer: {len(failed)} of {len(results)} job(s) failed", file=sys.stderr)
             raise typer.Exit(1)
+

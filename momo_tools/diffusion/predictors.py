@@ -6,7 +6,9 @@ the manner of k-diffusion's model wrappers, so that a MoMo transfer reads `ddim_
 - `guided` turns the denoiser into a `RowPredictor` with classifier-free guidance per row;
 - `mixing` makes it mix attention (MoMo) at the timesteps and layers of a window;
 - `every_row` makes a `Predictor` of it; `rows_from` makes one that drops rows (the members of a transfer) once
-  below a timestep nothing that is kept depends on them.
+  below a timestep nothing that is kept depends on them;
+- `imposing` overwrites chosen channels of chosen rows' x0 at every step (a transfer output given its leader's foot
+  contacts or root motion), so the network generates the rest of the motion to fit them.
 
 A `RowPredictor` sees a subset of the batch: (x_t of those rows, t, their indices into the batch, per-layer
 self-attention processors or None) -> their x0.
@@ -82,3 +84,19 @@ def rows_from(predict: RowPredictor, kept: Tensor, below: int) -> Predictor:
         return x0
 
     return partial
+
+
+def imposing(predict: Predictor, rows: Tensor, channels: Tensor, values: Tensor | None = None,
+             sources: Tensor | None = None) -> Predictor:
+    """`predict` with x0[rows][..., channels] replaced at every step (`channels` a [F] bool mask) by `values`
+    [len(rows), T, F], or where `values` is None by the same step's x0 of the rows `sources`: inpainting in x0, as
+    DDIM's update then carries the imposed channels into x_t."""
+
+    def imposed(x: Tensor, t: int) -> Tensor:
+        x0 = predict(x, t)
+        target = rows.to(x.device)
+        given = values.to(x0) if values is not None else x0[sources.to(x.device)]
+        x0[target] = torch.where(channels.to(x.device), given, x0[target])
+        return x0
+
+    return imposed

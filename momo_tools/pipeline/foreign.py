@@ -1,13 +1,15 @@
 """`momo eval foreign`: what an animator sees in transfers of clips nobody tuned on.
 
 Leaders and followers come from `../shared/data/foreign/` (rigs and studios the project was not built against; held
-out) and the repository's `examples/`; the pairs and their captions are `assets/eval/foreign_pairs.json`. Every pair
-is transferred with each `--direction` (none, copy, path), with and without the followers' bent copies
-(`--rotations`), through the same code as `momo transfer`. Per setting the report gives the paper's two similarity
-figures and the usability figures of `eval/usability.py`: path length and speed against the leader, step count,
-leader-trajectory distance, planted-foot speed of the BVH as written without and with the foot lock (driven by the
-output's own contacts or the leader's), skating, jitter, and the seam jitter of leaders longer than the model's
-training crops.
+out) and the repository's `examples/`; the pairs and their captions are `assets/eval/foreign_pairs.json`; with
+`bandai`, also the 60 held-out pairs of Bandai-Namco's dataset-1 (`assets/eval/bandai_heldout_pairs.json`). Every
+pair is transferred with each of SETTINGS (the three `--direction`s, and `path` with the feet planted while
+denoising, `--plant`), with and without the followers' bent copies (`--rotations`), through the same code as
+`momo transfer`. Per setting the report gives the paper's two similarity figures and the usability figures of
+`eval/usability.py`: path length and speed against the leader, step count (of the contact labels, and of the feet's
+motion), leader-trajectory distance, planted-foot speed of the BVH as written without and with the foot lock (driven
+by the output's own contacts or the leader's), skating, jitter, and the seam jitter of leaders longer than the
+model's training crops.
 """
 
 from __future__ import annotations
@@ -29,7 +31,8 @@ from momo_tools.io.motion_in import LoadOptions
 from momo_tools.model.motion_model import ASSETS
 from momo_tools.motion.bend import DEFAULT_RATES
 from momo_tools.motion.features import CONTACTS, ROTATIONS, Joint, frames_of
-from momo_tools.pipeline.evaluation import clip_file
+from momo_tools.pipeline.evaluation import PAIRS as BANDAI_PAIRS
+from momo_tools.pipeline.evaluation import bandai_motion, clip_file
 from momo_tools.pipeline.export import prepared_motion
 from momo_tools.pipeline.report_figures import pictures_markdown, report_pictures
 from momo_tools.pipeline.runtime import Runtime
@@ -38,10 +41,16 @@ from momo_tools.pipeline.transfer import MemberSpec, TransferJob, TransferSettin
 log = logging.getLogger(__name__)
 
 PAIRS = ASSETS / "eval" / "foreign_pairs.json"
-DIRECTIONS = ("none", "copy", "path")
+SETTINGS = {  # name -> how the outputs are made (fields of TransferSettings)
+    "none": {"direction": "none"},
+    "copy": {"direction": "copy"},
+    "path": {"direction": "path"},
+    "path+plant": {"direction": "path", "plant": True},
+}
 LOCKS = ("none", "own", "leader")  # the foot lock off, driven by the output's contacts, or by the leader's
 LEGS = (Joint.LEFT_KNEE, Joint.RIGHT_KNEE, Joint.LEFT_ANKLE, Joint.RIGHT_ANKLE, Joint.LEFT_FOOT, Joint.RIGHT_FOOT)
-FIGURES = ("leader_contact", "follower_rotation_nn", "path_ratio", "speed_ratio", "step_difference",
+FIGURES = ("leader_contact", "leader_contact_motion", "follower_rotation_nn", "path_ratio", "speed_ratio",
+           "step_difference", "step_difference_motion",
            "trajectory_m", "foot_speed", "foot_speed_lock_own", "foot_speed_lock_leader", "knee_moved_cm_lock_own",
            "knee_moved_cm_lock_leader", "skating", "jitter_m_s3", "seam_jitter",
            "seam_jitter_leader")
@@ -60,21 +69,23 @@ class ForeignSettings:
 
 
 def evaluate_foreign(runtime: Runtime, foreign: Path, examples: Path | None, out: Path, cache_dir: Path | None,
-                     settings: ForeignSettings = ForeignSettings()) -> dict:
+                     settings: ForeignSettings = ForeignSettings(), bandai: Path | None = None) -> dict:
     """Every figure of the suite, written to `out/report.json` and `out/report.md`; returns the report."""
     suite = json.loads(PAIRS.read_text())
-    roots = {"foreign": Path(foreign), "examples": examples}
-    pairs = [pair for pair in suite["pairs"] if all(roots[name.split("/")[0]] is not None for name in pair)]
+    roots = {"foreign": Path(foreign), "examples": examples, "bandai": bandai}
+    pairs = suite["pairs"] + [[f"bandai/{name}" for name in pair]
+                              for pair in json.loads(BANDAI_PAIRS.read_text())["pairs"]]
+    pairs = [pair for pair in pairs if all(roots[name.split("/")[0]] is not None for name in pair)]
     pairs = pairs[: settings.limit]
-    motions = {name: _motion(roots, name, suite["clips"][name]) for name in sorted({n for p in pairs for n in p})}
+    motions = {name: _motion(roots, name, suite["clips"].get(name)) for name in sorted({n for p in pairs for n in p})}
     clips = {name: clip_file(out / "clips", motion) for name, motion in motions.items()}
     rows = []
     for rotations in (False, True) if settings.rotations else (False,):
-        for direction in DIRECTIONS:
-            setting = f"{direction}{' +rotations' if rotations else ''}"
+        for name, fields in SETTINGS.items():
+            setting = f"{name}{' +rotations' if rotations else ''}"
             paths = _transfer(runtime, clips, pairs, out / "outputs" / setting.replace(" +", "-"), cache_dir,
-                              TransferSettings(direction=direction, rotations=(0.0,) + DEFAULT_RATES if rotations
-                                               else (), cache_dir=cache_dir, batch_rows=48))
+                              TransferSettings(**fields, rotations=(0.0,) + DEFAULT_RATES if rotations else (),
+                                               cache_dir=cache_dir, batch_rows=48))
             for (leader, follower), path in zip(pairs, paths):
                 figures = pair_figures(path, motions[leader].features, motions[follower].features,
                                        runtime.model.training_frames)
@@ -92,6 +103,9 @@ def evaluate_foreign(runtime: Runtime, foreign: Path, examples: Path | None, out
         "summary_long_leaders": {setting: _summary([r for r in rows if r["setting"] == setting
                                                     and len(motions[r["leader"]].features) >= LONG])
                                  for setting in settings_run},
+        "summary_bandai": {setting: _summary([r for r in rows if r["setting"] == setting
+                                              and r["leader"].startswith("bandai/")])
+                           for setting in settings_run} if bandai is not None else {},
         "pairs": rows,
     }
     out.mkdir(parents=True, exist_ok=True)
@@ -101,11 +115,14 @@ def evaluate_foreign(runtime: Runtime, foreign: Path, examples: Path | None, out
     return report
 
 
-def _motion(roots: dict[str, Path | None], name: str, caption: str) -> MotionFile:
+def _motion(roots: dict[str, Path | None], name: str, caption: str | None) -> MotionFile:
+    """A clip of the suite, captioned by the suite (a Bandai clip: from its name, as `momo eval bandai` does)."""
     folder, _, rest = name.partition("/")
     path = roots[folder] / rest
     if not path.is_file():
         raise InputError(roots[folder], f"lacks {rest}, a clip of the suite's pairs")
+    if folder == "bandai":
+        return bandai_motion(path)
     motion = read_motion(str(path), LoadOptions())
     return MotionFile(motion.path, motion.features, caption, motion.content_hash)
 
@@ -134,6 +151,7 @@ def _current(job: TransferJob, runtime: Runtime, settings: TransferSettings) -> 
         return False
     return (path.is_file() and runtime.made(sidecar.get("model", {}))
             and sidecar.get("direction") == settings.direction
+            and sidecar.get("planted", False) == settings.plant
             and sidecar.get("rotations") == list(settings.rotations)
             and [sidecar.get(role, {}).get("source") for role in ("leader", "follower")]
             == [job.leader.source, job.followers[0].source])
@@ -142,12 +160,15 @@ def _current(job: TransferJob, runtime: Runtime, settings: TransferSettings) -> 
 def pair_figures(path: Path, leader: np.ndarray, follower: np.ndarray, training_frames: int) -> dict:
     """The figures of one output (features at `path`) against its leader's and follower's features."""
     output = np.load(path)
+    feet, leader_feet = usability.motion_contacts(output), usability.motion_contacts(leader[: len(output)])
     figures = {
         "leader_contact": metrics.leader_contact_similarity(output, leader),
+        "leader_contact_motion": float(np.mean((feet > 0.5) == (leader_feet > 0.5))),
         "follower_rotation_nn": metrics.follower_similarity(output, leader, follower, ROTATIONS),
         "path_ratio": usability.path_length_ratio(output, leader),
         "speed_ratio": usability.speed_ratio(output, leader),
         "step_difference": abs(usability.step_count(output) - usability.step_count(leader)),
+        "step_difference_motion": abs(usability.step_count(output, feet) - usability.step_count(leader, leader_feet)),
         "trajectory_m": metrics.leader_trajectory_distance(output, leader),
         "skating": metrics.foot_skating_ratio(output),
         "jitter_m_s3": metrics.jitter(output),
@@ -206,7 +227,10 @@ def report_markdown(report: dict) -> str:
              "in brackets; seam jitter over the leaders longer than the model's training crops, the leader's own at "
              "the same frames beside it."]
     for title, summary in (("All pairs", report["summary"]),
-                           ("Leaders of 6 s and more", report["summary_long_leaders"])):
+                           ("Leaders of 6 s and more", report["summary_long_leaders"]),
+                           ("Bandai dataset-1's held-out pairs", report.get("summary_bandai", {}))):
+        if not summary:
+            continue
         lines += ["", f"## {title}", "",
                   "| setting | pairs | leader contact | follower rotation NN | path ratio (>= 0.8) | speed ratio | "
                   "step diff (<= 1) | trajectory m | foot speed m/s: free / lock own / lock leader (<= 0.1) | "

@@ -29,12 +29,14 @@ from momo_tools.io.outputs import (
     refuse_inputs_as_outputs,
 )
 from momo_tools.motion.features import CONTACTS, FPS
+from momo_tools.motion.planting import plant_feet
 from momo_tools.pipeline.export import foot_lock_record
 from momo_tools.pipeline.inversion import InversionRequest, cached_inversions
 from momo_tools.pipeline.runtime import Runtime
 from momo_tools.progress import progress
-from momo_tools.transfer.direction import apply_direction
+from momo_tools.transfer.direction import apply_direction, direction_channels
 from momo_tools.transfer.momo import Member, TransferBatch, sample
+from momo_tools.transfer.sampling import Imposition
 from momo_tools.transfer.window import TransferWindow
 
 log = logging.getLogger(__name__)
@@ -81,6 +83,7 @@ class TransferSettings:
     html: bool = False  # also write <out>.html: leader | follower | output in 3-D (momo view)
     reading: LoadOptions = LoadOptions()  # how motion files are read (momo convert's options)
     hard_attention: bool = False  # the latent nearest-neighbour baseline (MixedAttention.hard), for evaluation
+    plant: bool = False  # feet planted in the output's x0 while denoising (motion/planting.py), by `lock_by`'s contacts
 
 
 @dataclass
@@ -252,7 +255,7 @@ def _run_batch(runtime: Runtime, jobs: list[TransferJob], members: dict, setting
     # denoised), and a foot lock by the contacts of a leader without a file.
     keep = settings.direction != "none" or settings.gif or settings.html or (
         settings.lock_by == "leader" and any(members[job.leader].features is None for job in jobs))
-    features = _sample(runtime, batch, settings, keep, name)
+    features = _sample(runtime, batch, settings, keep, name, _imposition(runtime, targets, members, settings))
     written: dict[TransferJob, list[Path]] = {job: [] for job in jobs}
     for target in targets:
         _write(runtime, batch, features, target, members, settings)
@@ -293,13 +296,38 @@ def _plan(jobs: Sequence[TransferJob], members: dict, settings: TransferSettings
     return batch, targets
 
 
-def _sample(runtime: Runtime, batch: TransferBatch, settings: TransferSettings, keep: bool, name: str) -> np.ndarray:
+def _imposition(runtime: Runtime, targets: Sequence[_Target], members: dict, settings: TransferSettings,
+                ) -> Imposition | None:
+    """With `plant`: the root channels `direction` copies, set in each output's x0 while it is denoised (from the
+    leader's file for `path`, else the denoised leader's, as the copy afterwards takes them), and its feet planted
+    on that path by the contacts of `lock_by` (the leader's file's, else the output's own)."""
+    if not settings.plant:
+        return None
+    normaliser = runtime.model.normaliser
+    leaders = {target.output: members[target.job.leader] for target in targets}
+    values = {j: normaliser.normalise(torch.as_tensor(leader.features, dtype=torch.float32))
+              for j, leader in leaders.items() if leader.features is not None and settings.direction == "path"}
+
+    def plant(j: int, x0: torch.Tensor) -> torch.Tensor:
+        leader = leaders[j]
+        features = normaliser.denormalise(x0[: leader.length]).cpu().numpy()
+        by_leader = settings.lock_by == "leader" and leader.features is not None
+        contacts = (leader.features if by_leader else features)[:, CONTACTS]
+        planted = x0.clone()
+        planted[: leader.length] = normaliser.normalise(torch.as_tensor(plant_feet(features, contacts)).to(x0))
+        return planted
+
+    return Imposition(direction_channels(settings.direction), values, plant)
+
+
+def _sample(runtime: Runtime, batch: TransferBatch, settings: TransferSettings, keep: bool, name: str,
+            imposition: Imposition | None) -> np.ndarray:
     """Denoised features [M + O, T, 263] of the batch, members first (member rows are placeholders past the window
     unless `keep`)."""
     with progress(f"transferring {len(batch.outputs)} output(s), {name}", runtime.model.schedule.steps) as advance:
         result = sample(runtime.model, runtime.encoder, batch, settings.window, keep_members=keep,
                         on_step=lambda t, x, x0: advance(), dtype=runtime.dtype, device=runtime.device,
-                        hard_attention=settings.hard_attention)
+                        hard_attention=settings.hard_attention, imposition=imposition)
     features = runtime.model.normaliser.denormalise(result.float()).cpu().numpy()
     if not keep:
         features = np.concatenate([np.zeros((len(batch.members),) + features.shape[1:], features.dtype), features])
@@ -389,6 +417,7 @@ def _sidecar(runtime: Runtime, job: TransferJob, follower: MemberSpec, members: 
         "guidance": scale,
         "window": {"layers": sorted(window.layers), "steps": sorted(window.steps)},
         "direction": settings.direction,
+        "planted": settings.plant,
         "root_from": _root_source(None, members[job.leader], settings)[1],
         "rotations": list(settings.rotations),
         "followers_per_prompt": settings.followers_per_prompt,

@@ -9,10 +9,19 @@ walks the leader's trajectory at its pace; `none` keeps the model's.
 from __future__ import annotations
 
 import numpy as np
+import torch
 
-from momo_tools.motion.features import ROOT_VELOCITY, ROOT_YAW_VELOCITY
+from momo_tools.motion.features import FEATURE_DIM, ROOT_VELOCITY, ROOT_YAW_VELOCITY
 
 DIRECTIONS = {"none": (), "copy": (ROOT_YAW_VELOCITY,), "path": (ROOT_YAW_VELOCITY, ROOT_VELOCITY)}
+
+
+def direction_channels(mode: str) -> torch.Tensor:
+    """The [263] bool mask of the root channels `mode` copies."""
+    mask = torch.zeros(FEATURE_DIM, dtype=torch.bool)
+    for channels in DIRECTIONS[mode]:
+        mask[channels] = True
+    return mask
 
 
 def apply_direction(output: np.ndarray, leader: np.ndarray, mode: str) -> np.ndarray:

@@ -13,7 +13,7 @@ and its generated members the given scale; when nothing is inverted, everyone us
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import torch
 from torch import Tensor
@@ -22,7 +22,7 @@ from momo_tools.diffusion.ddim import StepCallback
 from momo_tools.diffusion.motions import frame_mask, guidance_scales, padded_batch
 from momo_tools.model.motion_model import MotionModel
 from momo_tools.model.text_encoders import PromptEncoder
-from momo_tools.transfer.sampling import OutputSpec, sample_transfer
+from momo_tools.transfer.sampling import Imposition, OutputSpec, sample_transfer
 from momo_tools.transfer.window import TransferWindow
 
 
@@ -86,14 +86,16 @@ class TransferBatch:
 
 def sample(model: MotionModel, encoder: PromptEncoder, batch: TransferBatch, window: TransferWindow | None = None,
            keep_members: bool = False, on_step: StepCallback | None = None, dtype: torch.dtype | None = None,
-           device: torch.device | str | None = None, hard_attention: bool = False) -> Tensor:
+           device: torch.device | str | None = None, hard_attention: bool = False,
+           imposition: Imposition | None = None) -> Tensor:
     """Denoise a batch: normalised [M + O, T, F] (members first) with `keep_members`, else the outputs [O, T, F].
 
     T is the longest member; output j is valid for its leader's length. Members longer than the model's training
     crops are denoised as overlapping windows (`diffusion/windows.py`). `on_step(t, x_t, x0)` sees each step of the
     whole [M + O] batch (without `keep_members`, member rows below the window are placeholders). `dtype` (e.g.
     torch.bfloat16) runs the network under autocast; `device` defaults to the noise's. `hard_attention`: each output
-    query takes the best-matching follower value alone (the latent nearest-neighbour baseline).
+    query takes the best-matching follower value alone (the latent nearest-neighbour baseline). `imposition` sets
+    channels of the outputs' x0 at every step (each output's values over its leader's frames, padded here).
     """
     members = batch.members
     device = device or members[0].noise.device
@@ -105,9 +107,12 @@ def sample(model: MotionModel, encoder: PromptEncoder, batch: TransferBatch, win
     scales = guidance_scales(model, member_scales + [o.guidance for o in batch.outputs], batch.rows)
     window = window or TransferWindow.of_model(model)
     outputs = [OutputSpec(o.leader, o.followers) for o in batch.outputs]
+    if imposition is not None:
+        imposition = replace(imposition, values={j: padded_batch([v], frames)[0].to(device, noise.dtype)
+                                                 for j, v in imposition.values.items()})
     return sample_transfer(model.denoiser, model.schedule, noise, mask, text, scales, outputs, window,
                            keep_members=keep_members, on_step=on_step, dtype=dtype, hard_attention=hard_attention,
-                           window_frames=model.training_frames)
+                           window_frames=model.training_frames, imposition=imposition)
 
 
 @dataclass(frozen=True)

@@ -8,18 +8,21 @@ output still needs them, unless `keep_members` asks for their results.
 Rows longer than the model's training crops are denoised as overlapping windows (`diffusion/windows.py`): an output
 window takes its queries from the same frames of its leader and its keys and values from every window of its
 followers, as a short output takes them from its followers' every frame.
+
+An `Imposition` overwrites chosen channels of the outputs' x0 at every step (their leader's root motion) and may
+rewrite more of it (feet planted on that path), so that the network generates the rest of each output to fit.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import torch
 from torch import Tensor
 
-from momo_tools.diffusion.ddim import StepCallback, ddim_sample
-from momo_tools.diffusion.predictors import every_row, guided, mixing, rows_from
+from momo_tools.diffusion.ddim import Predictor, StepCallback, ddim_sample
+from momo_tools.diffusion.predictors import every_row, guided, imposing, mixing, rows_from
 from momo_tools.diffusion.windows import WindowPlan
 from momo_tools.model.attention import MixedAttention
 from momo_tools.model.denoiser import Denoiser
@@ -34,6 +37,47 @@ class OutputSpec:
 
     leader: int
     followers: tuple[int, ...]
+
+
+@dataclass(frozen=True)
+class Imposition:
+    """Channels (`channels`, a [F] bool mask) of each output's x0 set at every step: output j's to `values[j]`
+    ([T, F], normalised) where given, else to its leader's x0 of the same step (the leader is then denoised
+    throughout). Then `plant(j, x0 of output j)`, where given, rewrites output j's x0 (its feet planted)."""
+
+    channels: Tensor
+    values: dict[int, Tensor]
+    plant: Callable[[int, Tensor], Tensor] | None = None
+
+    def predictor(self, predict: Predictor, outputs: Sequence[OutputSpec], members: int) -> Predictor:
+        predict = self._imposing(predict, outputs, members)
+        if self.plant is None:
+            return predict
+
+        def planted(x: Tensor, t: int) -> Tensor:
+            x0 = predict(x, t)
+            for j in range(len(outputs)):
+                x0[members + j] = self.plant(j, x0[members + j])
+            return x0
+
+        return planted
+
+    def follows_leader_rows(self, outputs: int) -> bool:
+        """Whether some output takes its channels from its leader's row (which must then be denoised throughout)."""
+        return bool(self.channels.any()) and len(self.values) < outputs
+
+    def _imposing(self, predict: Predictor, outputs: Sequence[OutputSpec], members: int) -> Predictor:
+        if not self.channels.any():
+            return predict
+        given = sorted(self.values)
+        if given:
+            predict = imposing(predict, torch.tensor([members + j for j in given]), self.channels,
+                               torch.stack([self.values[j] for j in given]))
+        led = [j for j in range(len(outputs)) if j not in self.values]
+        if led:
+            predict = imposing(predict, torch.tensor([members + j for j in led]), self.channels,
+                               sources=torch.tensor([outputs[j].leader for j in led]))
+        return predict
 
 
 def with_outputs(noise: Tensor, frame_mask: Tensor, outputs: Sequence[OutputSpec]) -> tuple[Tensor, Tensor]:
@@ -68,6 +112,7 @@ def sample_transfer(
     dtype: torch.dtype | None = None,
     hard_attention: bool = False,
     window_frames: int | None = None,
+    imposition: Imposition | None = None,
 ) -> Tensor:
     """Denoise members and outputs; returns [M + O, T, F] (members first) or [O, T, F] without `keep_members`.
 
@@ -76,6 +121,7 @@ def sample_transfer(
     stay float32. `on_step(t, x_t, x0)` sees every step of the whole batch. `hard_attention` makes the outputs take
     the single best-matching follower value (`MixedAttention.hard`), the latent nearest-neighbour baseline. Rows
     longer than `window_frames` (None: no limit) are denoised as overlapping windows of that many frames.
+    `imposition` sets channels of the outputs' x0 at every step.
     """
     members = noise.shape[0]
     x, mask = with_outputs(noise, frame_mask, outputs)
@@ -88,12 +134,15 @@ def sample_transfer(
         text, mask, scales = text.rows(plan.owner), plan.frame_mask(x.device), scales[list(plan.owner)]
     predict = mixing(guided(denoiser, text, mask, scales, dtype), processor, window.layers, window.steps,
                      len(denoiser.layers))
-    if keep_members:
+    if keep_members or (imposition is not None and imposition.follows_leader_rows(len(outputs))):
         rows = every_row(predict)
     else:
         last = window.last_mixing_step
         rows = rows_from(predict, kept, schedule.trained_steps if last is None else last)
-    result = ddim_sample(rows if plan.is_identity else plan.around(rows), x, schedule, on_step)
+    whole = rows if plan.is_identity else plan.around(rows)
+    if imposition is not None:
+        whole = imposition.predictor(whole, outputs, members)
+    result = ddim_sample(whole, x, schedule, on_step)
     return result if keep_members else result[members:]
 
 

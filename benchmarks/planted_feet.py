@@ -1,0 +1,103 @@
+"""Feet planted while denoising (`momo transfer --plant`) against a foot lock afterwards, on clips one may tune on.
+
+Bandai dataset-2 walks (`../shared/data/bandai-namco/dataset-2.tar.xz`, unpacked; never dataset-1 or the foreign
+set, which judge the choice afterwards) are paired: long leaders (6 s and more, so windows are in play) and short
+ones, each onto followers of another style. Every pair is transferred with `--direction path`, without and with
+`--plant`; the figures are `momo eval foreign`'s (`pipeline/foreign.py:pair_figures`), among them the step count and
+leader contact similarity of the feet's motion (`eval/usability.py:motion_contacts`), and how steady the leg bones
+are (a foot moved without its leg would stretch the shin). `locked after` is the `--no-plant` output with its feet
+locked afterwards, as `momo export` locks a BVH, for comparison.
+
+    python benchmarks/planted_feet.py --dataset build/default-model-v2/bandai/data -o /tmp/planted
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+from momo_tools.io.motion_files import MotionFile, read_motion
+from momo_tools.io.motion_in import LoadOptions
+from momo_tools.motion.features import CONTACTS, Joint
+from momo_tools.motion.humanml3d import recover_from_ric
+from momo_tools.motion.planting import plant_feet
+from momo_tools.pipeline.evaluation import clip_file
+from momo_tools.pipeline.foreign import pair_figures
+from momo_tools.pipeline.runtime import open_runtime
+from momo_tools.pipeline.transfer import MemberSpec, TransferJob, TransferSettings, run_transfer_jobs
+
+PAIRS = (  # (leader, follower, follower's caption), dataset-2 file stems
+    ("walk_elderly_004", "walk_feminine_003", "a person walks forward in a feminine way"),
+    ("walk_exhausted_003", "walk_masculine_002", "a person walks forward in a masculine way"),
+    ("walk_normal_022", "walk_elderly_009", "an elderly person walks forward"),
+    ("walk_normal_020", "walk_youthful_004", "a person walks forward in a youthful way"),
+    ("walk_active_005", "walk_exhausted_006", "an exhausted person walks forward"),
+    ("walk_feminine_010", "walk_active_011", "a person walks forward actively"),
+)
+SETTINGS = {"no plant": False, "plant": True}
+SHOWN = ("leader_contact_motion", "step_difference_motion", "path_ratio", "foot_speed", "foot_speed_lock_leader",
+         "knee_moved_cm_lock_leader", "skating", "jitter_m_s3", "follower_rotation_nn", "shin_variation")
+
+
+def _clip(dataset: Path, stem: str, caption: str, folder: Path) -> Path:
+    motion = read_motion(str(dataset / f"dataset-2_{stem}.bvh"), LoadOptions())
+    return clip_file(folder, MotionFile(motion.path, motion.features, caption, motion.content_hash))
+
+
+def shin_variation(features: np.ndarray) -> float:
+    """Coefficient of variation of the shins' lengths (knee to ankle) over the clip: about 0.01 for the network's own
+    legs; a foot moved without its leg stretches the shin."""
+    joints = recover_from_ric(features.astype(np.float64))
+    lengths = [np.linalg.norm(joints[:, knee] - joints[:, ankle], axis=-1)
+               for knee, ankle in ((Joint.LEFT_KNEE, Joint.LEFT_ANKLE), (Joint.RIGHT_KNEE, Joint.RIGHT_ANKLE))]
+    return float(np.mean([length.std() / length.mean() for length in lengths]))
+
+
+def _table_row(name: str, rows: list[dict]) -> str:
+    return f"{name} | " + " | ".join(f"{np.nanmean([row[k] for row in rows]):.3f}" for k in SHOWN) + \
+        f" | steps within 1: {sum(row['step_difference_motion'] <= 1 for row in rows)}/{len(rows)}"
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--dataset", type=Path, required=True, help="the unpacked dataset-2 BVH folder")
+    parser.add_argument("-o", "--out", type=Path, required=True)
+    parser.add_argument("--model", type=Path, default=None)
+    args = parser.parse_args(argv)
+    runtime = open_runtime(args.model, device="cpu")
+    clips = {}
+    for leader, follower, caption in PAIRS:
+        clips[leader] = _clip(args.dataset, leader, "a person walks forward", args.out / "clips")
+        clips[follower] = _clip(args.dataset, follower, caption, args.out / "clips")
+    tables = {}
+    for name, plant in SETTINGS.items():
+        settings = TransferSettings(direction="path", plant=plant, cache_dir=args.out / "cache")
+        paths = [args.out / name.replace(" ", "-") / f"{leader}__{follower}.npy" for leader, follower, _ in PAIRS]
+        jobs = [TransferJob(MemberSpec(str(clips[leader])), (MemberSpec(str(clips[follower])),), (path,))
+                for (leader, follower, _), path in zip(PAIRS, paths)]
+        run_transfer_jobs(runtime, [job for job in jobs if not job.outputs[0].is_file()], settings)
+        if not plant:  # the same outputs with their feet locked afterwards
+            locked = [args.out / "locked-after" / path.name for path in paths]
+            for path, target, (leader, _, _) in zip(paths, locked, PAIRS):
+                target.parent.mkdir(parents=True, exist_ok=True)
+                np.save(target, plant_feet(np.load(path), np.load(clips[leader])[:, CONTACTS]))
+            runs = [(name, paths), ("locked after", locked)]
+        else:
+            runs = [(name, paths)]
+        for label, outputs in runs:
+            rows = []
+            for (leader, follower, _), path in zip(PAIRS, outputs):
+                figures = pair_figures(path, np.load(clips[leader]), np.load(clips[follower]),
+                                       runtime.model.training_frames)
+                rows.append(figures | {"shin_variation": shin_variation(np.load(path))})
+                print(f"  {label}: {leader} <- {follower} ({len(np.load(clips[leader]))} frames): "
+                      + " ".join(f"{rows[-1][k]:.3g}" for k in SHOWN), flush=True)
+            tables[label] = _table_row(label, rows)
+    print("setting | " + " | ".join(SHOWN))
+    print("\n".join(tables.values()))
+
+
+if __name__ == "__main__":
+    main()
