@@ -69,7 +69,7 @@ def main(argv: list[str] | None = None) -> None:
         follower = MemberSpec(str(folder / f"m{args.leaders}.h5"))
         jobs = [TransferJob(MemberSpec(str(folder / f"m{i}.h5")), (follower,), (folder / f"out{i}.npy",))
                 for i in range(args.leaders)]
-        settings = TransferSettings(direction="none", batch_rows=64)
+        settings = TransferSettings(direction="none", plant=False, batch_rows=64)
         figures = {}
         for name, batches in (("separate", [[job] for job in jobs]), ("manifest", [jobs])):
             rows.clear()

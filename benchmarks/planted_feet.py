@@ -2,13 +2,25 @@
 
 Bandai dataset-2 walks (`../shared/data/bandai-namco/dataset-2.tar.xz`, unpacked; never dataset-1 or the foreign
 set, which judge the choice afterwards) are paired: long leaders (6 s and more, so windows are in play) and short
-ones, each onto followers of another style. Every pair is transferred with `--direction path`, without and with
+ones, each onto followers of another style; with `--cmu` (cmu-extra unpacked), two takes of over 20 s as leaders
+as well. Every pair is transferred with `--direction path`, without and with
 `--plant`; the figures are `momo eval foreign`'s (`pipeline/foreign.py:pair_figures`), among them the step count and
 leader contact similarity of the feet's motion (`eval/usability.py:motion_contacts`), and how steady the leg bones
 are (a foot moved without its leg would stretch the shin). `locked after` is the `--no-plant` output with its feet
 locked afterwards, as `momo export` locks a BVH, for comparison.
 
-    python benchmarks/planted_feet.py --dataset build/default-model-v2/bandai/data -o /tmp/planted
+Measured (default model, 2 cores, 2026-12-17; 6 dataset-2 pairs and the two cmu-extra takes of 22.9 and 27.1 s):
+
+    setting      | leader contact (feet) | step diff (feet) | foot speed free / locked | knee cm | skating | jitter
+    no plant     | 0.913 | 9.00 (3/8 within 1) | 0.437 / 0.034 | 3.16 | 0.532 | 130.9
+    locked after | 0.929 | 1.12 (6/8)          | 0.130 / 0.022 | 0.53 | 0.319 | 173.4
+    plant        | 0.918 | 0.75 (7/8)          | 0.118 / 0.019 | 0.46 | 0.305 | 177.4
+
+Planting at every step but the last 3 (or 10) timesteps gave 9.0 (7.0) steps apart, 2/8 within 1, and feet at
+0.40 m/s: the network's last steps slide the feet again, so the last step is planted too.
+
+    python benchmarks/planted_feet.py --dataset build/default-model-v2/bandai/data --cmu build/default-model-v2/cmu \
+        -o /tmp/planted
 """
 
 from __future__ import annotations
@@ -36,13 +48,17 @@ PAIRS = (  # (leader, follower, follower's caption), dataset-2 file stems
     ("walk_active_005", "walk_exhausted_006", "an exhausted person walks forward"),
     ("walk_feminine_010", "walk_active_011", "a person walks forward actively"),
 )
+LONG_PAIRS = (  # (cmu-extra leader, its caption, dataset-2 follower): takes of over 20 s
+    ("cmu_iclone_01_01", "a person jumps forward and turns around on a playground", "walk_elderly_009"),
+    ("acrnn_martial_06", "a person does martial arts", "walk_feminine_003"),
+)
 SETTINGS = {"no plant": False, "plant": True}
 SHOWN = ("leader_contact_motion", "step_difference_motion", "path_ratio", "foot_speed", "foot_speed_lock_leader",
          "knee_moved_cm_lock_leader", "skating", "jitter_m_s3", "follower_rotation_nn", "shin_variation")
 
 
-def _clip(dataset: Path, stem: str, caption: str, folder: Path) -> Path:
-    motion = read_motion(str(dataset / f"dataset-2_{stem}.bvh"), LoadOptions())
+def _clip(path: Path, caption: str, folder: Path) -> Path:
+    motion = read_motion(str(path), LoadOptions())
     return clip_file(folder, MotionFile(motion.path, motion.features, caption, motion.content_hash))
 
 
@@ -64,23 +80,29 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--dataset", type=Path, required=True, help="the unpacked dataset-2 BVH folder")
     parser.add_argument("-o", "--out", type=Path, required=True)
+    parser.add_argument("--cmu", type=Path, default=None, help="the unpacked cmu-extra BVH folder")
     parser.add_argument("--model", type=Path, default=None)
     args = parser.parse_args(argv)
     runtime = open_runtime(args.model, device="cpu")
-    clips = {}
+    clips, captions = {}, {follower: caption for _, follower, caption in PAIRS}
     for leader, follower, caption in PAIRS:
-        clips[leader] = _clip(args.dataset, leader, "a person walks forward", args.out / "clips")
-        clips[follower] = _clip(args.dataset, follower, caption, args.out / "clips")
+        clips[leader] = _clip(args.dataset / f"dataset-2_{leader}.bvh", "a person walks forward", args.out / "clips")
+        clips[follower] = _clip(args.dataset / f"dataset-2_{follower}.bvh", caption, args.out / "clips")
+    pairs = [(leader, follower) for leader, follower, _ in PAIRS]
+    for leader, caption, follower in LONG_PAIRS if args.cmu else ():
+        clips[leader] = _clip(args.cmu / f"{leader}.bvh", caption, args.out / "clips")
+        clips[follower] = _clip(args.dataset / f"dataset-2_{follower}.bvh", captions[follower], args.out / "clips")
+        pairs.append((leader, follower))
     tables = {}
     for name, plant in SETTINGS.items():
         settings = TransferSettings(direction="path", plant=plant, cache_dir=args.out / "cache")
-        paths = [args.out / name.replace(" ", "-") / f"{leader}__{follower}.npy" for leader, follower, _ in PAIRS]
+        paths = [args.out / name.replace(" ", "-") / f"{leader}__{follower}.npy" for leader, follower in pairs]
         jobs = [TransferJob(MemberSpec(str(clips[leader])), (MemberSpec(str(clips[follower])),), (path,))
-                for (leader, follower, _), path in zip(PAIRS, paths)]
+                for (leader, follower), path in zip(pairs, paths)]
         run_transfer_jobs(runtime, [job for job in jobs if not job.outputs[0].is_file()], settings)
         if not plant:  # the same outputs with their feet locked afterwards
             locked = [args.out / "locked-after" / path.name for path in paths]
-            for path, target, (leader, _, _) in zip(paths, locked, PAIRS):
+            for path, target, (leader, _) in zip(paths, locked, pairs):
                 target.parent.mkdir(parents=True, exist_ok=True)
                 np.save(target, plant_feet(np.load(path), np.load(clips[leader])[:, CONTACTS]))
             runs = [(name, paths), ("locked after", locked)]
@@ -88,7 +110,7 @@ def main(argv: list[str] | None = None) -> None:
             runs = [(name, paths)]
         for label, outputs in runs:
             rows = []
-            for (leader, follower, _), path in zip(PAIRS, outputs):
+            for (leader, follower), path in zip(pairs, outputs):
                 figures = pair_figures(path, np.load(clips[leader]), np.load(clips[follower]),
                                        runtime.model.training_frames)
                 rows.append(figures | {"shin_variation": shin_variation(np.load(path))})

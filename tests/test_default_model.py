@@ -110,17 +110,22 @@ def test_momo_eval_bandai_writes_a_report_and_resumes(shared: Path, tmp_path: Pa
 
 def test_momo_eval_foreign_on_a_long_leader_and_resumes(shared: Path, tmp_path: Path, cache: Path) -> None:
     """The suite's first pair (an 8.9 s figure-eight walk, past the model's 6 s crops, onto an old man's walk), each
-    direction: path follows the leader's trajectory exactly, none does not; a second run makes nothing again."""
+    direction: path follows the leader's trajectory exactly, none does not; with the feet planted while denoising the
+    feet step as the leader's do (12 steps apart without, 3 with); a second run makes nothing again."""
     args = ["eval", "foreign", "--foreign", str(shared / "data" / "foreign"), "--examples", str(EXAMPLES), "-o",
             "foreign", "--limit", "1", "--no-rotations", "--device", "cpu"]
     first = CliRunner().invoke(app, args)
     assert first.exit_code == 0, first.output
     report = json.loads((tmp_path / "foreign" / "report.json").read_text())
     summary = report["summary"]
-    assert list(summary) == ["none", "copy", "path"] and report["summary_long_leaders"]["path"]["pairs"] == 1
+    assert list(summary) == ["none", "copy", "path", "path+plant"]
+    assert report["summary_long_leaders"]["path"]["pairs"] == 1
     assert summary["path"]["path_ratio"] == pytest.approx(1.0) and summary["path"]["trajectory_m"] < 1e-3
     assert summary["none"]["trajectory_m"] > 0.3
     assert 0 < summary["path"]["seam_jitter"] < 10 and summary["path"]["foot_speed_lock_leader"] < 0.1
+    planted, path = summary["path+plant"], summary["path"]  # feet planted while denoising (the default) ...
+    assert planted["step_difference_motion"] < 0.5 * path["step_difference_motion"]  # ... step as the leader steps
+    assert planted["leader_contact"] > path["leader_contact"] and planted["knee_moved_cm_lock_leader"] < 2.0
     assert "| path | 1 |" in (tmp_path / "foreign" / "report.md").read_text()
     pictures = report["pictures"]
     assert (tmp_path / "foreign" / "pairs.png").is_file() and len(pictures["best"]) == 1 and not pictures["worst"]
@@ -128,4 +133,4 @@ def test_momo_eval_foreign_on_a_long_leader_and_resumes(shared: Path, tmp_path: 
     assert Image.open(tmp_path / "foreign" / pictures["best"][0]["gif"]).n_frames == leader_rows + 1, \
         "the 8.9 s leader, whole"
     again = CliRunner().invoke(app, args)
-    assert again.exit_code == 0 and again.stderr.count("(1 done before)") == 3, again.output
+    assert again.exit_code == 0 and again.stderr.count("(1 done before)") == 4, again.output

@@ -15,7 +15,7 @@ import torch
 from typer.testing import CliRunner
 
 from momo_tools.cli.main import app
-from momo_tools.eval.usability import contact_foot_speed
+from momo_tools.eval.usability import contact_foot_speed, feature_contact_foot_speed
 from momo_tools.io.bvh import read_bvh, world_positions
 from momo_tools.io.noise_cache import read_noise_cache
 from momo_tools.motion.features import CONTACTS, Joint
@@ -70,7 +70,9 @@ def test_invert_then_transfer_then_reuse_the_cache(tiny: Path, work: Path) -> No
                      "guidance", "source_hash", "toolkit_version", "created"):
             assert name in h5.attrs, name
 
-    result = momo(tiny, "transfer", "--leader", "walk.npy", "--follower", "chicken.npy", "-o", "out.npy")
+    # Without --plant, so that the two leaders' outputs differ by their root channels alone (planted feet follow the
+    # leader file's contacts, or without a file the output's own).
+    result = momo(tiny, "transfer", "--leader", "walk.npy", "--follower", "chicken.npy", "-o", "out.npy", "--no-plant")
     assert result.exit_code == 0, result.output
     assert "inverting" not in result.stderr and result.stderr.count("inversion from cache") == 2
     out = np.load(work / "out.npy")
@@ -94,7 +96,7 @@ def test_invert_then_transfer_then_reuse_the_cache(tiny: Path, work: Path) -> No
     expected = recover_with_next_frame(out)
     assert np.abs(bones(positions) - bones(expected)).max() < 1e-3
     from_caches = momo(tiny, "transfer", "--leader", "inv/walk.h5", "--follower", "inv/chicken.h5", "-o", "same.npy",
-                       "--bvh", "--gif")
+                       "--bvh", "--gif", "--no-plant")
     assert from_caches.exit_code == 0, from_caches.output
     same = np.load(work / "same.npy")  # a cache holds no motion: path takes the denoised leader's root
     assert np.allclose(same[:, 3:], out[:, 3:], atol=1e-5) and not np.allclose(same[:, :3], out[:, :3], atol=1e-5)
@@ -107,7 +109,8 @@ def test_transfer_bvh_feet_stay_planted_and_export_of_the_output_locks_them_alik
     output locks the same way, and --no-foot-lock writes the output as it is."""
     from momo_tools.eval.usability import contact_foot_speed
 
-    result = momo(tiny, "transfer", "--leader", "walk.npy", "--follower", "chicken.npy", "-o", "out.npy", "--bvh")
+    result = momo(tiny, "transfer", "--leader", "walk.npy", "--follower", "chicken.npy", "-o", "out.npy", "--bvh",
+                  "--no-plant")  # the features as sampled: the lock of the BVH alone holds the feet
     assert result.exit_code == 0, result.output
     leader_contacts = np.load(work / "walk.npy")[:, 259:263]
     record = json.loads((work / "out.json").read_text())["foot_lock"]
@@ -139,7 +142,7 @@ def test_transfer_matches_the_library_on_the_reference_case(reference_tiny: Path
         with h5py.File(work / f"{name}.h5", "r+") as h5:
             h5["noise"][...] = noise[row].numpy()
     result = momo(tiny, "transfer", "--leader", "leader.h5", "--follower", "follower.h5", "-o", "out.npy",
-                  "--direction", "none")
+                  "--direction", "none", "--no-plant")  # the published method
     assert result.exit_code == 0, result.output
     from momo_tools.model.motion_model import humanml3d_normaliser
 
@@ -234,7 +237,7 @@ def test_mixed_members_get_the_same_outputs_from_the_library_and_the_command(tin
     from momo_tools.transfer.momo import Member, transfer
 
     run = momo(tiny, "transfer", "--leader", f"prompt:{JUMP}", "--follower", "walk.npy", "--follower",
-               f"prompt:{CHICKEN}", "-o", "outs", "--direction", "none", "--seed", "3", "--length", "2")
+               f"prompt:{CHICKEN}", "-o", "outs", "--direction", "none", "--seed", "3", "--length", "2", "--no-plant")
     assert run.exit_code == 0, run.output
     written = sorted((work / "outs").glob("*.npy"))
     assert [json.loads(p.with_suffix(".json").read_text())["guidance"] for p in written] == [1.0, 1.0]
@@ -336,8 +339,8 @@ def test_long_work_reports_progress_and_quiet_silences_it(tiny: Path, work: Path
 
 def test_plant_holds_the_feet_in_the_features_on_the_leaders_path_with_the_legs_whole(tiny: Path, work: Path) -> None:
     common = ["transfer", "--leader", "walk.npy", "--follower", "chicken.npy"]
-    assert momo(tiny, *common, "-o", "plain.npy").exit_code == 0
-    result = momo(tiny, *common, "-o", "planted.npy", "--plant")
+    assert momo(tiny, *common, "-o", "plain.npy", "--no-plant").exit_code == 0
+    result = momo(tiny, *common, "-o", "planted.npy")  # planted by default
     assert result.exit_code == 0, result.output
     walk, plain, planted = (np.load(work / name) for name in ("walk.npy", "plain.npy", "planted.npy"))
 
@@ -355,3 +358,12 @@ def test_plant_holds_the_feet_in_the_features_on_the_leaders_path_with_the_legs_
     assert shin_variation(planted) < 1.5 * shin_variation(plain)  # the legs bent to reach, not stretched
     assert json.loads((work / "planted.json").read_text())["planted"] is True
     assert json.loads((work / "plain.json").read_text())["planted"] is False
+    # A generated leader has no file: its denoising lends the path (the same in both runs: members do not see the
+    # outputs), the output's own contacts plant the feet (this checkpoint's legs often cannot reach them).
+    prompt = ["transfer", "--leader", f"prompt:{JUMP}", "--follower", "chicken.npy", "--length", "2"]
+    assert momo(tiny, *prompt, "-o", "free.npy", "--no-plant").exit_code == 0
+    assert momo(tiny, *prompt, "-o", "held.npy").exit_code == 0
+    free, held = np.load(work / "free.npy"), np.load(work / "held.npy")
+    own = [feature_contact_foot_speed(features) for features in (free, held)]
+    assert np.isfinite(held).all() and own[1] < own[0], own
+    assert np.allclose(held[:, :3], free[:, :3], atol=1e-5) and not np.allclose(held[:, 4:67], free[:, 4:67], atol=1e-3)

@@ -110,3 +110,12 @@ def test_contacts_from_the_feet_motion_reproduce_a_clips_labels() -> None:
     frozen = features.copy()
     frozen[:, CONTACTS] = 1  # labels saying "planted" throughout do not stop the feet's motion from counting
     assert usability.step_count(frozen) == 0 and usability.step_count(frozen, usability.motion_contacts(frozen)) >= 4
+
+
+def test_a_single_frame_flicker_is_not_a_step_when_asked() -> None:
+    features = walk(1.0, rows=30)
+    left = [1] * 8 + [0] * 6 + [1] * 8 + [0] + [1] * 7   # one real swing, then a one-frame lift
+    right = [1] * 10 + [0] * 3 + [1] + [0] * 3 + [1] * 13  # one swing with a one-frame landing inside it
+    features[:, CONTACTS] = np.array([left, left, right, right]).T
+    assert usability.step_count(features) == 4
+    assert usability.step_count(features, shortest=2) == 2

@@ -78,7 +78,7 @@ def transfer(
     plant: Annotated[bool, typer.Option("--plant/--no-plant", help="Plant the output's feet (by --lock-by's "
                                                                   "contacts, on --direction's path) while "
                                                                   "denoising, so the body is generated around feet "
-                                                                  "that stick.")] = False,
+                                                                  "that stick.")] = True,
     seed: Annotated[int, typer.Option(metavar="N", help="Seed of generated members.")] = 0,
     length: Annotated[float, typer.Option(metavar="SECONDS", help="Seconds of generated members.")] = 6.0,
     batch: Annotated[int, typer.Option(metavar="N", help="Most motions per network pass (members + outputs, at "

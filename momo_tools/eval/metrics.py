@@ -62,7 +62,11 @@ def floor_penetration(features: np.ndarray) -> float:
 
 def jitter(features: np.ndarray) -> float:
     """Mean norm of the third finite difference of joint positions, in m/s^3."""
-    joints = recover_from_ric(features)
+    return joints_jitter(recover_from_ric(features))
+
+
+def joints_jitter(joints: np.ndarray) -> float:
+    """`jitter` of joint positions [F, J, 3] at 20 fps (e.g. a BVH as written)."""
     if len(joints) < 4:
         return 0.0
     return float(np.linalg.norm(np.diff(joints, n=3, axis=0), axis=-1).mean() * FPS**3)

@@ -46,6 +46,9 @@ def speed_ratio(output: np.ndarray, leader: np.ndarray) -> float:
     return mean_speed(output) / walked if walked > 0.01 else float("nan")
 
 
+MOTION_STEP_FRAMES = 2  # the feet's motion: a lift or landing of a single frame (0.05 s) is a flicker, not a step
+
+
 def motion_contacts(features: np.ndarray) -> np.ndarray:
     """[T, 4] contact labels re-derived from the features' own joints by the rule that labels a clip (HumanML3D's:
     a foot joint moving less than sqrt(0.002) m to the next frame; the last frame repeats the one before). A model's
@@ -54,13 +57,25 @@ def motion_contacts(features: np.ndarray) -> np.ndarray:
     return np.concatenate([labels, labels[-1:]]) if len(labels) else np.zeros((len(features), 4))
 
 
-def step_count(features: np.ndarray, contacts: np.ndarray | None = None) -> int:
+def _without_flickers(flags: np.ndarray, shortest: int) -> np.ndarray:
+    """`flags` with every run shorter than `shortest` frames between two runs of the other value flipped to it."""
+    flags = flags.copy()
+    edges = np.flatnonzero(np.diff(flags.astype(int))) + 1
+    starts, stops = np.r_[0, edges], np.r_[edges, len(flags)]
+    for start, stop in zip(starts[1:-1], stops[1:-1]):
+        if stop - start < shortest:
+            flags[start:stop] = not flags[start]
+    return flags
+
+
+def step_count(features: np.ndarray, contacts: np.ndarray | None = None, shortest: int = 1) -> int:
     """Swing phases of both feet: a foot's contact label (its ankle or toe channel > 0.5; of `contacts` [T, 4] when
-    given, else the features' channels) going 1 -> 0 -> 1."""
+    given, else the features' channels) going 1 -> 0 -> 1. With `shortest` > 1, a lift or landing of fewer frames
+    inside a stance or swing is taken for a flicker of the label, not a step."""
     contacts = (features[:, CONTACTS] if contacts is None else contacts) > 0.5
     steps = 0
     for foot in (contacts[:, :2].any(axis=1), contacts[:, 2:].any(axis=1)):
-        edges = np.diff(foot.astype(int))
+        edges = np.diff(_without_flickers(foot, shortest).astype(int))
         lifts, lands = np.nonzero(edges == -1)[0], np.nonzero(edges == 1)[0]
         steps += int(sum(bool((lands > lift).any()) for lift in lifts))
     return steps

@@ -158,7 +158,8 @@ def _transfer(runtime: Runtime, motions: dict[str, MotionFile], pairs: list[list
         log.info("transfer%s: %d pairs (%d done before)", " (latent nearest neighbour)" if hard else "", len(jobs),
                  len(jobs) - len(todo))
         if todo:
-            settings = TransferSettings(direction="copy", cache_dir=cache_dir, batch_rows=48, hard_attention=hard)
+            settings = TransferSettings(direction="copy", plant=False, cache_dir=cache_dir, batch_rows=48,
+                                        hard_attention=hard)
             failed = [r for r in run_transfer_jobs(runtime, todo, settings) if r.error]
             if failed:
                 raise failed[0].error

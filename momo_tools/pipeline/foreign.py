@@ -42,23 +42,24 @@ log = logging.getLogger(__name__)
 
 PAIRS = ASSETS / "eval" / "foreign_pairs.json"
 SETTINGS = {  # name -> how the outputs are made (fields of TransferSettings)
-    "none": {"direction": "none"},
-    "copy": {"direction": "copy"},
-    "path": {"direction": "path"},
+    "none": {"direction": "none", "plant": False},
+    "copy": {"direction": "copy", "plant": False},
+    "path": {"direction": "path", "plant": False},
     "path+plant": {"direction": "path", "plant": True},
 }
+DEFAULT = "path+plant"  # momo transfer's defaults
 LOCKS = ("none", "own", "leader")  # the foot lock off, driven by the output's contacts, or by the leader's
 LEGS = (Joint.LEFT_KNEE, Joint.RIGHT_KNEE, Joint.LEFT_ANKLE, Joint.RIGHT_ANKLE, Joint.LEFT_FOOT, Joint.RIGHT_FOOT)
 FIGURES = ("leader_contact", "leader_contact_motion", "follower_rotation_nn", "path_ratio", "speed_ratio",
            "step_difference", "step_difference_motion",
            "trajectory_m", "foot_speed", "foot_speed_lock_own", "foot_speed_lock_leader", "knee_moved_cm_lock_own",
-           "knee_moved_cm_lock_leader", "skating", "jitter_m_s3", "seam_jitter",
+           "knee_moved_cm_lock_leader", "skating", "jitter_m_s3", "jitter_bvh_m_s3", "seam_jitter",
            "seam_jitter_leader")
 LONG = frames_of(6.0)  # leaders of 6 s and more: the issue's "any length" targets are set on them
 PLOTTED = (("leader_contact", "leader foot-contact similarity"), ("path_ratio", "path length / leader's"),
-           ("step_difference", "steps: difference from the leader's"), ("trajectory_m", "distance from the leader's "
-           "trajectory m"), ("foot_speed_lock_leader", "planted-foot speed m/s (locked)"),
-           ("seam_jitter", "seam jitter / the clip's"))
+           ("step_difference_motion", "steps of the feet: difference from the leader's"),
+           ("trajectory_m", "distance from the leader's trajectory m"),
+           ("foot_speed_lock_leader", "planted-foot speed m/s (locked)"), ("jitter_bvh_m_s3", "jitter of the BVH m/s³"))
 RATIOS = ("path_ratio", "speed_ratio")  # summed up by their median: a leader that hardly moves gives a huge ratio
 
 
@@ -96,7 +97,7 @@ def evaluate_foreign(runtime: Runtime, foreign: Path, examples: Path | None, out
         "suite": "foreign",
         "toolkit_version": __version__,
         "model": runtime.model_description,
-        "clips": {name: {"caption": suite["clips"][name], "frames": len(m.features), "hash": m.content_hash}
+        "clips": {name: {"caption": m.caption, "frames": len(m.features), "hash": m.content_hash}
                   for name, m in motions.items()},
         "settings": asdict(settings),
         "summary": {setting: _summary([r for r in rows if r["setting"] == setting]) for setting in settings_run},
@@ -168,7 +169,8 @@ def pair_figures(path: Path, leader: np.ndarray, follower: np.ndarray, training_
         "path_ratio": usability.path_length_ratio(output, leader),
         "speed_ratio": usability.speed_ratio(output, leader),
         "step_difference": abs(usability.step_count(output) - usability.step_count(leader)),
-        "step_difference_motion": abs(usability.step_count(output, feet) - usability.step_count(leader, leader_feet)),
+        "step_difference_motion": abs(usability.step_count(output, feet, usability.MOTION_STEP_FRAMES)
+                                      - usability.step_count(leader, leader_feet, usability.MOTION_STEP_FRAMES)),
         "trajectory_m": metrics.leader_trajectory_distance(output, leader),
         "skating": metrics.foot_skating_ratio(output),
         "jitter_m_s3": metrics.jitter(output),
@@ -183,6 +185,8 @@ def pair_figures(path: Path, leader: np.ndarray, follower: np.ndarray, training_
         figures[f"foot_speed_lock_{lock}"] = usability.contact_foot_speed(locked.joints, locked.contacts)
         moved = np.linalg.norm(locked.joints - free.joints, axis=-1)
         figures[f"knee_moved_cm_lock_{lock}"] = float(moved[:, [Joint.LEFT_KNEE, Joint.RIGHT_KNEE]].mean() * 100)
+        if lock == "leader":  # the BVH a transfer writes by default
+            figures["jitter_bvh_m_s3"] = metrics.joints_jitter(locked.joints)
         others = [j for j in range(moved.shape[1]) if j not in LEGS]
         if moved[:, others].max() > 1e-9:
             raise AssertionError(f"{path}: the foot lock moved a joint outside the legs")
@@ -198,14 +202,14 @@ def _pictures(rows: list[dict], motions: dict[str, MotionFile], out: Path) -> di
                 [f"leader: {leader.caption}", f"follower: {follower.caption}", f"output ({row['setting']})"])
 
     return report_pictures(out, rows, "setting", PLOTTED, "Transfers between clips nobody tuned on, by setting",
-                           [row for row in rows if row["setting"] == "path"], lambda row: row["leader_contact"],
-                           "leader contact similarity (direction path)", show)
+                           [row for row in rows if row["setting"] == DEFAULT], lambda row: row["leader_contact"],
+                           f"leader contact similarity ({DEFAULT})", show)
 
 
 def _summary(rows: list[dict]) -> dict:
     """Means over the pairs (medians for the ratios; nan-aware: a leader that stands still has no path ratio, a leader
     within the training length no seam), and how many pairs meet the usability targets: path >= 0.8 of the leader's,
-    steps within 1, planted feet under 0.1 m/s."""
+    steps within 1 (by the contact labels, and by the feet's motion), planted feet under 0.1 m/s."""
     summary = {"pairs": len(rows)}
     for name in FIGURES:
         values = np.array([row[name] for row in rows], dtype=np.float64)
@@ -213,6 +217,7 @@ def _summary(rows: list[dict]) -> dict:
         summary[name] = float(average(values)) if np.isfinite(values).any() else float("nan")
     summary["pairs_path_at_least_0.8"] = sum(row["path_ratio"] >= 0.8 for row in rows)
     summary["pairs_steps_within_1"] = sum(row["step_difference"] <= 1 for row in rows)
+    summary["pairs_steps_within_1_motion"] = sum(row["step_difference_motion"] <= 1 for row in rows)
     for lock in LOCKS[1:]:
         summary[f"pairs_foot_speed_under_0.1_lock_{lock}"] = sum(row[f"foot_speed_lock_{lock}"] <= 0.1 for row in rows)
     return summary
@@ -232,10 +237,11 @@ def report_markdown(report: dict) -> str:
         if not summary:
             continue
         lines += ["", f"## {title}", "",
-                  "| setting | pairs | leader contact | follower rotation NN | path ratio (>= 0.8) | speed ratio | "
-                  "step diff (<= 1) | trajectory m | foot speed m/s: free / lock own / lock leader (<= 0.1) | "
-                  "knee moved cm: own / leader | skating | jitter m/s³ | seam jitter (leader) |",
-                  "|---|---:|---:|---:|---:|---:|---:|---:|---|---|---:|---:|---:|"]
+                  "| setting | pairs | leader contact: labels / feet | follower rotation NN | path ratio (>= 0.8) | "
+                  "speed ratio | step diff (<= 1): labels / feet | trajectory m | "
+                  "foot speed m/s: free / lock own / lock leader (<= 0.1) | knee moved cm: own / leader | skating | "
+                  "jitter m/s³: features / BVH | seam jitter (leader) |",
+                  "|---|---:|---|---:|---:|---:|---|---:|---|---|---:|---|---:|"]
         lines += [_row(setting, row) for setting, row in summary.items()]
     if "pictures" in report:
         lines += pictures_markdown(report["pictures"])
@@ -244,11 +250,14 @@ def report_markdown(report: dict) -> str:
 
 def _row(setting: str, row: dict) -> str:
     n = row["pairs"]
-    return (f"| {setting} | {n} | {row['leader_contact']:.3f} | {row['follower_rotation_nn']:.3f} | "
+    return (f"| {setting} | {n} | {row['leader_contact']:.3f} / {row['leader_contact_motion']:.3f} | "
+            f"{row['follower_rotation_nn']:.3f} | "
             f"{row['path_ratio']:.2f} ({row['pairs_path_at_least_0.8']}/{n}) | {row['speed_ratio']:.2f} | "
-            f"{row['step_difference']:.1f} ({row['pairs_steps_within_1']}/{n}) | {row['trajectory_m']:.2f} | "
+            f"{row['step_difference']:.1f} ({row['pairs_steps_within_1']}/{n}) / {row['step_difference_motion']:.1f} "
+            f"({row['pairs_steps_within_1_motion']}/{n}) | {row['trajectory_m']:.2f} | "
             f"{row['foot_speed']:.2f} / {row['foot_speed_lock_own']:.2f} "
             f"({row['pairs_foot_speed_under_0.1_lock_own']}/{n}) / {row['foot_speed_lock_leader']:.2f} "
             f"({row['pairs_foot_speed_under_0.1_lock_leader']}/{n}) | {row['knee_moved_cm_lock_own']:.1f} / "
-            f"{row['knee_moved_cm_lock_leader']:.1f} | {row['skating']:.3f} | {row['jitter_m_s3']:.1f} | "
+            f"{row['knee_moved_cm_lock_leader']:.1f} | {row['skating']:.3f} | {row['jitter_m_s3']:.1f} / "
+            f"{row['jitter_bvh_m_s3']:.1f} | "
             f"{row['seam_jitter']:.2f} ({row['seam_jitter_leader']:.2f}) |")

@@ -83,7 +83,7 @@ class TransferSettings:
     html: bool = False  # also write <out>.html: leader | follower | output in 3-D (momo view)
     reading: LoadOptions = LoadOptions()  # how motion files are read (momo convert's options)
     hard_attention: bool = False  # the latent nearest-neighbour baseline (MixedAttention.hard), for evaluation
-    plant: bool = False  # feet planted in the output's x0 while denoising (motion/planting.py), by `lock_by`'s contacts
+    plant: bool = True  # feet planted in the output's x0 while denoising (motion/planting.py), by `lock_by`'s contacts
 
 
 @dataclass

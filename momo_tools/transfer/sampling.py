@@ -43,7 +43,8 @@ class OutputSpec:
 class Imposition:
     """Channels (`channels`, a [F] bool mask) of each output's x0 set at every step: output j's to `values[j]`
     ([T, F], normalised) where given, else to its leader's x0 of the same step (the leader is then denoised
-    throughout). Then `plant(j, x0 of output j)`, where given, rewrites output j's x0 (its feet planted)."""
+    throughout). Then `plant(j, x0 of output j)`, where given, rewrites output j's x0 (its feet planted) at every
+    step, the last included: left to themselves, the network's last few steps slide the feet again."""
 
     channels: Tensor
     values: dict[int, Tensor]
