@@ -12,15 +12,14 @@ locked afterwards, as `momo export` locks a BVH, for comparison.
 Measured (default model, 2 cores, 2026-12-17; 6 dataset-2 pairs and the two cmu-extra takes of 22.9 and 27.1 s):
 
     setting      | leader contact (feet) | step diff (feet) | foot speed free / locked | knee cm | skating | jitter
-    no plant     | 0.913 | 9.00 (3/8 within 1) | 0.437 / 0.034 | 3.16 | 0.532 | 130.9
-    locked after | 0.929 | 1.12 (6/8)          | 0.130 / 0.022 | 0.53 | 0.319 | 173.4
-    plant        | 0.918 | 0.75 (7/8)          | 0.118 / 0.019 | 0.46 | 0.305 | 177.4
+    no plant     | 0.913 | 2.75 (6/8 within 1) | 0.437 / 0.034 | 3.16 | 0.532 | 130.9
+    locked after | 0.929 | 0.38 (8/8)          | 0.130 / 0.022 | 0.53 | 0.319 | 173.4
+    plant        | 0.918 | 0.62 (7/8)          | 0.118 / 0.019 | 0.46 | 0.305 | 177.4
 
-Planting at every step but the last 3 (or 10) timesteps gave 9.0 (7.0) steps apart, 2/8 within 1, and feet at
-0.40 m/s: the network's last steps slide the feet again, so the last step is planted too.
-
-    python benchmarks/planted_feet.py --dataset build/default-model-v2/bandai/data --cmu build/default-model-v2/cmu \
-        -o /tmp/planted
+Planting at every step but the last 3 (or 10) timesteps left the feet at 0.40 m/s, as without planting (and the
+steps as far apart, counted then without the flicker rule: 9.0 and 7.0 against plant's 0.75): the network's last
+steps slide the feet again, so the last step is planted too. On the held-out pairs of `momo eval foreign` planting
+while denoising beats the lock afterwards (README, "Evaluation").
 """
 
 from __future__ import annotations

@@ -121,8 +121,9 @@ def foreign(
     cache: CacheOption = None, no_cache: NoCacheOption = False,
     sampling_steps: SamplingStepsOption = None, quiet: QuietOption = False,
 ) -> None:
-    """Transfers between clips of rigs nobody tuned on: for each --direction, with and without --rotations, path
-    and pace against the leader, steps, planted-foot speed with and without the foot lock, seams."""
+    """Transfers between clips of rigs nobody tuned on: for each --direction (and path with the feet planted while
+    denoising, the default), with and without --rotations, path and pace against the leader, steps, planted-foot
+    speed with and without the foot lock, jitter, seams."""
     from momo_tools.pipeline.foreign import ForeignSettings, evaluate_foreign
 
     if limit is not None:
