@@ -92,6 +92,7 @@ def main(argv: list[str] | None = None) -> None:
         clips[leader] = _clip(args.cmu / f"{leader}.bvh", caption, args.out / "clips")
         clips[follower] = _clip(args.dataset / f"dataset-2_{follower}.bvh", captions[follower], args.out / "clips")
         pairs.append((leader, follower))
+    features = {name: np.load(path) for name, path in clips.items()}
     tables = {}
     for name, plant in SETTINGS.items():
         settings = TransferSettings(direction="path", plant=plant, cache_dir=args.out / "cache")
@@ -103,17 +104,17 @@ def main(argv: list[str] | None = None) -> None:
             locked = [args.out / "locked-after" / path.name for path in paths]
             for path, target, (leader, _) in zip(paths, locked, pairs):
                 target.parent.mkdir(parents=True, exist_ok=True)
-                np.save(target, plant_feet(np.load(path), np.load(clips[leader])[:, CONTACTS]))
+                np.save(target, plant_feet(np.load(path), features[leader][:, CONTACTS]))
             runs = [(name, paths), ("locked after", locked)]
         else:
             runs = [(name, paths)]
         for label, outputs in runs:
             rows = []
             for (leader, follower), path in zip(pairs, outputs):
-                figures = pair_figures(path, np.load(clips[leader]), np.load(clips[follower]),
-                                       runtime.model.training_frames)
+                leading = features[leader]
+                figures = pair_figures(path, leading, features[follower], runtime.model.training_frames)
                 rows.append(figures | {"shin_variation": shin_variation(np.load(path))})
-                print(f"  {label}: {leader} <- {follower} ({len(np.load(clips[leader]))} frames): "
+                print(f"  {label}: {leader} <- {follower} ({len(leading)} frames): "
                       + " ".join(f"{rows[-1][k]:.3g}" for k in SHOWN), flush=True)
             tables[label] = _table_row(label, rows)
     print("setting | " + " | ".join(SHOWN))

@@ -3,11 +3,16 @@ command: test_model_commands.py."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import torch
 
 from momo_tools.diffusion.predictors import imposing
-from momo_tools.motion.features import CONTACTS, ROOT_HEIGHT, ROOT_VELOCITY
+from momo_tools.eval.usability import contact_foot_speed
+from momo_tools.motion.features import CONTACTS, POSITIONS, ROOT_HEIGHT, ROOT_VELOCITY, VELOCITIES, Joint
+from momo_tools.motion.humanml3d import recover_from_ric
+from momo_tools.motion.planting import LEG_JOINTS, plant_feet
 from momo_tools.transfer.direction import direction_channels
 from momo_tools.transfer.sampling import Imposition, OutputSpec
 
@@ -30,13 +35,6 @@ def test_planting_holds_a_real_walks_feet_and_moves_nothing_but_the_legs() -> No
     """HumanML3D 012314 (a walk whose feet slip a little while labelled planted): planted by its own labels, its
     ankles and toes hold still, the bones below the hips keep their lengths, and no channel outside the legs'
     positions and velocities changes."""
-    from pathlib import Path
-
-    from momo_tools.eval.usability import contact_foot_speed
-    from momo_tools.motion.features import POSITIONS, VELOCITIES, Joint
-    from momo_tools.motion.humanml3d import recover_from_ric
-    from momo_tools.motion.planting import LEG_JOINTS, plant_feet
-
     features = np.load(Path(__file__).parent / "data" / "humanml3d" / "new_joint_vecs" / "012314.npy")
     contacts = features[:, CONTACTS]
     planted = plant_feet(features, contacts)
