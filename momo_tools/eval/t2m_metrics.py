@@ -58,6 +58,9 @@ def matching_against_ground_truth(generated_text: np.ndarray, generated_motion: 
     """The transfer benchmark's variant: each generated text ranks its own generated motion among the batch's
     ground-truth motions (its own column replaced); ground-truth texts play no part."""
     batches = min(len(generated_text), len(truth_motion)) // batch
+    if batches == 0:
+        raise ValueError(f"{min(len(generated_text), len(truth_motion))} pairs: R-precision needs at least one batch "
+                         f"of {batch}")
     trace, hits = np.float32(0), np.zeros(TOP_K, dtype=np.int64)
     for index in range(batches):
         rows = slice(index * batch, (index + 1) * batch)

@@ -12,9 +12,14 @@ with each output query taking its best-matching follower value alone):
 - with the T2M evaluator: FID against the benchmark's motions, matching score and R-precision top 1-3 of the follower
   caption against the transfer among 31 test motions (batches of 32), and diversity.
 
-The corrected evaluation scores every pair with each caption's own length. `published_quirks` reproduces what the
-published code does instead: only the first 512 pairs (its default sample limit), every caption length 22, and the
-similarities over all 196 frames, padding included.
+The transfers run through the transfer pipeline (`run_transfer_jobs`, as `momo transfer --manifest` runs them):
+batched, inversions cached, each output written with its provenance and not redone while that matches.
+
+The corrected evaluation takes each id as the motion of that name, scores every pair with each caption's own length
+and compares FID with the distinct benchmark motions. `published_quirks` reproduces what the published code does
+instead: ids resolved to the first item of its length-sorted listing whose name contains them (a sub-clip or the
+mirrored copy may come first), only the first 512 pairs (its default sample limit), every caption length 22, the
+similarities over all 196 frames, padding included, and FID against every listed item containing a benchmark id.
 """
 
 from __future__ import annotations
@@ -30,7 +35,7 @@ import numpy as np
 import torch
 
 from momo_tools import __version__
-from momo_tools.errors import InputError
+from momo_tools.errors import InputError, SettingError
 from momo_tools.eval import metrics, t2m_metrics
 from momo_tools.eval.t2m_evaluator import (
     MAX_MOTION_FRAMES,
@@ -42,15 +47,28 @@ from momo_tools.eval.t2m_evaluator import (
 )
 from momo_tools.io.arrays import load_npy
 from momo_tools.io.atomic import save_text
-from momo_tools.io.humanml3d_folder import Caption, Item, read_item, read_split
+from momo_tools.io.humanml3d_folder import (
+    Caption,
+    Item,
+    containing,
+    read_item,
+    read_published_items,
+    read_split,
+)
 from momo_tools.io.motion_files import MotionFile
 from momo_tools.io.noise_cache import content_hash
 from momo_tools.io.word_vectors import load_word_vectors
 from momo_tools.model.motion_model import ASSETS
 from momo_tools.motion.features import POSITIONS, ROTATIONS
-from momo_tools.pipeline.inversion import InversionRequest, cached_inversions
+from momo_tools.pipeline.evaluation import clip_file
 from momo_tools.pipeline.runtime import Runtime
-from momo_tools.transfer.momo import Member, TransferBatch, sample
+from momo_tools.pipeline.transfer import (
+    PROMPT_PREFIX,
+    MemberSpec,
+    TransferJob,
+    TransferSettings,
+    run_transfer_jobs,
+)
 from momo_tools.transfer.window import TransferWindow
 
 log = logging.getLogger(__name__)
@@ -68,7 +86,7 @@ class MtbSettings:
     limit: int | None = None            # at most this many pairs
     batch: int = t2m_metrics.R_PRECISION_BATCH  # R-precision batch
     published_quirks: bool = False
-    pairs_per_pass: int = 8             # pairs denoised together
+    pairs_per_pass: int = 8             # pairs denoised together (3 rows each at most)
 
     def __post_init__(self) -> None:
         if self.mode not in ("inversion", "gen"):
@@ -95,44 +113,54 @@ class Crop:
 def evaluate_mtb(runtime: Runtime, humanml3d: Path, out: Path, cache_dir: Path | None, settings: MtbSettings,
                  window: TransferWindow | None = None, evaluator: Path | None = None, glove: Path | None = None,
                  pairs_file: Path = MTB_PAIRS) -> dict:
-    """The benchmark's figures, written to `out/report.json` and `out/report.md`; returns the report."""
+    """The benchmark's figures, written to `out/report.json` and `out/report.md`; returns the report. The transfer
+    outputs go to `out/outputs/` (and `out/latent/` for the latent baseline), each with its sidecar; a second run
+    keeps those whose provenance still matches."""
     if (evaluator is None) != (glove is None):
         raise ValueError("the T2M metrics need both the evaluator and the word vectors")
     pairs = _read_pairs(pairs_file)
-    test = read_split(humanml3d, "test")
-    items = {name: item for name in sorted(set(test) | {n for pair in pairs for n in pair})
-             if (humanml3d / "new_joint_vecs" / f"{name}.npy").is_file() and (item := read_item(humanml3d, name))}
-    usable = [pair for pair in pairs if pair[0] in items and pair[1] in items]
+    listing = _listing(humanml3d, pairs, settings.published_quirks)
+    usable = [pair for pair in pairs if all(listing.resolve.get(name) for name in pair)]
     if not usable:
         raise InputError(humanml3d, "holds none of the benchmark's pairs (new_joint_vecs/<id>.npy, texts/<id>.txt)")
     limit = PUBLISHED_SAMPLE_LIMIT if settings.published_quirks else None
     usable = usable[: min(x for x in (limit, settings.limit, len(usable)) if x is not None)]
     numpy_rng, python_rng = np.random.RandomState(settings.seed), random.Random(settings.seed)
-    crops = [tuple(_crop(items[name], numpy_rng, python_rng) for name in pair) for pair in usable]
+    crops = [tuple(_crop(listing.resolve[name], numpy_rng, python_rng) for name in pair) for pair in usable]
+    if evaluator is not None and len(usable) < settings.batch:
+        raise SettingError("batch", settings.batch, f"R-precision needs at least one batch; {len(usable)} pairs are "
+                                                    "scored (a smaller --batch, or more pairs)")
     log.info("%d of %d pairs (%s mode)", len(usable), len(pairs), settings.mode)
     window = window or TransferWindow.of_model(runtime.model)
-    noise, references = _members(runtime, crops, settings, cache_dir)
-    outputs = {"momo": _transfers(runtime, crops, noise, references, settings, window)}
-    outputs["nearest neighbour"] = [metrics.nearest_neighbour_baseline(lead, follow) for lead, follow in references]
-    outputs["softmax"] = [metrics.softmax_baseline(lead, follow) for lead, follow in references]
-    outputs["latent nearest neighbour"] = _transfers(runtime, crops, noise, list(references), settings, window,
-                                                     hard_attention=True)
+    jobs = _jobs(crops, settings, out)
+    momo, references = _transfers(runtime, jobs, crops, settings, window, cache_dir, out / "outputs", False)
+    latent, _ = _transfers(runtime, jobs, crops, settings, window, cache_dir, out / "latent", True)
+    outputs = {"momo": momo,
+               "nearest neighbour": [metrics.nearest_neighbour_baseline(lead, follow) for lead, follow in references],
+               "softmax": [metrics.softmax_baseline(lead, follow) for lead, follow in references],
+               "latent nearest neighbour": latent}
     padding = runtime.model.normaliser.mean if settings.published_quirks else None
     report = {
         "suite": "mtb",
         "toolkit_version": __version__,
         "model": runtime.model_description,
         "data": {"humanml3d": str(humanml3d), "pairs_file": str(pairs_file), "pairs": len(pairs),
-                 "scored": len(usable), "test_motions": len([n for n in test if n in items])},
+                 "scored": len(usable), "test_motions": len(listing.test),
+                 "resolved_otherwise": sorted({name for pair in usable for name in pair
+                                               if listing.resolve[name].name != name})},
         "settings": asdict(settings) | {"window": {"layers": sorted(window.layers), "steps": sorted(window.steps)}},
-        "evaluation": "published (512 pairs, caption length 22, padding in the similarities)"
-                      if settings.published_quirks else "corrected (every pair, true caption lengths, valid frames)",
+        "evaluation": "published (512 pairs, ids resolved by substring, caption length 22, padding in the "
+                      "similarities, FID against every listed motion containing a benchmark id)"
+                      if settings.published_quirks else "corrected (every pair, ids as named, true caption lengths, "
+                                                        "valid frames, FID against the distinct benchmark motions)",
         "methods": {method: _figures(motions, references, padding) for method, motions in outputs.items()},
     }
     if evaluator is not None:
         t2m = _T2M(evaluator, glove, settings)
-        truth = t2m.motions([c for pair in crops for c in pair])
-        negatives = t2m.motions([_crop(items[n], numpy_rng, python_rng) for n in test if n in items])
+        reference = _fid_reference(listing, pairs, crops, settings, numpy_rng, python_rng)
+        report["data"]["fid_reference_motions"] = len(reference)
+        truth = t2m.motions(reference)
+        negatives = t2m.motions([_crop(item, numpy_rng, python_rng) for item in listing.test])
         negatives = negatives[np.random.RandomState(settings.seed).permutation(len(negatives))]
         captions = [follower.caption for _, follower in crops]
         for method, motions in outputs.items():
@@ -142,6 +170,47 @@ def evaluate_mtb(runtime: Runtime, humanml3d: Path, out: Path, cache_dir: Path |
     save_text(out / "report.json", json.dumps(report, indent=2) + "\n")
     save_text(out / "report.md", report_markdown(report))
     return report
+
+
+@dataclass(frozen=True)
+class _Listing:
+    """The test set as an evaluation sees it: the items R-precision draws its negatives from, and each benchmark id's
+    item."""
+
+    test: list[Item]
+    resolve: dict[str, Item | None]
+
+
+def _listing(humanml3d: Path, pairs: Sequence[tuple[str, str]], published: bool) -> _Listing:
+    """Corrected: each id is its own whole motion (whether or not the split lists it). Published: the loader's
+    length-sorted list of the split with its sub-clips, each id resolved to the first item whose name contains it."""
+    split = read_split(humanml3d, "test")
+    ids = sorted({name for pair in pairs for name in pair})
+    if published:
+        listed = read_published_items(humanml3d, split)
+        return _Listing(listed, {name: containing(listed, name) for name in ids})
+    items = {name: read_item(humanml3d, name) for name in sorted(set(split) | set(ids))
+             if (humanml3d / "new_joint_vecs" / f"{name}.npy").is_file()}
+    return _Listing([items[n] for n in split if items.get(n)], {name: items.get(name) for name in ids})
+
+
+def _fid_reference(listing: _Listing, pairs: Sequence[tuple[str, str]], crops: Sequence[tuple[Crop, Crop]],
+                   settings: MtbSettings, numpy_rng: np.random.RandomState, python_rng: random.Random) -> list[Crop]:
+    """The real motions FID compares with. Corrected: each distinct benchmark motion once, as first cropped (a
+    follower serves 15 pairs, and would otherwise weigh 15 times). Published: every listed item whose name contains
+    a benchmark id (sub-clips and mirrored copies included), each cropped at random, in whole batches (the loader
+    drops the last partial one)."""
+    if not settings.published_quirks:
+        first: dict[str, Crop] = {}
+        for pair in crops:
+            for crop in pair:
+                first.setdefault(crop.item.name, crop)
+        return list(first.values())
+    ids = {name for pair in pairs for name in pair}
+    matching = [item for item in listing.test if any(name in item.name for name in ids)]
+    order = np.random.RandomState(settings.seed).permutation(len(matching))
+    kept = order[: len(order) - len(order) % settings.batch] if len(order) >= settings.batch else order
+    return [_crop(matching[i], numpy_rng, python_rng) for i in kept]
 
 
 def _read_pairs(path: Path) -> list[tuple[str, str]]:
@@ -160,67 +229,78 @@ def _crop(item: Item, numpy_rng: np.random.RandomState, python_rng: random.Rando
     return Crop(item, start, length)
 
 
-def _transfers(runtime: Runtime, crops: Sequence[tuple[Crop, Crop]], noise: Sequence[tuple[torch.Tensor, torch.Tensor]],
-               references: list[tuple[np.ndarray, np.ndarray]], settings: MtbSettings, window: TransferWindow,
-               hard_attention: bool = False) -> list[np.ndarray]:
-    """Each pair's output (features, the leader's length); in gen mode `references` become the generated leader and
-    follower the output is judged against."""
-    outputs: list[np.ndarray] = []
-    for first in range(0, len(crops), settings.pairs_per_pass):
-        chunk = range(first, min(first + settings.pairs_per_pass, len(crops)))
-        batch = TransferBatch(settings.guidance)
-        rows: dict[tuple, int] = {}  # a member's row: one per distinct crop (inversion), per pair and role (gen)
-        for index in chunk:
-            for role, (crop, key) in enumerate(zip(crops[index], _keys(crops[index], index, settings.mode))):
-                if key not in rows:
-                    rows[key] = batch.add_member(Member(crop.caption.text, crop.length, noise[index][role],
-                                                        settings.mode == "inversion"))
-            leader, follower = (rows[k] for k in _keys(crops[index], index, settings.mode))
-            batch.add_transfer(leader, [[follower]])
-        keep = settings.mode == "gen"
-        result = runtime.model.normaliser.denormalise(
-            sample(runtime.model, runtime.encoder, batch, window, keep_members=keep, dtype=runtime.dtype,
-                   device=runtime.device, hard_attention=hard_attention).float()).cpu().numpy()
-        members = len(batch.members) if keep else 0
-        for slot, index in enumerate(chunk):
-            outputs.append(result[members + slot, : crops[index][0].length])
-            if keep:
-                leader, follower = (rows[k] for k in _keys(crops[index], index, settings.mode))
-                lead, follow = crops[index]
-                references[index] = (result[leader, : lead.length], result[follower, : follow.length])
-        log.info("transferred %d of %d pairs%s", chunk.stop, len(crops),
-                 " (latent nearest neighbour)" if hard_attention else "")
-    return outputs
+def _jobs(crops: Sequence[tuple[Crop, Crop]], settings: MtbSettings, out: Path) -> list[tuple[MemberSpec, MemberSpec]]:
+    """Each pair's leader and follower as the transfer pipeline reads them: in inversion mode the crops written as
+    clips (features with their caption, under `out/clips/`), in gen mode their captions with a seed per pair and
+    role."""
+    members = []
+    for index, pair in enumerate(crops):
+        if settings.mode == "gen":
+            members.append(tuple(MemberSpec(f"{PROMPT_PREFIX}{crop.caption.text}", seed=_gen_seed(settings, index, role),
+                                            length=crop.length) for role, crop in enumerate(pair)))
+            continue
+        members.append(tuple(MemberSpec(str(clip_file(out / "clips", _clip(crop)))) for crop in pair))
+    return members
 
 
-def _keys(pair: tuple[Crop, Crop], index: int, mode: str) -> list[tuple]:
-    keys = [(c.item.name, c.start, c.length, index, role) for role, c in enumerate(pair)]
-    return [k[:3] for k in keys] if mode == "inversion" else keys
+def _gen_seed(settings: MtbSettings, index: int, role: int) -> int:
+    return settings.seed * 100_003 + 2 * index + role
 
 
-def _members(runtime: Runtime, crops: Sequence[tuple[Crop, Crop]], settings: MtbSettings, cache_dir: Path | None,
-             ) -> tuple[list[tuple[torch.Tensor, torch.Tensor]], list[tuple[np.ndarray, np.ndarray]]]:
-    """Each pair's leader and follower noise, and the motions the figures compare with (the dataset's crops; in gen
-    mode replaced by the generated members once sampled)."""
-    references = [(lead.features, follow.features) for lead, follow in crops]
-    if settings.mode == "gen":
-        width = runtime.model.denoiser.config.n_features
-        draws = [tuple(torch.randn(c.length, width, generator=torch.Generator().manual_seed(
-                           settings.seed * 100_003 + 2 * index + role)) for role, c in enumerate(pair))
-                 for index, pair in enumerate(crops)]
-        return draws, references
-    unique = {}
-    for pair in crops:
-        for crop in pair:
-            unique.setdefault((crop.item.name, crop.start, crop.length), crop)
-    requests = [InversionRequest(MotionFile(Path(f"{name}[{start}:{start + length}]"), crop.features,
-                                            crop.caption.text, content_hash(crop.features.tobytes())),
-                                 crop.caption.text)
-                for (name, start, length), crop in unique.items()]
-    log.info("inverting %d distinct motions", len(requests))
-    records = dict(zip(unique, cached_inversions(runtime, requests, cache_dir)))
-    noise = [tuple(torch.from_numpy(records[(c.item.name, c.start, c.length)].noise) for c in pair) for pair in crops]
-    return noise, references
+def _clip(crop: Crop) -> MotionFile:
+    name = f"{crop.item.name}_{crop.start}_{crop.length}"
+    return MotionFile(Path(f"{name}.npy"), crop.features, crop.caption.text, content_hash(crop.features.tobytes()))
+
+
+def _transfers(runtime: Runtime, members: Sequence[tuple[MemberSpec, MemberSpec]], crops: Sequence[tuple[Crop, Crop]],
+               settings: MtbSettings, window: TransferWindow, cache_dir: Path | None, folder: Path, hard: bool,
+               ) -> tuple[list[np.ndarray], list[tuple[np.ndarray, np.ndarray]]]:
+    """Each pair's output (features over the leader's length) through the transfer pipeline, and what the figures
+    compare it with: the dataset's crops (inversion) or the leader and follower as generated (gen). Outputs whose
+    sidecar shows this model, mode, window and members are read back, not redone."""
+    gen = settings.mode == "gen"
+    paths = [folder / f"pair{index:03d}.npy" for index in range(len(crops))]
+    jobs = [TransferJob(leader, (follower,), (path,)) for (leader, follower), path in zip(members, paths)]
+    transfer = TransferSettings(guidance=settings.guidance, window=window, direction="none", plant=False,
+                                cache_dir=cache_dir, batch_rows=3 * settings.pairs_per_pass, hard_attention=hard,
+                                write_members=gen)
+    todo = [job for job, pair in zip(jobs, crops) if not _current(job, pair, runtime, transfer)]
+    log.info("transfer%s: %d pairs (%d done before)", " (latent nearest neighbour)" if hard else "", len(jobs),
+             len(jobs) - len(todo))
+    if todo:
+        failed = [result for result in run_transfer_jobs(runtime, todo, transfer) if result.error]
+        if failed:
+            raise failed[0].error
+    outputs = [load_npy(path) for path in paths]
+    if not gen:
+        return outputs, [(lead.features, follow.features) for lead, follow in crops]
+    return outputs, [tuple(load_npy(path.with_suffix(suffix)) for suffix in (".leader.npy", ".follower.npy"))
+                     for path in paths]
+
+
+def _current(job: TransferJob, pair: tuple[Crop, Crop], runtime: Runtime, settings: TransferSettings) -> bool:
+    """Whether the job's output holds this pair's transfer by this model with these settings (its sidecar's
+    provenance matches; in gen mode the generated members lie beside it)."""
+    path = job.outputs[0]
+    try:
+        sidecar = json.loads(path.with_suffix(".json").read_text())
+        for written in [path] + ([path.with_suffix(".leader.npy"), path.with_suffix(".follower.npy")]
+                                 if settings.write_members else []):
+            np.load(written)
+    except (OSError, ValueError):
+        return False
+    expected = [{"prompt": crop.caption.text} | (
+        {"kind": "generated", "seed": spec.seed, "copy": 0, "frames": crop.length} if spec.is_prompt
+        else {"kind": "inverted", "source_hash": content_hash(crop.features.tobytes())})
+        for crop, spec in zip(pair, (job.leader, job.followers[0]))]
+    window = settings.window
+    return (runtime.made(sidecar.get("model", {}))
+            and sidecar.get("direction") == settings.direction and sidecar.get("planted") is False
+            and sidecar.get("attention", "mixed").startswith("hard") == settings.hard_attention
+            and sidecar.get("window") == {"layers": sorted(window.layers), "steps": sorted(window.steps)}
+            and (not settings.write_members or sidecar.get("guidance") == settings.guidance)
+            and all(expect.items() <= sidecar.get(role, {}).items()
+                    for expect, role in zip(expected, ("leader", "follower"))))
 
 
 def _figures(outputs: Sequence[np.ndarray], references: Sequence[tuple[np.ndarray, np.ndarray]],

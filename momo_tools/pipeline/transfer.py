@@ -84,6 +84,7 @@ class TransferSettings:
     reading: LoadOptions = LoadOptions()  # how motion files are read (momo convert's options)
     hard_attention: bool = False  # the latent nearest-neighbour baseline (MixedAttention.hard), for evaluation
     plant: bool = True  # feet planted in the output's x0 while denoising (motion/planting.py), by `lock_by`'s contacts
+    write_members: bool = False  # also write <out>.leader.npy, <out>.follower.npy: the members as denoised here
 
 
 @dataclass
@@ -252,8 +253,8 @@ def _run_batch(runtime: Runtime, jobs: list[TransferJob], members: dict, setting
                ) -> dict[TransferJob, tuple[Path, ...]]:
     batch, targets = _plan(jobs, members, settings)
     # The denoised members are kept for root copy, the GIF and the page (a cache or prompt member is shown as
-    # denoised), and a foot lock by the contacts of a leader without a file.
-    keep = settings.direction != "none" or settings.gif or settings.html or (
+    # denoised), their own files, and a foot lock by the contacts of a leader without a file.
+    keep = settings.direction != "none" or settings.gif or settings.html or settings.write_members or (
         settings.lock_by == "leader" and any(members[job.leader].features is None for job in jobs))
     features = _sample(runtime, batch, settings, keep, name, _imposition(runtime, targets, members, settings))
     written: dict[TransferJob, list[Path]] = {job: [] for job in jobs}
@@ -355,6 +356,9 @@ def _write(runtime: Runtime, batch: TransferBatch, features: np.ndarray, target:
     panels.append((out, "output", planned.prompt))
     if settings.gif:
         _render_panels(panels, path.with_suffix(".gif"))
+    if settings.write_members:
+        for row, suffix in ((planned.leader, ".leader.npy"), (planned.followers[0], ".follower.npy")):
+            save_npy(path.with_suffix(suffix), features[row, : batch.members[row].length].astype(np.float32))
     window = settings.window or TransferWindow.of_model(runtime.model)
     sidecar = _sidecar(runtime, target.job, target.follower, members, settings, planned.prompt, planned.guidance,
                        window) | {"foot_lock": foot_lock_record(settings.foot_lock, lock_contacts)}
