@@ -102,8 +102,8 @@ def test_momo_eval_bandai_writes_a_report_and_resumes(shared: Path, tmp_path: Pa
         assert Image.open(tmp_path / "report" / entry["gif"]).size == (1200, 400), "leader | follower | output"
     drawn = (tmp_path / "report" / pictures["best"][0]["gif"]).stat().st_mtime_ns
     again = CliRunner().invoke(app, command)
-    assert again.exit_code == 0 and "transfer: 2 pairs (2 done before)" in again.stderr, again.output
-    assert "transfer (latent nearest neighbour): 2 pairs (2 done before)" in again.stderr
+    assert again.exit_code == 0, again.output
+    assert "transfer: 2 pairs, each by MoMo and the latent baseline (4 of 4 outputs done before)" in again.stderr
     assert json.loads((tmp_path / "report" / "report.json").read_text())["transfer"] == report["transfer"]
     assert (tmp_path / "report" / pictures["best"][0]["gif"]).stat().st_mtime_ns == drawn, "not redrawn"
 

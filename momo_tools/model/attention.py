@@ -102,15 +102,15 @@ class MixedAttention:
 
     Output `outs[j]` takes its queries from row `leaders[j]`'s layer input and its keys and values from the layer
     inputs of the rows `followers[j]`, concatenated along time with their own padding masks (the leading tokens
-    included). Every other row, the leaders and followers themselves included, attends to itself as usual. `hard`
-    gives each output query the value of its best-matching follower key alone (the paper's nearest neighbour in
-    latent space) instead of the softmax mixture.
+    included). Every other row, the leaders and followers themselves included, attends to itself as usual. An output
+    whose `hard[j]` is set gives each of its queries the value of its best-matching follower key alone (the paper's
+    nearest neighbour in latent space) instead of the softmax mixture; no flags: every output mixes.
     """
 
     outs: tuple[int, ...]
     leaders: tuple[int, ...]
     followers: tuple[tuple[int, ...], ...]
-    hard: bool = False
+    hard: tuple[bool, ...] = ()
 
     def __call__(self, attn: Attention, x: Tensor, key_padding: Tensor | None) -> Tensor:
         batch, length, _ = x.shape
@@ -128,8 +128,15 @@ class MixedAttention:
         leaders = torch.tensor([position[row] for row in self.leaders], device=x.device)
         keys, values, key_padding_rows = _concatenate_followers(k, v, padding, self.followers, position)
         allowed = ~key_padding_rows[:, None, None, :]
-        mixed = _nearest_value(q[leaders], keys, values, allowed) if self.hard else attn.weigh(q[leaders], keys,
-                                                                                                 values, allowed)
+        queries = q[leaders]
+        if not any(self.hard):
+            mixed = attn.weigh(queries, keys, values, allowed)
+        else:
+            hard = torch.tensor(self.hard, device=x.device)
+            mixed = torch.empty_like(queries)
+            if not bool(hard.all()):
+                mixed[~hard] = attn.weigh(queries[~hard], keys[~hard], values[~hard], allowed[~hard])
+            mixed[hard] = _nearest_value(queries[hard], keys[hard], values[hard], allowed[hard])
         result[torch.tensor(self.outs, device=x.device)] = attn.merge(mixed).to(result.dtype)
         return result
 

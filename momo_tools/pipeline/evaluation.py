@@ -151,18 +151,18 @@ def _transfer(runtime: Runtime, motions: dict[str, MotionFile], pairs: list[list
     clips = {name: clip_file(folder / "clips", motions[name]) for name in sorted({n for pair in pairs for n in pair})}
     outputs = {hard: [folder / ("latent" if hard else "") / f"pair{index:02d}.npy" for index in range(len(pairs))]
                for hard in (False, True)}
-    for hard, paths in outputs.items():
-        jobs = [TransferJob(MemberSpec(str(clips[leader])), (MemberSpec(str(clips[follower])),), (path,))
-                for (leader, follower), path in zip(pairs, paths)]
-        todo = [job for job in jobs if not _current(job.outputs[0], runtime, motions, job)]
-        log.info("transfer%s: %d pairs (%d done before)", " (latent nearest neighbour)" if hard else "", len(jobs),
-                 len(jobs) - len(todo))
-        if todo:
-            settings = TransferSettings(direction="copy", plant=False, cache_dir=cache_dir, batch_rows=48,
-                                        hard_attention=hard)
-            failed = [r for r in run_transfer_jobs(runtime, todo, settings) if r.error]
-            if failed:
-                raise failed[0].error
+    # MoMo's and the latent baseline's outputs of a pair share their leader and follower rows in one batch.
+    jobs = [TransferJob(MemberSpec(str(clips[leader])), (MemberSpec(str(clips[follower])),), (paths[index],),
+                        hard_attention=hard)
+            for index, (leader, follower) in enumerate(pairs) for hard, paths in outputs.items()]
+    todo = [job for job in jobs if not _current(job.outputs[0], runtime, motions, job)]
+    log.info("transfer: %d pairs, each by MoMo and the latent baseline (%d of %d outputs done before)", len(pairs),
+             len(jobs) - len(todo), len(jobs))
+    if todo:
+        settings = TransferSettings(direction="copy", plant=False, cache_dir=cache_dir, batch_rows=48)
+        failed = [r for r in run_transfer_jobs(runtime, todo, settings) if r.error]
+        if failed:
+            raise failed[0].error
     rows = []
     for index, (leader, follower) in enumerate(pairs):
         lead, follow = motions[leader].features, motions[follower].features
@@ -216,10 +216,9 @@ def _current(path: Path, runtime: Runtime, motions: dict[str, MotionFile], job: 
         return False
     hashes = [motions[Path(spec.source).with_suffix(".bvh").name].content_hash
               for spec in (job.leader, job.followers[0])]
-    hard = path.parent.name == "latent"
     return (runtime.made(sidecar.get("model", {}))
             and sidecar.get("direction") == "copy"
-            and sidecar.get("attention", "mixed").startswith("hard") == hard
+            and sidecar.get("attention", "mixed").startswith("hard") == job.hard_attention
             and [sidecar.get(role, {}).get("source_hash") for role in ("leader", "follower")] == hashes)
 
 

@@ -86,7 +86,7 @@ class MtbSettings:
     limit: int | None = None            # at most this many pairs
     batch: int = t2m_metrics.R_PRECISION_BATCH  # R-precision batch
     published_quirks: bool = False
-    pairs_per_pass: int = 8             # pairs denoised together (3 rows each at most)
+    pairs_per_pass: int = 8             # pairs denoised together (4 rows each at most: 2 members, 2 outputs)
 
     def __post_init__(self) -> None:
         if self.mode not in ("inversion", "gen"):
@@ -132,9 +132,8 @@ def evaluate_mtb(runtime: Runtime, humanml3d: Path, out: Path, cache_dir: Path |
                                                     "scored (a smaller --batch, or more pairs)")
     log.info("%d of %d pairs (%s mode)", len(usable), len(pairs), settings.mode)
     window = window or TransferWindow.of_model(runtime.model)
-    jobs = _jobs(crops, settings, out)
-    momo, references = _transfers(runtime, jobs, crops, settings, window, cache_dir, out / "outputs", False)
-    latent, _ = _transfers(runtime, jobs, crops, settings, window, cache_dir, out / "latent", True)
+    momo, latent, references = _transfers(runtime, _jobs(crops, settings, out), crops, settings, window, cache_dir,
+                                          out)
     outputs = {"momo": momo,
                "nearest neighbour": [metrics.nearest_neighbour_baseline(lead, follow) for lead, follow in references],
                "softmax": [metrics.softmax_baseline(lead, follow) for lead, follow in references],
@@ -253,29 +252,31 @@ def _clip(crop: Crop) -> MotionFile:
 
 
 def _transfers(runtime: Runtime, members: Sequence[tuple[MemberSpec, MemberSpec]], crops: Sequence[tuple[Crop, Crop]],
-               settings: MtbSettings, window: TransferWindow, cache_dir: Path | None, folder: Path, hard: bool,
-               ) -> tuple[list[np.ndarray], list[tuple[np.ndarray, np.ndarray]]]:
-    """Each pair's output (features over the leader's length) through the transfer pipeline, and what the figures
-    compare it with: the dataset's crops (inversion) or the leader and follower as generated (gen). Outputs whose
+               settings: MtbSettings, window: TransferWindow, cache_dir: Path | None, out: Path,
+               ) -> tuple[list[np.ndarray], list[np.ndarray], list[tuple[np.ndarray, np.ndarray]]]:
+    """Each pair's outputs (features over the leader's length) by MoMo (`out/outputs/`) and by the latent baseline
+    (`out/latent/`), through the transfer pipeline with both of a pair's outputs in one batch, and what the figures
+    compare them with: the dataset's crops (inversion) or the leader and follower as generated (gen). Outputs whose
     sidecar shows this model, mode, window and members are read back, not redone."""
     gen = settings.mode == "gen"
-    paths = [folder / f"pair{index:03d}.npy" for index in range(len(crops))]
-    jobs = [TransferJob(leader, (follower,), (path,)) for (leader, follower), path in zip(members, paths)]
+    paths = {hard: [out / ("latent" if hard else "outputs") / f"pair{index:03d}.npy" for index in range(len(crops))]
+             for hard in (False, True)}
+    jobs = [(TransferJob(leader, (follower,), (paths[hard][index],), hard_attention=hard), crops[index])
+            for index, (leader, follower) in enumerate(members) for hard in (False, True)]
     transfer = TransferSettings(guidance=settings.guidance, window=window, direction="none", plant=False,
-                                cache_dir=cache_dir, batch_rows=3 * settings.pairs_per_pass, hard_attention=hard,
-                                write_members=gen)
-    todo = [job for job, pair in zip(jobs, crops) if not _current(job, pair, runtime, transfer)]
-    log.info("transfer%s: %d pairs (%d done before)", " (latent nearest neighbour)" if hard else "", len(jobs),
-             len(jobs) - len(todo))
+                                cache_dir=cache_dir, batch_rows=4 * settings.pairs_per_pass, write_members=gen)
+    todo = [job for job, pair in jobs if not _current(job, pair, runtime, transfer)]
+    log.info("transfer: %d pairs, each by MoMo and the latent baseline (%d of %d outputs done before)", len(crops),
+             len(jobs) - len(todo), len(jobs))
     if todo:
         failed = [result for result in run_transfer_jobs(runtime, todo, transfer) if result.error]
         if failed:
             raise failed[0].error
-    outputs = [load_npy(path) for path in paths]
+    momo, latent = ([load_npy(path) for path in paths[hard]] for hard in (False, True))
     if not gen:
-        return outputs, [(lead.features, follow.features) for lead, follow in crops]
-    return outputs, [tuple(load_npy(path.with_suffix(suffix)) for suffix in (".leader.npy", ".follower.npy"))
-                     for path in paths]
+        return momo, latent, [(lead.features, follow.features) for lead, follow in crops]
+    return momo, latent, [tuple(load_npy(path.with_suffix(suffix)) for suffix in (".leader.npy", ".follower.npy"))
+                          for path in paths[False]]
 
 
 def _current(job: TransferJob, pair: tuple[Crop, Crop], runtime: Runtime, settings: TransferSettings) -> bool:
@@ -296,7 +297,7 @@ def _current(job: TransferJob, pair: tuple[Crop, Crop], runtime: Runtime, settin
     window = settings.window
     return (runtime.made(sidecar.get("model", {}))
             and sidecar.get("direction") == settings.direction and sidecar.get("planted") is False
-            and sidecar.get("attention", "mixed").startswith("hard") == settings.hard_attention
+            and sidecar.get("attention", "mixed").startswith("hard") == job.hard_attention
             and sidecar.get("window") == {"layers": sorted(window.layers), "steps": sorted(window.steps)}
             and (not settings.write_members or sidecar.get("guidance") == settings.guidance)
             and all(expect.items() <= sidecar.get(role, {}).items()

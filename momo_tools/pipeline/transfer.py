@@ -65,6 +65,7 @@ class TransferJob:
     followers: tuple[MemberSpec, ...]
     outputs: tuple[Path, ...]  # one per follower
     prompt: str | None = None  # the outputs' prompt (default: each follower's)
+    hard_attention: bool = False  # the latent nearest-neighbour baseline (MixedAttention.hard), for evaluation
 
 
 @dataclass(frozen=True)
@@ -82,7 +83,6 @@ class TransferSettings:
     gif: bool = False   # also write <out>.gif: leader | follower | output (momo render)
     html: bool = False  # also write <out>.html: leader | follower | output in 3-D (momo view)
     reading: LoadOptions = LoadOptions()  # how motion files are read (momo convert's options)
-    hard_attention: bool = False  # the latent nearest-neighbour baseline (MixedAttention.hard), for evaluation
     plant: bool = True  # feet planted in the output's x0 while denoising (motion/planting.py), by `lock_by`'s contacts
     write_members: bool = False  # also write <out>.leader.npy, <out>.follower.npy: the members as denoised here
 
@@ -291,7 +291,7 @@ def _plan(jobs: Sequence[TransferJob], members: dict, settings: TransferSettings
     for job in jobs:
         leader = row(job.leader, -1)
         groups = [[row(spec, bent) for spec, bent in _group(follower, settings, members)] for follower in job.followers]
-        indices = batch.add_transfer(leader, groups, [job.prompt] * len(groups))
+        indices = batch.add_transfer(leader, groups, [job.prompt] * len(groups), job.hard_attention)
         targets += [_Target(job, follower, path, index) for follower, path, index in zip(job.followers, job.outputs,
                                                                                         indices)]
     return batch, targets
@@ -328,7 +328,7 @@ def _sample(runtime: Runtime, batch: TransferBatch, settings: TransferSettings, 
     with progress(f"transferring {len(batch.outputs)} output(s), {name}", runtime.model.schedule.steps) as advance:
         result = sample(runtime.model, runtime.encoder, batch, settings.window, keep_members=keep,
                         on_step=lambda t, x, x0: advance(), dtype=runtime.dtype, device=runtime.device,
-                        hard_attention=settings.hard_attention, imposition=imposition)
+                        imposition=imposition)
     features = runtime.model.normaliser.denormalise(result.float()).cpu().numpy()
     if not keep:
         features = np.concatenate([np.zeros((len(batch.members),) + features.shape[1:], features.dtype), features])
@@ -425,7 +425,7 @@ def _sidecar(runtime: Runtime, job: TransferJob, follower: MemberSpec, members: 
         "root_from": _root_source(None, members[job.leader], settings)[1],
         "rotations": list(settings.rotations),
         "followers_per_prompt": settings.followers_per_prompt,
-        "attention": "hard (latent nearest neighbour)" if settings.hard_attention else "mixed",
+        "attention": "hard (latent nearest neighbour)" if job.hard_attention else "mixed",
         "frames": members[job.leader].length,
         "fps": FPS,
     }

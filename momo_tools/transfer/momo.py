@@ -38,12 +38,14 @@ class Member:
 
 @dataclass(frozen=True)
 class PlannedOutput:
-    """One output: the member that leads it, the members it follows, its prompt and guidance scale."""
+    """One output: the member that leads it, the members it follows, its prompt and guidance scale; `hard`: the
+    latent nearest-neighbour baseline's attention (each query takes its best-matching follower value alone)."""
 
     leader: int
     followers: tuple[int, ...]
     prompt: str
     guidance: float
+    hard: bool = False
 
 
 def guidance_rule(inverted: Sequence[bool], guidance: float) -> tuple[list[float], float]:
@@ -67,15 +69,17 @@ class TransferBatch:
         return len(self.members) - 1
 
     def add_transfer(self, leader: int, groups: Sequence[Sequence[int]],
-                     prompts: Sequence[str | None] | None = None) -> list[int]:
+                     prompts: Sequence[str | None] | None = None, hard: bool = False) -> list[int]:
         """One output per follower group of one leader (rows from `add_member`); its prompt is the given one or its
-        first follower's, its guidance the rule's over this transfer's members. Returns the outputs' indices."""
+        first follower's, its guidance the rule's over this transfer's members; `hard` as in `PlannedOutput`.
+        Returns the outputs' indices."""
         inverted = [self.members[row].inverted for row in [leader, *(row for group in groups for row in group)]]
         _, scale = guidance_rule(inverted, self.guidance)
         prompts = prompts or [None] * len(groups)
         start = len(self.outputs)
         for group, prompt in zip(groups, prompts):
-            self.outputs.append(PlannedOutput(leader, tuple(group), prompt or self.members[group[0]].prompt, scale))
+            self.outputs.append(PlannedOutput(leader, tuple(group), prompt or self.members[group[0]].prompt, scale,
+                                              hard))
         return list(range(start, len(self.outputs)))
 
     @property
@@ -86,15 +90,13 @@ class TransferBatch:
 
 def sample(model: MotionModel, encoder: PromptEncoder, batch: TransferBatch, window: TransferWindow | None = None,
            keep_members: bool = False, on_step: StepCallback | None = None, dtype: torch.dtype | None = None,
-           device: torch.device | str | None = None, hard_attention: bool = False,
-           imposition: Imposition | None = None) -> Tensor:
+           device: torch.device | str | None = None, imposition: Imposition | None = None) -> Tensor:
     """Denoise a batch: normalised [M + O, T, F] (members first) with `keep_members`, else the outputs [O, T, F].
 
     T is the longest member; output j is valid for its leader's length. Members longer than the model's training
     crops are denoised as overlapping windows (`diffusion/windows.py`). `on_step(t, x_t, x0)` sees each step of the
     whole [M + O] batch (without `keep_members`, member rows below the window are placeholders). `dtype` (e.g.
-    torch.bfloat16) runs the network under autocast; `device` defaults to the noise's. `hard_attention`: each output
-    query takes the best-matching follower value alone (the latent nearest-neighbour baseline). `imposition` sets
+    torch.bfloat16) runs the network under autocast; `device` defaults to the noise's. `imposition` sets
     channels of the outputs' x0 at every step (each output's values over its leader's frames, padded here).
     """
     members = batch.members
@@ -106,12 +108,12 @@ def sample(model: MotionModel, encoder: PromptEncoder, batch: TransferBatch, win
     member_scales, _ = guidance_rule([m.inverted for m in members], batch.guidance)
     scales = guidance_scales(model, member_scales + [o.guidance for o in batch.outputs], batch.rows)
     window = window or TransferWindow.of_model(model)
-    outputs = [OutputSpec(o.leader, o.followers) for o in batch.outputs]
+    outputs = [OutputSpec(o.leader, o.followers, o.hard) for o in batch.outputs]
     if imposition is not None:
         imposition = replace(imposition, values={j: padded_batch([v], frames)[0].to(device, noise.dtype)
                                                  for j, v in imposition.values.items()})
     return sample_transfer(model.denoiser, model.schedule, noise, mask, text, scales, outputs, window,
-                           keep_members=keep_members, on_step=on_step, dtype=dtype, hard_attention=hard_attention,
+                           keep_members=keep_members, on_step=on_step, dtype=dtype,
                            window_frames=model.training_frames, imposition=imposition)
 
 

@@ -33,10 +33,12 @@ from momo_tools.transfer.window import TransferWindow
 
 @dataclass(frozen=True)
 class OutputSpec:
-    """One output: the member row that leads it and the member rows that it follows."""
+    """One output: the member row that leads it and the member rows that it follows; `hard`: each of its queries
+    takes the single best-matching follower value (`MixedAttention.hard`, the latent nearest-neighbour baseline)."""
 
     leader: int
     followers: tuple[int, ...]
+    hard: bool = False
 
 
 @dataclass(frozen=True)
@@ -88,13 +90,13 @@ def with_outputs(noise: Tensor, frame_mask: Tensor, outputs: Sequence[OutputSpec
             torch.cat([frame_mask, frame_mask[leaders.to(frame_mask.device)]]))
 
 
-def mixed_attention(outputs: Sequence[OutputSpec], members: int, hard: bool = False) -> MixedAttention:
+def mixed_attention(outputs: Sequence[OutputSpec], members: int) -> MixedAttention:
     """The attention processor of outputs appended after `members` member rows."""
     return MixedAttention(
         outs=tuple(members + j for j in range(len(outputs))),
         leaders=tuple(o.leader for o in outputs),
         followers=tuple(tuple(o.followers) for o in outputs),
-        hard=hard,
+        hard=tuple(o.hard for o in outputs),
     )
 
 
@@ -111,7 +113,6 @@ def sample_transfer(
     keep_members: bool = True,
     on_step: StepCallback | None = None,
     dtype: torch.dtype | None = None,
-    hard_attention: bool = False,
     window_frames: int | None = None,
     imposition: Imposition | None = None,
 ) -> Tensor:
@@ -119,9 +120,7 @@ def sample_transfer(
 
     `noise` and `frame_mask` are the members'; `text` and `scales` have M + O rows (the outputs' prompts and guidance
     scales after the members'). `dtype` (e.g. torch.bfloat16) runs the network under autocast; the DDIM updates
-    stay float32. `on_step(t, x_t, x0)` sees every step of the whole batch. `hard_attention` makes the outputs take
-    the single best-matching follower value (`MixedAttention.hard`), the latent nearest-neighbour baseline. Rows
-    longer than `window_frames` (None: no limit) are denoised as overlapping windows of that many frames.
+    stay float32. `on_step(t, x_t, x0)` sees every step of the whole batch. Rows longer than `window_frames` (None: no limit) are denoised as overlapping windows of that many frames.
     `imposition` sets channels of the outputs' x0 at every step.
     """
     members = noise.shape[0]
@@ -129,9 +128,9 @@ def sample_transfer(
     lengths = [int(n) for n in mask.sum(dim=1)]
     plan = WindowPlan.of(lengths, x.shape[1], window_frames or x.shape[1])
     if plan.is_identity:
-        processor, kept = mixed_attention(outputs, members, hard_attention), torch.arange(members, len(x))
+        processor, kept = mixed_attention(outputs, members), torch.arange(members, len(x))
     else:
-        processor, kept = windowed_attention(plan, outputs, members, hard_attention)
+        processor, kept = windowed_attention(plan, outputs, members)
         text, mask, scales = text.rows(plan.owner), plan.frame_mask(x.device), scales[list(plan.owner)]
     predict = mixing(guided(denoiser, text, mask, scales, dtype), processor, window.layers, window.steps,
                      len(denoiser.layers))
@@ -147,15 +146,16 @@ def sample_transfer(
     return result if keep_members else result[members:]
 
 
-def windowed_attention(plan: WindowPlan, outputs: Sequence[OutputSpec], members: int, hard: bool,
-                        ) -> tuple[MixedAttention, Tensor]:
+def windowed_attention(plan: WindowPlan, outputs: Sequence[OutputSpec], members: int,
+                       ) -> tuple[MixedAttention, Tensor]:
     """The mixed attention of window rows (each output window led by its leader's window of the same frames and
     following every window of its followers) and the output windows' indices."""
-    outs, leaders, followers = [], [], []
+    outs, leaders, followers, hard = [], [], [], []
     for j, output in enumerate(outputs):
         following = tuple(w for row in output.followers for w in plan.windows_of(row))
         for out_window, leader_window in zip(plan.windows_of(members + j), plan.windows_of(output.leader)):
             outs.append(out_window)
             leaders.append(leader_window)
             followers.append(following)
-    return MixedAttention(tuple(outs), tuple(leaders), tuple(followers), hard), torch.tensor(outs)
+            hard.append(output.hard)
+    return MixedAttention(tuple(outs), tuple(leaders), tuple(followers), tuple(hard)), torch.tensor(outs)
