@@ -93,6 +93,14 @@ def test_mtb_inversion_end_to_end(small_published: Path, humanml3d: Path, evalua
         assert row["diversity"] > 0
     table = (tmp_path / "report" / "report.md").read_text()
     assert "| momo |" in table and "FID" in table and "8 of 9 pairs" in table
+    rows = report["pairs_figures"]
+    assert len(rows) == 8 * 4 and {r["method"] for r in rows} == set(report["methods"]) - {"ground truth"}
+    assert momo["follower_rotation"] == pytest.approx(np.mean([r["follower_rotation"] for r in rows
+                                                               if r["method"] == "momo"]))
+    pictures = report["pictures"]
+    assert (tmp_path / "report" / pictures["plot"]).is_file() and "](pairs.png)" in table
+    assert len(pictures["best"]) == len(pictures["worst"]) == 3
+    assert all((tmp_path / "report" / entry["gif"]).is_file() for entry in pictures["best"] + pictures["worst"])
 
 
 def test_mtb_is_reproducible_and_the_quirks_are_explicit(small_published: Path, humanml3d: Path,

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pytest
 from PIL import Image, ImageSequence
 from typer.testing import CliRunner
 
@@ -66,3 +67,18 @@ def test_bvh_input_and_bad_input(tmp_path: Path) -> None:
     bad = CliRunner().invoke(app, ["render", str(tmp_path / "bad.npy"), "-o", str(tmp_path / "bad.gif")])
     assert bad.exit_code == 1 and "bad.npy: shape (10, 21, 3)" in bad.stderr
     assert not (tmp_path / "bad.gif").exists() and not list(tmp_path.glob(".*part*"))
+
+
+def test_mp4_holds_every_frame_at_twenty_fps(humanml3d_ref: Path, tmp_path: Path) -> None:
+    """MP4 through the ffmpeg that imageio-ffmpeg ships (the `video` extra): the same frames as the GIF."""
+    imageio_ffmpeg = pytest.importorskip("imageio_ffmpeg")
+    np.save(tmp_path / "clip.npy", np.load(humanml3d_ref / "new_joint_vecs" / "012314.npy")[:40])
+    result = CliRunner().invoke(app, ["render", str(tmp_path / "clip.npy"), "-o", str(tmp_path / "clip.mp4")])
+    assert result.exit_code == 0, result.output
+    reader = imageio_ffmpeg.read_frames(str(tmp_path / "clip.mp4"))
+    meta = next(reader)
+    frames = [np.frombuffer(frame, np.uint8).reshape(meta["size"][1], meta["size"][0], 3) for frame in reader]
+    assert meta["fps"] == 20 and meta["size"] == (400, 400) and len(frames) == 41
+    coloured = np.abs(frames[0].astype(int) - frames[0].mean(axis=2, keepdims=True)).max(axis=2) > 60
+    assert coloured.sum() > 50, "the figure is drawn"
+    assert not list(tmp_path.glob(".*part*"))

@@ -12,6 +12,9 @@ with each output query taking its best-matching follower value alone):
 - with the T2M evaluator: FID against the benchmark's motions, matching score and R-precision top 1-3 of the follower
   caption against the transfer among 31 test motions (batches of 32), and diversity.
 
+The report holds every pair's figures beside the means, a plot of their distributions by method (`pairs.png`) and
+leader | follower | output GIFs of MoMo's best and worst three pairs (`gifs/`).
+
 The transfers run through the transfer pipeline (`run_transfer_jobs`, as `momo transfer --manifest` runs them):
 batched, inversions cached, each output written with its provenance and not redone while that matches.
 
@@ -61,6 +64,7 @@ from momo_tools.io.word_vectors import load_word_vectors
 from momo_tools.model.motion_model import ASSETS
 from momo_tools.motion.features import POSITIONS, ROTATIONS
 from momo_tools.pipeline.evaluation import clip_file
+from momo_tools.pipeline.report_figures import pictures_markdown, report_pictures
 from momo_tools.pipeline.runtime import Runtime
 from momo_tools.pipeline.transfer import (
     PROMPT_PREFIX,
@@ -131,6 +135,7 @@ def evaluate_mtb(runtime: Runtime, humanml3d: Path, out: Path, cache_dir: Path |
         raise SettingError("batch", settings.batch, f"R-precision needs at least one batch; {len(usable)} pairs are "
                                                     "scored (a smaller --batch, or more pairs)")
     log.info("%d of %d pairs (%s mode)", len(usable), len(pairs), settings.mode)
+    t2m = _T2M(evaluator, glove, settings) if evaluator is not None else None  # read before hours of transfers
     window = window or TransferWindow.of_model(runtime.model)
     momo, latent, references = _transfers(runtime, _jobs(crops, settings, out), crops, settings, window, cache_dir,
                                           out)
@@ -152,10 +157,13 @@ def evaluate_mtb(runtime: Runtime, humanml3d: Path, out: Path, cache_dir: Path |
                       "similarities, FID against every listed motion containing a benchmark id)"
                       if settings.published_quirks else "corrected (every pair, ids as named, true caption lengths, "
                                                         "valid frames, FID against the distinct benchmark motions)",
-        "methods": {method: _figures(motions, references, padding) for method, motions in outputs.items()},
     }
-    if evaluator is not None:
-        t2m = _T2M(evaluator, glove, settings)
+    rows = _pair_rows(outputs, references, padding, crops)
+    report["methods"] = {method: {"pairs": len(crops), **{name: float(np.mean([r[name] for r in rows
+                                                                               if r["method"] == method]))
+                                                          for name in FIGURES}}
+                         for method in outputs}
+    if t2m is not None:
         reference = _fid_reference(listing, pairs, crops, settings, numpy_rng, python_rng)
         report["data"]["fid_reference_motions"] = len(reference)
         truth = t2m.motions(reference)
@@ -166,6 +174,8 @@ def evaluate_mtb(runtime: Runtime, humanml3d: Path, out: Path, cache_dir: Path |
             report["methods"][method] |= t2m.figures(motions, captions, truth, negatives)
         report["methods"]["ground truth"] = t2m.figures([f.features for _, f in crops], captions, truth, negatives)
     out.mkdir(parents=True, exist_ok=True)
+    report["pictures"] = _pictures(rows, crops, references, out)
+    report["pairs_figures"] = rows
     save_text(out / "report.json", json.dumps(report, indent=2) + "\n")
     save_text(out / "report.md", report_markdown(report))
     return report
@@ -304,18 +314,39 @@ def _current(job: TransferJob, pair: tuple[Crop, Crop], runtime: Runtime, settin
                     for expect, role in zip(expected, ("leader", "follower"))))
 
 
-def _figures(outputs: Sequence[np.ndarray], references: Sequence[tuple[np.ndarray, np.ndarray]],
-             padding: np.ndarray | None) -> dict:
-    """The similarities over the references' valid frames, or with them padded to 196 frames of `padding` (what
-    the published code compares with: its padding is zero in normalised space, the mean once unnormalised)."""
+def _pair_rows(outputs: dict[str, Sequence[np.ndarray]], references: Sequence[tuple[np.ndarray, np.ndarray]],
+               padding: np.ndarray | None, crops: Sequence[tuple[Crop, Crop]]) -> list[dict]:
+    """Every pair's figures by every method: the similarities over the references' valid frames, or with them
+    padded to 196 frames of `padding` (what the published code compares with: its padding is zero in normalised
+    space, the mean once unnormalised)."""
     rows = []
-    for out, (leader, follower) in zip(outputs, references):
-        lead, follow = (leader, follower) if padding is None else (_padded(m, padding) for m in (leader, follower))
-        rows.append((metrics.leader_contact_similarity(out, leader),
-                     metrics.follower_similarity(out, lead, follow, ROTATIONS),
-                     metrics.follower_similarity(out, lead, follow, POSITIONS),
-                     metrics.leader_trajectory_distance(out, leader)))
-    return {"pairs": len(rows), **dict(zip(FIGURES, np.mean(rows, axis=0).tolist()))}
+    for method, motions in outputs.items():
+        for index, (out, (leader, follower)) in enumerate(zip(motions, references)):
+            lead, follow = (leader, follower) if padding is None else (_padded(m, padding) for m in (leader, follower))
+            values = (metrics.leader_contact_similarity(out, leader),
+                      metrics.follower_similarity(out, lead, follow, ROTATIONS),
+                      metrics.follower_similarity(out, lead, follow, POSITIONS),
+                      metrics.leader_trajectory_distance(out, leader))
+            rows.append({"pair": index, "leader": crops[index][0].item.name, "follower": crops[index][1].item.name,
+                         "method": method, **{name: float(value) for name, value in zip(FIGURES, values)}})
+    return rows
+
+
+def _pictures(rows: list[dict], crops: Sequence[tuple[Crop, Crop]],
+              references: Sequence[tuple[np.ndarray, np.ndarray]], out: Path) -> dict:
+    """Per-pair distributions of every method, and GIFs of MoMo's best and worst pairs by the mean of leader
+    contact and follower rotation similarity."""
+    def show(row: dict):
+        leader, follower = crops[row["pair"]]
+        return (*references[row["pair"]], out / "outputs" / f"pair{row['pair']:03d}.npy",
+                [f"leader: {leader.caption.text}", f"follower: {follower.caption.text}", "output"])
+
+    labels = {"leader_contact": "leader foot-contact similarity", "follower_rotation": "follower rotation similarity",
+              "follower_location": "follower location similarity", "leader_trajectory_m": "leader trajectory m"}
+    return report_pictures(out, rows, "method", list(labels.items()), "MoMo Transfer Benchmark by method",
+                           [row for row in rows if row["method"] == "momo"],
+                           lambda row: (row["leader_contact"] + row["follower_rotation"]) / 2,
+                           "the mean of leader contact and follower rotation similarity (MoMo)", show)
 
 
 def _padded(motion: np.ndarray, padding: np.ndarray) -> np.ndarray:
@@ -381,5 +412,7 @@ def report_markdown(report: dict) -> str:
     for method, row in methods.items():
         cells = [f"{row[key]:.3f}" if key in row else "" for key, _ in shown]
         lines.append(f"| {method} | " + " | ".join(cells) + " |")
+    if "pictures" in report:
+        lines += pictures_markdown(report["pictures"])
     return "\n".join(lines) + "\n"
 

@@ -93,12 +93,16 @@ def render(clips: Sequence[Clip], out: str | Path, fps: float = FPS) -> int:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib import animation
 
     out = Path(out)
     suffix = out.suffix.lower()
     if suffix not in (".gif", ".mp4"):
         raise ValueError(f"{out}: the output is a .gif or .mp4")
+    if suffix == ".mp4":
+        try:
+            import imageio_ffmpeg
+        except ImportError:
+            raise RuntimeError("MP4 needs an ffmpeg: pip install 'momo-tools[video]', or write a .gif") from None
     chains = humanml3d_skeleton().kinematic_chains
     feet = list(FEET_LEFT + FEET_RIGHT)
     frames = max(len(c.joints) for c in clips)
@@ -120,36 +124,66 @@ def render(clips: Sequence[Clip], out: str | Path, fps: float = FPS) -> int:
             axis.plot(floor[:, 0], floor[:, 1], color="#e2e2e2", linewidth=0.6, zorder=0)
         track = _project(_floor_path(clip.joints))
         axis.plot(track[:, 0], track[:, 1], color=PATH_COLOUR, linewidth=1.2, zorder=1)
-        planted.append(axis.scatter([], [], s=28, color=CONTACT_COLOUR, zorder=2))
-        bones.append([axis.plot([], [], color=CHAIN_COLOURS[i % len(CHAIN_COLOURS)], linewidth=2.2, zorder=3)[0]
-                      for i in range(len(chains))])
+        planted.append(axis.scatter([], [], s=28, color=CONTACT_COLOUR, zorder=2, animated=True))
+        bones.append([axis.plot([], [], color=CHAIN_COLOURS[i % len(CHAIN_COLOURS)], linewidth=2.2, zorder=3,
+                                animated=True)[0] for i in range(len(chains))])
+    contacts = [clip.contacts for clip in clips]
 
-    def draw(frame: int):
+    def draw(frame: int) -> list:
         changed = []
-        for lines, marks, points, clip in zip(bones, planted, projected, clips):
+        for lines, marks, points, planted_feet in zip(bones, planted, projected, contacts):
             index = min(frame, len(points) - 1)
             ended = frame >= len(points)
             for i, (line, chain) in enumerate(zip(lines, chains)):
                 line.set_data(points[index, list(chain), 0], points[index, list(chain), 1])
                 line.set_color(ENDED_COLOUR if ended else CHAIN_COLOURS[i % len(CHAIN_COLOURS)])
-            down = [] if ended else [foot for foot, on in zip(feet, clip.contacts[index]) if on]
+            down = [] if ended else [foot for foot, on in zip(feet, planted_feet[index]) if on]
             marks.set_offsets(points[index, down] if down else np.empty((0, 2)))
             changed += lines + [marks]
         return changed
 
-    movie = animation.FuncAnimation(figure, draw, frames=frames, interval=1000 / fps, blit=True)
-    if suffix == ".gif":
-        writer = animation.PillowWriter(fps=fps)
-    else:
-        try:
-            import imageio_ffmpeg
-        except ImportError:
-            plt.close(figure)
-            raise RuntimeError("MP4 needs an ffmpeg: pip install 'momo-tools[video]', or write a .gif") from None
-        matplotlib.rcParams["animation.ffmpeg_path"] = imageio_ffmpeg.get_ffmpeg_exe()
-        writer = animation.FFMpegWriter(fps=fps)
-    try:  # the writers pick the format from the temporary file's suffix
-        write_atomically(out, lambda tmp: movie.save(str(tmp), writer=writer), suffix)
+    def pictures():
+        """[H, W, 3] uint8 per frame: the still floor, paths and captions drawn once, the figures over them."""
+        canvas = figure.canvas
+        canvas.draw()  # everything but the animated artists
+        background = canvas.copy_from_bbox(figure.bbox)
+        for frame in range(frames):
+            canvas.restore_region(background)
+            for artist in draw(frame):
+                artist.axes.draw_artist(artist)
+            yield np.asarray(canvas.buffer_rgba())[..., :3].copy()
+
+    try:  # the temporary file keeps the output's suffix
+        if suffix == ".gif":
+            write_atomically(out, lambda tmp: _write_gif(pictures(), tmp, fps), suffix)
+        else:
+            write_atomically(out, lambda tmp: _write_mp4(pictures(), tmp, fps, imageio_ffmpeg), suffix)
     finally:
         plt.close(figure)
     return frames
+
+
+def _write_gif(pictures, path: Path, fps: float) -> None:
+    from PIL import Image
+
+    # One palette for every frame, by median cut over the first, middle and last frames (the floor, the paths, every
+    # bone colour, the greyed figures of ended clips): Pillow quantizing each frame on its own takes most of a GIF's
+    # time. Undithered, so that lines stay crisp.
+    frames = list(pictures)
+    sheet = Image.fromarray(np.concatenate([frames[0], frames[len(frames) // 2], frames[-1]]))
+    palette = sheet.quantize(colors=255, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
+    images = [Image.fromarray(frame).quantize(palette=palette, dither=Image.Dither.NONE) for frame in frames]
+    images[0].save(path, save_all=True, append_images=images[1:], duration=int(1000 / fps), loop=0)
+
+
+def _write_mp4(pictures, path: Path, fps: float, imageio_ffmpeg) -> None:
+    first = next(pictures)
+    writer = imageio_ffmpeg.write_frames(str(path), (first.shape[1], first.shape[0]), fps=fps, macro_block_size=1,
+                                         quality=7)
+    writer.send(None)  # start ffmpeg
+    try:
+        writer.send(first)
+        for picture in pictures:
+            writer.send(picture)
+    finally:
+        writer.close()
