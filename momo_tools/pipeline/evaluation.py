@@ -47,6 +47,7 @@ from momo_tools.pipeline.transfer import (
     TransferSettings,
     run_transfer_jobs,
 )
+from momo_tools.progress import progress
 from momo_tools.train.bandai_captions import captions_for
 
 log = logging.getLogger(__name__)
@@ -133,8 +134,9 @@ def _generation(runtime: Runtime, real: list[MotionFile], settings: BandaiSettin
     log.info("generation: %d prompts, %d frames", len(prompts), frames)
     noise = torch.randn(len(prompts), frames, runtime.model.denoiser.config.n_features,
                         generator=torch.Generator().manual_seed(settings.seed))
-    samples = generate(runtime.model, runtime.encoder, prompts, noise.to(runtime.device), [frames] * len(prompts),
-                       guidance=settings.guidance, dtype=runtime.dtype)
+    with progress(f"generating {len(prompts)} motion(s)", runtime.model.schedule.steps) as advance:
+        samples = generate(runtime.model, runtime.encoder, prompts, noise.to(runtime.device), [frames] * len(prompts),
+                           guidance=settings.guidance, dtype=runtime.dtype, on_step=lambda t, x, x0: advance())
     generated = runtime.model.normaliser.denormalise(samples.float()).cpu().numpy()
 
     def figures(group) -> dict:
