@@ -367,3 +367,22 @@ def test_plant_holds_the_feet_in_the_features_on_the_leaders_path_with_the_legs_
     own = [feature_contact_foot_speed(features) for features in (free, held)]
     assert np.isfinite(held).all() and own[1] < own[0], own
     assert np.allclose(held[:, :3], free[:, :3], atol=1e-5) and not np.allclose(held[:, 4:67], free[:, 4:67], atol=1e-3)
+
+
+def test_dtype_auto_picks_bf16_only_where_the_cpu_multiplies_in_it(tiny: Path, work: Path) -> None:
+    """`--dtype auto`: bf16 on a CPU with AMX or AVX-512 BF16 units (read from /proc/cpuinfo's flags), float32 on
+    one without (bf16 is emulated there, slower than float32); this machine's choice runs and is logged."""
+    from momo_tools.pipeline.runtime import auto_dtype, cpu_flags
+
+    cpu = torch.device("cpu")
+    plain, units = work / "plain_cpuinfo", work / "bf16_cpuinfo"
+    plain.write_text("processor\t: 0\nflags\t\t: fpu sse avx avx2 fma\n\nprocessor\t: 1\nflags\t\t: fpu\n")
+    units.write_text("processor\t: 0\nflags\t\t: fpu avx2 avx512f avx512_bf16 amx_tile amx_bf16\n")
+    assert auto_dtype(cpu, plain) == "float32" and auto_dtype(cpu, units) == "bf16"
+    assert auto_dtype(cpu, work / "missing") == "float32" and cpu_flags(plain) == {"fpu", "sse", "avx", "avx2", "fma"}
+    expected = "bf16" if {"amx_bf16", "avx512_bf16"} & cpu_flags() else "float32"
+    result = momo(tiny, "generate", "--prompt", WALK, "--length", "2", "-o", "gen.npy", "--dtype", "auto")
+    assert result.exit_code == 0, result.output
+    assert f"dtype auto: {expected} on cpu" in result.stderr and np.isfinite(np.load(work / "gen.npy")).all()
+    bad = momo(tiny, "generate", "--prompt", WALK, "--length", "2", "-o", "gen2.npy", "--dtype", "fp64")
+    assert bad.exit_code == 1 and "--dtype fp64: must be one of float32, bf16, fp16 or auto" in bad.stderr

@@ -53,7 +53,9 @@ ClipOption = Annotated[Optional[Path], typer.Option(
     metavar="PATH", help="OpenAI ViT-B-32.pt or a local Hugging Face CLIP folder.")]
 DeviceOption = Annotated[str, typer.Option(metavar="DEVICE", help="cpu, cuda, mps or auto.")]
 DtypeOption = Annotated[str, typer.Option(metavar="DTYPE", help="float32, or bf16 / fp16 autocast for the network "
-                                                                "(GPUs; bf16 on CPUs with bf16 units).")]
+                                                                "(GPUs; bf16 on CPUs with bf16 units), or auto: "
+                                                                "bf16 where the hardware has bf16 units, else "
+                                                                "float32.")]
 CacheOption = Annotated[Optional[Path], typer.Option(
     metavar="DIR", help="Noise cache folder (default $MOMO_CACHE or ~/.cache/momo/noise).")]
 NoCacheOption = Annotated[bool, typer.Option("--no-cache", help="Neither read nor write the noise cache.")]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import os
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -14,8 +15,11 @@ from momo_tools.model.checkpoint import load_model
 from momo_tools.model.motion_model import ASSETS, MotionModel
 from momo_tools.model.text_encoders import PromptEncoder, build_prompt_encoder
 
+log = logging.getLogger(__name__)
+
 DEFAULT_MODEL = ASSETS / "default_model"
 DTYPES = {"float32": None, "bf16": torch.bfloat16, "fp16": torch.float16}
+CPU_BF16_FLAGS = frozenset({"amx_bf16", "avx512_bf16"})  # /proc/cpuinfo's names of bf16 multiply units
 
 
 @dataclass
@@ -76,8 +80,8 @@ def open_runtime(model_path: Path | None = None, text_features: Path | None = No
         if not (DEFAULT_MODEL / "model.json").is_file():
             raise MissingInput("no bundled default model in this installation", needs="model")
         model_path = DEFAULT_MODEL
-    if dtype not in DTYPES:
-        raise SettingError("dtype", dtype, f"must be one of {', '.join(DTYPES)}")
+    if dtype not in DTYPES and dtype != "auto":
+        raise SettingError("dtype", dtype, f"must be one of {', '.join(DTYPES)} or auto")
     model = load_model(model_path)
     if sampling_steps is not None:
         try:
@@ -85,6 +89,28 @@ def open_runtime(model_path: Path | None = None, text_features: Path | None = No
         except ValueError as error:
             raise SettingError("sampling_steps", sampling_steps, str(error)) from None
     target = pick_device(device)
+    if dtype == "auto":
+        dtype = auto_dtype(target)
+        log.info("dtype auto: %s on %s", dtype, target)
     model.denoiser.to(target)
     encoder = build_prompt_encoder(model.text_encoder, text_features=text_features, distilbert=distilbert, clip=clip)
     return Runtime(model, encoder, target, DTYPES[dtype])
+
+
+def auto_dtype(device: torch.device, cpuinfo: Path = Path("/proc/cpuinfo")) -> str:
+    """bf16 where the hardware multiplies in it (a CUDA GPU of compute capability 8 or more; a CPU with AMX or
+    AVX-512 BF16 units), float32 elsewhere: without such units bf16 is emulated and runs slower than float32."""
+    if device.type == "cuda":
+        return "bf16" if torch.cuda.get_device_capability(device)[0] >= 8 else "float32"
+    if device.type == "cpu" and CPU_BF16_FLAGS & cpu_flags(cpuinfo):
+        return "bf16"
+    return "float32"
+
+
+def cpu_flags(cpuinfo: Path = Path("/proc/cpuinfo")) -> set[str]:
+    """The first processor's feature flags in Linux's /proc/cpuinfo (none where it cannot be read)."""
+    try:
+        lines = cpuinfo.read_text().splitlines()
+    except OSError:
+        return set()
+    return next((set(line.split(":", 1)[1].split()) for line in lines if line.startswith("flags")), set())
