@@ -352,8 +352,8 @@ def _write(runtime: Runtime, batch: TransferBatch, features: np.ndarray, target:
         export_bvh(path, path.with_suffix(".bvh"), foot_lock=settings.foot_lock, lock_contacts=lock_contacts)
     panels = [_panel(features[row, : batch.members[row].length], spec, members, label)
               for row, spec, label in ((planned.leader, target.job.leader, "leader"),
-                                       (planned.followers[0], target.follower, "follower"))]
-    panels.append((out, "output", planned.prompt))
+                                       (planned.followers[0], target.follower, "follower"))
+              ] + [(out, "output", planned.prompt)] if settings.gif or settings.html else []
     if settings.gif:
         _render_panels(panels, path.with_suffix(".gif"))
     if settings.write_members:
