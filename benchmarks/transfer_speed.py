@@ -3,16 +3,20 @@
 12 decoder layers, 512 wide, random weights, T = 196, 100 DDIM steps; one leader, one follower, one output.
 Cases: guidance 2.5 (everything generated) and guidance 1 (leader and follower inverted). Each case runs with our
 schedule (one batched guidance pass, members dropped after the last mixing step) and with the published schedule
-(two sequential guidance passes, every member through every step), in float32, and ours again under bf16 autocast.
-Prints the median of --repeats runs: seconds, sample-steps (one motion through the network at one timestep),
-GFLOP and GFLOP/s, next to a 2048x2048 matmul measured in the same run, and how far bf16 moves the results.
+(two sequential guidance passes, every member through every step), in float32, ours again under bf16 autocast, and
+ours on a respaced schedule of --respaced steps (the mixing window keeps its trained timesteps). Prints the median,
+min and max of --repeats runs: seconds, sample-steps (one motion through the network at one timestep), GFLOP and
+GFLOP/s, next to a 2048x2048 matmul measured in the same run, how far bf16 moves the results, and for each row the
+load average before and after and the CPU time other processes took meanwhile (a quiet machine: under 5 % of the
+row's wall time x cores). The manifest against separate runs is `benchmarks/manifest_speed.py`.
 
-    python benchmarks/transfer_speed.py [--repeats 3] [--threads N]
+    python benchmarks/transfer_speed.py [--repeats 3] [--threads N] [--respaced 25]
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import sys
 import time
@@ -43,10 +47,30 @@ SAMPLE = Path(__file__).resolve().parents[1].parent / "shared" / "reference" / "
 
 @dataclass
 class Run:
-    seconds: float
+    times: list[float]
     sample_steps: int
     gflop: float
     output: torch.Tensor
+    load: tuple[float, float]   # 1-minute load average before and after
+    others_cpu_s: float         # CPU seconds other processes used while it ran
+
+    @property
+    def seconds(self) -> float:
+        return statistics.median(self.times)
+
+    @property
+    def quiet(self) -> bool:
+        return self.others_cpu_s < 0.05 * sum(self.times) * (os.cpu_count() or 1)
+
+
+def busy_cpu_seconds() -> float:
+    """CPU seconds every process has used since boot (Linux /proc/stat; 0 elsewhere)."""
+    try:
+        fields = open("/proc/stat").readline().split()[1:]
+    except OSError:
+        return 0.0
+    user, nice, system, _idle, _iowait, irq, softirq, steal = (int(v) for v in fields[:8])
+    return (user + nice + system + irq + softirq + steal) / os.sysconf("SC_CLK_TCK")
 
 
 def matmul_gflops(dtype: torch.dtype, size: int = 2048, repeats: int = 10) -> float:
@@ -90,9 +114,10 @@ def published_guidance(model: Denoiser, text: TextFeatures, mask: torch.Tensor, 
 
 
 def run_transfer(model: Denoiser, noise: torch.Tensor, guidance: float, published: bool,
-                 dtype: torch.dtype | None) -> torch.Tensor:
-    """One leader (row 0), one follower (row 1), one output with the follower's prompt."""
-    schedule = cosine_schedule(100)
+                 dtype: torch.dtype | None, steps: int = 100) -> torch.Tensor:
+    """One leader (row 0), one follower (row 1), one output with the follower's prompt; DDIM on `steps` of the
+    100 trained steps."""
+    schedule = cosine_schedule(100) if steps == 100 else cosine_schedule(100).respaced(steps)
     window = TransferWindow.default(12, 100)
     outputs = [OutputSpec(0, (1,))]
     text = text_features(2).rows([0, 1, 1])
@@ -108,20 +133,23 @@ def run_transfer(model: Denoiser, noise: torch.Tensor, guidance: float, publishe
 
 
 def measure(model: Denoiser, noise: torch.Tensor, guidance: float, published: bool, dtype: torch.dtype | None,
-            repeats: int) -> Run:
+            repeats: int, steps: int = 100) -> Run:
     rows = []
     hook = model.register_forward_pre_hook(lambda module, args: rows.append(args[0].shape[0]))
     times, output = [], None
+    load_before, busy_before, own_before = os.getloadavg()[0], busy_cpu_seconds(), time.process_time()
     for _ in range(repeats):
         rows.clear()
         start = time.perf_counter()
-        output = run_transfer(model, noise, guidance, published, dtype)
+        output = run_transfer(model, noise, guidance, published, dtype, steps)
         times.append(time.perf_counter() - start)
+    others = max(0.0, busy_cpu_seconds() - busy_before - (time.process_time() - own_before))
+    load_after = os.getloadavg()[0]
     hook.remove()
-    steps = sum(rows)
+    sample_steps = sum(rows)
     with FlopCounterMode(display=False) as counter:
-        run_transfer(model, noise, guidance, published, dtype)
-    return Run(statistics.median(times), steps, counter.get_total_flops() / 1e9, output)
+        run_transfer(model, noise, guidance, published, dtype, steps)
+    return Run(times, sample_steps, counter.get_total_flops() / 1e9, output, (load_before, load_after), others)
 
 
 def reconstruction(model: Denoiser, dtype: torch.dtype | None) -> tuple[torch.Tensor, np.ndarray]:
@@ -147,6 +175,7 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--threads", type=int, default=None)
+    parser.add_argument("--respaced", type=int, default=25, help="steps of the respaced row")
     args = parser.parse_args(argv)
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -154,19 +183,27 @@ def main(argv: list[str] | None = None) -> None:
     noise = torch.randn(2, FRAMES, 263, generator=torch.Generator().manual_seed(2))
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads; matmul 2048^2: "
           f"float32 {matmul_gflops(torch.float32):.0f} GFLOP/s, bf16 {matmul_gflops(torch.bfloat16):.0f} GFLOP/s")
-    print(f"{'case':<34}{'seconds':>9}{'sample-steps':>14}{'GFLOP':>9}{'GFLOP/s':>9}{'vs published':>14}")
+    print(f"{'case':<34}{'seconds':>9}{'min-max':>14}{'sample-steps':>14}{'GFLOP':>9}{'GFLOP/s':>9}"
+          f"{'vs published':>14}   load before/after, others' CPU s")
+    quiet = True
     for guidance, label in ((2.5, "guidance 2.5 (generated)"), (1.0, "guidance 1 (inverted)")):
         published = measure(model, noise, guidance, True, None, args.repeats)
         ours = measure(model, noise, guidance, False, None, args.repeats)
         bf16 = measure(model, noise, guidance, False, torch.bfloat16, args.repeats)
-        for name, run in (("published schedule, float32", published), ("ours, float32", ours), ("ours, bf16", bf16)):
+        respaced = measure(model, noise, guidance, False, None, args.repeats, args.respaced)
+        for name, run in (("published schedule, float32", published), ("ours, float32", ours), ("ours, bf16", bf16),
+                          (f"ours, float32, {args.respaced} steps", respaced)):
             ratio = run.seconds / published.seconds
+            quiet &= run.quiet
             print(f"  {label}, {name}")
-            print(f"{'':<34}{run.seconds:>9.2f}{run.sample_steps:>14d}{run.gflop:>9.0f}"
-                  f"{run.gflop / run.seconds:>9.0f}{ratio:>13.2f}x")
+            print(f"{'':<34}{run.seconds:>9.2f}{f'{min(run.times):.2f}-{max(run.times):.2f}':>14}"
+                  f"{run.sample_steps:>14d}{run.gflop:>9.0f}{run.gflop / run.seconds:>9.0f}{ratio:>13.2f}x"
+                  f"   {run.load[0]:.2f}/{run.load[1]:.2f}, {run.others_cpu_s:.1f}{'' if run.quiet else ' (busy)'}")
         print(f"  outputs, ours vs published (float32): max |diff| {float((ours.output - published.output).abs().max()):.2e}; "
               f"bf16 vs float32: max |diff| {float((bf16.output - ours.output).abs().max()):.2e}, "
               f"mean {float((bf16.output - ours.output).abs().mean()):.2e}")
+    print(f"the machine was {'quiet' if quiet else 'NOT quiet'}: other processes took "
+          f"{'under' if quiet else 'over'} 5 % of the cores during {'every' if quiet else 'some'} row")
     if SAMPLE.is_file():
         noise32, joints32 = reconstruction(model, None)
         noise16, joints16 = reconstruction(model, torch.bfloat16)

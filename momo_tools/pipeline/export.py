@@ -37,6 +37,7 @@ class ExportedMotion:
     joints: np.ndarray    # [F, 22, 3] the positions the BVH reproduces
     contacts: np.ndarray  # [F, 4] foot contacts (left ankle, left toe, right ankle, right toe), from the features
     fps: float
+    from_joints: bool = False  # read from a joints file, which holds no contacts (all zero here)
 
 
 def read_export_input(path: str | Path, options: LoadOptions | None = None) -> ExportedMotion:
@@ -57,7 +58,7 @@ def read_export_input(path: str | Path, options: LoadOptions | None = None) -> E
     if not np.isfinite(array).all() or np.abs(array).max() > MAX_METRES:
         raise InputError(path, f"holds NaN, inf or values beyond {MAX_METRES:g}")
     if kind == "joints":
-        return ExportedMotion(array, np.zeros((len(array), 4)), FPS)
+        return ExportedMotion(array, np.zeros((len(array), 4)), FPS, from_joints=True)
     return _from_features(array)
 
 

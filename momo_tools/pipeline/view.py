@@ -43,13 +43,12 @@ def read_figure(path: str | Path, name: str | None = None, role: str = "motion",
                 options: LoadOptions | None = None) -> ViewFigure:
     """A figure from a features or joints `.npy`, or any file `momo convert` reads (as its features show it)."""
     from momo_tools.io.captions import first_caption
-    from momo_tools.io.motion_files import features_or_joints
     from momo_tools.pipeline.export import read_export_input
 
     path = Path(path)
     motion = read_export_input(path, options)
     contacts = motion.contacts > 0.5
-    if path.suffix.lower() == ".npy" and features_or_joints(path)[0] == "joints":
+    if motion.from_joints:  # no contact labels: measured from the joints by HumanML3D's rule
         labels = foot_contacts(motion.joints)
         contacts = np.concatenate([labels, labels[-1:]]) > 0.5
     return ViewFigure(name or path.stem, role, caption or first_caption(path) or path.stem, motion.joints, contacts)
