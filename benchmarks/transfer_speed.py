@@ -33,6 +33,7 @@ from momo_tools.model.config import DenoiserConfig
 from momo_tools.model.denoiser import Denoiser
 from momo_tools.model.schedule import cosine_schedule
 from momo_tools.model.text_features import TextFeatures
+from momo_tools.pipeline.runtime import auto_dtype
 from momo_tools.transfer.sampling import (
     OutputSpec,
     mixed_attention,
@@ -176,35 +177,41 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--threads", type=int, default=None)
     parser.add_argument("--respaced", type=int, default=25, help="steps of the respaced row")
+    parser.add_argument("--bf16", action=argparse.BooleanOptionalAction, default=None,
+                        help="the bf16 rows (default: only where the CPU has bf16 units, as --dtype auto decides)")
     args = parser.parse_args(argv)
+    with_bf16 = args.bf16 if args.bf16 is not None else auto_dtype(torch.device("cpu")) == "bf16"
     if args.threads:
         torch.set_num_threads(args.threads)
     model = published_architecture()
     noise = torch.randn(2, FRAMES, 263, generator=torch.Generator().manual_seed(2))
+    bf16_speed = f"bf16 {matmul_gflops(torch.bfloat16):.0f} GFLOP/s" if with_bf16 else \
+        "bf16 rows skipped (no bf16 units on this CPU, where bf16 is emulated; --bf16 forces them)"
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads; matmul 2048^2: "
-          f"float32 {matmul_gflops(torch.float32):.0f} GFLOP/s, bf16 {matmul_gflops(torch.bfloat16):.0f} GFLOP/s")
+          f"float32 {matmul_gflops(torch.float32):.0f} GFLOP/s, {bf16_speed}")
     print(f"{'case':<34}{'seconds':>9}{'min-max':>14}{'sample-steps':>14}{'GFLOP':>9}{'GFLOP/s':>9}"
           f"{'vs published':>14}   load before/after, others' CPU s")
     quiet = True
     for guidance, label in ((2.5, "guidance 2.5 (generated)"), (1.0, "guidance 1 (inverted)")):
         published = measure(model, noise, guidance, True, None, args.repeats)
         ours = measure(model, noise, guidance, False, None, args.repeats)
-        bf16 = measure(model, noise, guidance, False, torch.bfloat16, args.repeats)
+        bf16 = measure(model, noise, guidance, False, torch.bfloat16, args.repeats) if with_bf16 else None
         respaced = measure(model, noise, guidance, False, None, args.repeats, args.respaced)
-        for name, run in (("published schedule, float32", published), ("ours, float32", ours), ("ours, bf16", bf16),
-                          (f"ours, float32, {args.respaced} steps", respaced)):
+        rows = (("published schedule, float32", published), ("ours, float32", ours), ("ours, bf16", bf16),
+                (f"ours, float32, {args.respaced} steps", respaced))
+        for name, run in ((name, run) for name, run in rows if run is not None):
             ratio = run.seconds / published.seconds
             quiet &= run.quiet
             print(f"  {label}, {name}")
             print(f"{'':<34}{run.seconds:>9.2f}{f'{min(run.times):.2f}-{max(run.times):.2f}':>14}"
                   f"{run.sample_steps:>14d}{run.gflop:>9.0f}{run.gflop / run.seconds:>9.0f}{ratio:>13.2f}x"
                   f"   {run.load[0]:.2f}/{run.load[1]:.2f}, {run.others_cpu_s:.1f}{'' if run.quiet else ' (busy)'}")
-        print(f"  outputs, ours vs published (float32): max |diff| {float((ours.output - published.output).abs().max()):.2e}; "
-              f"bf16 vs float32: max |diff| {float((bf16.output - ours.output).abs().max()):.2e}, "
-              f"mean {float((bf16.output - ours.output).abs().mean()):.2e}")
+        print(f"  outputs, ours vs published (float32): max |diff| {float((ours.output - published.output).abs().max()):.2e}"
+              + (f"; bf16 vs float32: max |diff| {float((bf16.output - ours.output).abs().max()):.2e}, "
+                 f"mean {float((bf16.output - ours.output).abs().mean()):.2e}" if bf16 is not None else ""))
     print(f"the machine was {'quiet' if quiet else 'NOT quiet'}: other processes took "
           f"{'under' if quiet else 'over'} 5 % of the cores during {'every' if quiet else 'some'} row")
-    if SAMPLE.is_file():
+    if SAMPLE.is_file() and with_bf16:
         noise32, joints32 = reconstruction(model, None)
         noise16, joints16 = reconstruction(model, torch.bfloat16)
         relative = float((noise16 - noise32).abs().max() / noise32.abs().max())
