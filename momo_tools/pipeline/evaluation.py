@@ -45,6 +45,7 @@ from momo_tools.pipeline.transfer import (
     MemberSpec,
     TransferJob,
     TransferSettings,
+    output_is_current,
     run_transfer_jobs,
 )
 from momo_tools.progress import progress
@@ -157,11 +158,13 @@ def _transfer(runtime: Runtime, motions: dict[str, MotionFile], pairs: list[list
     jobs = [TransferJob(MemberSpec(str(clips[leader])), (MemberSpec(str(clips[follower])),), (paths[index],),
                         hard_attention=hard)
             for index, (leader, follower) in enumerate(pairs) for hard, paths in outputs.items()]
-    todo = [job for job in jobs if not _current(job.outputs[0], runtime, motions, job)]
+    settings = TransferSettings(direction="copy", plant=False, cache_dir=cache_dir, batch_rows=48)
+    todo = [job for job in jobs if not output_is_current(runtime, job, settings, [
+        {"source_hash": motions[Path(spec.source).with_suffix(".bvh").name].content_hash}
+        for spec in (job.leader, job.followers[0])])]
     log.info("transfer: %d pairs, each by MoMo and the latent baseline (%d of %d outputs done before)", len(pairs),
              len(jobs) - len(todo), len(jobs))
     if todo:
-        settings = TransferSettings(direction="copy", plant=False, cache_dir=cache_dir, batch_rows=48)
         failed = [r for r in run_transfer_jobs(runtime, todo, settings) if r.error]
         if failed:
             raise failed[0].error
@@ -207,21 +210,6 @@ def clip_file(folder: Path, motion: MotionFile) -> Path:
         save_npy(path, motion.features)
         save_text(path.with_suffix(".txt"), motion.caption + "\n")
     return path
-
-
-def _current(path: Path, runtime: Runtime, motions: dict[str, MotionFile], job: TransferJob) -> bool:
-    """Whether `path` holds this pair's output from this model (its sidecar's provenance matches)."""
-    try:
-        sidecar = json.loads(path.with_suffix(".json").read_text())
-        np.load(path)
-    except (OSError, ValueError):
-        return False
-    hashes = [motions[Path(spec.source).with_suffix(".bvh").name].content_hash
-              for spec in (job.leader, job.followers[0])]
-    return (runtime.made(sidecar.get("model", {}))
-            and sidecar.get("direction") == "copy"
-            and sidecar.get("attention", "mixed").startswith("hard") == job.hard_attention
-            and [sidecar.get(role, {}).get("source_hash") for role in ("leader", "follower")] == hashes)
 
 
 def report_markdown(report: dict) -> str:

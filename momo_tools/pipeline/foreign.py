@@ -36,7 +36,13 @@ from momo_tools.pipeline.evaluation import bandai_motion, clip_file
 from momo_tools.pipeline.export import prepared_motion
 from momo_tools.pipeline.report_figures import pictures_markdown, report_pictures
 from momo_tools.pipeline.runtime import Runtime
-from momo_tools.pipeline.transfer import MemberSpec, TransferJob, TransferSettings, run_transfer_jobs
+from momo_tools.pipeline.transfer import (
+    MemberSpec,
+    TransferJob,
+    TransferSettings,
+    output_is_current,
+    run_transfer_jobs,
+)
 
 log = logging.getLogger(__name__)
 
@@ -134,28 +140,14 @@ def _transfer(runtime: Runtime, clips: dict[str, Path], pairs: list[list[str]], 
     paths = [folder / f"pair{index:02d}.npy" for index in range(len(pairs))]
     jobs = [TransferJob(MemberSpec(str(clips[leader])), (MemberSpec(str(clips[follower])),), (path,))
             for (leader, follower), path in zip(pairs, paths)]
-    todo = [job for job in jobs if not _current(job, runtime, settings)]
+    todo = [job for job in jobs if not output_is_current(runtime, job, settings, [
+        {"source": spec.source} for spec in (job.leader, job.followers[0])])]
     log.info("%s: %d pairs (%d done before)", folder.name, len(jobs), len(jobs) - len(todo))
     if todo:
         failed = [result for result in run_transfer_jobs(runtime, todo, settings) if result.error]
         if failed:
             raise failed[0].error
     return paths
-
-
-def _current(job: TransferJob, runtime: Runtime, settings: TransferSettings) -> bool:
-    """Whether the job's output was made by this model from these clips with this setting (its sidecar says so)."""
-    path = job.outputs[0]
-    try:
-        sidecar = json.loads(path.with_suffix(".json").read_text())
-    except (OSError, ValueError):
-        return False
-    return (path.is_file() and runtime.made(sidecar.get("model", {}))
-            and sidecar.get("direction") == settings.direction
-            and sidecar.get("planted", False) == settings.plant
-            and sidecar.get("rotations") == list(settings.rotations)
-            and [sidecar.get(role, {}).get("source") for role in ("leader", "follower")]
-            == [job.leader.source, job.followers[0].source])
 
 
 def pair_figures(path: Path, leader: np.ndarray, follower: np.ndarray, training_frames: int) -> dict:

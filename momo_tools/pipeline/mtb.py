@@ -67,10 +67,12 @@ from momo_tools.pipeline.evaluation import clip_file
 from momo_tools.pipeline.report_figures import pictures_markdown, report_pictures
 from momo_tools.pipeline.runtime import Runtime
 from momo_tools.pipeline.transfer import (
+    MEMBER_SUFFIXES,
     PROMPT_PREFIX,
     MemberSpec,
     TransferJob,
     TransferSettings,
+    output_is_current,
     run_transfer_jobs,
 )
 from momo_tools.transfer.window import TransferWindow
@@ -275,7 +277,7 @@ def _transfers(runtime: Runtime, members: Sequence[tuple[MemberSpec, MemberSpec]
             for index, (leader, follower) in enumerate(members) for hard in (False, True)]
     transfer = TransferSettings(guidance=settings.guidance, window=window, direction="none", plant=False,
                                 cache_dir=cache_dir, batch_rows=4 * settings.pairs_per_pass, write_members=gen)
-    todo = [job for job, pair in jobs if not _current(job, pair, runtime, transfer)]
+    todo = [job for job, pair in jobs if not output_is_current(runtime, job, transfer, _descriptions(job, pair))]
     log.info("transfer: %d pairs, each by MoMo and the latent baseline (%d of %d outputs done before)", len(crops),
              len(jobs) - len(todo), len(jobs))
     if todo:
@@ -285,33 +287,17 @@ def _transfers(runtime: Runtime, members: Sequence[tuple[MemberSpec, MemberSpec]
     momo, latent = ([load_npy(path) for path in paths[hard]] for hard in (False, True))
     if not gen:
         return momo, latent, [(lead.features, follow.features) for lead, follow in crops]
-    return momo, latent, [tuple(load_npy(path.with_suffix(suffix)) for suffix in (".leader.npy", ".follower.npy"))
+    return momo, latent, [tuple(load_npy(path.with_suffix(suffix)) for suffix in MEMBER_SUFFIXES)
                           for path in paths[False]]
 
 
-def _current(job: TransferJob, pair: tuple[Crop, Crop], runtime: Runtime, settings: TransferSettings) -> bool:
-    """Whether the job's output holds this pair's transfer by this model with these settings (its sidecar's
-    provenance matches; in gen mode the generated members lie beside it)."""
-    path = job.outputs[0]
-    try:
-        sidecar = json.loads(path.with_suffix(".json").read_text())
-        for written in [path] + ([path.with_suffix(".leader.npy"), path.with_suffix(".follower.npy")]
-                                 if settings.write_members else []):
-            np.load(written)
-    except (OSError, ValueError):
-        return False
-    expected = [{"prompt": crop.caption.text} | (
+def _descriptions(job: TransferJob, pair: tuple[Crop, Crop]) -> list[dict]:
+    """What the sidecar of this pair's output must say of its leader and follower: the crop's caption, and its
+    content (inverted) or its seed and length (generated)."""
+    return [{"prompt": crop.caption.text} | (
         {"kind": "generated", "seed": spec.seed, "copy": 0, "frames": crop.length} if spec.is_prompt
         else {"kind": "inverted", "source_hash": content_hash(crop.features.tobytes())})
         for crop, spec in zip(pair, (job.leader, job.followers[0]))]
-    window = settings.window
-    return (runtime.made(sidecar.get("model", {}))
-            and sidecar.get("direction") == settings.direction and sidecar.get("planted") is False
-            and sidecar.get("attention", "mixed").startswith("hard") == job.hard_attention
-            and sidecar.get("window") == {"layers": sorted(window.layers), "steps": sorted(window.steps)}
-            and (not settings.write_members or sidecar.get("guidance") == settings.guidance)
-            and all(expect.items() <= sidecar.get(role, {}).items()
-                    for expect, role in zip(expected, ("leader", "follower"))))
 
 
 def _pair_rows(outputs: dict[str, Sequence[np.ndarray]], references: Sequence[tuple[np.ndarray, np.ndarray]],

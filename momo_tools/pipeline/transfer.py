@@ -42,6 +42,7 @@ from momo_tools.transfer.window import TransferWindow
 log = logging.getLogger(__name__)
 
 PROMPT_PREFIX = "prompt:"
+MEMBER_SUFFIXES = (".leader.npy", ".follower.npy")  # `write_members`: the leader's and first follower's files
 
 
 @dataclass(frozen=True)
@@ -112,6 +113,32 @@ def written_paths(path: Path, extras: Sequence[str] = ()) -> list[Path]:
     """Every file one output writes: the features, their JSON sidecar, and the extras asked for (".bvh", ".gif",
     ".html")."""
     return [path, path.with_suffix(".json")] + [path.with_suffix(suffix) for suffix in extras]
+
+
+def output_is_current(runtime: Runtime, job: TransferJob, settings: TransferSettings,
+                      members: Sequence[dict]) -> bool:
+    """Whether the job's first output, its sidecar (and with `write_members` its members' files) are there and the
+    sidecar says this model made it with these settings from a leader and follower whose descriptions hold
+    `members` (e.g. `{"source_hash": ...}` each): a resumed evaluation keeps such an output instead of redoing it."""
+    path = job.outputs[0]
+    try:
+        sidecar = json.loads(path.with_suffix(".json").read_text())
+        for written in [path] + ([path.with_suffix(s) for s in MEMBER_SUFFIXES] if settings.write_members else []):
+            np.load(written, mmap_mode="r")  # whole and readable, without reading it
+    except (OSError, ValueError):
+        return False
+    window = settings.window or TransferWindow.of_model(runtime.model)
+    specs = (job.leader, job.followers[0])
+    guidance = settings.guidance if all(spec.is_prompt for spec in specs) else None  # generated: the given scale
+    return (runtime.made(sidecar.get("model", {}))
+            and sidecar.get("direction") == settings.direction
+            and sidecar.get("planted", False) == settings.plant
+            and sidecar.get("rotations") == list(settings.rotations)
+            and sidecar.get("attention", "mixed").startswith("hard") == job.hard_attention
+            and sidecar.get("window") == {"layers": sorted(window.layers), "steps": sorted(window.steps)}
+            and (guidance is None or sidecar.get("guidance") == guidance)
+            and all(expect.items() <= sidecar.get(role, {}).items()
+                    for expect, role in zip(members, ("leader", "follower"))))
 
 
 def check_outputs(jobs: Sequence[TransferJob], *, extras: Sequence[str] = (),
@@ -357,7 +384,7 @@ def _write(runtime: Runtime, batch: TransferBatch, features: np.ndarray, target:
     if settings.gif:
         _render_panels(panels, path.with_suffix(".gif"))
     if settings.write_members:
-        for row, suffix in ((planned.leader, ".leader.npy"), (planned.followers[0], ".follower.npy")):
+        for row, suffix in zip((planned.leader, planned.followers[0]), MEMBER_SUFFIXES):
             save_npy(path.with_suffix(suffix), features[row, : batch.members[row].length].astype(np.float32))
     window = settings.window or TransferWindow.of_model(runtime.model)
     sidecar = _sidecar(runtime, target.job, target.follower, members, settings, planned.prompt, planned.guidance,
