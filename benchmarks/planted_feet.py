@@ -9,17 +9,22 @@ leader contact similarity of the feet's motion (`eval/usability.py:motion_contac
 are (a foot moved without its leg would stretch the shin). `locked after` is the `--no-plant` output with its feet
 locked afterwards, as `momo export` locks a BVH, for comparison.
 
-Measured (default model, 2 cores, 2026-12-17; 6 dataset-2 pairs and the two cmu-extra takes of 22.9 and 27.1 s):
+Measured (default model, 2 cores, 2026-12-17; 6 dataset-2 pairs and the two cmu-extra takes of 22.9 and 27.1 s),
+with each swing retimed to the leader's pace (`foot_lock.lock_feet(pace=...)`, in both the plant and the lock
+afterwards):
 
     setting      | leader contact (feet) | step diff (feet) | foot speed free / locked | knee cm | skating | jitter
-    no plant     | 0.913 | 2.75 (6/8 within 1) | 0.437 / 0.034 | 3.16 | 0.532 | 130.9
-    locked after | 0.929 | 0.38 (8/8)          | 0.130 / 0.022 | 0.53 | 0.319 | 173.4
-    plant        | 0.918 | 0.62 (7/8)          | 0.118 / 0.019 | 0.46 | 0.305 | 177.4
+    no plant     | 0.913 | 2.75 (6/8 within 1)  | 0.437 / 0.034 | 3.16 | 0.532 | 130.9
+    locked after | 0.957 | 0.125 (8/8)          | 0.140 / 0.022 | 0.68 | 0.281 | 140.1
+    plant        | 0.965 | 0.125 (8/8)          | 0.123 / 0.019 | 0.67 | 0.271 | 131.5
 
-Planting at every step but the last 3 (or 10) timesteps left the feet at 0.40 m/s, as without planting (and the
-steps as far apart, counted then without the flicker rule: 9.0 and 7.0 against plant's 0.75): the network's last
-steps slide the feet again, so the last step is planted too. On the held-out pairs of `momo eval foreign` planting
-while denoising beats the lock afterwards (README, "Evaluation").
+Before the swings were retimed (feet held at their stances only), plant gave 0.918 / 0.62 (7/8) / 0.118 / 0.46 /
+0.305 / 177.4 and the lock afterwards 0.929 / 0.38 / 0.130 / 0.53 / 0.319 / 173.4: a foot the network stopped
+halfway through the leader's swing (a step of its own, the follower's cadence) stayed stopped, and the lock's jump
+from the stop to the next planted place raised the jitter. Planting at every step but the last 3 (or 10) timesteps
+left the feet at 0.40 m/s, as without planting: the network's last steps slide the feet again, so the last step is
+planted too. On the held-out pairs of `momo eval foreign` planting while denoising beats the lock afterwards
+(README, "Evaluation").
 """
 
 from __future__ import annotations
@@ -104,7 +109,8 @@ def main(argv: list[str] | None = None) -> None:
             locked = [args.out / "locked-after" / path.name for path in paths]
             for path, target, (leader, _) in zip(paths, locked, pairs):
                 target.parent.mkdir(parents=True, exist_ok=True)
-                np.save(target, plant_feet(np.load(path), features[leader][:, CONTACTS]))
+                np.save(target, plant_feet(np.load(path), features[leader][:, CONTACTS],
+                                           recover_from_ric(features[leader].astype(np.float64))))
             runs = [(name, paths), ("locked after", locked)]
         else:
             runs = [(name, paths)]

@@ -356,7 +356,8 @@ def test_plant_holds_the_feet_in_the_features_on_the_leaders_path_with_the_legs_
     assert planted_speed(planted) < 0.2 * planted_speed(plain)
     assert np.array_equal(planted[:, :3], walk[:, :3])  # on the leader's path, as --direction path puts it
     assert shin_variation(planted) < 1.5 * shin_variation(plain)  # the legs bent to reach, not stretched
-    assert json.loads((work / "planted.json").read_text())["planted"] is True
+    assert json.loads((work / "planted.json").read_text())["planted"] == \
+        "stances held by the leader's contacts, swings at its pace"
     assert json.loads((work / "plain.json").read_text())["planted"] is False
     # A generated leader has no file: its denoising lends the path (the same in both runs: members do not see the
     # outputs), the output's own contacts plant the feet (this checkpoint's legs often cannot reach them).
@@ -367,6 +368,7 @@ def test_plant_holds_the_feet_in_the_features_on_the_leaders_path_with_the_legs_
     own = [feature_contact_foot_speed(features) for features in (free, held)]
     assert np.isfinite(held).all() and own[1] < own[0], own
     assert np.allclose(held[:, :3], free[:, :3], atol=1e-5) and not np.allclose(held[:, 4:67], free[:, 4:67], atol=1e-3)
+    assert json.loads((work / "held.json").read_text())["planted"] == "stances held by the output's own contacts"
 
 
 def test_dtype_auto_picks_bf16_only_where_the_cpu_multiplies_in_it(tiny: Path, work: Path) -> None:

@@ -119,3 +119,46 @@ def test_a_single_frame_flicker_is_not_a_step_when_asked() -> None:
     features[:, CONTACTS] = np.array([left, left, right, right]).T
     assert usability.step_count(features) == 4
     assert usability.step_count(features, shortest=2) == 2
+
+
+def _stalled(track: np.ndarray, start: int, stop: int) -> np.ndarray:
+    """`track` [F, 3] whose frames start..stop-1 cover the same path with a stop halfway: half of it in the first
+    third of the frames, none in the second, the rest in the last third."""
+    frames = np.arange(start - 1, stop + 1, dtype=np.float64)
+    u = (frames - frames[0]) / (frames[-1] - frames[0])
+    progress = np.where(u < 1 / 3, 1.5 * u, np.where(u < 2 / 3, 0.5, 1.5 * u - 0.5))
+    at = frames[0] + progress * (frames[-1] - frames[0])
+    stalled = track.copy()
+    for axis in range(3):
+        stalled[start - 1: stop + 1, axis] = np.interp(at, np.arange(len(track)), track[:, axis])
+    return stalled
+
+
+def test_a_swing_that_stops_halfway_is_retimed_to_the_leaders_pace() -> None:
+    """A real walk's left foot made to stop halfway through its swings (the output's own step inside the leader's
+    swing) takes as many steps as the walk itself once locked with the walk as its pace; without it, more."""
+    from momo_tools.motion.humanml3d import foot_contacts, recover_from_ric
+
+    features = np.load(DATA / "humanml3d" / "new_joint_vecs" / "012314.npy").astype(np.float64)
+    leader = recover_from_ric(features)
+    contacts = features[:, CONTACTS]
+    output = leader.copy()
+    swings = [(23, 29), (37, 45), (79, 88)]  # the left foot's swings by the clip's labels
+    for start, stop in swings:
+        for joint in (Joint.LEFT_ANKLE, Joint.LEFT_FOOT):
+            output[:, joint] = _stalled(output[:, joint], start, stop)
+
+    def steps(joints: np.ndarray) -> int:
+        labels = foot_contacts(joints)
+        return usability.step_count(features, np.concatenate([labels, labels[-1:]]), usability.MOTION_STEP_FRAMES)
+
+    assert steps(lock_feet(output, contacts)) > steps(leader)
+    retimed = lock_feet(output, contacts, pace=leader)
+    assert steps(retimed) == steps(leader)
+    walk = lock_feet(leader, contacts, pace=leader)
+    for start, stop in swings:  # as the walk's own ankle goes: the same path at the same pace
+        error = [np.abs(j[start:stop, Joint.LEFT_ANKLE] - walk[start:stop, Joint.LEFT_ANKLE]).max()
+                 for j in (retimed, output)]
+        assert error[0] < 0.4 * error[1]  # 2-7 cm from it against 22-27
+    shin = [np.linalg.norm(j[:, Joint.LEFT_KNEE] - j[:, Joint.LEFT_ANKLE], axis=-1) for j in (retimed, output)]
+    assert np.allclose(shin[0], shin[1])

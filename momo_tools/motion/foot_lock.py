@@ -3,6 +3,10 @@
 During each contact stretch of an ankle or toe, its horizontal position is held at the stretch's mean (blended in
 and out over a few frames); the leg then reaches the held ankle by two-bone IK in its own bend plane, and the foot
 points at the held toe, with every bone length kept.
+
+Given the joints of a motion that sets the pace (a transfer's leader), each swing between two stances is also retimed:
+the ankle keeps its own path from one planted place to the next, but covers it as the pace's ankle covers its own
+swing, so a foot that would stop halfway (a step of its own inside the leader's swing) moves through instead.
 """
 
 from __future__ import annotations
@@ -38,6 +42,30 @@ def _held_positions(track: np.ndarray, flags: np.ndarray) -> np.ndarray:
     return held
 
 
+def _retimed_swings(track: np.ndarray, swinging: np.ndarray, pace: np.ndarray) -> np.ndarray:
+    """`track` [F, 3] with each swing (a stretch of `swinging`) moved along its own path, from the last stance frame
+    (or the clip's first) to the first of the next (or the clip's last), at the pace of `pace` [F, 3] over the same
+    frames: the fraction of its path covered by each frame is the fraction `pace` has covered of its own."""
+    retimed = track.copy()
+    for start, stop in _stretches(swinging):
+        frames = slice(max(start - 1, 0), min(stop + 1, len(track)))
+        covered = _covered(track[frames])
+        wanted = _covered(pace[frames])
+        if covered[-1] < 1e-6 or wanted[-1] < 1e-6:
+            continue
+        at = np.interp(wanted / wanted[-1] * covered[-1], covered, np.arange(len(covered)))
+        below = np.minimum(np.floor(at).astype(int), len(covered) - 2)
+        share = (at - below)[:, None]
+        retimed[frames] = (1 - share) * track[frames][below] + share * track[frames][below + 1]
+    return retimed
+
+
+def _covered(path: np.ndarray) -> np.ndarray:
+    """Cumulative length of `path` [N, 3] at each point (0 at the first), strictly increasing so it can be inverted."""
+    steps = np.linalg.norm(np.diff(path, axis=0), axis=-1) + 1e-9
+    return np.concatenate([[0.0], np.cumsum(steps)])
+
+
 def _two_bone(hip: np.ndarray, knee: np.ndarray, ankle: np.ndarray, goal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """New knee and ankle [F, 3] reaching `goal` with the same thigh and shin lengths, in the leg's bend plane."""
     thigh, shin = np.linalg.norm(knee - hip, axis=-1), np.linalg.norm(ankle - knee, axis=-1)
@@ -56,8 +84,9 @@ def _unit(v: np.ndarray) -> np.ndarray:
     return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-9)
 
 
-def lock_feet(joints: np.ndarray, contacts: np.ndarray) -> np.ndarray:
-    """Joints [F, 22, 3] with the feet held during contacts [F, 4] (> 0.5 = in contact).
+def lock_feet(joints: np.ndarray, contacts: np.ndarray, pace: np.ndarray | None = None) -> np.ndarray:
+    """Joints [F, 22, 3] with the feet held during contacts [F, 4] (> 0.5 = in contact); with `pace` (joints
+    [F, 22, 3] of the motion whose steps these are, e.g. the leader's), each swing retimed to its pace.
 
     Where only the toe is planted (the heel lifting off), the foot pivots about the held toe: the ankle's goal is the
     toe's held place plus the foot as the motion holds it, so a planted toe does not drag with the ankle."""
@@ -70,6 +99,8 @@ def lock_feet(joints: np.ndarray, contacts: np.ndarray) -> np.ndarray:
         foot = joints[:, ankle] - joints[:, toe]
         pivoting = toe_planted & ~ankle_planted
         goal_ankle[pivoting] = goal_toe[pivoting] + foot[pivoting]
+        if pace is not None:
+            goal_ankle = _retimed_swings(goal_ankle, ~(ankle_planted | toe_planted), pace[:, ankle])
         out[:, knee], out[:, ankle] = _two_bone(joints[:, hip], joints[:, knee], joints[:, ankle], goal_ankle)
         length = np.linalg.norm(foot, axis=-1, keepdims=True)
         pointing = np.where(toe_planted[:, None], goal_toe - out[:, ankle], -foot)

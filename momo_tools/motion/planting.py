@@ -29,11 +29,13 @@ def _velocity_columns(joint: int) -> slice:
     return slice(start, start + 3)
 
 
-def plant_feet(features: np.ndarray, contacts: np.ndarray) -> np.ndarray:
+def plant_feet(features: np.ndarray, contacts: np.ndarray, pace: np.ndarray | None = None) -> np.ndarray:
     """Features [T, 263] (unnormalised) whose feet hold still while `contacts` [T, 4] (> 0.5) mark them planted, the
-    legs bent to reach them; every channel but the knees', ankles' and toes' positions and velocities unchanged."""
+    legs bent to reach them; every channel but the knees', ankles' and toes' positions and velocities unchanged.
+    With `pace` (joints [T, 22, 3] of the motion the contacts are from), each swing is retimed to its pace
+    (`lock_feet`)."""
     heading, root = recover_root(features)
-    locked = lock_feet(recover_from_ric(features), contacts)
+    locked = lock_feet(recover_from_ric(features), contacts, pace)
     planted = np.array(features, dtype=np.float64, copy=True)
     for joint in LEG_JOINTS:
         world = locked[:, joint]

@@ -29,6 +29,7 @@ from momo_tools.io.outputs import (
     refuse_inputs_as_outputs,
 )
 from momo_tools.motion.features import CONTACTS, FPS
+from momo_tools.motion.humanml3d import recover_from_ric
 from momo_tools.motion.planting import plant_feet
 from momo_tools.pipeline.export import foot_lock_record
 from momo_tools.pipeline.inversion import InversionRequest, cached_inversions
@@ -58,6 +59,11 @@ class MemberSpec:
     @property
     def is_prompt(self) -> bool:
         return self.source.startswith(PROMPT_PREFIX)
+
+    @property
+    def is_motion_file(self) -> bool:
+        """A motion file (inverted here), whose features lend `direction path` and the planting their leader's."""
+        return not self.is_prompt and not self.source.endswith(".h5")
 
 
 @dataclass(frozen=True)
@@ -115,6 +121,16 @@ def written_paths(path: Path, extras: Sequence[str] = ()) -> list[Path]:
     return [path, path.with_suffix(".json")] + [path.with_suffix(suffix) for suffix in extras]
 
 
+def planting_record(settings: TransferSettings, leader: MemberSpec) -> str | bool:
+    """What `plant` did to an output, as its sidecar says (False: not planted): a resumed run redoes an output planted
+    otherwise, e.g. before swings were retimed."""
+    if not settings.plant:
+        return False
+    if settings.lock_by == "leader" and leader.is_motion_file:
+        return "stances held by the leader's contacts, swings at its pace"
+    return "stances held by the output's own contacts"
+
+
 def output_is_current(runtime: Runtime, job: TransferJob, settings: TransferSettings,
                       members: Sequence[dict]) -> bool:
     """Whether the job's first output, its sidecar (and with `write_members` its members' files) are there and the
@@ -132,7 +148,7 @@ def output_is_current(runtime: Runtime, job: TransferJob, settings: TransferSett
     guidance = settings.guidance if all(spec.is_prompt for spec in specs) else None  # generated: the given scale
     return (runtime.made(sidecar.get("model", {}))
             and sidecar.get("direction") == settings.direction
-            and sidecar.get("planted", False) == settings.plant
+            and sidecar.get("planted", False) == planting_record(settings, job.leader)
             and sidecar.get("rotations") == list(settings.rotations)
             and sidecar.get("attention", "mixed").startswith("hard") == job.hard_attention
             and sidecar.get("window") == {"layers": sorted(window.layers), "steps": sorted(window.steps)}
@@ -210,7 +226,7 @@ def _resolve_members(runtime: Runtime, jobs: Sequence[TransferJob], settings: Tr
                 try:
                     if one.is_prompt:
                         members[one] = _generated(runtime, one)
-                    elif one.source.endswith(".h5"):
+                    elif not one.is_motion_file:
                         members[one] = _from_cache(runtime, one, settings.rotations if is_follower else ())
                     else:
                         motion = read_motion(one.source, settings.reading)
@@ -336,13 +352,16 @@ def _imposition(runtime: Runtime, targets: Sequence[_Target], members: dict, set
     values = {j: normaliser.normalise(torch.as_tensor(leader.features, dtype=torch.float32))
               for j, leader in leaders.items() if leader.features is not None and settings.direction == "path"}
 
+    paces = {j: recover_from_ric(leader.features.astype(np.float64)) for j, leader in leaders.items()
+             if settings.lock_by == "leader" and leader.features is not None}
+
     def plant(j: int, x0: torch.Tensor) -> torch.Tensor:
         leader = leaders[j]
         features = normaliser.denormalise(x0[: leader.length]).cpu().numpy()
-        by_leader = settings.lock_by == "leader" and leader.features is not None
-        contacts = (leader.features if by_leader else features)[:, CONTACTS]
+        contacts = (leader.features if j in paces else features)[:, CONTACTS]
         planted = x0.clone()
-        planted[: leader.length] = normaliser.normalise(torch.as_tensor(plant_feet(features, contacts)).to(x0))
+        planted[: leader.length] = normaliser.normalise(
+            torch.as_tensor(plant_feet(features, contacts, paces.get(j))).to(x0))
         return planted
 
     return Imposition(direction_channels(settings.direction), values, plant)
@@ -416,7 +435,7 @@ def _panel(denoised: np.ndarray, spec: MemberSpec, members: dict, role: str) -> 
     batch."""
     member = members.get(spec) or members[replace(spec, copy=0)]
     source = Path(spec.source)
-    shown: np.ndarray | Path = source if not spec.is_prompt and source.suffix != ".h5" else denoised
+    shown: np.ndarray | Path = source if spec.is_motion_file else denoised
     return shown, role, member.prompt
 
 
@@ -448,7 +467,7 @@ def _sidecar(runtime: Runtime, job: TransferJob, follower: MemberSpec, members: 
         "guidance": scale,
         "window": {"layers": sorted(window.layers), "steps": sorted(window.steps)},
         "direction": settings.direction,
-        "planted": settings.plant,
+        "planted": planting_record(settings, job.leader),
         "root_from": _root_source(None, members[job.leader], settings)[1],
         "rotations": list(settings.rotations),
         "followers_per_prompt": settings.followers_per_prompt,
