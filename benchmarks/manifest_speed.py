@@ -53,35 +53,45 @@ def random_runtime() -> Runtime:
     return Runtime(model, PromptEncoder(tokens, sentence, "random"), torch.device("cpu"), None)
 
 
-def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--leaders", type=int, default=8)
-    args = parser.parse_args(argv)
+def manifest_against_separate(leaders: int) -> dict[str, tuple[float, int]]:
+    """Seconds and sample-steps of `leaders` transfers onto one follower: run one by one ("separate") and as one
+    manifest ("manifest")."""
     runtime = random_runtime()
     rows: list[int] = []
     runtime.model.denoiser.register_forward_pre_hook(lambda module, inputs: rows.append(inputs[0].shape[0]))
     with tempfile.TemporaryDirectory() as folder:
         folder = Path(folder)
-        for index in range(args.leaders + 1):
+        for index in range(leaders + 1):
             noise = torch.randn(FRAMES, 263, generator=torch.Generator().manual_seed(index)).numpy()
             record = NoiseRecord(noise, FRAMES, f"motion number {index}", runtime.provenance)
             write_noise_cache(folder / f"m{index}.h5", record, __version__)
-        follower = MemberSpec(str(folder / f"m{args.leaders}.h5"))
+        follower = MemberSpec(str(folder / f"m{leaders}.h5"))
         jobs = [TransferJob(MemberSpec(str(folder / f"m{i}.h5")), (follower,), (folder / f"out{i}.npy",))
-                for i in range(args.leaders)]
+                for i in range(leaders)]
         settings = TransferSettings(direction="none", plant=False, batch_rows=64)
         figures = {}
         for name, batches in (("separate", [[job] for job in jobs]), ("manifest", [jobs])):
             rows.clear()
             start = time.perf_counter()
             for batch in batches:
-                run_transfer_jobs(runtime, batch, settings, log=open("/dev/null", "w"))
+                run_transfer_jobs(runtime, batch, settings)
             figures[name] = (time.perf_counter() - start, sum(rows))
+    return figures
+
+
+def report_lines(leaders: int, figures: dict[str, tuple[float, int]]) -> list[str]:
     (t_sep, s_sep), (t_man, s_man) = figures["separate"], figures["manifest"]
-    print(f"{args.leaders} leaders x 1 follower, T = {FRAMES}, 100 steps, {torch.get_num_threads()} threads")
-    print(f"  separate transfers: {t_sep:7.2f} s, {s_sep:6d} sample-steps")
-    print(f"  one manifest run:   {t_man:7.2f} s, {s_man:6d} sample-steps")
-    print(f"  manifest saves {s_sep / s_man:.2f}x sample-steps and {t_sep / t_man:.2f}x time")
+    return [f"{leaders} leaders x 1 follower, T = {FRAMES}, 100 steps, {torch.get_num_threads()} threads",
+            f"  separate transfers: {t_sep:7.2f} s, {s_sep:6d} sample-steps",
+            f"  one manifest run:   {t_man:7.2f} s, {s_man:6d} sample-steps",
+            f"  manifest saves {s_sep / s_man:.2f}x sample-steps and {t_sep / t_man:.2f}x time"]
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--leaders", type=int, default=8)
+    args = parser.parse_args(argv)
+    print("\n".join(report_lines(args.leaders, manifest_against_separate(args.leaders))))
 
 
 if __name__ == "__main__":

@@ -8,9 +8,10 @@ ours on a respaced schedule of --respaced steps (the mixing window keeps its tra
 min and max of --repeats runs: seconds, sample-steps (one motion through the network at one timestep), GFLOP and
 GFLOP/s, next to a 2048x2048 matmul measured in the same run, how far bf16 moves the results, and for each row the
 load average before and after and the CPU time other processes took meanwhile (a quiet machine: under 5 % of the
-row's wall time x cores). The manifest against separate runs is `benchmarks/manifest_speed.py`.
+row's wall time x cores). Last, --manifest-leaders transfers onto one follower as one manifest run against one by
+one (`benchmarks/manifest_speed.py`, the default model's architecture; 0 skips it).
 
-    python benchmarks/transfer_speed.py [--repeats 3] [--threads N] [--respaced 25]
+    python benchmarks/transfer_speed.py [--repeats 3] [--threads N] [--respaced 25] [--manifest-leaders 8]
 """
 
 from __future__ import annotations
@@ -177,6 +178,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--threads", type=int, default=None)
     parser.add_argument("--respaced", type=int, default=25, help="steps of the respaced row")
+    parser.add_argument("--manifest-leaders", type=int, default=8, help="leaders of the manifest rows (0: none)")
     parser.add_argument("--bf16", action=argparse.BooleanOptionalAction, default=None,
                         help="the bf16 rows (default: only where the CPU has bf16 units, as --dtype auto decides)")
     args = parser.parse_args(argv)
@@ -219,6 +221,18 @@ def main(argv: list[str] | None = None) -> None:
         print(f"invert-then-denoise of 012314 (random weights, guidance 1): bf16 inverted noise differs from float32 "
               f"by {relative:.2e} of its largest value; the bf16 reconstruction's joints lie {moved:.3f} cm (mean) "
               "from the float32 reconstruction's")
+    if args.manifest_leaders:
+        sys.path.insert(0, str(Path(__file__).resolve().parent))
+        from manifest_speed import manifest_against_separate, report_lines
+
+        load_before, busy_before, own_before = os.getloadavg()[0], busy_cpu_seconds(), time.process_time()
+        figures = manifest_against_separate(args.manifest_leaders)
+        others = max(0.0, busy_cpu_seconds() - busy_before - (time.process_time() - own_before))
+        wall = sum(seconds for seconds, _ in figures.values())
+        lines = report_lines(args.manifest_leaders, figures)
+        print(f"manifest against separate runs: {lines[0]}; load {load_before:.2f}/{os.getloadavg()[0]:.2f}, "
+              f"others' CPU {others:.1f} s{'' if others < 0.05 * wall * (os.cpu_count() or 1) else ' (busy)'}")
+        print("\n".join(lines[1:]))
     sys.stdout.flush()
 
 
