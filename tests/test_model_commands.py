@@ -15,12 +15,13 @@ import torch
 from typer.testing import CliRunner
 
 from momo_tools.cli.main import app
-from momo_tools.eval.usability import contact_foot_speed, feature_contact_foot_speed
+from momo_tools.eval.usability import contact_foot_speed
 from momo_tools.io.bvh import read_bvh, world_positions
 from momo_tools.io.noise_cache import read_noise_cache
 from momo_tools.motion.features import CONTACTS, Joint
 from momo_tools.motion.humanml3d import recover_from_ric, recover_with_next_frame
 from momo_tools.motion.skeleton import SMPL_JOINTS, humanml3d_skeleton
+from momo_tools.pipeline.export import transfer_foot_lock
 
 WALK = "a person walks forward slowly"
 CHICKEN = "a person walks like a chicken flapping arms"
@@ -359,16 +360,20 @@ def test_plant_holds_the_feet_in_the_features_on_the_leaders_path_with_the_legs_
     assert json.loads((work / "planted.json").read_text())["planted"] == \
         "stances held by the leader's contacts, swings at its pace"
     assert json.loads((work / "plain.json").read_text())["planted"] is False
-    # A generated leader has no file: its denoising lends the path (the same in both runs: members do not see the
-    # outputs), the output's own contacts plant the feet (this checkpoint's legs often cannot reach them).
+    # A generated leader has no file: its denoising lends the path and, step by step, the contacts that plant the
+    # feet and the pace of the swings (the same in both runs: members do not see the outputs); the BVH's foot lock
+    # follows the same contacts, as the sidecar records them.
     prompt = ["transfer", "--leader", f"prompt:{JUMP}", "--follower", "chicken.npy", "--length", "2"]
     assert momo(tiny, *prompt, "-o", "free.npy", "--no-plant").exit_code == 0
     assert momo(tiny, *prompt, "-o", "held.npy").exit_code == 0
     free, held = np.load(work / "free.npy"), np.load(work / "held.npy")
-    own = [feature_contact_foot_speed(features) for features in (free, held)]
-    assert np.isfinite(held).all() and own[1] < own[0], own
+    _, leaders_contacts = transfer_foot_lock(work / "held.npy")
+    assert np.array_equal(leaders_contacts, transfer_foot_lock(work / "free.npy")[1])
+    speeds = [contact_foot_speed(recover_from_ric(f.astype(np.float64)), leaders_contacts) for f in (free, held)]
+    assert np.isfinite(held).all() and speeds[1] < 0.7 * speeds[0], speeds  # 0.60 -> 0.34 m/s (legs that vary)
     assert np.allclose(held[:, :3], free[:, :3], atol=1e-5) and not np.allclose(held[:, 4:67], free[:, 4:67], atol=1e-3)
-    assert json.loads((work / "held.json").read_text())["planted"] == "stances held by the output's own contacts"
+    assert json.loads((work / "held.json").read_text())["planted"] == \
+        "stances held by the denoised leader's contacts, swings at its pace"
 
 
 def test_dtype_auto_picks_bf16_only_where_the_cpu_multiplies_in_it(tiny: Path, work: Path) -> None:

@@ -116,6 +116,8 @@ def foreign(
     limit: Annotated[Optional[int], typer.Option(metavar="N", help="At most N pairs (a quick look).")] = None,
     rotations: Annotated[bool, typer.Option("--rotations/--no-rotations", help="Also run every direction with the "
                                                                                "followers' bent copies.")] = True,
+    setting: Annotated[Optional[list[str]], typer.Option(metavar="NAME", help="Only this setting: none, copy, path "
+                                                         "or path+plant (repeat for several; default: all).")] = None,
     model: ModelOption = None, text_features: TextFeaturesOption = None, distilbert: DistilbertOption = None,
     clip: ClipOption = None, device: DeviceOption = "auto", dtype: DtypeOption = "float32",
     cache: CacheOption = None, no_cache: NoCacheOption = False,
@@ -124,12 +126,12 @@ def foreign(
     """Transfers between clips of rigs nobody tuned on: for each --direction (and path with the feet planted while
     denoising, the default), with and without --rotations, path and pace against the leader, steps, planted-foot
     speed with and without the foot lock, jitter, seams."""
-    from momo_tools.pipeline.foreign import ForeignSettings, evaluate_foreign
+    from momo_tools.pipeline.foreign import SETTINGS, ForeignSettings, evaluate_foreign
 
     if limit is not None:
         positive_count(limit, "--limit")
     with reported("eval", quiet):
         runtime = open_runtime_from(model, text_features, distilbert, clip, device, dtype, sampling_steps)
         evaluate_foreign(runtime, foreign, examples, out, cache_folder(cache, no_cache),
-                         ForeignSettings(limit=limit, rotations=rotations), bandai)
+                         ForeignSettings(limit=limit, rotations=rotations, setting=tuple(setting or SETTINGS)), bandai)
     print(out / "report.md")

@@ -23,7 +23,7 @@ import numpy as np
 
 from momo_tools import __version__
 from momo_tools.diffusion.windows import window_edges
-from momo_tools.errors import InputError
+from momo_tools.errors import InputError, SettingError
 from momo_tools.eval import metrics, usability
 from momo_tools.io.atomic import save_text
 from momo_tools.io.motion_files import MotionFile, read_motion
@@ -73,11 +73,15 @@ RATIOS = ("path_ratio", "speed_ratio")  # summed up by their median: a leader th
 class ForeignSettings:
     limit: int | None = None  # at most this many pairs (a quick look)
     rotations: bool = True    # also run every direction with the followers' bent copies
+    setting: tuple[str, ...] = tuple(SETTINGS)  # the settings run, names of SETTINGS
 
 
 def evaluate_foreign(runtime: Runtime, foreign: Path, examples: Path | None, out: Path, cache_dir: Path | None,
                      settings: ForeignSettings = ForeignSettings(), bandai: Path | None = None) -> dict:
     """Every figure of the suite, written to `out/report.json` and `out/report.md`; returns the report."""
+    unknown = [name for name in settings.setting if name not in SETTINGS]
+    if unknown or not settings.setting:
+        raise SettingError("setting", unknown[0] if unknown else "", f"takes {', '.join(SETTINGS)}")
     suite = json.loads(PAIRS.read_text())
     roots = {"foreign": Path(foreign), "examples": examples, "bandai": bandai}
     pairs = suite["pairs"] + [[f"bandai/{name}" for name in pair]
@@ -88,7 +92,7 @@ def evaluate_foreign(runtime: Runtime, foreign: Path, examples: Path | None, out
     clips = {name: clip_file(out / "clips", motion) for name, motion in motions.items()}
     rows = []
     for rotations in (False, True) if settings.rotations else (False,):
-        for name, fields in SETTINGS.items():
+        for name, fields in ((name, SETTINGS[name]) for name in SETTINGS if name in settings.setting):
             setting = f"{name}{' +rotations' if rotations else ''}"
             paths = _transfer(runtime, clips, pairs, out / "outputs" / setting.replace(" +", "-"), cache_dir,
                               TransferSettings(**fields, rotations=(0.0,) + DEFAULT_RATES if rotations else (),

@@ -126,8 +126,9 @@ def planting_record(settings: TransferSettings, leader: MemberSpec) -> str | boo
     otherwise, e.g. before swings were retimed."""
     if not settings.plant:
         return False
-    if settings.lock_by == "leader" and leader.is_motion_file:
-        return "stances held by the leader's contacts, swings at its pace"
+    if settings.lock_by == "leader":
+        whose = "the leader's" if leader.is_motion_file else "the denoised leader's"
+        return f"stances held by {whose} contacts, swings at its pace"
     return "stances held by the output's own contacts"
 
 
@@ -344,27 +345,34 @@ def _imposition(runtime: Runtime, targets: Sequence[_Target], members: dict, set
                 ) -> Imposition | None:
     """With `plant`: the root channels `direction` copies, set in each output's x0 while it is denoised (from the
     leader's file for `path`, else the denoised leader's, as the copy afterwards takes them), and its feet planted
-    on that path by the contacts of `lock_by` (the leader's file's, else the output's own)."""
+    on that path by the contacts of `lock_by` (the leader's: its file's, else its x0 of the same step; or the
+    output's own), the leader's swings setting the pace of the output's."""
     if not settings.plant:
         return None
     normaliser = runtime.model.normaliser
     leaders = {target.output: members[target.job.leader] for target in targets}
     values = {j: normaliser.normalise(torch.as_tensor(leader.features, dtype=torch.float32))
               for j, leader in leaders.items() if leader.features is not None and settings.direction == "path"}
-
+    by_leader = settings.lock_by == "leader"
     paces = {j: recover_from_ric(leader.features.astype(np.float64)) for j, leader in leaders.items()
-             if settings.lock_by == "leader" and leader.features is not None}
+             if by_leader and leader.features is not None}
 
-    def plant(j: int, x0: torch.Tensor) -> torch.Tensor:
-        leader = leaders[j]
-        features = normaliser.denormalise(x0[: leader.length]).cpu().numpy()
-        contacts = (leader.features if j in paces else features)[:, CONTACTS]
+    def plant(j: int, x0: torch.Tensor, leader_x0: torch.Tensor) -> torch.Tensor:
+        length = leaders[j].length
+        features = normaliser.denormalise(x0[:length]).cpu().numpy()
+        if not by_leader:
+            contacts, pace = features[:, CONTACTS], None
+        elif j in paces:
+            contacts, pace = leaders[j].features[:, CONTACTS], paces[j]
+        else:  # a leader without a file: as it is denoised
+            led = normaliser.denormalise(leader_x0[:length]).cpu().numpy()
+            contacts, pace = led[:, CONTACTS], recover_from_ric(led.astype(np.float64))
         planted = x0.clone()
-        planted[: leader.length] = normaliser.normalise(
-            torch.as_tensor(plant_feet(features, contacts, paces.get(j))).to(x0))
+        planted[:length] = normaliser.normalise(torch.as_tensor(plant_feet(features, contacts, pace)).to(x0))
         return planted
 
-    return Imposition(direction_channels(settings.direction), values, plant)
+    return Imposition(direction_channels(settings.direction), values, plant,
+                      plant_by_leader_rows=by_leader and len(paces) < len(leaders))
 
 
 def _sample(runtime: Runtime, batch: TransferBatch, settings: TransferSettings, keep: bool, name: str,

@@ -45,12 +45,15 @@ class OutputSpec:
 class Imposition:
     """Channels (`channels`, a [F] bool mask) of each output's x0 set at every step: output j's to `values[j]`
     ([T, F], normalised) where given, else to its leader's x0 of the same step (the leader is then denoised
-    throughout). Then `plant(j, x0 of output j)`, where given, rewrites output j's x0 (its feet planted) at every
-    step, the last included: left to themselves, the network's last few steps slide the feet again."""
+    throughout). Then `plant(j, x0 of output j, x0 of its leader)`, where given, rewrites output j's x0 (its feet
+    planted) at every step, the last included: left to themselves, the network's last few steps slide the feet
+    again. With `plant_by_leader_rows`, some plant reads its leader's x0 (a leader without a file), which is then
+    denoised throughout too."""
 
     channels: Tensor
     values: dict[int, Tensor]
-    plant: Callable[[int, Tensor], Tensor] | None = None
+    plant: Callable[[int, Tensor, Tensor], Tensor] | None = None
+    plant_by_leader_rows: bool = False
 
     def predictor(self, predict: Predictor, outputs: Sequence[OutputSpec], members: int) -> Predictor:
         predict = self._imposing(predict, outputs, members)
@@ -59,15 +62,16 @@ class Imposition:
 
         def planted(x: Tensor, t: int) -> Tensor:
             x0 = predict(x, t)
-            for j in range(len(outputs)):
-                x0[members + j] = self.plant(j, x0[members + j])
+            for j, output in enumerate(outputs):
+                x0[members + j] = self.plant(j, x0[members + j], x0[output.leader])
             return x0
 
         return planted
 
     def follows_leader_rows(self, outputs: int) -> bool:
-        """Whether some output takes its channels from its leader's row (which must then be denoised throughout)."""
-        return bool(self.channels.any()) and len(self.values) < outputs
+        """Whether some output takes its channels or its planting from its leader's row (which must then be
+        denoised throughout)."""
+        return (bool(self.channels.any()) and len(self.values) < outputs) or self.plant_by_leader_rows
 
     def _imposing(self, predict: Predictor, outputs: Sequence[OutputSpec], members: int) -> Predictor:
         if not self.channels.any():
