@@ -111,7 +111,8 @@ def test_momo_eval_bandai_writes_a_report_and_resumes(shared: Path, tmp_path: Pa
 def test_momo_eval_foreign_on_a_long_leader_and_resumes(shared: Path, tmp_path: Path, cache: Path) -> None:
     """The suite's first pair (an 8.9 s figure-eight walk, past the model's 6 s crops, onto an old man's walk), each
     direction: path follows the leader's trajectory exactly, none does not; with the feet planted while denoising the
-    feet step as the leader's do (12 steps apart without, 3 with); a second run makes nothing again."""
+    feet step as the leader's do (2 steps apart without, 0 with); a second run makes nothing again, nor one of a single
+    --setting."""
     args = ["eval", "foreign", "--foreign", str(shared / "data" / "foreign"), "--examples", str(EXAMPLES), "-o",
             "foreign", "--limit", "1", "--no-rotations", "--device", "cpu"]
     first = CliRunner().invoke(app, args)
@@ -137,3 +138,12 @@ def test_momo_eval_foreign_on_a_long_leader_and_resumes(shared: Path, tmp_path: 
     default = CliRunner().invoke(app, args + ["--setting", "path+plant"])  # one setting: the outputs kept
     assert default.exit_code == 0 and default.stderr.count("(1 done before)") == 1, default.output
     assert list(json.loads((tmp_path / "foreign" / "report.json").read_text())["summary"]) == ["path+plant"]
+
+
+def test_an_unknown_foreign_setting_is_one_line_before_any_work(tmp_path: Path) -> None:
+    (tmp_path / "foreign").mkdir()
+    result = CliRunner().invoke(app, ["eval", "foreign", "--foreign", str(tmp_path / "foreign"), "-o",
+                                      str(tmp_path / "r"), "--setting", "path+plant", "--setting", "walk",
+                                      "--device", "cpu"])
+    assert result.exit_code == 1 and "--setting walk: takes none, copy, path, path+plant" in result.stderr
+    assert result.stderr.count("\n") == 1 and not (tmp_path / "r").exists()
