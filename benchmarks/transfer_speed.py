@@ -62,7 +62,7 @@ class Run:
 
     @property
     def quiet(self) -> bool:
-        return self.others_cpu_s < 0.05 * sum(self.times) * (os.cpu_count() or 1)
+        return is_quiet(self.others_cpu_s, sum(self.times))
 
 
 def busy_cpu_seconds() -> float:
@@ -73,6 +73,22 @@ def busy_cpu_seconds() -> float:
         return 0.0
     user, nice, system, _idle, _iowait, irq, softirq, steal = (int(v) for v in fields[:8])
     return (user + nice + system + irq + softirq + steal) / os.sysconf("SC_CLK_TCK")
+
+
+def watch_machine() -> tuple[float, float, float]:
+    """What `others_since` needs: the load average, every process's CPU seconds and this process's, now."""
+    return os.getloadavg()[0], busy_cpu_seconds(), time.process_time()
+
+
+def others_since(watch: tuple[float, float, float]) -> float:
+    """CPU seconds other processes used since `watch_machine()` returned `watch`."""
+    _, busy, own = watch
+    return max(0.0, busy_cpu_seconds() - busy - (time.process_time() - own))
+
+
+def is_quiet(others_cpu_s: float, wall_s: float) -> bool:
+    """Quiet: other processes took under 5 % of the cores for the wall time measured."""
+    return others_cpu_s < 0.05 * wall_s * (os.cpu_count() or 1)
 
 
 def matmul_gflops(dtype: torch.dtype, size: int = 2048, repeats: int = 10) -> float:
@@ -139,19 +155,19 @@ def measure(model: Denoiser, noise: torch.Tensor, guidance: float, published: bo
     rows = []
     hook = model.register_forward_pre_hook(lambda module, args: rows.append(args[0].shape[0]))
     times, output = [], None
-    load_before, busy_before, own_before = os.getloadavg()[0], busy_cpu_seconds(), time.process_time()
+    watch = watch_machine()
     for _ in range(repeats):
         rows.clear()
         start = time.perf_counter()
         output = run_transfer(model, noise, guidance, published, dtype, steps)
         times.append(time.perf_counter() - start)
-    others = max(0.0, busy_cpu_seconds() - busy_before - (time.process_time() - own_before))
+    others = others_since(watch)
     load_after = os.getloadavg()[0]
     hook.remove()
     sample_steps = sum(rows)
     with FlopCounterMode(display=False) as counter:
         run_transfer(model, noise, guidance, published, dtype, steps)
-    return Run(times, sample_steps, counter.get_total_flops() / 1e9, output, (load_before, load_after), others)
+    return Run(times, sample_steps, counter.get_total_flops() / 1e9, output, (watch[0], load_after), others)
 
 
 def reconstruction(model: Denoiser, dtype: torch.dtype | None) -> tuple[torch.Tensor, np.ndarray]:
@@ -211,8 +227,6 @@ def main(argv: list[str] | None = None) -> None:
         print(f"  outputs, ours vs published (float32): max |diff| {float((ours.output - published.output).abs().max()):.2e}"
               + (f"; bf16 vs float32: max |diff| {float((bf16.output - ours.output).abs().max()):.2e}, "
                  f"mean {float((bf16.output - ours.output).abs().mean()):.2e}" if bf16 is not None else ""))
-    print(f"the machine was {'quiet' if quiet else 'NOT quiet'}: other processes took "
-          f"{'under' if quiet else 'over'} 5 % of the cores during {'every' if quiet else 'some'} row")
     if SAMPLE.is_file() and with_bf16:
         noise32, joints32 = reconstruction(model, None)
         noise16, joints16 = reconstruction(model, torch.bfloat16)
@@ -225,14 +239,17 @@ def main(argv: list[str] | None = None) -> None:
         sys.path.insert(0, str(Path(__file__).resolve().parent))
         from manifest_speed import manifest_against_separate, report_lines
 
-        load_before, busy_before, own_before = os.getloadavg()[0], busy_cpu_seconds(), time.process_time()
+        watch = watch_machine()
         figures = manifest_against_separate(args.manifest_leaders)
-        others = max(0.0, busy_cpu_seconds() - busy_before - (time.process_time() - own_before))
-        wall = sum(seconds for seconds, _ in figures.values())
+        others = others_since(watch)
+        manifest_quiet = is_quiet(others, sum(seconds for seconds, _ in figures.values()))
+        quiet &= manifest_quiet
         lines = report_lines(args.manifest_leaders, figures)
-        print(f"manifest against separate runs: {lines[0]}; load {load_before:.2f}/{os.getloadavg()[0]:.2f}, "
-              f"others' CPU {others:.1f} s{'' if others < 0.05 * wall * (os.cpu_count() or 1) else ' (busy)'}")
+        print(f"manifest against separate runs: {lines[0]}; load {watch[0]:.2f}/{os.getloadavg()[0]:.2f}, "
+              f"others' CPU {others:.1f} s{'' if manifest_quiet else ' (busy)'}")
         print("\n".join(lines[1:]))
+    print(f"the machine was {'quiet' if quiet else 'NOT quiet'}: other processes took "
+          f"{'under' if quiet else 'over'} 5 % of the cores during {'every' if quiet else 'some'} row")
     sys.stdout.flush()
 
 
