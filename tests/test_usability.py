@@ -137,7 +137,7 @@ def _stalled(track: np.ndarray, start: int, stop: int) -> np.ndarray:
 def test_a_swing_that_stops_halfway_is_retimed_to_the_leaders_pace() -> None:
     """A real walk's left foot made to stop halfway through its swings (the output's own step inside the leader's
     swing) takes as many steps as the walk itself once locked with the walk as its pace; without it, more."""
-    from momo_tools.motion.humanml3d import foot_contacts, recover_from_ric
+    from momo_tools.motion.humanml3d import frame_contacts, recover_from_ric
 
     features = np.load(DATA / "humanml3d" / "new_joint_vecs" / "012314.npy").astype(np.float64)
     leader = recover_from_ric(features)
@@ -149,8 +149,7 @@ def test_a_swing_that_stops_halfway_is_retimed_to_the_leaders_pace() -> None:
             output[:, joint] = _stalled(output[:, joint], start, stop)
 
     def steps(joints: np.ndarray) -> int:
-        labels = foot_contacts(joints)
-        return usability.step_count(features, np.concatenate([labels, labels[-1:]]), usability.MOTION_STEP_FRAMES)
+        return usability.step_count(features, frame_contacts(joints), usability.MOTION_STEP_FRAMES)
 
     assert steps(lock_feet(output, contacts)) > steps(leader)
     retimed = lock_feet(output, contacts, pace=leader)

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from momo_tools.motion.features import CONTACTS, FPS, Joint
-from momo_tools.motion.humanml3d import foot_contacts, recover_from_ric
+from momo_tools.motion.humanml3d import frame_contacts, recover_from_ric
 
 PATH_SAMPLE_FRAMES = int(FPS) // 2  # the path is measured every 0.5 s, so that the body's sway does not count as distance
 FOOT_COLUMNS = ((Joint.LEFT_ANKLE, 0), (Joint.LEFT_FOOT, 1), (Joint.RIGHT_ANKLE, 2), (Joint.RIGHT_FOOT, 3))
@@ -53,8 +53,7 @@ def motion_contacts(features: np.ndarray) -> np.ndarray:
     """[T, 4] contact labels re-derived from the features' own joints by the rule that labels a clip (HumanML3D's:
     a foot joint moving less than sqrt(0.002) m to the next frame; the last frame repeats the one before). A model's
     contact channels are its guess: these say what the feet do."""
-    labels = foot_contacts(recover_from_ric(features.astype(np.float64)))
-    return np.concatenate([labels, labels[-1:]]) if len(labels) else np.zeros((len(features), 4))
+    return frame_contacts(recover_from_ric(features.astype(np.float64)))
 
 
 def _without_flickers(flags: np.ndarray, shortest: int) -> np.ndarray:

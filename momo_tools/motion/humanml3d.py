@@ -154,6 +154,13 @@ def foot_contacts(global_joints: np.ndarray, threshold: float = FOOT_THRESHOLD) 
     return (np.sum(step * step, axis=-1) < threshold).astype(np.float64)
 
 
+def frame_contacts(global_joints: np.ndarray) -> np.ndarray:
+    """(T, 4) contact labels, one per frame: `foot_contacts`, the last frame repeating the one before (none planted
+    in a clip of one frame)."""
+    labels = foot_contacts(global_joints)
+    return np.concatenate([labels, labels[-1:]]) if len(labels) else np.zeros((len(global_joints), 4))
+
+
 def canonicalize(joints: np.ndarray) -> np.ndarray:
     """Uniform skeleton, on the floor, root at the XZ origin at frame 0, facing +Z at frame 0.
 

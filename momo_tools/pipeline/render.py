@@ -17,7 +17,7 @@ import numpy as np
 from momo_tools.errors import InputError
 from momo_tools.io.atomic import write_atomically
 from momo_tools.motion.features import FPS
-from momo_tools.motion.humanml3d import FEET_LEFT, FEET_RIGHT, foot_contacts
+from momo_tools.motion.humanml3d import FEET_LEFT, FEET_RIGHT, frame_contacts
 from momo_tools.motion.skeleton import humanml3d_skeleton
 
 CHAIN_COLOURS = ("#d62728", "#1f77b4", "#2ca02c", "#ff7f0e", "#9467bd")  # right leg, left leg, spine, arms
@@ -34,8 +34,7 @@ class Clip:
     @property
     def contacts(self) -> np.ndarray:
         """[T, 4] planted feet (left ankle, left toe, right ankle, right toe) by HumanML3D's velocity rule."""
-        labels = foot_contacts(self.joints) > 0.5
-        return np.concatenate([labels, labels[-1:]]) if len(labels) else np.zeros((len(self.joints), 4), bool)
+        return frame_contacts(self.joints) > 0.5
 
 
 def read_clip(path: str | Path, caption: str | None = None, options=None) -> Clip:

@@ -19,7 +19,7 @@ from momo_tools.errors import InputError
 from momo_tools.io.atomic import save_text
 from momo_tools.io.motion_in import LoadOptions
 from momo_tools.motion.features import CONTACTS, FPS, Joint
-from momo_tools.motion.humanml3d import FEET_LEFT, FEET_RIGHT, foot_contacts, recover_with_next_frame
+from momo_tools.motion.humanml3d import FEET_LEFT, FEET_RIGHT, frame_contacts, recover_with_next_frame
 from momo_tools.motion.skeleton import humanml3d_skeleton
 
 log = logging.getLogger(__name__)
@@ -49,8 +49,7 @@ def read_figure(path: str | Path, name: str | None = None, role: str = "motion",
     motion = read_export_input(path, options)
     contacts = motion.contacts > 0.5
     if motion.from_joints:  # no contact labels: measured from the joints by HumanML3D's rule
-        labels = foot_contacts(motion.joints)
-        contacts = np.concatenate([labels, labels[-1:]]) > 0.5
+        contacts = frame_contacts(motion.joints) > 0.5
     return ViewFigure(name or path.stem, role, caption or first_caption(path) or path.stem, motion.joints, contacts)
 
 
