@@ -393,3 +393,31 @@ def test_dtype_auto_picks_bf16_only_where_the_cpu_multiplies_in_it(tiny: Path, w
     assert f"dtype auto: {expected} on cpu" in result.stderr and np.isfinite(np.load(work / "gen.npy")).all()
     bad = momo(tiny, "generate", "--prompt", WALK, "--length", "2", "-o", "gen2.npy", "--dtype", "fp64")
     assert bad.exit_code == 1 and "--dtype fp64: must be one of float32, bf16, fp16 or auto" in bad.stderr
+
+
+def test_each_precision_keeps_its_own_inversions_and_outputs(tiny: Path, work: Path) -> None:
+    """bf16 perturbs a noise and an output without changing what they mean: a bf16 run does not reuse the cache's
+    float32 inversions (nor a float32 run bf16 ones), each precision finds its own again, and the sidecars and
+    caches say which precision made them, so a resumed evaluation redoes outputs of another precision."""
+    from momo_tools.pipeline.runtime import open_runtime
+
+    common = ["transfer", "--leader", "walk.npy", "--follower", "chicken.npy", "--no-plant", "--sampling-steps", "20"]
+    assert momo(tiny, *common, "-o", "float32.npy").exit_code == 0
+    for run in ("bf16.npy", "bf16_again.npy"):
+        result = momo(tiny, *common, "-o", run, "--dtype", "bf16")
+        assert result.exit_code == 0, result.output
+        assert ("inverting 2 motion(s)" in result.stderr) == (run == "bf16.npy")
+    again = momo(tiny, *common, "-o", "float32_again.npy")
+    assert "inverting" not in again.stderr and again.stderr.count("inversion from cache") == 2
+    exact, bf16 = np.load(work / "float32.npy"), np.load(work / "bf16.npy")
+    assert np.array_equal(np.load(work / "float32_again.npy"), exact)
+    assert np.array_equal(np.load(work / "bf16_again.npy"), bf16)
+    assert not np.allclose(bf16[:, 4:], exact[:, 4:], atol=1e-4) and np.isfinite(bf16).all()
+    caches = sorted(read_noise_cache(path).provenance.dtype for path in (work / "cache").glob("*.h5"))
+    assert caches == ["bf16", "bf16", "float32", "float32"]
+    sidecars = {name: json.loads((work / f"{name}.json").read_text())["model"] for name in ("float32", "bf16")}
+    assert sidecars["float32"]["dtype"] == "float32" and sidecars["bf16"]["dtype"] == "bf16"
+    runtime = open_runtime(tiny / "model000000000.pt", text_features=features_of(tiny), device="cpu",
+                           sampling_steps=20)
+    older = {key: value for key, value in sidecars["float32"].items() if key != "dtype"}  # before dtype was recorded
+    assert runtime.made(sidecars["float32"]) and runtime.made(older) and not runtime.made(sidecars["bf16"])

@@ -110,7 +110,8 @@ def _cache(path: Path, model) -> dict:
     description = {"kind": "noise cache", "path": str(path), "noise": record.kind, "prompt": record.prompt,
                    "length": record.length, "guidance": record.guidance, "steps": record.provenance.steps,
                    "model_hash": record.provenance.model_hash, "normaliser_hash": record.provenance.normaliser_hash,
-                   "text_encoder": record.provenance.text_encoder, "source_hash": record.source_hash,
+                   "text_encoder": record.provenance.text_encoder, "dtype": record.provenance.dtype,
+                   "source_hash": record.source_hash,
                    "bent_copies_deg_per_s": [copy.rate_deg_per_s for copy in record.rotations],
                    "trajectory": record.trajectory is not None} | extra
     if model is not None:

@@ -29,6 +29,11 @@ class Runtime:
     device: torch.device
     dtype: torch.dtype | None  # autocast dtype for the network; None = float32
 
+    @property
+    def precision(self) -> str:
+        """The network's precision by its `--dtype` name (float32, bf16, fp16)."""
+        return next(name for name, dtype in DTYPES.items() if dtype == self.dtype)
+
     def read_cache(self, path: str | Path) -> NoiseRecord:
         """A noise cache made for this model (its provenance and feature width checked)."""
         return read_noise_cache(path, self.provenance, self.model.denoiser.config.n_features)
@@ -36,20 +41,23 @@ class Runtime:
     @property
     def provenance(self) -> Provenance:
         return Provenance(self.model.content_hash, self.model.normaliser.content_hash, self.encoder.name,
-                          self.model.schedule.steps)
+                          self.model.schedule.steps, self.precision)
 
     @property
     def model_description(self) -> dict:
-        """The model as sidecars and reports name it: where it came from, its hashes, its text encoder."""
+        """The model as sidecars and reports name it: where it came from, its hashes, its text encoder, the steps
+        and precision it ran at."""
         return {"source": str(self.model.source), "hash": self.model.content_hash,
                 "normaliser_hash": self.model.normaliser.content_hash, "text_encoder": self.encoder.name,
-                "sampling_steps": self.model.schedule.steps}
+                "sampling_steps": self.model.schedule.steps, "dtype": self.precision}
 
     def made(self, description: dict) -> bool:
-        """Whether a sidecar's or report's model `description` is this model at these sampling steps (outputs
-        written before respacing existed were made with every trained step)."""
+        """Whether a sidecar's or report's model `description` is this model at these sampling steps and precision
+        (outputs written before respacing existed were made with every trained step, before the precision was
+        recorded in float32)."""
         return (description.get("hash") == self.model.content_hash
-                and description.get("sampling_steps", self.model.schedule.trained_steps) == self.model.schedule.steps)
+                and description.get("sampling_steps", self.model.schedule.trained_steps) == self.model.schedule.steps
+                and description.get("dtype", "float32") == self.precision)
 
 
 def pick_device(name: str) -> torch.device:
