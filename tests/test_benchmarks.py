@@ -59,3 +59,14 @@ def test_transfer_speed_published_architecture(shared):
     """One transfer at 12 x 512, T = 196: our schedule against the published one, float32 and bf16 (minutes)."""
     script = Path(__file__).resolve().parents[1] / "benchmarks" / "transfer_speed.py"
     subprocess.run([sys.executable, str(script), "--repeats", "3"], check=True)
+
+
+def test_bf16_figures_beside_float32(bandai1, tmp_path):
+    """`momo eval bandai` in bf16 beside float32 on a quick subset (emulated bf16 on CPUs without bf16 units)."""
+    import json
+
+    script = Path(__file__).resolve().parents[1] / "benchmarks" / "bf16_figures.py"
+    subprocess.run([sys.executable, str(script), "--dataset", str(bandai1), "-o", str(tmp_path), "--limit", "2"],
+                   check=True, timeout=1800)
+    figures = json.loads((tmp_path / "bf16_figures.json").read_text())["figures"]
+    assert len(figures) == 9 and all(row["bf16"] == row["bf16"] for row in figures)  # no NaN

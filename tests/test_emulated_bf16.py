@@ -4,9 +4,14 @@ kernels sit to each other."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import torch
 from torch.utils._python_dispatch import TorchDispatchMode
 
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+
+from momo_tools.io.motion_in import convert_file
 from momo_tools.model.emulated_bf16 import PRODUCTS, EmulatedBf16
 from momo_tools.pipeline.runtime import open_runtime
 
@@ -66,3 +71,23 @@ def test_the_default_model_errs_from_float32_as_real_bf16_does() -> None:
     between_real = apart(runs["ATen"], runs["oneDNN"])
     assert apart(runs["emulated"], runs["oneDNN"]) < 1.5 * between_real
     assert apart(runs["emulated"], runs["ATen"]) < 1.5 * between_real
+
+
+def test_the_output_layer_stays_in_float32_under_bf16_autocast() -> None:
+    """x0 is not rounded to bf16: each frame's rounding error would be frame-to-frame noise, which the jitter
+    figures pick up (+4.5 % on generated motions before, +1.2 % now, benchmarks/bf16_figures.py)."""
+    runtime = open_runtime(device="cpu")
+    network = runtime.model.denoiser.eval()
+    features, _ = convert_file(EXAMPLES / "cmu" / "walk.bvh")
+    walk = runtime.model.normaliser.normalise(torch.from_numpy(features[:100]).float())
+    torch.manual_seed(1)
+    x = torch.stack([0.99 * walk + 0.1 * torch.randn_like(walk), 0.7 * walk + 0.7 * torch.randn_like(walk)])
+    mask, t = torch.ones(2, len(walk), dtype=torch.bool), torch.tensor([3, 40])
+    text = runtime.encoder.encode(["a person walks"] * 2)
+    with torch.no_grad():
+        exact = network(x, t, text, mask)
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            bf16 = network(x, t, text, mask)
+    assert bf16.dtype == torch.float32
+    error, rounded_error = (bf16 - exact).abs().mean(), (bf16.bfloat16().float() - exact).abs().mean()
+    assert error < 0.7 * rounded_error, (error, rounded_error)  # about half: 0.00097 against 0.00193 measured

@@ -133,10 +133,17 @@ class Denoiser(nn.Module):
             h = layer(h, padding, memory, memory_padding, processor)
         if leading is not None:
             h = h[:, 1:]
-        output = self.output_proj(h)
+        output = self._output_in_float32(h)
         if self.config.prediction == "x0":
             return output
         return self.signal[timesteps, None, None] * x - self.noise_level[timesteps, None, None] * output
+
+    def _output_in_float32(self, h: Tensor) -> Tensor:
+        """The output projection outside autocast (a no-op in float32): rounded to bf16, every frame's x0 would carry
+        its own rounding error, which the jitter figures pick up (+4.5 % on generated motions, measured with
+        benchmarks/bf16_figures.py); float32 here halves bf16's error for a layer of about 1 % of the work."""
+        with torch.autocast(h.device.type, enabled=False):
+            return self.output_proj(h.float())
 
     def _leading_token(self, time: Tensor, text: TextFeatures) -> Tensor | None:
         mode = self.config.leading
