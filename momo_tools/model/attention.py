@@ -38,6 +38,14 @@ class Attention(nn.Module):
         batch, length, _ = out.shape
         return out.view(batch, length, self.heads, d // self.heads).transpose(1, 2)
 
+    def project_all(self, inputs: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """Queries, keys and values of the same `inputs` [B, S, D] in one product with the packed weights (one large
+        matrix product runs faster than three small ones), each [B, H, S, D/H]."""
+        out = F.linear(inputs, self.in_proj_weight, self.in_proj_bias)
+        batch, length, _ = out.shape
+        q, k, v = out.view(batch, length, 3, self.heads, self.width // self.heads).unbind(2)
+        return q.transpose(1, 2), k.transpose(1, 2), v.transpose(1, 2)
+
     def merge(self, heads: Tensor) -> Tensor:
         """[B, H, S, D/H] -> output projection of [B, S, D]."""
         batch, _, length, _ = heads.shape
@@ -50,7 +58,10 @@ class Attention(nn.Module):
 
     def attend(self, query_in: Tensor, key_in: Tensor, value_in: Tensor, key_padding: Tensor | None) -> Tensor:
         """Scaled dot-product attention; `key_padding` [B, S_k] is True where a key must be ignored."""
-        q, k, v = self.project(query_in, 0), self.project(key_in, 1), self.project(value_in, 2)
+        if query_in is key_in is value_in:
+            q, k, v = self.project_all(query_in)
+        else:
+            q, k, v = self.project(query_in, 0), self.project(key_in, 1), self.project(value_in, 2)
         allowed = None if key_padding is None else ~key_padding[:, None, None, :]
         return self.merge(self.weigh(q, k, v, allowed))
 
@@ -119,7 +130,7 @@ class MixedAttention:
         own = [row for row in range(batch) if row not in out_set]
         position = {row: index for index, row in enumerate(own)}
         own_rows = torch.tensor(own, device=x.device)
-        q, k, v = (attn.project(x[own_rows], which) for which in range(3))
+        q, k, v = attn.project_all(x[own_rows])
         allowed = ~padding[own_rows][:, None, None, :]
         own_result = attn.merge(attn.weigh(q, k, v, allowed))
         result = own_result.new_empty(x.shape)
