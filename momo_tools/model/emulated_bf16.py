@@ -6,7 +6,10 @@ in float32 and round their result to bf16. The product of two bf16 numbers is ex
 of the same operands, rounded to bf16 afterwards, gives the same result up to the order of the float32 sums. This
 mode does that for the network's products (its linear layers and attention) while autocast decides, as it does on
 bf16 hardware, which operations run in bf16; everything else (GELU, residual sums, layer norms) runs as it would
-there. What it does not give is bf16 hardware's speed.
+there. Sums in another order round some elements to the neighbouring bf16 number, and those differences grow
+through the layers: a forward of the default model lands as far from real bf16 as this CPU's two real bf16 kernels
+(oneDNN's and ATen's) land from each other, and as far from float32 as they do (tests/test_emulated_bf16.py). What
+it does not give is bf16 hardware's speed.
 """
 
 from __future__ import annotations
@@ -55,9 +58,8 @@ def _attention(query: Tensor, key: Tensor, value: Tensor, dropout_p: float = 0.0
         raise NotImplementedError("emulated bf16 attention without dropout or a causal mask only")
     q, k, v = query.float(), key.float(), value.float()
     scores = q @ k.transpose(-2, -1) * (scale if scale is not None else q.shape[-1] ** -0.5)
-    if attn_mask is not None:
-        scores = scores.masked_fill(~attn_mask, float("-inf")) if attn_mask.dtype == torch.bool \
-            else scores + attn_mask.float()
+    if attn_mask is not None:  # additive by now: SDPA turns a boolean mask into 0 / -inf of the query's dtype
+        scores = scores + attn_mask.float()
     peak = scores.amax(dim=-1, keepdim=True)
     weights = torch.exp(scores - peak)
     total = weights.sum(dim=-1, keepdim=True)
