@@ -23,7 +23,7 @@ from pathlib import Path
 from momo_tools.cli.common import reported
 from momo_tools.model.emulated_bf16 import EmulatedBf16
 from momo_tools.pipeline.evaluation import BandaiSettings, evaluate_bandai
-from momo_tools.pipeline.runtime import auto_dtype, open_runtime
+from momo_tools.pipeline.runtime import auto_dtype, open_runtime, pick_device
 
 TOLERANCE = 0.02
 FIGURES = {  # name -> path into report.json
@@ -64,15 +64,15 @@ def main() -> None:
     args = parser.parse_args()
     cache = args.cache or args.out / "cache"
     settings = BandaiSettings(limit=args.limit)
+    emulated = auto_dtype(pick_device("auto")) != "bf16"  # no bf16 units where the runs go
     reports = {}
     for precision in ("float32", "bf16"):
-        with reported("bf16_figures"):
+        emulating = emulated and precision == "bf16"
+        print(f"{precision}{' (emulated)' if emulating else ''}: momo eval bandai -> {args.out / precision}",
+              file=sys.stderr)
+        with reported("bf16_figures"), EmulatedBf16() if emulating else contextlib.nullcontext():
             runtime = open_runtime(args.model, dtype=precision)
-            emulated = precision == "bf16" and auto_dtype(runtime.device) != "bf16"
-            print(f"{precision}{' (emulated)' if emulated else ''}: momo eval bandai -> {args.out / precision}",
-                  file=sys.stderr)
-            with EmulatedBf16() if emulated else contextlib.nullcontext():
-                reports[precision] = evaluate_bandai(runtime, args.dataset, args.out / precision, cache, settings)
+            reports[precision] = evaluate_bandai(runtime, args.dataset, args.out / precision, cache, settings)
     rows = compare(reports["float32"], reports["bf16"])
     within = all(row["change"] is None or abs(row["change"]) <= TOLERANCE for row in rows)
     print(f"{'figure':32} {'float32':>10} {'bf16':>10} {'change':>8}")

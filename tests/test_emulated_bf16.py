@@ -4,16 +4,17 @@ kernels sit to each other."""
 
 from __future__ import annotations
 
+import contextlib
 from pathlib import Path
 
 import torch
 from torch.utils._python_dispatch import TorchDispatchMode
 
-EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
-
 from momo_tools.io.motion_in import convert_file
 from momo_tools.model.emulated_bf16 import PRODUCTS, EmulatedBf16
 from momo_tools.pipeline.runtime import open_runtime
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
 
 class AtenBf16Products(TorchDispatchMode):
@@ -51,13 +52,9 @@ def test_the_default_model_errs_from_float32_as_real_bf16_does() -> None:
     with torch.no_grad():
         exact = network(x, t, text, mask)
         runs = {}
-        for name, mode in (("oneDNN", None), ("ATen", AtenBf16Products), ("emulated", EmulatedBf16)):
-            with torch.autocast("cpu", dtype=torch.bfloat16):
-                if mode is None:
-                    runs[name] = network(x, t, text, mask).float()
-                else:
-                    with mode():
-                        runs[name] = network(x, t, text, mask).float()
+        for name, mode in (("oneDNN", contextlib.nullcontext), ("ATen", AtenBf16Products), ("emulated", EmulatedBf16)):
+            with torch.autocast("cpu", dtype=torch.bfloat16), mode():
+                runs[name] = network(x, t, text, mask).float()
     valid = mask.unsqueeze(-1).expand_as(exact)
 
     def apart(a: torch.Tensor, b: torch.Tensor) -> float:
