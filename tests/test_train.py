@@ -111,6 +111,24 @@ def test_resume_continues_bit_for_bit(data: Path, tmp_path: Path) -> None:
     assert steps == ["5", "10", "15", "20"]
 
 
+def test_length_groups_train_as_one_padded_batch_does(data: Path, tmp_path: Path) -> None:
+    """Rows run as micro-batches of similar length: the same losses and weights as the whole padded batch (up to the
+    order of float sums), with the velocity term's denominators those of the whole batch."""
+    lengths = draw_batch(load_training_folder(data), normaliser_from_clips(load_training_folder(data)), 4, 196, 0, 0).lengths
+    assert len(set(lengths)) > 1, "the clips' crops must differ in length for the groups to differ in padding"
+    runs = {groups: train(data, tmp_path / f"groups{groups}", TINY,
+                          settings(steps=6, max_frames=196, velocity_weight=1.0, length_groups=groups), SPEC,
+                          make_encoder) for groups in (1, 3)}
+    assert runs[3].losses == pytest.approx(runs[1].losses, rel=1e-5)
+    for (name, a), b in zip(runs[1].denoiser.state_dict().items(), runs[3].denoiser.state_dict().values()):
+        if name.endswith("in_proj_bias"):  # the keys' bias has no gradient (softmax ignores it): Adam scales noise
+            width = a.shape[0] // 3
+            a, b = torch.cat([a[:width], a[2 * width:]]), torch.cat([b[:width], b[2 * width:]])
+        assert torch.allclose(a, b, atol=1e-5), name
+    with pytest.raises(ValueError, match="length_groups must be a whole number of at least 1"):
+        TrainSettings(length_groups=0)
+
+
 def _devices_seen(monkeypatch) -> set[str]:
     """Records the device of every tensor the denoiser's forward receives and of its weights."""
     from momo_tools.model.denoiser import Denoiser
@@ -213,13 +231,15 @@ def test_corrupt_and_uncaptioned_files_are_named_and_skipped(data: Path, tmp_pat
 
 
 def test_two_data_parallel_cpu_processes_hold_identical_weights(data: Path, tmp_path: Path) -> None:
+    """With two length groups a step's gradients are averaged across the processes once, after the second."""
     script = tmp_path / "ddp_rank.py"
     script.write_text(
         "import os, sys, torch\n"
         "from momo_tools.train.loop import TrainSettings, train\n"
         f"sys.path.insert(0, {str(Path(__file__).parent)!r})\n"
         "from test_train import TINY, SPEC, make_encoder, settings\n"
-        f"summary = train({str(data)!r}, {str(tmp_path / 'run')!r}, TINY, settings(steps=6, save_every=6), SPEC, make_encoder)\n"
+        f"summary = train({str(data)!r}, {str(tmp_path / 'run')!r}, TINY, settings(steps=6, save_every=6, "
+        "length_groups=2), SPEC, make_encoder)\n"
         f"torch.save(summary.denoiser.state_dict(), {str(tmp_path)!r} + f'/rank{{os.environ[\"RANK\"]}}.pt')\n"
     )
     env = os.environ | {"OMP_NUM_THREADS": "1"}
@@ -228,7 +248,7 @@ def test_two_data_parallel_cpu_processes_hold_identical_weights(data: Path, tmp_
     ranks = [torch.load(tmp_path / f"rank{r}.pt", weights_only=True) for r in (0, 1)]
     for name in ranks[0]:
         assert torch.equal(ranks[0][name], ranks[1][name]), name
-    single = train(data, tmp_path / "single", TINY, settings(steps=6, save_every=6), SPEC, make_encoder)
+    single = train(data, tmp_path / "single", TINY, settings(steps=6, save_every=6, length_groups=2), SPEC, make_encoder)
     changed = any(not torch.equal(ranks[0][n], v) for n, v in single.denoiser.state_dict().items())
     assert changed, "two ranks see twice the data, so their weights differ from a single process's"
 

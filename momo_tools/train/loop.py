@@ -72,12 +72,13 @@ class TrainSettings:
     save_every: int = 500
     log_every: int = 25
     init: str | None = None  # a momo model folder whose weights the run starts from
+    length_groups: int = 1  # micro-batches of rows of similar length a batch runs as (less padding, same loss)
 
     def __post_init__(self) -> None:
         if self.clip_weighting not in CLIP_WEIGHTINGS:
             raise ValueError(f"clip_weighting must be one of {', '.join(CLIP_WEIGHTINGS)}, not {self.clip_weighting!r}")
         least = {"steps": 1, "batch": 1, "warmup": 0, "max_frames": 2, "diffusion_steps": 1, "save_every": 1,
-                 "log_every": 1}
+                 "log_every": 1, "length_groups": 1}
         for name, minimum in least.items():
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
@@ -182,17 +183,16 @@ def train(data_dir: str | Path, run_dir: str | Path, model: DenoiserConfig, sett
     reporting = progress("training", settings.steps - step) if rank == 0 else nullcontext(lambda count=1: None)
     with reporting as advance:
         while step < settings.steps:
+            optimiser.zero_grad(set_to_none=True)
             loss = _train_step(network, encoder, clips, normaliser, alpha_bar, settings, step, rank, device)
             for group in optimiser.param_groups:
                 group["lr"] = settings.lr * min(1.0, (step + 1) / max(settings.warmup, 1))
-            optimiser.zero_grad(set_to_none=True)
-            loss.backward()
             torch.nn.utils.clip_grad_norm_(denoiser.parameters(), settings.grad_clip)
             optimiser.step()
             _update_ema(ema, denoiser, settings.ema_decay, step)
             step += 1
             advance()
-            losses.append(float(loss.detach()))
+            losses.append(loss)
             if rank == 0 and (step % settings.log_every == 0 or step == settings.steps):
                 _log(run_dir / "loss.csv", step, float(np.mean(losses[-settings.log_every:])), optimiser, started)
             if rank == 0 and (step % settings.save_every == 0 or step == settings.steps):
@@ -209,18 +209,53 @@ def train(data_dir: str | Path, run_dir: str | Path, model: DenoiserConfig, sett
 
 
 def _train_step(network: torch.nn.Module, encoder: PromptEncoder, clips, normaliser: Normaliser, alpha_bar: Tensor,
-                settings: TrainSettings, step: int, rank: int, device: torch.device) -> Tensor:
-    """The loss of one step; every random draw is seeded by (seed, step, rank) and made on the CPU."""
+                settings: TrainSettings, step: int, rank: int, device: torch.device) -> float:
+    """One step's loss, with its gradients accumulated in the network; every random draw is seeded by (seed, step,
+    rank) and made on the CPU. With `length_groups` > 1 the batch's rows are sorted by length and run as that many
+    micro-batches, each padded only to its own longest crop: the same loss over the same draws, with fewer padding
+    frames (about 0.7x the frames at 4 groups for crops of up to 196 frames drawn by length)."""
     batch = draw_batch(clips, normaliser, settings.batch, settings.max_frames, settings.seed, step, rank,
                        by_frames=settings.clip_weighting == "frames")
     torch.manual_seed(int(np.random.default_rng([settings.seed, step, rank, 1]).integers(2**62)))
     x0 = torch.from_numpy(batch.features)
-    size = x0.shape[0]
-    mask = torch.arange(x0.shape[1])[None] < torch.from_numpy(batch.lengths)[:, None]
-    t = torch.randint(0, len(alpha_bar), (size,))  # on the CPU, as every draw
+    lengths = torch.from_numpy(batch.lengths)
+    t = torch.randint(0, len(alpha_bar), (x0.shape[0],))  # on the CPU, as every draw
     noise = torch.randn_like(x0)
-    text = _drop_conditions(encoder.encode(batch.captions), settings.cond_dropout).to(device)
-    x0, mask, t, noise = x0.to(device), mask.to(device), t.to(device), noise.to(device)
+    text = _drop_conditions(encoder.encode(batch.captions), settings.cond_dropout)
+    frames = Frames(int(lengths.sum()), int((lengths - 1).clamp(min=0).sum()))
+    if settings.length_groups == 1:
+        groups = [torch.arange(x0.shape[0])]
+    else:
+        groups = [rows for rows in torch.tensor_split(torch.argsort(lengths, stable=True), settings.length_groups)
+                  if len(rows)]
+    total = 0.0
+    for index, rows in enumerate(groups):
+        longest = int(lengths[rows].max())
+        last = index == len(groups) - 1
+        # under DistributedDataParallel the gradients are averaged across processes once, after the last group
+        accumulating = network.no_sync() if hasattr(network, "no_sync") and not last else nullcontext()
+        with accumulating:
+            loss = _group_loss(network, x0[rows, :longest], lengths[rows], t[rows], noise[rows, :longest],
+                               text.rows(rows), alpha_bar, settings, frames, device)
+            loss.backward()
+        total += float(loss.detach())
+    return total
+
+
+@dataclass(frozen=True)
+class Frames:
+    """A batch's valid frames and its pairs of consecutive valid frames: the denominators of its losses."""
+
+    valid: int
+    moving: int
+
+
+def _group_loss(network: torch.nn.Module, x0: Tensor, lengths: Tensor, t: Tensor, noise: Tensor, text: TextFeatures,
+                alpha_bar: Tensor, settings: TrainSettings, frames: Frames, device: torch.device) -> Tensor:
+    """Rows `x0` of a batch: their share of the batch's loss (sums over their frames divided by the whole batch's
+    frame counts, so the groups' losses add up to the batch's)."""
+    mask = torch.arange(x0.shape[1])[None] < lengths[:, None]
+    x0, mask, t, noise, text = x0.to(device), mask.to(device), t.to(device), noise.to(device), text.to(device)
     x_t = noised(x0, noise, alpha_bar[t])
     bf16 = settings.bf16 and device.type in ("cpu", "cuda")  # autocast where the tensors are
     with torch.autocast(device.type, dtype=torch.bfloat16, enabled=bf16):
@@ -229,11 +264,11 @@ def _train_step(network: torch.nn.Module, encoder: PromptEncoder, clips, normali
     # errors in the units of the network's output: x0 as it is; v = x0 error / sqrt(1 - alpha_bar)
     weight = 1 / (1 - alpha_bar[t][:, None, None]) if _prediction(network) == "v" else 1.0
     valid = mask[:, :, None].float() * weight
-    loss = ((prediction - x0) ** 2 * valid).sum() / (mask.sum() * x0.shape[2])
+    loss = ((prediction - x0) ** 2 * valid).sum() / (frames.valid * x0.shape[2])
     if settings.velocity_weight:
         moving = (mask[:, 1:] & mask[:, :-1])[:, :, None]
         velocity_error = (prediction.diff(dim=1) - x0.diff(dim=1)) ** 2 * (moving.float() * weight)
-        loss = loss + settings.velocity_weight * velocity_error.sum() / (moving.sum() * x0.shape[2])
+        loss = loss + settings.velocity_weight * velocity_error.sum() / (frames.moving * x0.shape[2])
     return loss
 
 
