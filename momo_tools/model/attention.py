@@ -20,6 +20,8 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from momo_tools.model.dropout import dropped
+
 
 class Attention(nn.Module):
     def __init__(self, width: int, heads: int, dropout: float = 0.0) -> None:
@@ -52,9 +54,15 @@ class Attention(nn.Module):
         return self.out_proj(heads.transpose(1, 2).reshape(batch, length, self.width))
 
     def weigh(self, q: Tensor, k: Tensor, v: Tensor, allowed: Tensor | None) -> Tensor:
-        """softmax(q k^T / sqrt(d)) v per head over the keys `allowed` (broadcast to [B, H, S_q, S_k]; None: all)."""
-        dropout = self.dropout if self.training else 0.0
-        return F.scaled_dot_product_attention(q, k, v, attn_mask=allowed, dropout_p=dropout)
+        """softmax(q k^T / sqrt(d)) v per head over the keys `allowed` (broadcast to [B, H, S_q, S_k]; None: all).
+        Training with dropout computes the maps explicitly (as the fused kernels then do) to drop them with the
+        faster `dropped`."""
+        if not (self.training and self.dropout > 0):
+            return F.scaled_dot_product_attention(q, k, v, attn_mask=allowed)
+        scores = q @ k.transpose(-1, -2) / math.sqrt(q.shape[-1])
+        if allowed is not None:
+            scores = scores.masked_fill(~allowed, float("-inf"))
+        return dropped(scores.softmax(dim=-1), self.dropout) @ v
 
     def attend(self, query_in: Tensor, key_in: Tensor, value_in: Tensor, key_padding: Tensor | None) -> Tensor:
         """Scaled dot-product attention; `key_padding` [B, S_k] is True where a key must be ignored."""

@@ -17,6 +17,7 @@ from torch import Tensor, nn
 
 from momo_tools.model.attention import Attention, AttentionProcessor
 from momo_tools.model.config import DenoiserConfig
+from momo_tools.model.dropout import Dropout
 from momo_tools.model.text_features import TextFeatures
 
 
@@ -35,7 +36,7 @@ class FeedForward(nn.Module):
         super().__init__()
         self.linear1 = nn.Linear(width, hidden)
         self.linear2 = nn.Linear(hidden, width)
-        self.dropout = nn.Dropout(dropout)
+        self.dropout = Dropout(dropout)
 
     def forward(self, x: Tensor) -> Tensor:
         return self.linear2(self.dropout(F.gelu(self.linear1(x))))
@@ -50,7 +51,7 @@ class EncoderLayer(nn.Module):
         self.self_attn = Attention(d, config.heads, config.dropout)
         self.feed_forward = FeedForward(d, config.ff_size, config.dropout)
         self.norm1, self.norm2 = nn.LayerNorm(d), nn.LayerNorm(d)
-        self.dropout1, self.dropout2 = nn.Dropout(config.dropout), nn.Dropout(config.dropout)
+        self.dropout1, self.dropout2 = Dropout(config.dropout), Dropout(config.dropout)
 
     def forward(self, x: Tensor, padding: Tensor | None, memory: Tensor | None, memory_padding: Tensor | None,
                 processor: AttentionProcessor | None) -> Tensor:
@@ -68,7 +69,7 @@ class DecoderLayer(nn.Module):
         self.cross_attn = Attention(d, config.heads, config.dropout)
         self.feed_forward = FeedForward(d, config.ff_size, config.dropout)
         self.norm1, self.norm2, self.norm3 = nn.LayerNorm(d), nn.LayerNorm(d), nn.LayerNorm(d)
-        self.dropout1, self.dropout2, self.dropout3 = (nn.Dropout(config.dropout) for _ in range(3))
+        self.dropout1, self.dropout2, self.dropout3 = (Dropout(config.dropout) for _ in range(3))
 
     def forward(self, x: Tensor, padding: Tensor | None, memory: Tensor | None, memory_padding: Tensor | None,
                 processor: AttentionProcessor | None) -> Tensor:
@@ -99,7 +100,7 @@ class Denoiser(nn.Module):
         self.sentence_proj = nn.Linear(config.sentence_dim, d) if uses_sentence else None
         layer = DecoderLayer if config.arch == "decoder" else EncoderLayer
         self.layers = nn.ModuleList(layer(config) for _ in range(config.layers))
-        self.input_dropout = nn.Dropout(config.dropout)
+        self.input_dropout = Dropout(config.dropout)
         self.output_proj = nn.Linear(d, config.n_features)
 
     def forward(
