@@ -121,6 +121,7 @@ def test_momo_eval_foreign_on_a_long_leader_and_resumes(shared: Path, tmp_path: 
     summary = report["summary"]
     assert list(summary) == ["none", "copy", "path", "path+plant"]
     assert report["summary_long_leaders"]["path"]["pairs"] == 1
+    assert report["summary_foreign"] == summary, "the one pair is of foreign clips"
     assert summary["path"]["path_ratio"] == pytest.approx(1.0) and summary["path"]["trajectory_m"] < 1e-3
     assert summary["none"]["trajectory_m"] > 0.3
     assert 0 < summary["path"]["seam_jitter"] < 10 and summary["path"]["foot_speed_lock_leader"] < 0.1

@@ -15,6 +15,7 @@ from typer.testing import CliRunner
 from momo_tools.cli.main import app
 from momo_tools.io.humanml3d_folder import containing, read_item, read_published_items
 from momo_tools.io.motion_in import convert_file
+from momo_tools.pipeline.compare import compare_reports
 
 DATA = Path(__file__).resolve().parent / "data"
 TOKENS = {"a person walks forward slowly": "a/DET person/NOUN walk/VERB forward/ADV slowly/ADV",
@@ -117,6 +118,11 @@ def test_mtb_is_reproducible_and_the_quirks_are_explicit(small_published: Path, 
     assert runs["quirks"]["evaluation"].startswith("published") and runs["quirks"]["data"]["scored"] == 4
     assert runs["quirks"]["methods"]["momo"]["leader_contact"] == runs["a"]["methods"]["momo"]["leader_contact"]
     assert runs["quirks"]["methods"]["momo"]["follower_rotation"] != runs["a"]["methods"]["momo"]["follower_rotation"]
+    same = compare_reports([tmp_path / "a", tmp_path / "b"], ["a", "b"])
+    assert "b against a: better on 0, worse on 0, equal on 4 of 4 ranked figures." in same
+    seeds = compare_reports([tmp_path / "a", tmp_path / "seed"], ["a", "seed"])
+    contact = runs["seed"]["methods"]["momo"]["leader_contact"]
+    assert "| leader contact | " in seeds and f"{contact:.3f}" in seeds.split("| leader contact |")[1].splitlines()[0]
 
 
 def test_mtb_gen_mode_judges_against_the_generated_members(small_published: Path, humanml3d: Path,

@@ -135,3 +135,23 @@ def foreign(
         evaluate_foreign(runtime, foreign, examples, out, cache_folder(cache, no_cache),
                          ForeignSettings(limit=limit, rotations=rotations, setting=tuple(setting or SETTINGS)), bandai)
     print(out / "report.md")
+
+
+@eval_app.command("compare", cls=PlainHelpCommand)
+def compare(
+    reports: Annotated[list[Path], typer.Argument(metavar="REPORT...", help="Two or more report.json files (or "
+                                                                           "their folders) of one suite, the "
+                                                                           "reference first.")],
+    label: Annotated[Optional[list[str]], typer.Option(metavar="NAME", help="A column's name, once per report "
+                                                                            "(default: folder and model hash).")] = None,
+) -> None:
+    """Reports side by side: a markdown table of their headline figures (the best of each row in bold) and how many
+    figures each wins against the first."""
+    from momo_tools.pipeline.compare import compare_reports
+
+    if len(reports) < 2:
+        raise typer.BadParameter("compare needs at least two reports", param_hint="REPORT...")
+    if label and len(label) != len(reports):
+        raise typer.BadParameter(f"{len(label)} names for {len(reports)} reports", param_hint="--label")
+    with reported("eval", quiet=True):
+        print(compare_reports(reports, label), end="")

@@ -110,13 +110,16 @@ def evaluate_foreign(runtime: Runtime, foreign: Path, examples: Path | None, out
         "clips": {name: {"caption": m.caption, "frames": len(m.features), "hash": m.content_hash}
                   for name, m in motions.items()},
         "settings": asdict(settings),
-        "summary": {setting: _summary([r for r in rows if r["setting"] == setting]) for setting in settings_run},
-        "summary_long_leaders": {setting: _summary([r for r in rows if r["setting"] == setting
+        "summary": {setting: summary_of([r for r in rows if r["setting"] == setting]) for setting in settings_run},
+        "summary_long_leaders": {setting: summary_of([r for r in rows if r["setting"] == setting
                                                     and len(motions[r["leader"]].features) >= LONG])
                                  for setting in settings_run},
-        "summary_bandai": {setting: _summary([r for r in rows if r["setting"] == setting
+        "summary_bandai": {setting: summary_of([r for r in rows if r["setting"] == setting
                                               and r["leader"].startswith("bandai/")])
                            for setting in settings_run} if bandai is not None else {},
+        "summary_foreign": {setting: summary_of([r for r in rows if r["setting"] == setting
+                                                 and not r["leader"].startswith("bandai/")])
+                            for setting in settings_run},
         "pairs": rows,
     }
     out.mkdir(parents=True, exist_ok=True)
@@ -202,7 +205,7 @@ def _pictures(rows: list[dict], motions: dict[str, MotionFile], out: Path) -> di
                            f"leader contact similarity ({DEFAULT})", show)
 
 
-def _summary(rows: list[dict]) -> dict:
+def summary_of(rows: list[dict]) -> dict:
     """Means over the pairs (medians for the ratios; nan-aware: a leader that stands still has no path ratio, a leader
     within the training length no seam), and how many pairs meet the usability targets: path >= 0.8 of the leader's,
     steps within 1 (by the contact labels, and by the feet's motion), planted feet under 0.1 m/s."""
@@ -229,7 +232,9 @@ def report_markdown(report: dict) -> str:
              "the same frames beside it."]
     for title, summary in (("All pairs", report["summary"]),
                            ("Leaders of 6 s and more", report["summary_long_leaders"]),
-                           ("Bandai dataset-1's held-out pairs", report.get("summary_bandai", {}))):
+                           ("Bandai dataset-1's held-out pairs", report.get("summary_bandai", {})),
+                           ("The pairs of foreign clips", report.get("summary_foreign", {}) if
+                            report.get("summary_bandai") else {})):
         if not summary:
             continue
         lines += ["", f"## {title}", "",
