@@ -421,3 +421,28 @@ def test_each_precision_keeps_its_own_inversions_and_outputs(tiny: Path, work: P
                            sampling_steps=20)
     older = {key: value for key, value in sidecars["float32"].items() if key != "dtype"}  # before dtype was recorded
     assert runtime.made(sidecars["float32"]) and runtime.made(older) and not runtime.made(sidecars["bf16"])
+
+
+def test_a_new_version_of_the_arithmetic_makes_inversions_and_outputs_again(tiny: Path, work: Path,
+                                                                           monkeypatch) -> None:
+    """A code change that changes what the same weights compute bumps NUMERICS: the cache's inversions and the
+    outputs made before are not reused (sidecars and caches say which version made them), and a noise file named by
+    the user is still used, with a warning."""
+    from momo_tools.pipeline import runtime as runtime_module
+
+    common = ["transfer", "--leader", "walk.npy", "--follower", "chicken.npy", "--no-plant", "--sampling-steps", "20"]
+    assert momo(tiny, *common, "-o", "before.npy").exit_code == 0
+    assert momo(tiny, "invert", "walk.npy", "-o", "walk.h5", "--no-check", "--sampling-steps", "20").exit_code == 0
+    monkeypatch.setattr(runtime_module, "NUMERICS", 2)
+    after = momo(tiny, *common, "-o", "after.npy")
+    assert after.exit_code == 0 and "inverting 2 motion(s)" in after.stderr, after.output
+    assert sorted(read_noise_cache(path).provenance.numerics for path in (work / "cache").glob("*.h5")) == [1, 1, 2, 2]
+    before, now = (json.loads((work / f"{name}.json").read_text())["model"] for name in ("before", "after"))
+    assert before["numerics"] == 1 and now["numerics"] == 2
+    runtime = runtime_module.open_runtime(tiny / "model000000000.pt", text_features=features_of(tiny), device="cpu",
+                                          sampling_steps=20)
+    older = {key: value for key, value in before.items() if key != "numerics"}  # before the version was recorded
+    assert runtime.made(now) and not runtime.made(before) and not runtime.made(older)
+    named = momo(tiny, "transfer", "--leader", "walk.h5", "--follower", "chicken.npy", "--no-plant",
+                 "--sampling-steps", "20", "-o", "named.npy")
+    assert named.exit_code == 0 and "walk.h5: made by momo's arithmetic version 1, this one is 2" in named.stderr

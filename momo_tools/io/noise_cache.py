@@ -5,7 +5,8 @@ DDIM x_{S-1}); optional `trajectory` [S, T, 263] (x_t after each inversion step,
 `rotations` with one dataset per bent copy (`noise` [T', 263], attributes `rate_deg_per_s` and `length`).
 Attributes: schema_version, length, model_hash, normaliser_hash, text_encoder, prompt, steps, guidance,
 source_hash, toolkit_version, created, kind ("inverted" or "generated"), dtype (the network's precision; files
-without it were written before it was recorded, in float32, the only default there has been).
+without it were written before it was recorded, in float32, the only default there has been), numerics (the
+version of the network's and sampler's arithmetic that made it; files without it: 1).
 Files are written under a temporary name and renamed, so an interrupted run leaves no file that looks valid.
 """
 
@@ -30,13 +31,15 @@ CHECKED = ("model_hash", "normaliser_hash", "text_encoder", "steps")
 class Provenance:
     """What a noise depends on: refusing a cache whose model, normaliser, text encoder or steps differ. `dtype`, the
     network's precision, only perturbs a noise, so a noise of another precision is not refused, but the cache keeps
-    one entry per precision: a float32 run never reuses a bf16 inversion."""
+    one entry per precision: a float32 run never reuses a bf16 inversion. `numerics`, the version of momo's arithmetic
+    (bumped when a change to the code changes what the same weights compute), keys the cache the same way."""
 
     model_hash: str
     normaliser_hash: str
     text_encoder: str
     steps: int
     dtype: str = "float32"
+    numerics: int = 1
 
 
 @dataclass(frozen=True)
@@ -69,7 +72,8 @@ def cache_key(provenance: Provenance, prompt: str, source_hash: str, rotations: 
     motion longer than the model's training crops is inverted in (None for a motion inverted whole)."""
     parts = [provenance.model_hash, provenance.normaliser_hash, provenance.text_encoder, str(provenance.steps), prompt,
              source_hash, ",".join(f"{r:g}" for r in rotations)] + ([f"windows of {window}"] if window else []) \
-        + ([f"dtype {provenance.dtype}"] if provenance.dtype != "float32" else [])  # float32 keys as they always were
+        + ([f"dtype {provenance.dtype}"] if provenance.dtype != "float32" else []) \
+        + ([f"numerics {provenance.numerics}"] if provenance.numerics != 1 else [])  # older keys as they always were
     text = "\n".join(parts)
     return hashlib.sha256(text.encode()).hexdigest()[:32]
 
@@ -102,7 +106,7 @@ def write_noise_cache(path: str | Path, record: NoiseRecord, toolkit_version: st
         attrs["source_hash"] = record.source_hash
         attrs["toolkit_version"] = toolkit_version
         attrs["created"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
-        for name in CHECKED + ("dtype",):
+        for name in CHECKED + ("dtype", "numerics"):
             attrs[name] = getattr(record.provenance, name)
     write_atomically(path, lambda tmp: tmp.write_bytes(image.getvalue()))
 
@@ -186,6 +190,7 @@ def read_noise_cache(path: str | Path, expected: Provenance | None = None, featu
                       ("model_hash", "normaliser_hash", "text_encoder", "prompt", "kind", "source_hash")}
             values["dtype"] = _attribute(attrs, "dtype", path) if "dtype" in attrs else "float32"
             steps = _whole(_attribute(attrs, "steps", path), "steps", path, 1)
+            numerics = _whole(_attribute(attrs, "numerics", path), "numerics", path, 1) if "numerics" in attrs else 1
             guidance = _attribute(attrs, "guidance", path)
     except OSError as error:
         raise InputError(path, f"not a readable HDF5 noise cache ({error})") from None
@@ -197,7 +202,8 @@ def read_noise_cache(path: str | Path, expected: Provenance | None = None, featu
     if features is not None and any(array.shape[1] != features for array in
                                     [noise] + [copy.noise for copy in rotations]):
         raise InputError(path, f"noise of width {noise.shape[1]}: the model takes {features} features")
-    provenance = Provenance(text["model_hash"], text["normaliser_hash"], text["text_encoder"], steps, text["dtype"])
+    provenance = Provenance(text["model_hash"], text["normaliser_hash"], text["text_encoder"], steps, text["dtype"],
+                            numerics)
     if expected is not None:
         for name in CHECKED:
             have, want = getattr(provenance, name), getattr(expected, name)

@@ -111,6 +111,7 @@ def _cache(path: Path, model) -> dict:
                    "length": record.length, "guidance": record.guidance, "steps": record.provenance.steps,
                    "model_hash": record.provenance.model_hash, "normaliser_hash": record.provenance.normaliser_hash,
                    "text_encoder": record.provenance.text_encoder, "dtype": record.provenance.dtype,
+                   "numerics": record.provenance.numerics,
                    "source_hash": record.source_hash,
                    "bent_copies_deg_per_s": [copy.rate_deg_per_s for copy in record.rotations],
                    "trajectory": record.trajectory is not None} | extra

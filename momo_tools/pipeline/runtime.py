@@ -20,6 +20,9 @@ log = logging.getLogger(__name__)
 DEFAULT_MODEL = ASSETS / "default_model"
 DTYPES = {"float32": None, "bf16": torch.bfloat16, "fp16": torch.float16}
 CPU_BF16_FLAGS = frozenset({"amx_bf16", "avx512_bf16"})  # /proc/cpuinfo's names of bf16 multiply units
+# The version of the arithmetic: bumped whenever a change to the network or the sampler changes what the same weights
+# compute, so that noise caches and outputs made before are made again rather than reused.
+NUMERICS = 1
 
 
 @dataclass
@@ -35,13 +38,18 @@ class Runtime:
         return next(name for name, dtype in DTYPES.items() if dtype == self.dtype)
 
     def read_cache(self, path: str | Path) -> NoiseRecord:
-        """A noise cache made for this model (its provenance and feature width checked)."""
-        return read_noise_cache(path, self.provenance, self.model.denoiser.config.n_features)
+        """A noise cache made for this model (its provenance and feature width checked; one of other numerics is
+        used with a warning)."""
+        record = read_noise_cache(path, self.provenance, self.model.denoiser.config.n_features)
+        if record.provenance.numerics != NUMERICS:
+            log.warning("%s: made by momo's arithmetic version %d, this one is %d: invert the motion again for the "
+                        "exact result", path, record.provenance.numerics, NUMERICS)
+        return record
 
     @property
     def provenance(self) -> Provenance:
         return Provenance(self.model.content_hash, self.model.normaliser.content_hash, self.encoder.name,
-                          self.model.schedule.steps, self.precision)
+                          self.model.schedule.steps, self.precision, NUMERICS)
 
     @property
     def model_description(self) -> dict:
@@ -49,15 +57,16 @@ class Runtime:
         and precision it ran at."""
         return {"source": str(self.model.source), "hash": self.model.content_hash,
                 "normaliser_hash": self.model.normaliser.content_hash, "text_encoder": self.encoder.name,
-                "sampling_steps": self.model.schedule.steps, "dtype": self.precision}
+                "sampling_steps": self.model.schedule.steps, "dtype": self.precision, "numerics": NUMERICS}
 
     def made(self, description: dict) -> bool:
         """Whether a sidecar's or report's model `description` is this model at these sampling steps and precision
         (outputs written before respacing existed were made with every trained step, before the precision was
-        recorded in float32)."""
+        recorded in float32, before the arithmetic's version was, by version 1)."""
         return (description.get("hash") == self.model.content_hash
                 and description.get("sampling_steps", self.model.schedule.trained_steps) == self.model.schedule.steps
-                and description.get("dtype", "float32") == self.precision)
+                and description.get("dtype", "float32") == self.precision
+                and description.get("numerics", 1) == NUMERICS)
 
 
 def pick_device(name: str) -> torch.device:
