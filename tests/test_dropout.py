@@ -19,6 +19,9 @@ def test_dropped_zeroes_a_tenth_and_scales_the_rest_with_the_gradient_to_match()
     assert torch.allclose(x.grad, kept.float() / 0.9)
     other = dropped(x, 0.1) != 0
     assert (other != kept).float().mean() > 0.1, "each call draws a new mask"
+    torch.manual_seed(0)
+    torch.randn(1000, 1000)
+    assert torch.equal(dropped(x.detach(), 0.1) != 0, kept), "torch's seed decides the mask"
 
 
 def test_dropout_acts_only_while_training() -> None:
