@@ -26,11 +26,13 @@ def row(table: str, name: str) -> list[str]:
 
 def test_bandai_reports_side_by_side_with_the_better_value_in_bold() -> None:
     table = compare_reports([V1, V2], ["v1", "v2"])
-    assert row(table, "inversion, root-relative cm") == ["7.102", "**6.203**"]
-    assert row(table, "generation floor penetration mm (real 0.0)") == ["**2.220**", "4.550"]
-    assert row(table, "transfer follower rotation NN") == ["0.652", "**0.733**"]
-    assert row(table, "generation skating (real 0.212)") == ["**0.283**", "**0.283**"], "a tie as printed"
-    assert "v2 against v1: better on 7, worse on 2, equal on 1 of 10 ranked figures." in table
+    assert row(table, "inversion, root-relative cm") == ["7.102", "**6.203**", ""], "no per-clip errors to pair"
+    assert row(table, "generation floor penetration mm (real 0.0)") == ["**2.220**", "4.550", ""]
+    assert row(table, "generation skating (real 0.212)") == ["**0.283**", "**0.283**", ""], "a tie as printed"
+    assert row(table, "transfer follower rotation NN") == ["0.652", "**0.733**", "+0.0813 (-0.0185, +0.188)"]
+    assert row(table, "transfer skating") == ["0.429", "**0.285**", "-0.144 (-0.224, -0.0693)"]
+    assert "v2 against v1: better on 7 (1 beyond the pairs' 95 % interval), worse on 2 (1 beyond it), equal on 1 of " \
+        "10 ranked figures." in table
 
 
 def test_foreign_reports_add_the_pairs_of_foreign_clips_and_the_long_leaders() -> None:
@@ -38,10 +40,26 @@ def test_foreign_reports_add_the_pairs_of_foreign_clips_and_the_long_leaders() -
     summarised from the pairs, as the older reports do not hold them."""
     table = compare_reports([V1_FOREIGN, V2_FOREIGN], ["v1", "v2"])
     assert "| none:" not in table
-    assert row(table, "path+plant: the 16 pairs of foreign clips: follower rotation NN") == ["**0.423**", "0.314"]
-    assert row(table, "path+plant: the 39 leaders of 6 s and more: steps within 1 (feet)") == ["**37**", "**37**"]
-    assert row(table, "path+plant: pairs with steps within 1 (feet), of 76") == ["**73**", "72"]
-    assert "v2 against v1: better on 3, worse on 7, equal on 1 of 11 ranked figures." in table
+    assert row(table, "path+plant: the 16 pairs of foreign clips: follower rotation NN")[:2] == ["**0.423**", "0.314"]
+    assert row(table, "path+plant: the 39 leaders of 6 s and more: steps within 1 (feet)")[:2] == ["**37**", "**37**"]
+    assert row(table, "path+plant: pairs with steps within 1 (feet), of 76") == ["**73**", "72", "-1 (-5, +2)"]
+    assert "v2 against v1: better on 3 (1 beyond the pairs' 95 % interval), worse on 7 (3 beyond it), equal on 1 of " \
+        "11 ranked figures." in table
+
+
+def test_the_paired_interval_separates_a_systematic_change_from_the_pairs_spread() -> None:
+    """The 16 foreign pairs' follower similarity fell by 0.11, but its interval holds 0 (per-pair values of 0 or
+    1 swing); BVH jitter rose on most pairs, an interval clear of 0. The foreign figures match their report's own
+    summaries where the report has them."""
+    table = compare_reports([V1_FOREIGN, V2_FOREIGN], ["v1", "v2"])
+    rotation = row(table, "path+plant: the 16 pairs of foreign clips: follower rotation NN")[2]
+    low, high = (float(x) for x in rotation.split("(")[1].rstrip(")").split(","))
+    assert low < 0 < high
+    jitter = row(table, "path+plant: jitter m/s³, BVH")[2]
+    assert float(jitter.split("(")[1].split(",")[0]) > 0
+    summary = json.loads(V1_FOREIGN.read_text())["summary"]["path+plant"]
+    assert row(table, "path+plant: jitter m/s³, BVH")[0] == f"**{summary['jitter_bvh_m_s3']:.1f}**"
+    assert row(table, "path+plant: leader contact, labels")[0] == f"{summary['leader_contact']:.3f}"
 
 
 def test_reports_of_other_suites_or_other_data_are_refused(tmp_path: Path) -> None:

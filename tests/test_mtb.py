@@ -119,7 +119,9 @@ def test_mtb_is_reproducible_and_the_quirks_are_explicit(small_published: Path, 
     assert runs["quirks"]["methods"]["momo"]["leader_contact"] == runs["a"]["methods"]["momo"]["leader_contact"]
     assert runs["quirks"]["methods"]["momo"]["follower_rotation"] != runs["a"]["methods"]["momo"]["follower_rotation"]
     same = compare_reports([tmp_path / "a", tmp_path / "b"], ["a", "b"])
-    assert "b against a: better on 0, worse on 0, equal on 4 of 4 ranked figures." in same
+    assert "b against a: better on 0 (0 beyond the pairs' 95 % interval), worse on 0 (0 beyond it), equal on 4 of 4 " \
+        "ranked figures." in same
+    assert "+0 (+0, +0)" in same, "identical runs differ by nothing on every pair"
     seeds = compare_reports([tmp_path / "a", tmp_path / "seed"], ["a", "seed"])
     contact = runs["seed"]["methods"]["momo"]["leader_contact"]
     assert "| leader contact | " in seeds and f"{contact:.3f}" in seeds.split("| leader contact |")[1].splitlines()[0]

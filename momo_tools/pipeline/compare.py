@@ -3,7 +3,9 @@ and how many figures each report wins against the first, so that choosing betwee
 read off one table rather than two JSON files.
 
 A figure is better higher (similarities, pairs that meet a target) or lower (errors, skating, jitter); reports are
-compared only on the same data: a suite's data hashes must agree.
+compared only on the same data: a suite's data hashes must agree. A figure that is a mean (or count) over transfer
+pairs also gets the paired difference from the first report with its 95 % bootstrap interval over the pairs, so a
+win within the pairs' own spread reads as one (16 pairs of 0-or-1 similarities move their mean by 0.1 by chance).
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from momo_tools.errors import InputError
-from momo_tools.pipeline.foreign import summary_of
+from momo_tools.pipeline.foreign import LONG
 
 
 @dataclass(frozen=True)
@@ -24,6 +26,19 @@ class Figure:
     name: str
     value: float
     higher_is_better: bool | None  # None: shown, not ranked (a pair count, a reference)
+    pairs: dict[tuple, float] | None = None  # the per-pair values the figure sums up, where the report has them
+    count: bool = False  # the figure counts pairs (a sum of 0/1 values) rather than averaging them
+
+
+def _per_pair(rows: list[dict], name: str) -> dict[tuple, float]:
+    """{(leader, follower, occurrence): value}: pairs matched across reports by their clips, in order."""
+    seen: dict[tuple, int] = {}
+    values = {}
+    for row in rows:
+        key = (row["leader"], row["follower"])
+        seen[key] = seen.get(key, -1) + 1
+        values[(*key, seen[key])] = float(row[name])
+    return values
 
 
 def read_report(path: str | Path) -> dict:
@@ -43,6 +58,11 @@ def read_report(path: str | Path) -> dict:
 def bandai_figures(report: dict) -> list[Figure]:
     generated, real = report["generation"]["generated"], report["generation"]["real held-out"]
     momo = report["transfer"]["momo"]
+    rows = [row for row in report.get("transfer_pairs", []) if row["method"] == "momo"]
+
+    def transfer(label: str, name: str, higher: bool) -> Figure:
+        return Figure(label, momo[name], higher, _per_pair(rows, name) if rows else None)
+
     return [
         Figure("inversion, root-relative cm", report["inversion_cm"]["root_relative"], False),
         Figure("inversion, global cm", report["inversion_cm"]["global"], False),
@@ -50,11 +70,11 @@ def bandai_figures(report: dict) -> list[Figure]:
         Figure(f"generation floor penetration mm (real {1000 * real['penetration_m']:.1f})",
                1000 * generated["penetration_m"], False),
         Figure(f"generation jitter m/s³ (real {real['jitter_m_s3']:.0f})", generated["jitter_m_s3"], False),
-        Figure("transfer leader contact", momo["leader_contact"], True),
-        Figure("transfer follower rotation NN", momo["follower_rotation_nn"], True),
-        Figure("transfer follower location NN", momo["follower_location_nn"], True),
-        Figure("transfer skating", momo["skating"], False),
-        Figure("transfer jitter m/s³", momo["jitter_m_s3"], False),
+        transfer("transfer leader contact", "leader_contact", True),
+        transfer("transfer follower rotation NN", "follower_rotation_nn", True),
+        transfer("transfer follower location NN", "follower_location_nn", True),
+        transfer("transfer skating", "skating", False),
+        transfer("transfer jitter m/s³", "jitter_m_s3", False),
     ]
 
 
@@ -63,25 +83,30 @@ def foreign_figures(report: dict) -> list[Figure]:
     figures = []
     for setting, summary in report["summary"].items():
         rows = [row for row in report["pairs"] if row["setting"] == setting]
-        foreign = summary_of([row for row in rows if not row["leader"].startswith("bandai/")])  # as older reports lack
-        long = report["summary_long_leaders"][setting]
+        foreign = [row for row in rows if not row["leader"].startswith("bandai/")]
+        long = [row for row in rows if report["clips"][row["leader"]]["frames"] >= LONG]
+
+        def mean(label: str, subset: list[dict], name: str, higher: bool) -> Figure:
+            values = _per_pair(subset, name)
+            return Figure(f"{setting}: {label}", float(np.nanmean(list(values.values()))), higher, values)
+
+        def count(label: str, subset: list[dict], name: str) -> Figure:
+            values = {key: float(value <= 1) for key, value in _per_pair(subset, name).items()}
+            return Figure(f"{setting}: {label}", sum(values.values()), True, values, count=True)
+
         figures += [
-            Figure(f"{setting}: leader contact, labels", summary["leader_contact"], True),
-            Figure(f"{setting}: leader contact, feet", summary["leader_contact_motion"], True),
-            Figure(f"{setting}: follower rotation NN", summary["follower_rotation_nn"], True),
-            Figure(f"{setting}: pairs with steps within 1 (feet), of {summary['pairs']}",
-                   summary["pairs_steps_within_1_motion"], True),
-            Figure(f"{setting}: skating", summary["skating"], False),
-            Figure(f"{setting}: jitter m/s³, features", summary["jitter_m_s3"], False),
-            Figure(f"{setting}: jitter m/s³, BVH", summary["jitter_bvh_m_s3"], False),
-            Figure(f"{setting}: the {foreign['pairs']} pairs of foreign clips: follower rotation NN",
-                   foreign["follower_rotation_nn"], True),
-            Figure(f"{setting}: the {foreign['pairs']} pairs of foreign clips: jitter m/s³, BVH",
-                   foreign["jitter_bvh_m_s3"], False),
-            Figure(f"{setting}: the {long['pairs']} leaders of 6 s and more: follower rotation NN",
-                   long["follower_rotation_nn"], True),
-            Figure(f"{setting}: the {long['pairs']} leaders of 6 s and more: steps within 1 (feet)",
-                   long["pairs_steps_within_1_motion"], True),
+            mean("leader contact, labels", rows, "leader_contact", True),
+            mean("leader contact, feet", rows, "leader_contact_motion", True),
+            mean("follower rotation NN", rows, "follower_rotation_nn", True),
+            count(f"pairs with steps within 1 (feet), of {len(rows)}", rows, "step_difference_motion"),
+            mean("skating", rows, "skating", False),
+            mean("jitter m/s³, features", rows, "jitter_m_s3", False),
+            mean("jitter m/s³, BVH", rows, "jitter_bvh_m_s3", False),
+            mean(f"the {len(foreign)} pairs of foreign clips: follower rotation NN", foreign, "follower_rotation_nn",
+                 True),
+            mean(f"the {len(foreign)} pairs of foreign clips: jitter m/s³, BVH", foreign, "jitter_bvh_m_s3", False),
+            mean(f"the {len(long)} leaders of 6 s and more: follower rotation NN", long, "follower_rotation_nn", True),
+            count(f"the {len(long)} leaders of 6 s and more: steps within 1 (feet)", long, "step_difference_motion"),
         ]
     return figures
 
@@ -93,7 +118,9 @@ MTB_HIGHER = {"leader_contact": True, "follower_rotation": True, "follower_locat
 
 def mtb_figures(report: dict) -> list[Figure]:
     momo = report["methods"]["momo"]
-    return [Figure(name.replace("_", " "), value, MTB_HIGHER.get(name))
+    rows = [row for row in report.get("pairs_figures", []) if row["method"] == "momo"]
+    return [Figure(name.replace("_", " "), value, MTB_HIGHER.get(name),
+                   _per_pair(rows, name) if rows and name in rows[0] else None)
             for name, value in momo.items() if name != "pairs" and isinstance(value, (int, float))]
 
 
@@ -120,22 +147,55 @@ def compare_reports(paths: Sequence[str | Path], labels: Sequence[str] | None = 
     labels = list(labels) if labels else [_label(path, report) for path, report in zip(paths, reports)]
     tables = [{figure.name: figure for figure in FIGURES_OF[suite](report)} for report in reports]
     names = [name for name in tables[0] if all(name in table for table in tables[1:])]
-    lines = [f"| {suite} figure | " + " | ".join(labels) + " |", "|---|" + "---:|" * len(labels)]
-    for name in names:
-        values = [table[name].value for table in tables]
-        best = _best(values, tables[0][name].higher_is_better)
-        cells = [(f"**{_format(v)}**" if i in best else _format(v)) for i, v in enumerate(values)]
-        lines.append(f"| {name} | " + " | ".join(cells) + " |")
-    lines.append("")
+    later = labels[1:]
+    lines = [f"| {suite} figure | " + " | ".join(labels) + " | " +
+             " | ".join(f"{label} - {labels[0]} (95 % interval over the pairs)" for label in later) + " |",
+             "|---|" + "---:|" * (len(labels) + len(later))]
+    tally = {label: {"better": 0, "worse": 0, "clear better": 0, "clear worse": 0} for label in later}
     ranked = [name for name in names if tables[0][name].higher_is_better is not None]
-    for label, table in zip(labels[1:], tables[1:]):
-        wins = losses = 0
-        for name in ranked:
-            sign = _sign(table[name].value, tables[0][name].value, tables[0][name].higher_is_better)
-            wins, losses = wins + (sign > 0), losses + (sign < 0)
-        lines.append(f"{label} against {labels[0]}: better on {wins}, worse on {losses}, equal on "
-                     f"{len(ranked) - wins - losses} of {len(ranked)} ranked figures.")
+    for name in names:
+        first = tables[0][name]
+        values = [table[name].value for table in tables]
+        best = _best(values, first.higher_is_better)
+        cells = [(f"**{_format(v)}**" if i in best else _format(v)) for i, v in enumerate(values)]
+        differences = []
+        for label, table in zip(later, tables[1:]):
+            interval = paired_interval(first, table[name])
+            differences.append("" if interval is None else
+                               f"{interval[0]:+.3g} ({interval[1]:+.3g}, {interval[2]:+.3g})")
+            if first.higher_is_better is None:
+                continue
+            sign = _sign(table[name].value, first.value, first.higher_is_better)
+            clear = interval is not None and (interval[1] > 0 or interval[2] < 0)
+            if sign:
+                kind = "better" if sign > 0 else "worse"
+                tally[label][kind] += 1
+                tally[label][f"clear {kind}"] += clear
+        lines.append(f"| {name} | " + " | ".join(cells + differences) + " |")
+    lines.append("")
+    for label in later:
+        counts = tally[label]
+        lines.append(f"{label} against {labels[0]}: better on {counts['better']} ({counts['clear better']} beyond "
+                     f"the pairs' 95 % interval), worse on {counts['worse']} ({counts['clear worse']} beyond it), "
+                     f"equal on {len(ranked) - counts['better'] - counts['worse']} of {len(ranked)} ranked figures.")
     return "\n".join(lines) + "\n"
+
+
+def paired_interval(first: Figure, other: Figure, resamples: int = 2000) -> tuple[float, float, float] | None:
+    """`other` - `first` over the pairs both hold, with its 95 % bootstrap interval (pairs resampled, seeded):
+    the difference of means, or of counts for a count; None where the reports hold no per-pair values."""
+    if first.pairs is None or other.pairs is None:
+        return None
+    keys = [key for key in first.pairs if key in other.pairs
+            and np.isfinite(first.pairs[key]) and np.isfinite(other.pairs[key])]
+    if not keys:
+        return None
+    differences = np.array([other.pairs[key] - first.pairs[key] for key in keys])
+    scale = len(keys) if first.count else 1
+    draws = np.random.default_rng(0).integers(len(keys), size=(resamples, len(keys)))
+    means = differences[draws].mean(axis=1)
+    low, high = np.percentile(means, [2.5, 97.5])
+    return float(differences.mean() * scale), float(low * scale), float(high * scale)
 
 
 def _label(path: str | Path, report: dict) -> str:
