@@ -71,6 +71,10 @@ def test_reports_of_other_suites_or_other_data_are_refused(tmp_path: Path) -> No
     (tmp_path / "other" / "report.json").write_text(json.dumps(other))
     with pytest.raises(InputError, match="other data"):
         compare_reports([V1, tmp_path / "other"])
+    del other["transfer"]
+    (tmp_path / "other" / "report.json").write_text(json.dumps(other | {"dataset": json.loads(V1.read_text())["dataset"]}))
+    with pytest.raises(InputError, match="an incomplete bandai report \\(no 'transfer'\\)"):
+        compare_reports([V1, tmp_path / "other"])
     (tmp_path / "broken.json").write_text("{")
     with pytest.raises(InputError, match="broken.json: unreadable"):
         compare_reports([V1, tmp_path / "broken.json"])

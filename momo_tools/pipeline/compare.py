@@ -81,7 +81,7 @@ def bandai_figures(report: dict) -> list[Figure]:
 def foreign_figures(report: dict) -> list[Figure]:
     """Per setting: all pairs, the pairs outside Bandai's held-out list (foreign rigs), the long leaders."""
     figures = []
-    for setting, summary in report["summary"].items():
+    for setting in report["summary"]:
         rows = [row for row in report["pairs"] if row["setting"] == setting]
         foreign = [row for row in rows if not row["leader"].startswith("bandai/")]
         long = [row for row in rows if report["clips"][row["leader"]]["frames"] >= LONG]
@@ -145,7 +145,7 @@ def compare_reports(paths: Sequence[str | Path], labels: Sequence[str] | None = 
         if DATA_OF[suite](report) != DATA_OF[suite](reports[0]):
             raise InputError(path, f"was measured on other data than {paths[0]}: its figures are not comparable")
     labels = list(labels) if labels else [_label(path, report) for path, report in zip(paths, reports)]
-    tables = [{figure.name: figure for figure in FIGURES_OF[suite](report)} for report in reports]
+    tables = [{figure.name: figure for figure in _figures(path, report)} for path, report in zip(paths, reports)]
     names = [name for name in tables[0] if all(name in table for table in tables[1:])]
     later = labels[1:]
     lines = [f"| {suite} figure | " + " | ".join(labels) + " | " +
@@ -179,6 +179,13 @@ def compare_reports(paths: Sequence[str | Path], labels: Sequence[str] | None = 
                      f"the pairs' 95 % interval), worse on {counts['worse']} ({counts['clear worse']} beyond it), "
                      f"equal on {len(ranked) - counts['better'] - counts['worse']} of {len(ranked)} ranked figures.")
     return "\n".join(lines) + "\n"
+
+
+def _figures(path: str | Path, report: dict) -> list[Figure]:
+    try:
+        return FIGURES_OF[report["suite"]](report)
+    except (KeyError, TypeError, IndexError) as error:
+        raise InputError(path, f"an incomplete {report['suite']} report (no {error})") from None
 
 
 def paired_interval(first: Figure, other: Figure, resamples: int = 2000) -> tuple[float, float, float] | None:
