@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from momo_tools.errors import InputError
-from momo_tools.pipeline.foreign import LONG
+from momo_tools.pipeline.foreign import LONG, is_bandai_pair
 
 
 @dataclass(frozen=True)
@@ -83,7 +83,7 @@ def foreign_figures(report: dict) -> list[Figure]:
     figures = []
     for setting in report["summary"]:
         rows = [row for row in report["pairs"] if row["setting"] == setting]
-        foreign = [row for row in rows if not row["leader"].startswith("bandai/")]
+        foreign = [row for row in rows if not is_bandai_pair(row)]
         long = [row for row in rows if report["clips"][row["leader"]]["frames"] >= LONG]
 
         def mean(label: str, subset: list[dict], name: str, higher: bool) -> Figure:

@@ -115,10 +115,10 @@ def evaluate_foreign(runtime: Runtime, foreign: Path, examples: Path | None, out
                                                     and len(motions[r["leader"]].features) >= LONG])
                                  for setting in settings_run},
         "summary_bandai": {setting: summary_of([r for r in rows if r["setting"] == setting
-                                              and r["leader"].startswith("bandai/")])
+                                              and is_bandai_pair(r)])
                            for setting in settings_run} if bandai is not None else {},
         "summary_foreign": {setting: summary_of([r for r in rows if r["setting"] == setting
-                                                 and not r["leader"].startswith("bandai/")])
+                                                 and not is_bandai_pair(r)])
                             for setting in settings_run},
         "pairs": rows,
     }
@@ -203,6 +203,11 @@ def _pictures(rows: list[dict], motions: dict[str, MotionFile], out: Path) -> di
     return report_pictures(out, rows, "setting", PLOTTED, "Transfers between clips nobody tuned on, by setting",
                            [row for row in rows if row["setting"] == DEFAULT], lambda row: row["leader_contact"],
                            f"leader contact similarity ({DEFAULT})", show)
+
+
+def is_bandai_pair(row: dict) -> bool:
+    """Whether a pair's row is one of Bandai dataset-1's held-out pairs (the rest have a foreign or example clip)."""
+    return row["leader"].startswith("bandai/")
 
 
 def summary_of(rows: list[dict]) -> dict:
