@@ -73,12 +73,13 @@ class TrainSettings:
     log_every: int = 25
     init: str | None = None  # a momo model folder whose weights the run starts from
     length_groups: int = 1  # micro-batches of rows of similar length a batch runs as (less padding, same loss)
+    anneal: int = 0  # the last N steps, the learning rate falls along a half cosine towards 0
 
     def __post_init__(self) -> None:
         if self.clip_weighting not in CLIP_WEIGHTINGS:
             raise ValueError(f"clip_weighting must be one of {', '.join(CLIP_WEIGHTINGS)}, not {self.clip_weighting!r}")
         least = {"steps": 1, "batch": 1, "warmup": 0, "max_frames": 2, "diffusion_steps": 1, "save_every": 1,
-                 "log_every": 1, "length_groups": 1}
+                 "log_every": 1, "length_groups": 1, "anneal": 0}
         for name, minimum in least.items():
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
@@ -88,6 +89,18 @@ class TrainSettings:
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or not (low <= value <= high) or (name == "lr" and value == 0):
                 raise ValueError(f"{name} must be a number from {low:g} to {high:g}, not {value!r}")
+        if self.anneal > self.steps:
+            raise ValueError(f"anneal ({self.anneal} steps) must not exceed steps ({self.steps})")
+
+
+def learning_rate(settings: TrainSettings, step: int) -> float:
+    """The rate of training step `step` (from 0): a linear warm-up, then constant, then over the last `anneal` steps
+    a half cosine from the full rate towards 0 (the last step's rate is small but not 0, so no step is wasted)."""
+    rate = settings.lr * min(1.0, (step + 1) / max(settings.warmup, 1))
+    into = step - (settings.steps - settings.anneal)
+    if settings.anneal and into >= 0:
+        rate *= 0.5 * (1.0 + math.cos(math.pi * into / settings.anneal))
+    return rate
 
 
 # The default model: MoMo's decoder, small enough for a CPU, reading MiniLM's 384-d token and sentence features.
@@ -148,6 +161,7 @@ def train(data_dir: str | Path, run_dir: str | Path, model: DenoiserConfig, sett
         if (run_dir / "state.pt").exists():
             raise InputError(run_dir, "holds a run already", needs="resume")
         run_dir.mkdir(parents=True, exist_ok=True)
+    if rank == 0:  # what the run trains with, a resumed run's new step count and annealed steps included
         _write_json(run_dir / "settings.json", {"model": model.to_json(), "train": asdict(settings),
                                                 "text_encoder": asdict(text_encoder)})
     clips = load_training_folder(data_dir)
@@ -186,7 +200,7 @@ def train(data_dir: str | Path, run_dir: str | Path, model: DenoiserConfig, sett
             optimiser.zero_grad(set_to_none=True)
             loss = _train_step(network, encoder, clips, normaliser, alpha_bar, settings, step, rank, device)
             for group in optimiser.param_groups:
-                group["lr"] = settings.lr * min(1.0, (step + 1) / max(settings.warmup, 1))
+                group["lr"] = learning_rate(settings, step)
             torch.nn.utils.clip_grad_norm_(denoiser.parameters(), settings.grad_clip)
             optimiser.step()
             _update_ema(ema, denoiser, settings.ema_decay, step)
@@ -340,12 +354,14 @@ def _truncate_log(path: Path, step: int) -> None:
 
 
 def _read_settings(run_dir: Path, requested: TrainSettings) -> tuple[DenoiserConfig, TrainSettings, TextEncoderSpec]:
-    """A resumed run keeps its model and settings; only the step count may grow."""
+    """A resumed run keeps its model and settings but for the step count, which may grow, and the annealed steps
+    (kept unless `requested` names some)."""
     path = run_dir / "settings.json"
     if not path.is_file() or not (run_dir / "state.pt").is_file():
         raise FileNotFoundError(f"{run_dir}: no run to resume (settings.json and state.pt are written at the first save)")
     saved = json.loads(path.read_text())
-    settings = TrainSettings(**(saved["train"] | {"steps": requested.steps}))
+    changed = {"steps": requested.steps} | ({"anneal": requested.anneal} if requested.anneal else {})
+    settings = TrainSettings(**(saved["train"] | changed))
     return DenoiserConfig.from_json(saved["model"]), settings, TextEncoderSpec(**saved["text_encoder"])
 
 
