@@ -37,6 +37,7 @@ import numpy as np
 from momo_tools.io.motion_files import MotionFile, read_motion
 from momo_tools.io.motion_in import LoadOptions
 from momo_tools.motion.features import CONTACTS, Joint
+from momo_tools.motion.foot_lock import ankle_strides
 from momo_tools.motion.humanml3d import recover_from_ric
 from momo_tools.motion.planting import plant_feet
 from momo_tools.pipeline.evaluation import clip_file
@@ -110,7 +111,7 @@ def main(argv: list[str] | None = None) -> None:
             for path, target, (leader, _) in zip(paths, locked, pairs):
                 target.parent.mkdir(parents=True, exist_ok=True)
                 np.save(target, plant_feet(np.load(path), features[leader][:, CONTACTS],
-                                           recover_from_ric(features[leader].astype(np.float64))))
+                                           ankle_strides(recover_from_ric(features[leader].astype(np.float64)))))
             runs = [(name, paths), ("locked after", locked)]
         else:
             runs = [(name, paths)]

@@ -106,9 +106,11 @@ def test_invert_then_transfer_then_reuse_the_cache(tiny: Path, work: Path) -> No
 
 
 def test_transfer_bvh_feet_stay_planted_and_export_of_the_output_locks_them_alike(tiny: Path, work: Path) -> None:
-    """The BVH of a transfer locks the feet by the leader's contacts (recorded in the sidecar); `momo export` of the
-    output locks the same way, and --no-foot-lock writes the output as it is."""
+    """The BVH of a transfer locks the feet by the leader's contacts, its swings at the leader's pace (both recorded
+    in the sidecar); `momo export` of the output locks the same way, --no-foot-lock writes the output as it is, and
+    a sidecar from before the pace was kept locks by the stances alone, as its transfer did."""
     from momo_tools.eval.usability import contact_foot_speed
+    from momo_tools.pipeline.export import PACE_UNIT, LockGuide, export_bvh, leader_guide
 
     result = momo(tiny, "transfer", "--leader", "walk.npy", "--follower", "chicken.npy", "-o", "out.npy", "--bvh",
                   "--no-plant")  # the features as sampled: the lock of the BVH alone holds the feet
@@ -117,6 +119,9 @@ def test_transfer_bvh_feet_stay_planted_and_export_of_the_output_locks_them_alik
     record = json.loads((work / "out.json").read_text())["foot_lock"]
     assert record["on"] and record["by"] == "leader"
     assert record["contacts"][0] == "".join("1" if c > 0.5 else "0" for c in leader_contacts[:, 0])
+    pace = leader_guide(np.load(work / "walk.npy")).pace
+    assert len(record["pace"][0]) == len(leader_contacts) and np.array_equal(np.array(record["pace"]).T * PACE_UNIT, pace)
+    assert 0.02 < pace.mean() < 0.15, "metres an ankle moves in a frame of a walk (1.5 m/s here)"
     for args in (["--no-foot-lock"], []):
         exported = CliRunner().invoke(app, ["export", "out.npy", "-o", f"export{len(args)}.bvh", *args])
         assert exported.exit_code == 0, exported.output
@@ -128,6 +133,12 @@ def test_transfer_bvh_feet_stay_planted_and_export_of_the_output_locks_them_alik
 
     assert (work / "out.bvh").read_bytes() == (work / "export0.bvh").read_bytes()
     assert planted_speed("out.bvh") < 0.5 * planted_speed("export1.bvh")  # a random model: not every goal in reach
+    sidecar = json.loads((work / "out.json").read_text())
+    del sidecar["foot_lock"]["pace"]
+    (work / "out.json").write_text(json.dumps(sidecar))
+    assert CliRunner().invoke(app, ["export", "out.npy", "-o", "older.bvh"]).exit_code == 0
+    export_bvh(work / "out.npy", work / "stances.bvh", foot_lock=True, guide=LockGuide(leader_contacts))
+    assert (work / "older.bvh").read_bytes() == (work / "stances.bvh").read_bytes() != (work / "out.bvh").read_bytes()
 
 
 def test_transfer_matches_the_library_on_the_reference_case(reference_tiny: Path, work: Path) -> None:
@@ -367,8 +378,8 @@ def test_plant_holds_the_feet_in_the_features_on_the_leaders_path_with_the_legs_
     assert momo(tiny, *prompt, "-o", "free.npy", "--no-plant").exit_code == 0
     assert momo(tiny, *prompt, "-o", "held.npy").exit_code == 0
     free, held = np.load(work / "free.npy"), np.load(work / "held.npy")
-    _, leaders_contacts = transfer_foot_lock(work / "held.npy")
-    assert np.array_equal(leaders_contacts, transfer_foot_lock(work / "free.npy")[1])
+    leaders_contacts = transfer_foot_lock(work / "held.npy")[1].contacts
+    assert np.array_equal(leaders_contacts, transfer_foot_lock(work / "free.npy")[1].contacts)
     speeds = [contact_foot_speed(recover_from_ric(f.astype(np.float64)), leaders_contacts) for f in (free, held)]
     assert np.isfinite(held).all() and speeds[1] < 0.7 * speeds[0], speeds  # 0.60 -> 0.34 m/s (legs that vary)
     assert np.allclose(held[:, :3], free[:, :3], atol=1e-5) and not np.allclose(held[:, 4:67], free[:, 4:67], atol=1e-3)

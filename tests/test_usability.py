@@ -10,7 +10,7 @@ import pytest
 
 from momo_tools.eval import usability
 from momo_tools.motion.features import CONTACTS, ROOT_VELOCITY, ROOT_YAW_VELOCITY, Joint
-from momo_tools.motion.foot_lock import lock_feet
+from momo_tools.motion.foot_lock import ankle_strides, lock_feet
 from momo_tools.transfer.direction import apply_direction
 
 DATA = Path(__file__).resolve().parent / "data"
@@ -152,12 +152,37 @@ def test_a_swing_that_stops_halfway_is_retimed_to_the_leaders_pace() -> None:
         return usability.step_count(features, frame_contacts(joints), usability.MOTION_STEP_FRAMES)
 
     assert steps(lock_feet(output, contacts)) > steps(leader)
-    retimed = lock_feet(output, contacts, pace=leader)
+    retimed = lock_feet(output, contacts, pace=ankle_strides(leader))
     assert steps(retimed) == steps(leader)
-    walk = lock_feet(leader, contacts, pace=leader)
+    walk = lock_feet(leader, contacts, pace=ankle_strides(leader))
     for start, stop in swings:  # as the walk's own ankle goes: the same path at the same pace
         error = [np.abs(j[start:stop, Joint.LEFT_ANKLE] - walk[start:stop, Joint.LEFT_ANKLE]).max()
                  for j in (retimed, output)]
         assert error[0] < 0.4 * error[1]  # 2-7 cm from it against 22-27
     shin = [np.linalg.norm(j[:, Joint.LEFT_KNEE] - j[:, Joint.LEFT_ANKLE], axis=-1) for j in (retimed, output)]
     assert np.allclose(shin[0], shin[1])
+
+
+def test_a_planted_walk_locked_again_at_its_pace_holds_its_feet_without_the_jerks_of_a_second_blend() -> None:
+    """A transfer planted while denoising is locked once more as its BVH is written. Locked by the stances alone,
+    each swing's ends are blended towards the stance a second time (jitter 125 -> 152 m/s³ on this real walk with
+    stalled swings); locked at the leader's pace, as it was planted, the feet hold the same and the motion keeps its
+    smoothness (129)."""
+    from momo_tools.eval.metrics import joints_jitter
+    from momo_tools.motion.humanml3d import recover_from_ric
+
+    features = np.load(DATA / "humanml3d" / "new_joint_vecs" / "012314.npy").astype(np.float64)
+    leader, contacts = recover_from_ric(features), features[:, CONTACTS]
+    output = leader.copy()
+    for start, stop in [(23, 29), (37, 45), (79, 88)]:
+        for joint in (Joint.LEFT_ANKLE, Joint.LEFT_FOOT):
+            output[:, joint] = _stalled(output[:, joint], start, stop)
+    pace = ankle_strides(leader)
+    planted = lock_feet(output, contacts, pace)
+    by_stances, at_pace = lock_feet(planted, contacts), lock_feet(planted, contacts, pace)
+    assert usability.contact_foot_speed(at_pace, contacts) == usability.contact_foot_speed(by_stances, contacts)
+    assert usability.contact_foot_speed(at_pace, contacts) < 0.8 * usability.contact_foot_speed(planted, contacts)
+    assert joints_jitter(at_pace) < 1.05 * joints_jitter(planted) < 0.9 * joints_jitter(by_stances)
+    assert np.abs(at_pace - planted).max() < 0.3 * np.abs(by_stances - planted).max()
+    with pytest.raises(ValueError, match=r"a pace of \(10, 2\) ankle strides for 170 frames"):
+        lock_feet(leader, contacts, pace[:10])

@@ -32,8 +32,8 @@ def _velocity_columns(joint: int) -> slice:
 def plant_feet(features: np.ndarray, contacts: np.ndarray, pace: np.ndarray | None = None) -> np.ndarray:
     """Features [T, 263] (unnormalised) whose feet hold still while `contacts` [T, 4] (> 0.5) mark them planted, the
     legs bent to reach them; every channel but the knees', ankles' and toes' positions and velocities unchanged.
-    With `pace` (joints [T, 22, 3] of the motion the contacts are from), each swing is retimed to its pace
-    (`lock_feet`)."""
+    With `pace` (`foot_lock.ankle_strides` [T - 1, 2] of the motion the contacts are from), each swing is retimed to
+    its pace (`lock_feet`)."""
     heading, root = recover_root(features)
     locked = lock_feet(recover_from_ric(features), contacts, pace)
     planted = np.array(features, dtype=np.float64, copy=True)

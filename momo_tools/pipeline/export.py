@@ -19,6 +19,7 @@ from momo_tools.io.motion_files import features_or_joints
 from momo_tools.io.motion_in import MAX_METRES, MIN_ROWS, LoadOptions, convert_file
 from momo_tools.motion.body_ik import fitted_offsets, global_rotations, local_rotations
 from momo_tools.motion.features import CONTACTS, FPS, Joint
+from momo_tools.motion.foot_lock import ankle_strides, lock_feet
 from momo_tools.motion.humanml3d import recover_with_next_frame
 from momo_tools.motion.resample import resample_linear
 from momo_tools.motion.skeleton import SMPL_JOINTS, humanml3d_skeleton
@@ -68,19 +69,40 @@ def _from_features(array: np.ndarray) -> ExportedMotion:
     return ExportedMotion(joints, contacts.astype(np.float64), FPS)
 
 
-def foot_lock_record(on: bool, contacts: np.ndarray | None) -> dict:
+@dataclass(frozen=True)
+class LockGuide:
+    """What a foot lock follows instead of the motion's own contacts: another motion's (a transfer's leader) contacts
+    [T, 4] for T feature rows and, to retime the swings between its stances, its `ankle_strides` [T, 2] (between the
+    T + 1 frames written), in steps of PACE_UNIT so that a sidecar holds them exactly."""
+    contacts: np.ndarray
+    pace: np.ndarray | None = None
+
+
+PACE_UNIT = 1e-5  # metres: the resolution of a guide's ankle strides, as a sidecar stores them
+
+
+def leader_guide(leader: np.ndarray) -> LockGuide:
+    """The guide of a lock by the leader's features [T, 263]: its contacts, and its swings' pace."""
+    strides = ankle_strides(recover_with_next_frame(leader.astype(np.float64)))
+    return LockGuide(leader[:, CONTACTS], np.round(strides / PACE_UNIT) * PACE_UNIT)
+
+
+def foot_lock_record(on: bool, guide: LockGuide | None) -> dict:
     """What a transfer sidecar says about the foot lock of its output's BVH, so that `momo export` of the output
-    locks the same way: whether it is on, and the contacts [T, 4] it follows (one '0'/'1' string per channel) unless
-    the output's own."""
-    record: dict = {"on": on, "by": "own" if contacts is None else "leader"}
-    if contacts is not None:
-        record["contacts"] = ["".join("1" if value > 0.5 else "0" for value in channel) for channel in contacts.T]
+    locks the same way: whether it is on, and unless it follows the output's own contacts, the guide's contacts (one
+    '0'/'1' string per channel) and pace (each ankle's strides in PACE_UNITs)."""
+    record: dict = {"on": on, "by": "own" if guide is None else "leader"}
+    if guide is not None:
+        record["contacts"] = ["".join("1" if value > 0.5 else "0" for value in channel) for channel in guide.contacts.T]
+    if guide is not None and guide.pace is not None:
+        record["pace"] = [[int(step) for step in side] for side in np.round(guide.pace / PACE_UNIT).astype(int).T]
     return record
 
 
-def transfer_foot_lock(motion: Path) -> tuple[bool, np.ndarray | None]:
-    """(lock by default, the contacts to lock by or None for the motion's own) for a motion file: a transfer output
-    (its `.json` sidecar holds a foot-lock record) locks as its transfer did; anything else is not locked by default."""
+def transfer_foot_lock(motion: Path) -> tuple[bool, LockGuide | None]:
+    """(lock by default, the guide to lock by or None for the motion's own contacts) for a motion file: a transfer
+    output (its `.json` sidecar holds a foot-lock record) locks as its transfer did; anything else is not locked by
+    default. A record from before the pace was kept locks by the leader's stances alone, as its transfer did."""
     try:
         record = json.loads(motion.with_suffix(".json").read_text()).get("foot_lock")
     except (OSError, ValueError, AttributeError):
@@ -91,37 +113,41 @@ def transfer_foot_lock(motion: Path) -> tuple[bool, np.ndarray | None]:
     if not (isinstance(channels, list) and len(channels) == 4 and all(isinstance(c, str) for c in channels)
             and len({len(c) for c in channels}) == 1):
         return bool(record.get("on")), None
-    return bool(record.get("on")), np.array([[c == "1" for c in channel] for channel in channels], np.float64).T
+    contacts = np.array([[c == "1" for c in channel] for channel in channels], np.float64).T
+    sides = record.get("pace")
+    if not (isinstance(sides, list) and len(sides) == 2 and all(isinstance(side, list) and len(side) == len(contacts)
+                                                                and all(isinstance(v, int) for v in side)
+                                                                for side in sides)):
+        return bool(record.get("on")), LockGuide(contacts)
+    return bool(record.get("on")), LockGuide(contacts, np.array(sides, np.float64).T * PACE_UNIT)
 
 
 def prepared_motion(source: str | Path, fps: float, foot_lock: bool, options: LoadOptions | None,
-                    lock_contacts: np.ndarray | None = None) -> ExportedMotion:
+                    guide: LockGuide | None = None) -> ExportedMotion:
     """The motion to write: read, its planted feet held still when asked (at 20 fps, where the contacts are; by
-    `lock_contacts` [T, 4] when given, else the motion's own), then resampled to the output rate."""
+    `guide` when given, else the motion's own contacts), then resampled to the output rate."""
     motion = read_export_input(source, options)
-    joints, contacts = motion.joints, motion.contacts
-    if lock_contacts is not None:  # rows of features: the frame after the last row keeps its contacts, as above
-        planted = np.asarray(lock_contacts) > 0.5
-        contacts = np.concatenate([planted, planted[-1:]]).astype(np.float64)
+    joints, contacts, pace = motion.joints, motion.contacts, None
+    if guide is not None:  # rows of features: the frame after the last row keeps its contacts, as above
+        planted = np.asarray(guide.contacts) > 0.5
+        contacts, pace = np.concatenate([planted, planted[-1:]]).astype(np.float64), guide.pace
         if len(contacts) != len(joints):
-            raise ValueError(f"{len(lock_contacts)} rows of contacts for a motion of {len(joints) - 1} rows")
+            raise ValueError(f"{len(guide.contacts)} rows of contacts for a motion of {len(joints) - 1} rows")
     if foot_lock:
-        from momo_tools.motion.foot_lock import lock_feet
-
-        joints = lock_feet(joints, contacts)
+        joints = lock_feet(joints, contacts, pace)
     if abs(fps - motion.fps) > 1e-9:
         joints, contacts = resample_linear(joints, motion.fps, fps), resample_linear(contacts, motion.fps, fps)
     return ExportedMotion(joints, contacts, fps)
 
 
 def export_bvh(source: str | Path, out: str | Path, fps: float = FPS, order: str = "ZYX", foot_lock: bool = False,
-               options: LoadOptions | None = None, lock_contacts: np.ndarray | None = None) -> ExportedMotion:
+               options: LoadOptions | None = None, guide: LockGuide | None = None) -> ExportedMotion:
     """Write `out` (.bvh) for the motion in `source`; returns what was written (positions at the output rate).
-    `lock_contacts`: the contacts [T, 4] the foot lock follows instead of the motion's own."""
+    `guide`: what the foot lock follows instead of the motion's own contacts."""
     order = order.upper()
     if order not in ORDERS:
         raise ValueError(f"rotation order must be one of {', '.join(sorted(ORDERS))}, not {order!r}")
-    motion = prepared_motion(source, fps, foot_lock, options, lock_contacts)
+    motion = prepared_motion(source, fps, foot_lock, options, guide)
     joints, contacts = motion.joints, motion.contacts
     skeleton = humanml3d_skeleton()
     rotation = global_rotations(joints, skeleton)

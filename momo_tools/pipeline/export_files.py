@@ -43,14 +43,14 @@ def export_files(motions: Sequence[Path], out: Path, settings: ExportSettings) -
         check_writable(target)
     with progress(f"exporting {len(motions)} motion(s)", len(motions), "file") as advance:
         for motion, target in zip(motions, targets):
-            transfer_lock, lock_contacts = transfer_foot_lock(motion)
+            transfer_lock, guide = transfer_foot_lock(motion)
             foot_lock = transfer_lock if settings.foot_lock is None else settings.foot_lock
             if settings.skeleton is not None:
                 export_onto_skeleton(motion, target, settings.skeleton, joint_map=settings.skeleton_map,
                                      fps=settings.fps, foot_lock=foot_lock, options=settings.reading,
-                                     lock_contacts=lock_contacts)
+                                     guide=guide)
             else:
                 export_bvh(motion, target, fps=settings.fps, order=settings.order, foot_lock=foot_lock,
-                           options=settings.reading, lock_contacts=lock_contacts)
+                           options=settings.reading, guide=guide)
             advance()
     return targets

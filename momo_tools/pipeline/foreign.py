@@ -30,10 +30,10 @@ from momo_tools.io.motion_files import MotionFile, read_motion
 from momo_tools.io.motion_in import LoadOptions
 from momo_tools.model.motion_model import ASSETS
 from momo_tools.motion.bend import DEFAULT_RATES
-from momo_tools.motion.features import CONTACTS, ROTATIONS, Joint, frames_of
+from momo_tools.motion.features import ROTATIONS, Joint, frames_of
 from momo_tools.pipeline.evaluation import PAIRS as BANDAI_PAIRS
 from momo_tools.pipeline.evaluation import bandai_motion, clip_file
-from momo_tools.pipeline.export import prepared_motion
+from momo_tools.pipeline.export import leader_guide, prepared_motion
 from momo_tools.pipeline.report_figures import pictures_markdown, report_pictures
 from momo_tools.pipeline.runtime import Runtime
 from momo_tools.pipeline.transfer import (
@@ -179,8 +179,8 @@ def pair_figures(path: Path, leader: np.ndarray, follower: np.ndarray, training_
     }
     free = prepared_motion(path, 20.0, False, None)
     figures["foot_speed"] = usability.contact_foot_speed(free.joints, free.contacts)
-    for lock, contacts in (("own", None), ("leader", leader[: len(output), CONTACTS])):
-        locked = prepared_motion(path, 20.0, True, None, contacts)
+    for lock, guide in (("own", None), ("leader", leader_guide(leader[: len(output)]))):
+        locked = prepared_motion(path, 20.0, True, None, guide)
         figures[f"foot_speed_lock_{lock}"] = usability.contact_foot_speed(locked.joints, locked.contacts)
         moved = np.linalg.norm(locked.joints - free.joints, axis=-1)
         figures[f"knee_moved_cm_lock_{lock}"] = float(moved[:, [Joint.LEFT_KNEE, Joint.RIGHT_KNEE]].mean() * 100)

@@ -37,7 +37,7 @@ from momo_tools.motion.joint_map import (
 )
 from momo_tools.motion.skeleton import SMPL_JOINTS, humanml3d_skeleton
 from momo_tools.motion.units import leg_length
-from momo_tools.pipeline.export import FPS, prepared_motion
+from momo_tools.pipeline.export import FPS, LockGuide, prepared_motion
 
 
 def _rest_points(bvh) -> np.ndarray:
@@ -54,8 +54,8 @@ def _rest_points(bvh) -> np.ndarray:
 
 def export_onto_skeleton(source: str | Path, out: str | Path, skeleton_file: str | Path,
                          joint_map: str | Path | None = None, fps: float = FPS, foot_lock: bool = False,
-                         options: LoadOptions | None = None, lock_contacts: np.ndarray | None = None) -> None:
-    motion = prepared_motion(source, fps, foot_lock, options, lock_contacts)
+                         options: LoadOptions | None = None, guide: LockGuide | None = None) -> None:
+    motion = prepared_motion(source, fps, foot_lock, options, guide)
     joints = motion.joints
     bvh = read_bvh(skeleton_file)
     names = bvh.point_names

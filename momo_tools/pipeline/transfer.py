@@ -29,9 +29,10 @@ from momo_tools.io.outputs import (
     refuse_inputs_as_outputs,
 )
 from momo_tools.motion.features import CONTACTS, FPS
+from momo_tools.motion.foot_lock import ankle_strides
 from momo_tools.motion.humanml3d import recover_from_ric
 from momo_tools.motion.planting import plant_feet
-from momo_tools.pipeline.export import foot_lock_record
+from momo_tools.pipeline.export import foot_lock_record, leader_guide
 from momo_tools.pipeline.inversion import InversionRequest, cached_inversions
 from momo_tools.pipeline.runtime import Runtime
 from momo_tools.progress import progress
@@ -354,7 +355,7 @@ def _imposition(runtime: Runtime, targets: Sequence[_Target], members: dict, set
     values = {j: normaliser.normalise(torch.as_tensor(leader.features, dtype=torch.float32))
               for j, leader in leaders.items() if leader.features is not None and settings.direction == "path"}
     by_leader = settings.lock_by == "leader"
-    paces = {j: recover_from_ric(leader.features.astype(np.float64)) for j, leader in leaders.items()
+    paces = {j: ankle_strides(recover_from_ric(leader.features.astype(np.float64))) for j, leader in leaders.items()
              if by_leader and leader.features is not None}
 
     def plant(j: int, x0: torch.Tensor, leader_x0: torch.Tensor) -> torch.Tensor:
@@ -366,7 +367,7 @@ def _imposition(runtime: Runtime, targets: Sequence[_Target], members: dict, set
             contacts, pace = leaders[j].features[:, CONTACTS], paces[j]
         else:  # a leader without a file: as it is denoised
             led = normaliser.denormalise(leader_x0[:length]).cpu().numpy()
-            contacts, pace = led[:, CONTACTS], recover_from_ric(led.astype(np.float64))
+            contacts, pace = led[:, CONTACTS], ankle_strides(recover_from_ric(led.astype(np.float64)))
         planted = x0.clone()
         planted[:length] = normaliser.normalise(torch.as_tensor(plant_feet(features, contacts, pace)).to(x0))
         return planted
@@ -399,11 +400,11 @@ def _write(runtime: Runtime, batch: TransferBatch, features: np.ndarray, target:
     path = target.path
     save_npy(path, out.astype(np.float32))
     leader = _leader_motion(features[planned.leader, :length], members[target.job.leader])
-    lock_contacts = leader[:length, CONTACTS] if settings.lock_by == "leader" else None
+    guide = leader_guide(leader[:length]) if settings.lock_by == "leader" else None
     if settings.bvh:
         from momo_tools.pipeline.export import export_bvh
 
-        export_bvh(path, path.with_suffix(".bvh"), foot_lock=settings.foot_lock, lock_contacts=lock_contacts)
+        export_bvh(path, path.with_suffix(".bvh"), foot_lock=settings.foot_lock, guide=guide)
     panels = [_panel(features[row, : batch.members[row].length], spec, members, label)
               for row, spec, label in ((planned.leader, target.job.leader, "leader"),
                                        (planned.followers[0], target.follower, "follower"))
@@ -415,7 +416,7 @@ def _write(runtime: Runtime, batch: TransferBatch, features: np.ndarray, target:
             save_npy(path.with_suffix(suffix), features[row, : batch.members[row].length].astype(np.float32))
     window = settings.window or TransferWindow.of_model(runtime.model)
     sidecar = _sidecar(runtime, target.job, target.follower, members, settings, planned.prompt, planned.guidance,
-                       window) | {"foot_lock": foot_lock_record(settings.foot_lock, lock_contacts)}
+                       window) | {"foot_lock": foot_lock_record(settings.foot_lock, guide)}
     if settings.html:
         _write_view(panels, sidecar, path)
     save_text(path.with_suffix(".json"), json.dumps(sidecar, indent=2) + "\n")  # last: the output is complete

@@ -75,10 +75,10 @@ def transfer_figures(output: Path, options: LoadOptions | None = None) -> tuple[
 
 
 def transfer_settings(sidecar: dict) -> dict:
-    """The settings of a transfer sidecar a page shows (its foot lock without the contact strings)."""
+    """The settings of a transfer sidecar a page shows (its foot lock without the contacts and pace it follows)."""
     settings = {key: sidecar[key] for key in SHOWN_SETTINGS if key in sidecar}
     if "foot_lock" in sidecar:
-        settings["foot_lock"] = {k: v for k, v in sidecar["foot_lock"].items() if k != "contacts"}
+        settings["foot_lock"] = {k: v for k, v in sidecar["foot_lock"].items() if k not in ("contacts", "pace")}
     return settings
 
 
