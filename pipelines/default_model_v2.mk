@@ -4,20 +4,44 @@
 # v1's normalisation statistics); the learning rate is constant, then falls along a half cosine over the last ANNEAL
 # steps. Resumes where it stopped:
 #   make -f pipelines/default_model_v2.mk WORK=/path/to/work [STEPS=7000] [ANNEAL=2000]
+# A run folder under WORK does not outlive this machine; `make ... keep` copies the run's last saved EMA weights and
+# its loss log into KEPT, which is committed. Where WORK holds no run but KEPT holds weights, the run goes on from them
+# (a new optimiser, warmed up again, and a seed of its own, so no batch is drawn twice) for the steps left of STEPS.
 # dataset-1 and ../shared/data/foreign/ stay held out: nothing here reads them.
 SHARED ?= ../shared/data
 WORK ?= build/default-model-v2
+KEPT ?= runs/default-model-v2
 STEPS ?= 7000
 ANNEAL ?= 2000
 INIT ?= momo_tools/assets/default_model
+RUN = $(WORK)/run
+STEP_OF = python -c "import json, sys; print(json.load(open(sys.argv[1]))['training']['steps'])"
 
 all: $(WORK)/features/.captioned
-	if [ -f $(WORK)/run/state.pt ]; then \
-	  momo train $(WORK)/features -o $(WORK)/run --resume --steps $(STEPS) --anneal $(ANNEAL); \
+	if [ -f $(RUN)/state.pt ]; then \
+	  momo train $(WORK)/features -o $(RUN) --resume --steps $$(( $(STEPS) - $$(cat $(RUN)/base_step) )) \
+	    --anneal $(ANNEAL); \
+	elif [ -f $(KEPT)/model/weights.pt ]; then \
+	  done=$$(cat $(KEPT)/step); left=$$(( $(STEPS) - done )); \
+	  mkdir -p $(RUN) && echo $$done > $(RUN)/base_step && \
+	  momo train $(WORK)/features -o $(RUN) --config pipelines/default_model_v2.json --init $(KEPT)/model \
+	    --steps $$left --anneal $$(( left < $(ANNEAL) ? left : $(ANNEAL) )) --seed $$(( done + 1 )); \
 	else \
-	  momo train $(WORK)/features -o $(WORK)/run --config pipelines/default_model_v2.json --init $(INIT) \
+	  mkdir -p $(RUN) && echo 0 > $(RUN)/base_step && \
+	  momo train $(WORK)/features -o $(RUN) --config pipelines/default_model_v2.json --init $(INIT) \
 	    --steps $(STEPS) --anneal $(ANNEAL); \
 	fi
+
+# Copy the run's last saved weights into KEPT (run it between two saves, or with the run stopped), with KEPT/step the
+# steps trained since v1 and KEPT/loss.csv the log of every stretch, its steps counted since v1.
+keep:
+	base=$$(cat $(RUN)/base_step); step=$$($(STEP_OF) $(RUN)/model/model.json); \
+	mkdir -p $(KEPT) && rm -rf $(KEPT)/model.new && cp -r $(RUN)/model $(KEPT)/model.new && \
+	rm -rf $(KEPT)/model && mv $(KEPT)/model.new $(KEPT)/model && \
+	{ [ -f $(KEPT)/loss.csv ] && awk -F, -v base=$$base 'NR == 1 || $$1 <= base' $(KEPT)/loss.csv \
+	  || echo "step,loss,lr,seconds"; } > $(KEPT)/loss.new && \
+	awk -F, -v OFS=, -v base=$$base -v step=$$step 'NR > 1 && $$1 <= step { $$1 += base; print }' $(RUN)/loss.csv \
+	  >> $(KEPT)/loss.new && mv $(KEPT)/loss.new $(KEPT)/loss.csv && echo $$(( base + step )) > $(KEPT)/step
 
 $(WORK)/bandai/.unpacked: $(SHARED)/bandai-namco/dataset-2.tar.xz
 	mkdir -p $(WORK)/bandai && tar -xJf $< -C $(WORK)/bandai && touch $@
@@ -30,4 +54,4 @@ $(WORK)/features/.captioned: $(WORK)/bandai/.unpacked $(WORK)/cmu/.unpacked
 	python -m momo_tools.train.bandai_captions $(WORK)/features
 	python -m momo_tools.train.cmu_captions $(WORK)/features $(SHARED)/cmu-extra/MANIFEST.tsv && touch $@
 
-.PHONY: all
+.PHONY: all keep

@@ -28,6 +28,8 @@ def train(
     lr: Annotated[Optional[float], typer.Option(metavar="RATE", help="AdamW learning rate.")] = None,
     anneal: Annotated[Optional[int], typer.Option(metavar="N", help="Over the last N steps the rate falls along a half "
                                                    "cosine towards 0 (with --resume: anneal a run's end).")] = None,
+    low_noise: Annotated[Optional[int], typer.Option(metavar="N", help="Draw noise levels from the lowest N "
+                                                      "timesteps only: a low-noise fine-tune (0: all).")] = None,
     max_frames: Annotated[Optional[int], typer.Option(metavar="FRAMES", help="Longest random crop, in 20 fps frames.")] = None,
     bf16: Annotated[Optional[bool], typer.Option("--bf16/--float32", help="bf16 autocast (default) or float32.")] = None,
     seed: Annotated[Optional[int], typer.Option(metavar="N", help="Seed of every random draw.")] = None,
@@ -50,7 +52,7 @@ def train(
         model, settings, spec = training_setup(
             read_training_config(config) if config else None,
             dict(arch=arch, layers=layers, width=width, ff_size=ff_size, prediction=prediction),
-            dict(steps=steps, batch=batch, lr=lr, anneal=anneal, max_frames=max_frames, bf16=bf16, seed=seed,
+            dict(steps=steps, batch=batch, lr=lr, anneal=anneal, low_noise=low_noise, max_frames=max_frames, bf16=bf16, seed=seed,
                  save_every=save_every, init=str(init) if init else None))
         run_training(data_dir, out, model, settings, spec, lambda: build_prompt_encoder(spec), resume=resume,
                      device=pick_device(device))

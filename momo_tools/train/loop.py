@@ -74,12 +74,13 @@ class TrainSettings:
     init: str | None = None  # a momo model folder whose weights the run starts from
     length_groups: int = 1  # micro-batches of rows of similar length a batch runs as (less padding, same loss)
     anneal: int = 0  # the last N steps, the learning rate falls along a half cosine towards 0
+    low_noise: int = 0  # > 0: noise levels drawn from the lowest N timesteps only (a low-noise fine-tune)
 
     def __post_init__(self) -> None:
         if self.clip_weighting not in CLIP_WEIGHTINGS:
             raise ValueError(f"clip_weighting must be one of {', '.join(CLIP_WEIGHTINGS)}, not {self.clip_weighting!r}")
         least = {"steps": 1, "batch": 1, "warmup": 0, "max_frames": 2, "diffusion_steps": 1, "save_every": 1,
-                 "log_every": 1, "length_groups": 1, "anneal": 0}
+                 "log_every": 1, "length_groups": 1, "anneal": 0, "low_noise": 0}
         for name, minimum in least.items():
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
@@ -91,6 +92,8 @@ class TrainSettings:
                 raise ValueError(f"{name} must be a number from {low:g} to {high:g}, not {value!r}")
         if self.anneal > self.steps:
             raise ValueError(f"anneal ({self.anneal} steps) must not exceed steps ({self.steps})")
+        if self.low_noise > self.diffusion_steps:
+            raise ValueError(f"low_noise ({self.low_noise}) must not exceed diffusion_steps ({self.diffusion_steps})")
 
 
 def learning_rate(settings: TrainSettings, step: int) -> float:
@@ -233,7 +236,7 @@ def _train_step(network: torch.nn.Module, encoder: PromptEncoder, clips, normali
     torch.manual_seed(int(np.random.default_rng([settings.seed, step, rank, 1]).integers(2**62)))
     x0 = torch.from_numpy(batch.features)
     lengths = torch.from_numpy(batch.lengths)
-    t = torch.randint(0, len(alpha_bar), (x0.shape[0],))  # on the CPU, as every draw
+    t = torch.randint(0, settings.low_noise or len(alpha_bar), (x0.shape[0],))  # on the CPU, as every draw
     noise = torch.randn_like(x0)
     text = _drop_conditions(encoder.encode(batch.captions), settings.cond_dropout)
     frames = Frames(int(lengths.sum()), int((lengths - 1).clamp(min=0).sum()))
