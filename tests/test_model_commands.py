@@ -387,6 +387,20 @@ def test_plant_holds_the_feet_in_the_features_on_the_leaders_path_with_the_legs_
         "stances held by the denoised leader's contacts, swings at its pace"
 
 
+def test_smooth_smooths_the_outputs_body_and_says_so(tiny: Path, work: Path) -> None:
+    from momo_tools.motion.smoothing import smooth_body
+
+    common = ["transfer", "--leader", "walk.npy", "--follower", "chicken.npy"]
+    assert momo(tiny, *common, "-o", "raw.npy").exit_code == 0
+    assert momo(tiny, *common, "-o", "smooth.npy", "--smooth", "0.75").exit_code == 0
+    raw, smooth = np.load(work / "raw.npy"), np.load(work / "smooth.npy")
+    assert np.allclose(smooth, smooth_body(raw, 0.75), atol=1e-5) and not np.allclose(smooth, raw, atol=1e-3)
+    assert json.loads((work / "smooth.json").read_text())["smooth"] == 0.75
+    assert json.loads((work / "raw.json").read_text())["smooth"] == 0.0
+    refused = momo(tiny, *common, "-o", "bad.npy", "--smooth", "-1")
+    assert refused.exit_code != 0 and "--smooth" in refused.output and not (work / "bad.npy").exists()
+
+
 def test_dtype_auto_picks_bf16_only_where_the_cpu_multiplies_in_it(tiny: Path, work: Path) -> None:
     """`--dtype auto`: bf16 on a CPU with AMX or AVX-512 BF16 units (read from /proc/cpuinfo's flags), float32 on
     one without (bf16 is emulated there, slower than float32); this machine's choice runs and is logged."""

@@ -186,3 +186,25 @@ def test_a_planted_walk_locked_again_at_its_pace_holds_its_feet_without_the_jerk
     assert np.abs(at_pace - planted).max() < 0.3 * np.abs(by_stances - planted).max()
     with pytest.raises(ValueError, match=r"a pace of \(10, 2\) ankle strides for 170 frames"):
         lock_feet(leader, contacts, pace[:10])
+
+
+def test_smoothing_the_body_takes_out_frame_to_frame_jerk_and_keeps_the_path_and_contacts() -> None:
+    """A real walk with a jerk of a few millimetres from frame to frame (what mixed attention adds to transfers):
+    smoothing over 0.75 frames takes most of the added jerk out, and the root channels (the path) and contact labels
+    stay as they were."""
+    from momo_tools.eval.metrics import jitter
+    from momo_tools.io.motion_in import convert_file
+    from momo_tools.motion.features import POSITIONS, VELOCITIES
+    from momo_tools.motion.smoothing import smooth_body
+
+    clean = convert_file(Path(__file__).resolve().parents[1] / "examples" / "cmu" / "walk.bvh")[0].astype(np.float64)
+    jerky = clean.copy()
+    jerky[:, POSITIONS] += np.random.default_rng(0).normal(0, 0.004, jerky[:, POSITIONS].shape)
+    smoothed = smooth_body(jerky, 0.75)
+    assert jitter(jerky) > 2 * jitter(clean)
+    assert jitter(smoothed) < 0.5 * jitter(jerky) and abs(jitter(smoothed) - jitter(clean)) < 0.5 * jitter(clean)
+    assert np.array_equal(smoothed[:, :POSITIONS.start], jerky[:, :POSITIONS.start])
+    assert np.array_equal(smoothed[:, VELOCITIES.stop:], jerky[:, VELOCITIES.stop:])
+    assert np.array_equal(smooth_body(jerky, 0), jerky)
+    with pytest.raises(ValueError, match="a smoothing of -1 frames"):
+        smooth_body(jerky, -1)

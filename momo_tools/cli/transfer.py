@@ -79,6 +79,9 @@ def transfer(
                                                                   "contacts, on --direction's path) while "
                                                                   "denoising, so the body is generated around feet "
                                                                   "that stick.")] = True,
+    smooth: Annotated[float, typer.Option(metavar="FRAMES", help="Smooth the output's body along time by a Gaussian "
+                                                                 "of this many frames (0.75 halves the jerk that "
+                                                                 "mixing adds; 0: none, the paper's).")] = 0.0,
     seed: Annotated[int, typer.Option(metavar="N", help="Seed of generated members.")] = 0,
     length: Annotated[float, typer.Option(metavar="SECONDS", help="Seconds of generated members.")] = 6.0,
     batch: Annotated[int, typer.Option(metavar="N", help="Most motions per network pass (members + outputs, at "
@@ -122,6 +125,8 @@ def transfer(
         raise typer.BadParameter(f"must be between 0 and {MAX_SECONDS:g} seconds", param_hint="--length")
     if not math.isfinite(guidance):
         raise typer.BadParameter("must be a number", param_hint="--guidance")
+    if not (math.isfinite(smooth) and smooth >= 0):
+        raise typer.BadParameter(f"must be 0 (none) or more frames, not {smooth:g}", param_hint="--smooth")
     positive_count(followers_per_prompt, "--followers-per-prompt")
     if batch < 2:
         raise typer.BadParameter(f"must be at least 2, not {batch}", param_hint="--batch")
@@ -151,7 +156,7 @@ def transfer(
                                     rotations=(0.0,) + parse_rates(rates) if rotations else (),
                                     followers_per_prompt=followers_per_prompt, cache_dir=cache_folder(cache, no_cache),
                                     batch_rows=batch, bvh=bvh, foot_lock=foot_lock, lock_by=lock_by, gif=gif, html=html,
-                                    reading=reading, plant=plant)
+                                    reading=reading, plant=plant, smooth=smooth)
         results = run_transfer_jobs(runtime, jobs, settings)
         for result in results:
             for path in result.written:

@@ -32,6 +32,7 @@ from momo_tools.motion.features import CONTACTS, FPS
 from momo_tools.motion.foot_lock import ankle_strides
 from momo_tools.motion.humanml3d import recover_from_ric
 from momo_tools.motion.planting import plant_feet
+from momo_tools.motion.smoothing import smooth_body
 from momo_tools.pipeline.export import foot_lock_record, leader_guide
 from momo_tools.pipeline.inversion import InversionRequest, cached_inversions
 from momo_tools.pipeline.runtime import Runtime
@@ -93,6 +94,7 @@ class TransferSettings:
     reading: LoadOptions = LoadOptions()  # how motion files are read (momo convert's options)
     plant: bool = True  # feet planted in the output's x0 while denoising (motion/planting.py), by `lock_by`'s contacts
     write_members: bool = False  # also write <out>.leader.npy, <out>.follower.npy: the members as denoised here
+    smooth: float = 0.0  # a Gaussian of this many frames over the output's body channels (motion/smoothing.py)
 
 
 @dataclass
@@ -152,6 +154,7 @@ def output_is_current(runtime: Runtime, job: TransferJob, settings: TransferSett
             and sidecar.get("direction") == settings.direction
             and sidecar.get("planted", False) == planting_record(settings, job.leader)
             and sidecar.get("rotations") == list(settings.rotations)
+            and sidecar.get("smooth", 0.0) == settings.smooth
             and sidecar.get("attention", "mixed").startswith("hard") == job.hard_attention
             and sidecar.get("window") == {"layers": sorted(window.layers), "steps": sorted(window.steps)}
             and (guidance is None or sidecar.get("guidance") == guidance)
@@ -397,6 +400,7 @@ def _write(runtime: Runtime, batch: TransferBatch, features: np.ndarray, target:
     out = apply_direction(features[len(batch.members) + target.output, :length],
                           _root_source(features[planned.leader, :length], members[target.job.leader], settings)[0],
                           settings.direction)
+    out = smooth_body(out, settings.smooth)
     path = target.path
     save_npy(path, out.astype(np.float32))
     leader = _leader_motion(features[planned.leader, :length], members[target.job.leader])
@@ -479,6 +483,7 @@ def _sidecar(runtime: Runtime, job: TransferJob, follower: MemberSpec, members: 
         "planted": planting_record(settings, job.leader),
         "root_from": _root_source(None, members[job.leader], settings)[1],
         "rotations": list(settings.rotations),
+        "smooth": settings.smooth,
         "followers_per_prompt": settings.followers_per_prompt,
         "attention": "hard (latent nearest neighbour)" if job.hard_attention else "mixed",
         "frames": members[job.leader].length,
