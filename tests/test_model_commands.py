@@ -387,14 +387,28 @@ def test_plant_holds_the_feet_in_the_features_on_the_leaders_path_with_the_legs_
         "stances held by the denoised leader's contacts, swings at its pace"
 
 
-def test_smooth_smooths_the_outputs_body_and_says_so(tiny: Path, work: Path) -> None:
+def test_smooth_smooths_the_outputs_body_then_plants_its_feet_again_and_says_so(tiny: Path, work: Path) -> None:
+    from momo_tools.motion.foot_lock import ankle_strides
+    from momo_tools.motion.planting import plant_feet
     from momo_tools.motion.smoothing import smooth_body
 
     common = ["transfer", "--leader", "walk.npy", "--follower", "chicken.npy"]
-    assert momo(tiny, *common, "-o", "raw.npy").exit_code == 0
-    assert momo(tiny, *common, "-o", "smooth.npy", "--smooth", "0.75").exit_code == 0
-    raw, smooth = np.load(work / "raw.npy"), np.load(work / "smooth.npy")
-    assert np.allclose(smooth, smooth_body(raw, 0.75), atol=1e-5) and not np.allclose(smooth, raw, atol=1e-3)
+    for name, options in (("raw", []), ("smooth", ["--smooth", "0.75"]), ("free", ["--no-plant"]),
+                          ("free_smooth", ["--no-plant", "--smooth", "0.75"])):
+        assert momo(tiny, *common, "-o", f"{name}.npy", *options).exit_code == 0
+    raw, smooth, free, free_smooth = (np.load(work / f"{name}.npy")
+                                      for name in ("raw", "smooth", "free", "free_smooth"))
+    assert np.allclose(free_smooth, smooth_body(free, 0.75), atol=1e-5)
+    assert not np.allclose(free_smooth, free, atol=1e-3)
+    walk = np.load(work / "walk.npy")
+    pace = ankle_strides(recover_from_ric(walk.astype(np.float64)))
+    replanted = plant_feet(smooth_body(raw, 0.75), walk[:, CONTACTS], pace)
+    assert np.allclose(smooth, replanted, atol=1e-5), "a planted output is planted again after the smoothing"
+
+    def planted_speed(features: np.ndarray) -> float:
+        return contact_foot_speed(recover_from_ric(features.astype(np.float64)), walk[:, CONTACTS])
+
+    assert planted_speed(smooth) < planted_speed(smooth_body(raw, 0.75)), "the feet the smoothing loosened hold again"
     assert json.loads((work / "smooth.json").read_text())["smooth"] == 0.75
     assert json.loads((work / "raw.json").read_text())["smooth"] == 0.0
     refused = momo(tiny, *common, "-o", "bad.npy", "--smooth", "-1")

@@ -3,8 +3,9 @@
 MoMo's mixed attention gives each output frame values drawn from the follower's frames, and neighbouring frames may
 draw on different ones: on the dataset-2 tuning pairs of `benchmarks/planted_feet.py` the outputs' joints jerk twice
 as much as either input's (about 150 against 98 m/s^3), while the leader and follower denoised beside them keep their
-own. The excess is frame-to-frame: a Gaussian of 0.75 frames over the body halves it and leaves the feet's contacts,
-the path and the pace alone. The root channels (the path `--direction` lays down) and the contact labels are kept.
+own. The excess is frame to frame: a Gaussian of 0.75 frames over the body takes out much of it. The root channels
+(the path `--direction` lays down) and the contact labels are kept; the transfer plants a planted output's feet again
+afterwards (`pipeline/transfer.py`), since smoothing loosens them.
 """
 
 from __future__ import annotations

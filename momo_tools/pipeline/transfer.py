@@ -94,7 +94,7 @@ class TransferSettings:
     reading: LoadOptions = LoadOptions()  # how motion files are read (momo convert's options)
     plant: bool = True  # feet planted in the output's x0 while denoising (motion/planting.py), by `lock_by`'s contacts
     write_members: bool = False  # also write <out>.leader.npy, <out>.follower.npy: the members as denoised here
-    smooth: float = 0.0  # a Gaussian of this many frames over the output's body channels (motion/smoothing.py)
+    smooth: float = 0.0  # a Gaussian of this many frames over the output's body (motion/smoothing.py), feet replanted
 
 
 @dataclass
@@ -400,10 +400,10 @@ def _write(runtime: Runtime, batch: TransferBatch, features: np.ndarray, target:
     out = apply_direction(features[len(batch.members) + target.output, :length],
                           _root_source(features[planned.leader, :length], members[target.job.leader], settings)[0],
                           settings.direction)
-    out = smooth_body(out, settings.smooth)
+    leader = _leader_motion(features[planned.leader, :length], members[target.job.leader])
+    out = _smoothed(out, leader[:length], settings)
     path = target.path
     save_npy(path, out.astype(np.float32))
-    leader = _leader_motion(features[planned.leader, :length], members[target.job.leader])
     guide = leader_guide(leader[:length]) if settings.lock_by == "leader" else None
     if settings.bvh:
         from momo_tools.pipeline.export import export_bvh
@@ -424,6 +424,22 @@ def _write(runtime: Runtime, batch: TransferBatch, features: np.ndarray, target:
     if settings.html:
         _write_view(panels, sidecar, path)
     save_text(path.with_suffix(".json"), json.dumps(sidecar, indent=2) + "\n")  # last: the output is complete
+
+
+def _smoothed(out: np.ndarray, leader: np.ndarray, settings: TransferSettings) -> np.ndarray:
+    """The output with `smooth` applied; a planted output has its feet planted again afterwards, as while it was
+    denoised (by `lock_by`'s contacts, the leader's swings setting the pace), so the smoothing takes the jerk out of
+    the body without loosening the feet."""
+    if not settings.smooth:
+        return out
+    smoothed = smooth_body(out, settings.smooth)
+    if not settings.plant:
+        return smoothed
+    if settings.lock_by == "leader":
+        contacts, pace = leader[:, CONTACTS], ankle_strides(recover_from_ric(leader.astype(np.float64)))
+    else:
+        contacts, pace = out[:, CONTACTS], None
+    return plant_feet(smoothed, contacts, pace).astype(out.dtype)
 
 
 def _root_source(denoised: np.ndarray | None, leader: ResolvedMember, settings: TransferSettings,
