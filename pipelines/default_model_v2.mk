@@ -18,18 +18,16 @@ RUN = $(WORK)/run
 STEP_OF = python -c "import json, sys; print(json.load(open(sys.argv[1]))['training']['steps'])"
 
 all: $(WORK)/features/.captioned
+	if [ -f $(RUN)/state.pt ]; then done=$$(cat $(RUN)/base_step); \
+	elif [ -f $(KEPT)/model/weights.pt ]; then done=$$(cat $(KEPT)/step); init=$(KEPT)/model; \
+	else done=0; init=$(INIT); fi; \
+	left=$$(( $(STEPS) - done )); anneal=$$(( left < $(ANNEAL) ? left : $(ANNEAL) )); \
 	if [ -f $(RUN)/state.pt ]; then \
-	  momo train $(WORK)/features -o $(RUN) --resume --steps $$(( $(STEPS) - $$(cat $(RUN)/base_step) )) \
-	    --anneal $(ANNEAL); \
-	elif [ -f $(KEPT)/model/weights.pt ]; then \
-	  done=$$(cat $(KEPT)/step); left=$$(( $(STEPS) - done )); \
-	  mkdir -p $(RUN) && echo $$done > $(RUN)/base_step && \
-	  momo train $(WORK)/features -o $(RUN) --config pipelines/default_model_v2.json --init $(KEPT)/model \
-	    --steps $$left --anneal $$(( left < $(ANNEAL) ? left : $(ANNEAL) )) --seed $$(( done + 1 )); \
+	  momo train $(WORK)/features -o $(RUN) --resume --steps $$left --anneal $$anneal; \
 	else \
-	  mkdir -p $(RUN) && echo 0 > $(RUN)/base_step && \
-	  momo train $(WORK)/features -o $(RUN) --config pipelines/default_model_v2.json --init $(INIT) \
-	    --steps $(STEPS) --anneal $(ANNEAL); \
+	  mkdir -p $(RUN) && echo $$done > $(RUN)/base_step && \
+	  momo train $(WORK)/features -o $(RUN) --config pipelines/default_model_v2.json --init $$init \
+	    --steps $$left --anneal $$anneal --seed $$(( done + 1 )); \
 	fi
 
 # Copy the run's last saved weights into KEPT (run it between two saves, or with the run stopped), with KEPT/step the

@@ -52,8 +52,8 @@ def train(
         model, settings, spec = training_setup(
             read_training_config(config) if config else None,
             dict(arch=arch, layers=layers, width=width, ff_size=ff_size, prediction=prediction),
-            dict(steps=steps, batch=batch, lr=lr, anneal=anneal, low_noise=low_noise, max_frames=max_frames, bf16=bf16, seed=seed,
-                 save_every=save_every, init=str(init) if init else None))
+            dict(steps=steps, batch=batch, lr=lr, anneal=anneal, low_noise=low_noise, max_frames=max_frames,
+                 bf16=bf16, seed=seed, save_every=save_every, init=str(init) if init else None))
         run_training(data_dir, out, model, settings, spec, lambda: build_prompt_encoder(spec), resume=resume,
                      device=pick_device(device))
     print(out / "model")
