@@ -74,7 +74,7 @@ def main(argv: list[str] | None = None) -> None:
     cache = work / "cache"
     for condition, rates in (("none", ()), ("rotations", (0.0,) + DEFAULT_RATES)):
         run_transfer_jobs(runtime, jobs[condition],
-                          TransferSettings(direction="none", plant=False, rotations=rates, cache_dir=cache,
+                          TransferSettings(direction="none", plant=False, smooth=0.0, rotations=rates, cache_dir=cache,
                                            batch_rows=48))
     report = {}
     for condition in jobs:

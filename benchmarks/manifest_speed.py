@@ -68,7 +68,7 @@ def manifest_against_separate(leaders: int) -> dict[str, tuple[float, int]]:
         follower = MemberSpec(str(folder / f"m{leaders}.h5"))
         jobs = [TransferJob(MemberSpec(str(folder / f"m{i}.h5")), (follower,), (folder / f"out{i}.npy",))
                 for i in range(leaders)]
-        settings = TransferSettings(direction="none", plant=False, batch_rows=64)
+        settings = TransferSettings(direction="none", plant=False, smooth=0.0, batch_rows=64)
         figures = {}
         for name, batches in (("separate", [[job] for job in jobs]), ("manifest", [jobs])):
             rows.clear()

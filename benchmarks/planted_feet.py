@@ -101,7 +101,7 @@ def main(argv: list[str] | None = None) -> None:
     features = {name: np.load(path) for name, path in clips.items()}
     tables = {}
     for name, plant in SETTINGS.items():
-        settings = TransferSettings(direction="path", plant=plant, cache_dir=args.out / "cache")
+        settings = TransferSettings(direction="path", plant=plant, smooth=0.0, cache_dir=args.out / "cache")
         paths = [args.out / name.replace(" ", "-") / f"{leader}__{follower}.npy" for leader, follower in pairs]
         jobs = [TransferJob(MemberSpec(str(clips[leader])), (MemberSpec(str(clips[follower])),), (path,))
                 for (leader, follower), path in zip(pairs, paths)]

@@ -112,14 +112,15 @@ def test_momo_eval_foreign_on_a_long_leader_and_resumes(shared: Path, tmp_path: 
     """The suite's first pair (an 8.9 s figure-eight walk, past the model's 6 s crops, onto an old man's walk), each
     direction: path follows the leader's trajectory exactly, none does not; with the feet planted while denoising the
     feet step as the leader's do (2 steps apart without, 0 with); a second run makes nothing again, nor one of a single
-    --setting."""
+    --setting. Smoothed (the default transfer), the planted output jerks less and its feet still step as the
+    leader's."""
     args = ["eval", "foreign", "--foreign", str(shared / "data" / "foreign"), "--examples", str(EXAMPLES), "-o",
             "foreign", "--limit", "1", "--no-rotations", "--device", "cpu"]
     first = CliRunner().invoke(app, args)
     assert first.exit_code == 0, first.output
     report = json.loads((tmp_path / "foreign" / "report.json").read_text())
     summary = report["summary"]
-    assert list(summary) == ["none", "copy", "path", "path+plant"]
+    assert list(summary) == ["none", "copy", "path", "path+plant", "path+plant+smooth"]
     assert report["summary_long_leaders"]["path"]["pairs"] == 1
     assert report["summary_foreign"] == summary, "the one pair is of foreign clips"
     assert summary["path"]["path_ratio"] == pytest.approx(1.0) and summary["path"]["trajectory_m"] < 1e-3
@@ -128,6 +129,9 @@ def test_momo_eval_foreign_on_a_long_leader_and_resumes(shared: Path, tmp_path: 
     planted, path = summary["path+plant"], summary["path"]  # feet planted while denoising (the default) ...
     assert planted["step_difference_motion"] < 0.5 * path["step_difference_motion"]  # ... step as the leader steps
     assert planted["leader_contact"] > path["leader_contact"] and planted["knee_moved_cm_lock_leader"] < 2.0
+    smoothed = summary["path+plant+smooth"]
+    assert smoothed["jitter_m_s3"] < 0.9 * planted["jitter_m_s3"] and smoothed["trajectory_m"] < 1e-3
+    assert smoothed["step_difference_motion"] <= planted["step_difference_motion"] + 1
     assert "| path | 1 |" in (tmp_path / "foreign" / "report.md").read_text()
     pictures = report["pictures"]
     assert (tmp_path / "foreign" / "pairs.png").is_file() and len(pictures["best"]) == 1 and not pictures["worst"]
@@ -135,7 +139,7 @@ def test_momo_eval_foreign_on_a_long_leader_and_resumes(shared: Path, tmp_path: 
     assert Image.open(tmp_path / "foreign" / pictures["best"][0]["gif"]).n_frames == leader_rows + 1, \
         "the 8.9 s leader, whole"
     again = CliRunner().invoke(app, args)
-    assert again.exit_code == 0 and again.stderr.count("(1 done before)") == 4, again.output
+    assert again.exit_code == 0 and again.stderr.count("(1 done before)") == 5, again.output
     default = CliRunner().invoke(app, args + ["--setting", "path+plant"])  # one setting: the outputs kept
     assert default.exit_code == 0 and default.stderr.count("(1 done before)") == 1, default.output
     assert list(json.loads((tmp_path / "foreign" / "report.json").read_text())["summary"]) == ["path+plant"]

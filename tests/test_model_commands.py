@@ -154,7 +154,7 @@ def test_transfer_matches_the_library_on_the_reference_case(reference_tiny: Path
         with h5py.File(work / f"{name}.h5", "r+") as h5:
             h5["noise"][...] = noise[row].numpy()
     result = momo(tiny, "transfer", "--leader", "leader.h5", "--follower", "follower.h5", "-o", "out.npy",
-                  "--direction", "none", "--no-plant")  # the published method
+                  "--direction", "none", "--no-plant", "--smooth", "0")  # the published method
     assert result.exit_code == 0, result.output
     from momo_tools.model.motion_model import humanml3d_normaliser
 
@@ -388,12 +388,19 @@ def test_plant_holds_the_feet_in_the_features_on_the_leaders_path_with_the_legs_
 
 
 def test_smooth_smooths_the_outputs_body_then_plants_its_feet_again_and_says_so(tiny: Path, work: Path) -> None:
+    """By default (0.75 frames, momo transfer's and TransferSettings' alike); `--smooth 0` gives the output as
+    denoised."""
+    import inspect
+
+    from momo_tools.cli.transfer import transfer
     from momo_tools.motion.foot_lock import ankle_strides
     from momo_tools.motion.planting import plant_feet
     from momo_tools.motion.smoothing import smooth_body
+    from momo_tools.pipeline.transfer import TransferSettings
 
+    assert inspect.signature(transfer).parameters["smooth"].default == TransferSettings().smooth == 0.75
     common = ["transfer", "--leader", "walk.npy", "--follower", "chicken.npy"]
-    for name, options in (("raw", []), ("smooth", ["--smooth", "0.75"]), ("free", ["--no-plant"]),
+    for name, options in (("raw", ["--smooth", "0"]), ("smooth", []), ("free", ["--no-plant", "--smooth", "0"]),
                           ("free_smooth", ["--no-plant", "--smooth", "0.75"])):
         assert momo(tiny, *common, "-o", f"{name}.npy", *options).exit_code == 0
     raw, smooth, free, free_smooth = (np.load(work / f"{name}.npy")

@@ -116,8 +116,9 @@ def foreign(
     limit: Annotated[Optional[int], typer.Option(metavar="N", help="At most N pairs (a quick look).")] = None,
     rotations: Annotated[bool, typer.Option("--rotations/--no-rotations", help="Also run every direction with the "
                                                                                "followers' bent copies.")] = True,
-    setting: Annotated[Optional[list[str]], typer.Option(metavar="NAME", help="Only this setting: none, copy, path "
-                                                         "or path+plant (repeat for several; default: all).")] = None,
+    setting: Annotated[Optional[list[str]], typer.Option(metavar="NAME", help="Only this setting: none, copy, path, "
+                                                         "path+plant or path+plant+smooth (repeat for several; "
+                                                         "default: all).")] = None,
     model: ModelOption = None, text_features: TextFeaturesOption = None, distilbert: DistilbertOption = None,
     clip: ClipOption = None, device: DeviceOption = "auto", dtype: DtypeOption = "float32",
     cache: CacheOption = None, no_cache: NoCacheOption = False,

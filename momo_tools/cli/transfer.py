@@ -81,8 +81,8 @@ def transfer(
                                                                   "that stick.")] = True,
     smooth: Annotated[float, typer.Option(metavar="FRAMES", help="Smooth the output's body along time by a Gaussian "
                                                                  "of this many frames, then plant its feet again "
-                                                                 "(0.75 takes out much of the jerk that mixing "
-                                                                 "adds; 0: none, the paper's).")] = 0.0,
+                                                                 "(takes out much of the jerk that mixing adds; 0: "
+                                                                 "none, the paper's).")] = 0.75,
     seed: Annotated[int, typer.Option(metavar="N", help="Seed of generated members.")] = 0,
     length: Annotated[float, typer.Option(metavar="SECONDS", help="Seconds of generated members.")] = 6.0,
     batch: Annotated[int, typer.Option(metavar="N", help="Most motions per network pass (members + outputs, at "

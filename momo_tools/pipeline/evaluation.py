@@ -158,7 +158,7 @@ def _transfer(runtime: Runtime, motions: dict[str, MotionFile], pairs: list[list
     jobs = [TransferJob(MemberSpec(str(clips[leader])), (MemberSpec(str(clips[follower])),), (paths[index],),
                         hard_attention=hard)
             for index, (leader, follower) in enumerate(pairs) for hard, paths in outputs.items()]
-    settings = TransferSettings(direction="copy", plant=False, cache_dir=cache_dir, batch_rows=48)
+    settings = TransferSettings(direction="copy", plant=False, smooth=0.0, cache_dir=cache_dir, batch_rows=48)
     todo = [job for job in jobs if not output_is_current(runtime, job, settings, [
         {"source_hash": motions[Path(spec.source).with_suffix(".bvh").name].content_hash}
         for spec in (job.leader, job.followers[0])])]

@@ -3,8 +3,8 @@
 Leaders and followers come from `../shared/data/foreign/` (rigs and studios the project was not built against; held
 out) and the repository's `examples/`; the pairs and their captions are `assets/eval/foreign_pairs.json`; with
 `bandai`, also the 60 held-out pairs of Bandai-Namco's dataset-1 (`assets/eval/bandai_heldout_pairs.json`). Every
-pair is transferred with each of SETTINGS (the three `--direction`s, and `path` with the feet planted while
-denoising, `--plant`), with and without the followers' bent copies (`--rotations`), through the same code as
+pair is transferred with each of SETTINGS (the three `--direction`s, `path` with the feet planted while denoising,
+`--plant`, and that output smoothed, `--smooth`: `momo transfer`'s defaults), with and without the followers' bent copies (`--rotations`), through the same code as
 `momo transfer`. Per setting the report gives the paper's two similarity figures and the usability figures of
 `eval/usability.py`: path length and speed against the leader, step count (of the contact labels, and of the feet's
 motion), leader-trajectory distance, planted-foot speed of the BVH as written without and with the foot lock (driven
@@ -48,12 +48,13 @@ log = logging.getLogger(__name__)
 
 PAIRS = ASSETS / "eval" / "foreign_pairs.json"
 SETTINGS = {  # name -> how the outputs are made (fields of TransferSettings)
-    "none": {"direction": "none", "plant": False},
-    "copy": {"direction": "copy", "plant": False},
-    "path": {"direction": "path", "plant": False},
-    "path+plant": {"direction": "path", "plant": True},
+    "none": {"direction": "none", "plant": False, "smooth": 0.0},
+    "copy": {"direction": "copy", "plant": False, "smooth": 0.0},
+    "path": {"direction": "path", "plant": False, "smooth": 0.0},
+    "path+plant": {"direction": "path", "plant": True, "smooth": 0.0},
+    "path+plant+smooth": {"direction": "path", "plant": True, "smooth": TransferSettings.smooth},
 }
-DEFAULT = "path+plant"  # momo transfer's defaults
+DEFAULT = "path+plant+smooth"  # momo transfer's defaults
 LOCKS = ("none", "own", "leader")  # the foot lock off, driven by the output's contacts, or by the leader's
 LEGS = (Joint.LEFT_KNEE, Joint.RIGHT_KNEE, Joint.LEFT_ANKLE, Joint.RIGHT_ANKLE, Joint.LEFT_FOOT, Joint.RIGHT_FOOT)
 FIGURES = ("leader_contact", "leader_contact_motion", "follower_rotation_nn", "path_ratio", "speed_ratio",

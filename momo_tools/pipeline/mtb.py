@@ -275,7 +275,7 @@ def _transfers(runtime: Runtime, members: Sequence[tuple[MemberSpec, MemberSpec]
              for hard in (False, True)}
     jobs = [(TransferJob(leader, (follower,), (paths[hard][index],), hard_attention=hard), crops[index])
             for index, (leader, follower) in enumerate(members) for hard in (False, True)]
-    transfer = TransferSettings(guidance=settings.guidance, window=window, direction="none", plant=False,
+    transfer = TransferSettings(guidance=settings.guidance, window=window, direction="none", plant=False, smooth=0.0,
                                 cache_dir=cache_dir, batch_rows=4 * settings.pairs_per_pass, write_members=gen)
     todo = [job for job, pair in jobs if not output_is_current(runtime, job, transfer, _descriptions(job, pair))]
     log.info("transfer: %d pairs, each by MoMo and the latent baseline (%d of %d outputs done before)", len(crops),

@@ -94,7 +94,7 @@ class TransferSettings:
     reading: LoadOptions = LoadOptions()  # how motion files are read (momo convert's options)
     plant: bool = True  # feet planted in the output's x0 while denoising (motion/planting.py), by `lock_by`'s contacts
     write_members: bool = False  # also write <out>.leader.npy, <out>.follower.npy: the members as denoised here
-    smooth: float = 0.0  # a Gaussian of this many frames over the output's body (motion/smoothing.py), feet replanted
+    smooth: float = 0.75  # a Gaussian of this many frames over the output's body (motion/smoothing.py), feet replanted
 
 
 @dataclass
@@ -401,7 +401,7 @@ def _write(runtime: Runtime, batch: TransferBatch, features: np.ndarray, target:
                           _root_source(features[planned.leader, :length], members[target.job.leader], settings)[0],
                           settings.direction)
     leader = _leader_motion(features[planned.leader, :length], members[target.job.leader])
-    out = _smoothed(out, leader[:length], settings)
+    out = smooth_output(out, leader[:length], settings)
     path = target.path
     save_npy(path, out.astype(np.float32))
     guide = leader_guide(leader[:length]) if settings.lock_by == "leader" else None
@@ -426,7 +426,7 @@ def _write(runtime: Runtime, batch: TransferBatch, features: np.ndarray, target:
     save_text(path.with_suffix(".json"), json.dumps(sidecar, indent=2) + "\n")  # last: the output is complete
 
 
-def _smoothed(out: np.ndarray, leader: np.ndarray, settings: TransferSettings) -> np.ndarray:
+def smooth_output(out: np.ndarray, leader: np.ndarray, settings: TransferSettings) -> np.ndarray:
     """The output with `smooth` applied; a planted output has its feet planted again afterwards, as while it was
     denoised (by `lock_by`'s contacts, the leader's swings setting the pace), so the smoothing takes the jerk out of
     the body without loosening the feet."""
