@@ -18,7 +18,7 @@ RUN = $(WORK)/run
 STEP_OF = python -c "import json, sys; print(json.load(open(sys.argv[1]))['training']['steps'])"
 
 all: $(WORK)/features/.captioned
-	if [ -f $(RUN)/state.pt ]; then done=$$(cat $(RUN)/base_step); \
+	if [ -f $(RUN)/state.pt ]; then done=$$(cat $(RUN)/base_step 2>/dev/null || echo 0); \
 	elif [ -f $(KEPT)/model/weights.pt ]; then done=$$(cat $(KEPT)/step); init=$(KEPT)/model; \
 	else done=0; init=$(INIT); fi; \
 	left=$$(( $(STEPS) - done )); anneal=$$(( left < $(ANNEAL) ? left : $(ANNEAL) )); \
@@ -33,7 +33,7 @@ all: $(WORK)/features/.captioned
 # Copy the run's last saved weights into KEPT (run it between two saves, or with the run stopped), with KEPT/step the
 # steps trained since v1 and KEPT/loss.csv the log of every stretch, its steps counted since v1.
 keep:
-	base=$$(cat $(RUN)/base_step); step=$$($(STEP_OF) $(RUN)/model/model.json); \
+	base=$$(cat $(RUN)/base_step 2>/dev/null || echo 0); step=$$($(STEP_OF) $(RUN)/model/model.json); \
 	mkdir -p $(KEPT) && rm -rf $(KEPT)/model.new && cp -r $(RUN)/model $(KEPT)/model.new && \
 	rm -rf $(KEPT)/model && mv $(KEPT)/model.new $(KEPT)/model && \
 	{ [ -f $(KEPT)/loss.csv ] && awk -F, -v base=$$base 'NR == 1 || $$1 <= base' $(KEPT)/loss.csv \

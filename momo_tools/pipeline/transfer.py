@@ -358,25 +358,29 @@ def _imposition(runtime: Runtime, targets: Sequence[_Target], members: dict, set
     values = {j: normaliser.normalise(torch.as_tensor(leader.features, dtype=torch.float32))
               for j, leader in leaders.items() if leader.features is not None and settings.direction == "path"}
     by_leader = settings.lock_by == "leader"
-    paces = {j: ankle_strides(recover_from_ric(leader.features.astype(np.float64))) for j, leader in leaders.items()
-             if by_leader and leader.features is not None}
+    steps = {j: _steps_of(leader.features) for j, leader in leaders.items() if by_leader and leader.features is not None}
 
     def plant(j: int, x0: torch.Tensor, leader_x0: torch.Tensor) -> torch.Tensor:
         length = leaders[j].length
         features = normaliser.denormalise(x0[:length]).cpu().numpy()
         if not by_leader:
             contacts, pace = features[:, CONTACTS], None
-        elif j in paces:
-            contacts, pace = leaders[j].features[:, CONTACTS], paces[j]
+        elif j in steps:
+            contacts, pace = steps[j]
         else:  # a leader without a file: as it is denoised
-            led = normaliser.denormalise(leader_x0[:length]).cpu().numpy()
-            contacts, pace = led[:, CONTACTS], ankle_strides(recover_from_ric(led.astype(np.float64)))
+            contacts, pace = _steps_of(normaliser.denormalise(leader_x0[:length]).cpu().numpy())
         planted = x0.clone()
         planted[:length] = normaliser.normalise(torch.as_tensor(plant_feet(features, contacts, pace)).to(x0))
         return planted
 
     return Imposition(direction_channels(settings.direction), values, plant,
-                      plant_by_leader_rows=by_leader and len(paces) < len(leaders))
+                      plant_by_leader_rows=by_leader and len(steps) < len(leaders))
+
+
+def _steps_of(leader: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A leader's contact labels and its ankles' strides: the stances a planted output holds, and the pace of its
+    swings between them."""
+    return leader[:, CONTACTS], ankle_strides(recover_from_ric(leader.astype(np.float64)))
 
 
 def _sample(runtime: Runtime, batch: TransferBatch, settings: TransferSettings, keep: bool, name: str,
@@ -435,10 +439,7 @@ def smooth_output(out: np.ndarray, leader: np.ndarray, settings: TransferSetting
     smoothed = smooth_body(out, settings.smooth)
     if not settings.plant:
         return smoothed
-    if settings.lock_by == "leader":
-        contacts, pace = leader[:, CONTACTS], ankle_strides(recover_from_ric(leader.astype(np.float64)))
-    else:
-        contacts, pace = out[:, CONTACTS], None
+    contacts, pace = _steps_of(leader) if settings.lock_by == "leader" else (out[:, CONTACTS], None)
     return plant_feet(smoothed, contacts, pace).astype(out.dtype)
 
 
