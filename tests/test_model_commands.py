@@ -418,6 +418,11 @@ def test_smooth_smooths_the_outputs_body_then_plants_its_feet_again_and_says_so(
     assert planted_speed(smooth) < planted_speed(smooth_body(raw, 0.75)), "the feet the smoothing loosened hold again"
     assert json.loads((work / "smooth.json").read_text())["smooth"] == 0.75
     assert json.loads((work / "raw.json").read_text())["smooth"] == 0.0
+    from momo_tools.pipeline.info import describe
+
+    described = describe(work / "smooth.json")  # momo info of the sidecar says how the output was made
+    assert (described["kind"], described["direction"], described["smooth"]) == ("transfer sidecar", "path", 0.75)
+    assert described["planted"].startswith("stances held") and describe(work / "free.json")["planted"] is False
     refused = momo(tiny, *common, "-o", "bad.npy", "--smooth", "-1")
     assert refused.exit_code != 0 and "--smooth" in refused.output and not (work / "bad.npy").exists()
 
