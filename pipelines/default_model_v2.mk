@@ -7,7 +7,10 @@
 # A run folder under WORK does not outlive this machine; `make ... keep` copies the run's last saved EMA weights and
 # its loss log into KEPT, which is committed. Where WORK holds no run but KEPT holds weights, the run goes on from them
 # (a new optimiser, warmed up again, and a seed of its own, so no batch is drawn twice) for the steps left of STEPS.
-# dataset-1 and ../shared/data/foreign/ stay held out: nothing here reads them.
+# dataset-1 and ../shared/data/foreign/ stay held out: training reads neither; `judge` evaluates a snapshot on them:
+#   make -f pipelines/default_model_v2.mk judge [JUDGE_MODEL=build/default-model-v2/run/model] [JUDGE_OUT=build/judge]
+# (momo eval bandai, and momo eval foreign in momo transfer's default setting and unsmoothed, each then side by side
+# with the bundled model's report in docs/ by momo eval compare).
 SHARED ?= ../shared/data
 WORK ?= build/default-model-v2
 KEPT ?= runs/default-model-v2
@@ -15,6 +18,8 @@ STEPS ?= 7000
 ANNEAL ?= 2000
 INIT ?= momo_tools/assets/default_model
 RUN = $(WORK)/run
+JUDGE_MODEL ?= $(RUN)/model
+JUDGE_OUT ?= build/judge
 STEP_OF = python -c "import json, sys; print(json.load(open(sys.argv[1]))['training']['steps'])"
 
 all: $(WORK)/features/.captioned
@@ -41,6 +46,13 @@ keep:
 	awk -F, -v OFS=, -v base=$$base -v step=$$step 'NR > 1 && $$1 <= step { $$1 += base; print }' $(RUN)/loss.csv \
 	  >> $(KEPT)/loss.new && mv $(KEPT)/loss.new $(KEPT)/loss.csv && echo $$(( base + step )) > $(KEPT)/step
 
+judge:
+	momo eval bandai --dataset $(SHARED)/bandai-namco/dataset-1 -o $(JUDGE_OUT)/bandai --model $(JUDGE_MODEL)
+	momo eval foreign --foreign $(SHARED)/foreign --examples examples --bandai $(SHARED)/bandai-namco/dataset-1 \
+	  -o $(JUDGE_OUT)/foreign --no-rotations --setting path+plant --setting path+plant+smooth --model $(JUDGE_MODEL)
+	momo eval compare docs/default_model_eval_bandai.json $(JUDGE_OUT)/bandai --label v1 --label candidate
+	momo eval compare docs/default_model_eval_foreign_bandai_smooth.json $(JUDGE_OUT)/foreign --label v1 --label candidate
+
 $(WORK)/bandai/.unpacked: $(SHARED)/bandai-namco/dataset-2.tar.xz
 	mkdir -p $(WORK)/bandai && tar -xJf $< -C $(WORK)/bandai && touch $@
 
@@ -52,4 +64,4 @@ $(WORK)/features/.captioned: $(WORK)/bandai/.unpacked $(WORK)/cmu/.unpacked
 	python -m momo_tools.train.bandai_captions $(WORK)/features
 	python -m momo_tools.train.cmu_captions $(WORK)/features $(SHARED)/cmu-extra/MANIFEST.tsv && touch $@
 
-.PHONY: all keep
+.PHONY: all keep judge
