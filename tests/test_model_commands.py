@@ -249,7 +249,8 @@ def test_mixed_members_get_the_same_outputs_from_the_library_and_the_command(tin
     from momo_tools.transfer.momo import Member, transfer
 
     run = momo(tiny, "transfer", "--leader", f"prompt:{JUMP}", "--follower", "walk.npy", "--follower",
-               f"prompt:{CHICKEN}", "-o", "outs", "--direction", "none", "--seed", "3", "--length", "2", "--no-plant")
+               f"prompt:{CHICKEN}", "-o", "outs", "--direction", "none", "--seed", "3", "--length", "2", "--no-plant",
+               "--smooth", "0")  # as denoised
     assert run.exit_code == 0, run.output
     written = sorted((work / "outs").glob("*.npy"))
     assert [json.loads(p.with_suffix(".json").read_text())["guidance"] for p in written] == [1.0, 1.0]
