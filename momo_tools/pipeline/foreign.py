@@ -4,12 +4,12 @@ Leaders and followers come from `../shared/data/foreign/` (rigs and studios the 
 out) and the repository's `examples/`; the pairs and their captions are `assets/eval/foreign_pairs.json`; with
 `bandai`, also the 60 held-out pairs of Bandai-Namco's dataset-1 (`assets/eval/bandai_heldout_pairs.json`). Every
 pair is transferred with each of SETTINGS (the three `--direction`s, `path` with the feet planted while denoising,
-`--plant`, and that output smoothed, `--smooth`: `momo transfer`'s defaults), with and without the followers' bent copies (`--rotations`), through the same code as
-`momo transfer`. Per setting the report gives the paper's two similarity figures and the usability figures of
-`eval/usability.py`: path length and speed against the leader, step count (of the contact labels, and of the feet's
-motion), leader-trajectory distance, planted-foot speed of the BVH as written without and with the foot lock (driven
-by the output's own contacts or the leader's), skating, jitter, and the seam jitter of leaders longer than the
-model's training crops.
+`--plant`, and that output smoothed, `--smooth`: `momo transfer`'s defaults), with and without the followers' bent
+copies (`--rotations`), through the same code as `momo transfer`. Per setting the report gives the paper's two
+similarity figures and the usability figures of `eval/usability.py`: path length and speed against the leader, step
+count (of the contact labels, and of the feet's motion), leader-trajectory distance, planted-foot speed of the BVH
+as written without and with the foot lock (driven by the output's own contacts or the leader's), skating, jitter,
+and the seam jitter of leaders longer than the model's training crops.
 """
 
 from __future__ import annotations

@@ -152,7 +152,8 @@ def _sidecar(path: Path) -> dict:
     if isinstance(data, dict) and {"leader", "follower", "window"} <= set(data):
         return {"kind": "transfer sidecar", "path": str(path), "leader": data["leader"], "follower": data["follower"],
                 "prompt": data.get("prompt"), "guidance": data.get("guidance"), "direction": data.get("direction"),
-                "planted": data.get("planted"), "smooth": data.get("smooth"), "frames": data.get("frames"), "toolkit_version": data.get("toolkit_version"),
+                "planted": data.get("planted"), "smooth": data.get("smooth"), "frames": data.get("frames"),
+                "toolkit_version": data.get("toolkit_version"),
                 "model_hash": data.get("model", {}).get("hash")}
     if isinstance(data, dict) and "source_sha256" in data:
         return {"kind": "convert provenance", "path": str(path), "source_sha256": data["source_sha256"],

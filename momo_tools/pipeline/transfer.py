@@ -358,7 +358,8 @@ def _imposition(runtime: Runtime, targets: Sequence[_Target], members: dict, set
     values = {j: normaliser.normalise(torch.as_tensor(leader.features, dtype=torch.float32))
               for j, leader in leaders.items() if leader.features is not None and settings.direction == "path"}
     by_leader = settings.lock_by == "leader"
-    steps = {j: _steps_of(leader.features) for j, leader in leaders.items() if by_leader and leader.features is not None}
+    steps = {j: _steps_of(leader.features) for j, leader in leaders.items()
+             if by_leader and leader.features is not None}
 
     def plant(j: int, x0: torch.Tensor, leader_x0: torch.Tensor) -> torch.Tensor:
         length = leaders[j].length
