@@ -58,8 +58,8 @@ def main(argv: list[str] | None = None) -> None:
     for sigma in SIGMAS:
         rows, closeness = [], []
         for (leader, follower, _), path in zip(PAIRS, paths):
-            output = smooth_output(np.load(path), features[leader][: len(np.load(path))],
-                                   replace(settings, smooth=sigma))
+            raw = np.load(path)
+            output = smooth_output(raw, features[leader][: len(raw)], replace(settings, smooth=sigma))
             smoothed = args.out / f"smooth{sigma:g}" / path.name
             smoothed.parent.mkdir(parents=True, exist_ok=True)
             np.save(smoothed, output)
