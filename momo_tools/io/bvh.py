@@ -21,6 +21,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from momo_tools.errors import InputError
+from momo_tools.motion.rig_match import Rig
 
 END_SITE_SUFFIX = "/end"
 ROTATION_CHANNELS = ("Xrotation", "Yrotation", "Zrotation")
@@ -62,6 +63,36 @@ class BvhMotion:
     def point_names(self) -> tuple[str, ...]:
         """Joints followed by end sites: the points `world_positions` returns."""
         return self.names + tuple(self.names[j] + END_SITE_SUFFIX for j in self.end_sites)
+
+
+RIG_FRAMES = 200  # frames of a motion that the rig matcher looks at (evenly spaced)
+
+
+def bvh_rig(bvh: BvhMotion, positions: np.ndarray | None = None) -> Rig:
+    """The skeleton of a BVH file for `match_rig`: its points (`point_names`), their parents and rest offsets, and
+    their world positions over up to RIG_FRAMES frames (`positions`: every frame's `world_positions`, when already
+    computed)."""
+    if positions is None:
+        step = max(1, bvh.frame_count // RIG_FRAMES)
+        positions = world_positions(replace(bvh, values=bvh.values[::step]))
+    else:
+        positions = positions[:: max(1, len(positions) // RIG_FRAMES)]
+    ends = list(bvh.end_sites)
+    parents = np.concatenate([bvh.parents, np.array(ends, dtype=bvh.parents.dtype)])
+    offsets = np.concatenate([bvh.offsets.reshape(-1, 3)] + [bvh.end_sites[j].reshape(1, 3) for j in ends])
+    return Rig(bvh.point_names, parents, offsets, positions)
+
+
+def rest_positions(bvh: BvhMotion) -> np.ndarray:
+    """World positions of every joint and end site in the rest pose: zero rotations, and position channels (which
+    replace offsets) holding the offsets."""
+    values, column = np.zeros((1, bvh.values.shape[1])), 0
+    for joint, channels in enumerate(bvh.channels):
+        for channel in channels:
+            if channel.endswith("position"):
+                values[0, column] = bvh.offsets[joint]["XYZ".index(channel[0])]
+            column += 1
+    return world_positions(replace(bvh, values=values))[0]
 
 
 def _read_text(path: Path) -> str:
@@ -259,7 +290,7 @@ def _is_number(token: str) -> bool:
     return True
 
 
-def _local_transforms(bvh: BvhMotion) -> tuple[np.ndarray, np.ndarray]:
+def local_transforms(bvh: BvhMotion) -> tuple[np.ndarray, np.ndarray]:
     """Per-frame local rotations (F, J, 3, 3) and translations (F, J, 3) from the channels.
 
     Euler channels compose in the order listed (intrinsic): `Zrotation Xrotation Yrotation` is Rz @ Rx @ Ry.
@@ -309,7 +340,7 @@ def world_positions(bvh: BvhMotion) -> np.ndarray:
 
 
 def _world_positions(bvh: BvhMotion) -> np.ndarray:
-    local_rotations, local_translations = _local_transforms(bvh)
+    local_rotations, local_translations = local_transforms(bvh)
     frames, joints = bvh.frame_count, len(bvh.names)
     world_rotations = np.empty_like(local_rotations)
     positions = np.empty((frames, joints, 3))

@@ -9,16 +9,13 @@ import numpy as np
 
 from momo_tools.errors import InputError, SettingError
 from momo_tools.io.arrays import load_npy
-from momo_tools.io.bvh import read_bvh, world_positions
+from momo_tools.io.bvh import BvhMotion, bvh_rig, read_bvh, world_positions
 from momo_tools.motion.cleanup import leading_glitch_frames
 from momo_tools.motion.features import FEATURE_DIM, FPS, Joint
 from momo_tools.motion.humanml3d import CodecError, joints_to_features
-from momo_tools.motion.joint_map import (
-    apply_joint_map,
-    detect_joint_map,
-    load_joint_map,
-)
+from momo_tools.motion.joint_map import JointMap, apply_joint_map, load_joint_map, unresolved_joints
 from momo_tools.motion.resample import resample_linear
+from momo_tools.motion.rig_match import match_rig
 from momo_tools.motion.units import detect_unit
 
 MAX_METRES = 1e5  # farther from the origin than any capture volume: a broken file or a wrong --scale
@@ -142,15 +139,39 @@ def _finish(path: Path, joints: np.ndarray, fps: float, options: LoadOptions, no
     return LoadedMotion(joints=joints, notes=notes)
 
 
+def bvh_joint_map(bvh: BvhMotion, map_file: Path | None, notes: list[str], positions: np.ndarray | None = None,
+                  setting: str = "joint_map") -> JointMap:
+    """The joint map for a BVH file: the user's `map_file` where it fits the rig, else the one `match_rig` finds
+    (saying so in `notes`), so one map given for several files never breaks a file it was not written for."""
+    if map_file is not None:
+        given = load_joint_map(map_file)
+        missing = unresolved_joints(given, bvh.point_names)
+        if not missing:
+            return given
+        try:
+            matched = match_rig(bvh_rig(bvh, positions), bvh.path)
+        except InputError as error:
+            raise InputError(bvh.path, f"joint map {given.name!r} finds no source joint for {', '.join(missing)}, "
+                                       f"and {error.problem}", needs=setting) from None
+        notes.append(f"joint map {given.name!r} does not fit this rig (no {missing[0]}): matched instead")
+        return matched
+    try:
+        return match_rig(bvh_rig(bvh, positions), bvh.path)
+    except InputError as error:
+        raise InputError(error.path, error.problem, needs=setting) from None
+
+
 def load_bvh(path: Path, options: LoadOptions) -> LoadedMotion:
     bvh = read_bvh(path)
     if bvh.frame_count == 0:
         raise InputError(path, "the BVH file holds no frames")
-    joint_map = load_joint_map(options.joint_map) if options.joint_map else detect_joint_map(bvh.point_names, path)
-    joints = apply_joint_map(world_positions(bvh), bvh.point_names, joint_map, path)
+    positions = world_positions(bvh)
+    notes: list[str] = []
+    joint_map = bvh_joint_map(bvh, options.joint_map, notes, positions)
+    joints = apply_joint_map(positions, bvh.point_names, joint_map, path)
     fps = options.fps or bvh.fps
-    notes = [f"skeleton: {joint_map.name} ({len(bvh.names)} joints), {bvh.frame_count} frames at {fps:g} fps"
-             + (" (given)" if options.fps else "")]
+    notes.insert(0, f"skeleton: {joint_map.name} ({len(bvh.names)} joints), {bvh.frame_count} frames at {fps:g} fps"
+                 + (" (given)" if options.fps else ""))
     return _finish(path, joints, fps, replace(options, up=options.up or "auto"), notes)
 
 

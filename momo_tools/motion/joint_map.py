@@ -7,16 +7,15 @@ A joint map (JSON, see `formats/README.md`) gives for each SMPL joint one of:
   segments, a collar the source lacks). Chain ends (head, wrists, feet) and the hips cannot be interpolated.
 Names match case-insensitively and ignore a namespace prefix (`mixamorig:Hips` matches `Hips`).
 
-A rig that no preset maps whole may still be read when what it lacks can be derived (`derive_missing`): toes from
-the ankle's end site, or else from the ankle and the foot's forward direction; spine and neck joints from the pelvis,
-the head and the collars (spine3 where the collars branch off, the others between).
+A map found by `rig_match.match_rig` may mark joints the rig lacks as derived: toes from the ankle and the foot's
+forward direction, spine3 where collars that are one point on the spine branch off, the neck between spine3 and the
+head. After any map, `check_sides` refuses a motion whose left hip lies on the character's right.
 """
 
 from __future__ import annotations
 
 import json
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -34,8 +33,6 @@ _REQUIRED = frozenset(
 )
 
 
-# What `derive_missing` can stand in for (the joints it needs are required ones, so every map has them).
-_DERIVABLE = frozenset({"left_foot", "right_foot", "spine1", "spine2", "spine3", "neck"})
 # Toes from the ankle, in leg lengths (hip to ankle): in HumanML3D's sample 012314 the toe joint lies a median 0.163
 # legs ahead of the ankle and 0.059 below it.
 _TOE_FORWARD, _TOE_DOWN = 0.163, 0.059
@@ -51,17 +48,6 @@ class JointMap:
 def normalize_name(name: str) -> str:
     """Case-insensitive, namespace-free form of a joint name."""
     return name.rsplit(":", 1)[-1].strip().lower()
-
-
-def preset_maps() -> list[JointMap]:
-    """The skeleton presets shipped in `formats/joint_maps/`."""
-    folder = resources.files("momo_tools.formats").joinpath("joint_maps")
-    maps = []
-    for entry in sorted(folder.iterdir(), key=lambda e: e.name):
-        if entry.name.endswith(".json"):
-            data = json.loads(entry.read_text())
-            maps.append(JointMap(data["name"], data["joints"]))
-    return maps
 
 
 def load_joint_map(path: str | Path) -> JointMap:
@@ -102,50 +88,6 @@ def unresolved_joints(joint_map: JointMap, point_names: tuple[str, ...]) -> list
         elif any(normalize_name(n) not in available for n in names):
             missing.append(smpl)
     return missing
-
-
-def detect_joint_map(point_names: tuple[str, ...], source: str | Path, setting: str = "joint_map") -> JointMap:
-    """The preset that maps every SMPL joint on this skeleton, the most specific first (or one that derives what
-    the rig lacks). Fails listing the SMPL joints that the closest preset could not find; the error `needs` `setting`.
-    """
-    candidates = []
-    for preset in preset_maps():
-        missing = unresolved_joints(preset, point_names)
-        mapped = sum(1 for t in preset.joints.values() if t is not None)
-        candidates.append((len(missing), -mapped, preset.name, preset, missing))
-    candidates.sort(key=lambda c: c[:3])
-    best_missing, _, _, best, missing = candidates[0]
-    if best_missing:
-        for _, _, _, preset, lacking in candidates:
-            derived = derive_missing(preset, lacking, point_names)
-            if derived is not None:
-                return derived
-        raise InputError(
-            source,
-            f"cannot map the skeleton to the 22 SMPL joints: no joint found for {', '.join(missing)} "
-            f"(closest preset: {best.name})",
-            needs=setting,
-        )
-    return best
-
-
-def derive_missing(preset: JointMap, missing: list[str], point_names: tuple[str, ...]) -> JointMap | None:
-    """`preset` with its `missing` joints derived from others, or None when one cannot be (see the module note)."""
-    if not missing or not set(missing) <= _DERIVABLE:
-        return None
-    available = {normalize_name(n) for n in point_names}
-    joints = dict(preset.joints)
-    derived = set()
-    for smpl in missing:
-        if smpl in ("left_foot", "right_foot"):
-            ankle = target_names(joints.get(smpl.replace("foot", "ankle")))
-            if len(ankle) == 1 and normalize_name(ankle[0] + "/end") in available:
-                joints[smpl] = ankle[0] + "/end"  # the ankle's end site is the foot's tip
-                continue
-        joints[smpl] = None
-        derived.add(smpl)
-    result = JointMap(f"{preset.name}, {', '.join(missing)} derived", joints, frozenset(derived))
-    return None if unresolved_joints(result, point_names) else result
 
 
 def _derive_feet(joints: np.ndarray, derived: frozenset[str]) -> None:
@@ -191,8 +133,9 @@ def _derive_spine3(joints: np.ndarray, placed: np.ndarray, derived: frozenset[st
 
 
 def apply_joint_map(points: np.ndarray, point_names: tuple[str, ...], joint_map: JointMap,
-                    source: str | Path) -> np.ndarray:
-    """SMPL-22 joints (F, 22, 3) from source points (F, P, 3) named `point_names`."""
+                    source: str | Path, sides_checked: bool = True) -> np.ndarray:
+    """SMPL-22 joints (F, 22, 3) from source points (F, P, 3) named `point_names`; refused where the left hip lies on
+    the character's right (`check_sides`; not `sides_checked`: a rest pose, which need not stand or face ahead)."""
     missing = unresolved_joints(joint_map, point_names)
     if missing:
         raise InputError(source, f"joint map {joint_map.name!r} finds no source joint for {', '.join(missing)}")
@@ -210,7 +153,43 @@ def apply_joint_map(points: np.ndarray, point_names: tuple[str, ...], joint_map:
         _derive_feet(joints, joint_map.derived)
         placed[feet] = True
     _interpolate_along_chains(joints, placed, source)
+    if sides_checked:
+        check_sides(joints, joint_map, source)
     return joints
+
+
+SIDES_SURE = 0.3  # the least |cosine| between the hips' axis and the character's left that tells the sides apart
+
+
+def side_agreement(axis: np.ndarray, up: np.ndarray, forward: np.ndarray) -> float:
+    """Median cosine over frames between a left-minus-right `axis` and the character's left, up x forward (each
+    [F, 3]): near 1 where the axis points to the character's left, near -1 where the sides are swapped."""
+    left = np.cross(up, forward)
+    norms = np.linalg.norm(axis, axis=-1) * np.linalg.norm(left, axis=-1)
+    valid = norms > 1e-12
+    return float(np.median(np.einsum("fi,fi->f", axis[valid], left[valid]) / norms[valid])) if valid.any() else 0.0
+
+
+def facing(joints: np.ndarray, toes: bool = True) -> np.ndarray:
+    """Which way SMPL-22 joints [F, 22, 3] face, per frame: the toes ahead of the ankles, or (`toes` False, where
+    the toes were derived from the sides themselves) the knees, which bend forward."""
+    index = {name: j for j, name in enumerate(SMPL_JOINTS)}
+    if toes:
+        return sum(joints[:, index[f"{s}_foot"]] - joints[:, index[f"{s}_ankle"]] for s in ("left", "right"))
+    return sum(joints[:, index[f"{s}_knee"]] - (joints[:, index[f"{s}_hip"]] + joints[:, index[f"{s}_ankle"]]) / 2
+               for s in ("left", "right"))
+
+
+def check_sides(joints: np.ndarray, joint_map: JointMap, source: str | Path) -> None:
+    """Refuse SMPL-22 joints whose left hip lies on the character's right: a map with left and right swapped, or a
+    mirrored rig, would otherwise give a mirrored motion without a word."""
+    index = {name: j for j, name in enumerate(SMPL_JOINTS)}
+    up = joints[:, index["spine3"]] - joints[:, index["pelvis"]]
+    forward = facing(joints, toes=not {"left_foot", "right_foot"} & joint_map.derived)
+    hips = joints[:, index["left_hip"]] - joints[:, index["right_hip"]]
+    if side_agreement(hips, up, forward) < -SIDES_SURE:
+        raise InputError(source, f"joint map {joint_map.name!r} puts the left hip on the character's right (left and "
+                                 "right swapped): refused rather than converted mirrored", needs="joint_map")
 
 
 def _interpolate_along_chains(joints: np.ndarray, placed: np.ndarray, source: str | Path) -> None:

@@ -50,18 +50,17 @@ def describe(path: str | Path, options: LoadOptions | None = None, model=None) -
 
 def _bvh(path: Path, options: LoadOptions | None) -> dict:
     from momo_tools.io.bvh import read_bvh
-    from momo_tools.motion.joint_map import detect_joint_map
+    from momo_tools.io.motion_in import bvh_joint_map
 
     bvh = read_bvh(path)
     description = {"kind": "bvh", "path": str(path), "joints": len(bvh.names), "frames": bvh.frame_count,
                    "fps": bvh.fps, "seconds": round((bvh.frame_count - 1) / bvh.fps, 3)}
+    options = options or LoadOptions()
     try:
-        description["rig"] = detect_joint_map(bvh.point_names, path).name
+        joint_map = bvh_joint_map(bvh, options.joint_map, [])
     except InputError as error:
-        description["rig"] = None
-        description["converts"] = False
-        description["problem"] = error.problem
-        return description
+        return description | {"rig": None, "converts": False, "problem": error.problem}
+    description |= {"rig": joint_map.name, "joint_map": {smpl: target for smpl, target in joint_map.joints.items()}}
     try:
         motion = load_motion(path, options)
     except InputError as error:

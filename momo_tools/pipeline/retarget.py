@@ -15,9 +15,9 @@ from pathlib import Path
 import numpy as np
 
 from momo_tools.errors import InputError
-from momo_tools.io.bvh import ROTATION_CHANNELS, read_bvh, world_positions
+from momo_tools.io.bvh import ROTATION_CHANNELS, read_bvh, rest_positions, world_positions
 from momo_tools.io.bvh_write import BvhSkeleton, write_bvh
-from momo_tools.io.motion_in import LoadOptions, detect_up_axis
+from momo_tools.io.motion_in import LoadOptions, bvh_joint_map, detect_up_axis
 from momo_tools.motion.body_ik import (
     BONE_CHILD,
     REST_BONE,
@@ -30,26 +30,12 @@ from momo_tools.motion.body_ik import (
 from momo_tools.motion.features import Joint
 from momo_tools.motion.joint_map import (
     apply_joint_map,
-    detect_joint_map,
-    load_joint_map,
     normalize_name,
     target_names,
 )
 from momo_tools.motion.skeleton import SMPL_JOINTS, humanml3d_skeleton
 from momo_tools.motion.units import leg_length
 from momo_tools.pipeline.export import FPS, LockGuide, prepared_motion
-
-
-def _rest_points(bvh) -> np.ndarray:
-    """World positions of every joint and end site in the rest pose: zero rotations, and position channels (which
-    replace offsets) holding the offsets."""
-    values, column = np.zeros((1, bvh.values.shape[1])), 0
-    for joint, channels in enumerate(bvh.channels):
-        for channel in channels:
-            if channel.endswith("position"):
-                values[0, column] = bvh.offsets[joint]["XYZ".index(channel[0])]
-            column += 1
-    return world_positions(replace(bvh, values=values))[0]
 
 
 def export_onto_skeleton(source: str | Path, out: str | Path, skeleton_file: str | Path,
@@ -59,10 +45,10 @@ def export_onto_skeleton(source: str | Path, out: str | Path, skeleton_file: str
     joints = motion.joints
     bvh = read_bvh(skeleton_file)
     names = bvh.point_names
-    mapping = load_joint_map(joint_map) if joint_map else detect_joint_map(names, skeleton_file, "skeleton_map")
+    mapping = bvh_joint_map(bvh, Path(joint_map) if joint_map else None, [], setting="skeleton_map")
     index = {normalize_name(n): i for i, n in enumerate(names)}
-    rest = _rest_points(bvh)
-    rest_joints = apply_joint_map(rest[None], names, mapping, skeleton_file)[0]  # as `momo convert` places them
+    rest = rest_positions(bvh)
+    rest_joints = apply_joint_map(rest[None], names, mapping, skeleton_file, sides_checked=False)[0]  # as `momo convert` places them
     smpl_rest = {name: rest_joints[s] for s, name in enumerate(SMPL_JOINTS)}
     animated = apply_joint_map(world_positions(replace(bvh, values=bvh.values[:50])), names, mapping, skeleton_file)
     try:
