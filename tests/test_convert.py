@@ -7,6 +7,9 @@ import os
 import subprocess
 import sys
 
+from dataclasses import replace
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -16,6 +19,7 @@ from momo_tools.io.bvh import read_bvh
 from momo_tools.io.motion_in import LoadOptions, convert_file, load_motion
 from momo_tools.motion.humanml3d import recover_from_ric
 from momo_tools.motion.rotations import qrot, yaw_quat
+from rigs import read_rig, without, write_rig
 
 
 def test_bandai_bvh_reproduces_the_reference_features(humanml3d_ref, bandai_cases_bvh):
@@ -26,7 +30,7 @@ def test_bandai_bvh_reproduces_the_reference_features(humanml3d_ref, bandai_case
         assert features.shape == reference.shape == (case["frames_out"], 263)
         assert np.abs(features - reference).max() < 1e-3
         assert np.array_equal(features[:, 259:], reference[:, 259:])
-        assert any("bandai-namco" in n for n in notes) and any("cm" in n for n in notes)
+        assert "matched by names and hierarchy" in notes[0] and any("cm" in n for n in notes)
 
 
 def _plausible(path, features, kept_frames, fps):
@@ -107,18 +111,48 @@ def test_trim_selects_source_frames(zoo):
     assert len(motion.joints) == int(59 / 60 * 20) + 1
 
 
+HAND_WRITTEN_MAPS = Path(__file__).parent / "data" / "joint_maps"
+# The zoo's rigs and the maps written for them by hand (from before the matcher): it must find the same joints.
+ZOO_RIGS = {"cmu_daz_02_01": "cmu-daz", "cmu_daz_16_01": "cmu-asf", "cmu_iclone_cc_002_01": "iclone-cc",
+            "cmu_max_131_03": "cmu-max", "cmu_max_scaled_m_131_03": "cmu-max", "cmu_mb_45_01_first6frames": "cmu-mb",
+            "m21_walk": "cmu-mb", "xia_angry_13_000": "cmu-mb"}
+
+
+@pytest.mark.parametrize("clip", sorted(ZOO_RIGS))
+def test_the_matcher_finds_the_joints_a_hand_written_map_names(zoo, clip):
+    from momo_tools.io.bvh import bvh_rig, read_bvh
+    from momo_tools.motion.joint_map import load_joint_map, normalize_name
+    from momo_tools.motion.rig_match import match_rig
+
+    bvh = read_bvh(zoo / f"{clip}.bvh")
+    by_hand = load_joint_map(HAND_WRITTEN_MAPS / f"{ZOO_RIGS[clip]}.json")
+    matched = match_rig(bvh_rig(bvh), bvh.path)
+
+    def spelled(target):
+        return None if target is None else [normalize_name(t) for t in ([target] if isinstance(target, str) else target)]
+
+    assert {k: spelled(v) for k, v in matched.joints.items()} == {k: spelled(v) for k, v in by_hand.joints.items()}
+
+
+def test_bandai_rigs_match_as_their_hand_written_map(bandai_cases_bvh):
+    from momo_tools.motion.joint_map import load_joint_map
+
+    by_hand = LoadOptions(joint_map=HAND_WRITTEN_MAPS / "bandai-namco.json")
+    for path in sorted(bandai_cases_bvh.glob("*.bvh")):
+        assert np.array_equal(load_motion(path).joints, load_motion(path, by_hand).joints)
+    assert load_joint_map(by_hand.joint_map).name == "bandai-namco"
+
+
 def test_user_joint_map_and_interpolated_joints(zoo, tmp_path):
     """A map that leaves spine2 and the collars out gets them interpolated along their chains."""
-    from momo_tools.motion.joint_map import preset_maps
-
-    joints = {k: v for k, v in next(m for m in preset_maps() if m.name == "cmu-mb").joints.items()}
+    joints = json.loads((HAND_WRITTEN_MAPS / "cmu-mb.json").read_text())["joints"]
     joints["spine2"] = None
     user_map = tmp_path / "map.json"
     user_map.write_text(json.dumps({"name": "mine", "joints": joints}))
     mine = load_motion(zoo / "xia_angry_13_000.bvh", LoadOptions(joint_map=user_map))
-    preset_motion = load_motion(zoo / "xia_angry_13_000.bvh")
+    matched = load_motion(zoo / "xia_angry_13_000.bvh")
     assert "skeleton: mine" in mine.notes[0]
-    assert np.allclose(mine.joints, preset_motion.joints)  # the preset's spine2 is the same midpoint
+    assert np.allclose(mine.joints, matched.joints)  # the matcher's spine2 is the same midpoint
     joints.update(spine2="Spine", spine3=None, left_collar=None)  # spine3 interpolated, then a collar from it
     user_map.write_text(json.dumps({"joints": joints}))
     sparse = load_motion(zoo / "xia_angry_13_000.bvh", LoadOptions(joint_map=user_map)).joints
@@ -126,12 +160,19 @@ def test_user_joint_map_and_interpolated_joints(zoo, tmp_path):
     assert np.allclose(sparse[:, 13], (sparse[:, 9] + sparse[:, 16]) / 2)
 
 
-def test_unmappable_skeleton_lists_missing_joints(tmp_path, zoo):
-    text = (zoo / "m21_walk.bvh").read_text().replace("LeftHand", "Paw_L").replace("Head", "Skull")
-    path = tmp_path / "odd.bvh"
-    path.write_text(text)
-    with pytest.raises(InputError, match="head, left_wrist") as unmapped:
-        convert_file(path)
+def test_a_map_that_fits_no_rig_is_named_and_a_map_for_another_rig_gives_way(tmp_path, zoo):
+    """A joint map is used where it fits; elsewhere the matcher maps the file (and says so), and where neither
+    can, both problems are named with what to give."""
+    options = LoadOptions(joint_map=HAND_WRITTEN_MAPS / "cmu-daz.json")
+    motion = load_motion(zoo / "m21_walk.bvh", options)
+    assert "matched" in motion.notes[0] and "'cmu-daz' does not fit this rig (no pelvis)" in " ".join(motion.notes)
+    assert np.array_equal(motion.joints, load_motion(zoo / "m21_walk.bvh").joints)
+    rig = read_rig(zoo / "m21_walk.bvh")
+    for joint in ("LeftHand", "LeftForeArm", "LeftArm", "LeftShoulder"):
+        rig = without(rig, joint)
+    with pytest.raises(InputError) as unmapped:
+        convert_file(write_rig(rig, tmp_path / "one_arm.bvh"), options)
+    assert "finds no source joint for pelvis" in str(unmapped.value)
     assert "give a JSON map with --joint-map" in describe(unmapped.value)
 
 
@@ -277,16 +318,19 @@ def test_corrupt_gzip_is_reported(zoo, tmp_path):
 
 
 def test_missing_toes_are_derived_from_the_ankle_and_the_forward_direction(zoo, tmp_path):
-    """With its toe joints renamed out of reach, a rig still converts: the toes are placed ahead of and below the
-    ankles, within a few centimetres of where the real toes are, and the foot contacts barely change."""
-    text = (zoo / "m21_walk.bvh").read_text()
-    (tmp_path / "clawed.bvh").write_text(text.replace("LeftToeBase", "LeftClaw").replace("RightToeBase", "RightClaw"))
-    motion = load_motion(tmp_path / "clawed.bvh")
-    assert "left_foot, right_foot derived" in motion.notes[0]
+    """With its toe joints gone (the ankles end the legs, with end sites of no length), a rig still converts: the
+    toes are placed ahead of and below the ankles, within a few centimetres of where the real toes are, and the foot
+    contacts barely change."""
+    rig = without(without(read_rig(zoo / "m21_walk.bvh"), "LeftToeBase"), "RightToeBase")
+    ankles = {rig.index("LeftFoot"), rig.index("RightFoot")}
+    write_rig(replace(rig, end_sites={j: np.zeros(3) if j in ankles else e for j, e in rig.end_sites.items()}),
+              tmp_path / "toeless.bvh")
+    motion = load_motion(tmp_path / "toeless.bvh")
+    assert "matched" in motion.notes[0]
     real = load_motion(zoo / "m21_walk.bvh").joints
     error = np.linalg.norm(motion.joints[:, [10, 11]] - real[:, [10, 11]], axis=-1)
     assert np.median(error) < 0.05 and np.abs(motion.joints[:, :10] - real[:, :10]).max() < 1e-9
-    contacts = convert_file(tmp_path / "clawed.bvh")[0][:, 259:263] > 0.5
+    contacts = convert_file(tmp_path / "toeless.bvh")[0][:, 259:263] > 0.5
     assert (contacts == (convert_file(zoo / "m21_walk.bvh")[0][:, 259:263] > 0.5)).mean() > 0.85
 
 

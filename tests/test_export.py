@@ -187,17 +187,14 @@ def test_an_unreadable_skeleton_is_named(humanml3d_ref: Path, tmp_path: Path) ->
 def lowest_foot_in_contact(bvh_path: Path, features: np.ndarray) -> np.ndarray:
     """Height (m) of the lowest point of the written feet (ankles and all below them, end sites included) in each
     frame where the features mark a foot in contact (Y up)."""
-    from momo_tools.motion.joint_map import (
-        apply_joint_map,
-        detect_joint_map,
-        normalize_name,
-        target_names,
-    )
+    from momo_tools.io.bvh import bvh_rig
+    from momo_tools.motion.joint_map import apply_joint_map, normalize_name, target_names
+    from momo_tools.motion.rig_match import match_rig
     from momo_tools.motion.units import detect_unit
 
     bvh = read_bvh(bvh_path)
     names = [normalize_name(n) for n in bvh.point_names]
-    mapping = detect_joint_map(bvh.point_names, bvh_path)
+    mapping = match_rig(bvh_rig(bvh), bvh_path)
     ankles = [names.index(normalize_name(target_names(mapping.joints[f"{side}_ankle"])[0])) for side in ("left", "right")]
 
     def below(point: int) -> bool:

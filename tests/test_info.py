@@ -13,6 +13,7 @@ from momo_tools.io.motion_in import convert_file
 from momo_tools.io.noise_cache import NoiseRecord, Provenance, write_noise_cache
 from momo_tools.model.checkpoint import load_model
 from momo_tools.pipeline.info import describe
+from rigs import read_rig, without, write_rig
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
@@ -24,13 +25,15 @@ def momo(*args) -> subprocess.CompletedProcess:
 
 def test_a_bvh_says_what_convert_would_make_of_it(tmp_path: Path) -> None:
     walk = describe(EXAMPLES / "cmu" / "walk.bvh")
-    assert (walk["rig"], walk["joints"], walk["frames"], walk["fps"]) == ("cmu-daz", 43, 344, 120.0)
+    assert (walk["joints"], walk["frames"], walk["fps"]) == (43, 344, 120.0)
+    assert walk["rig"].startswith("matched by names and hierarchy") and walk["joint_map"]["left_hip"] == "lThigh"
     assert walk["converts"] and walk["feature_rows"] == len(convert_file(EXAMPLES / "cmu" / "walk.bvh")[0])
     assert any("units: cm" in note for note in walk["convert"]) and any("dropped 5" in n for n in walk["convert"])
-    text = (EXAMPLES / "cmu" / "walk.bvh").read_text().replace("lFoot", "Paw_L")
-    (tmp_path / "odd.bvh").write_text(text)
-    odd = describe(tmp_path / "odd.bvh")
-    assert odd["rig"] is None and not odd["converts"] and "left_ankle" in odd["problem"]
+    rig = read_rig(EXAMPLES / "cmu" / "walk.bvh")
+    for joint in ("lHand", "lForeArm", "lShldr", "lCollar"):
+        rig = without(rig, joint)
+    odd = describe(write_rig(rig, tmp_path / "odd.bvh"))
+    assert odd["rig"] is None and not odd["converts"] and "cannot find two arms of one length" in odd["problem"]
 
 
 def test_features_joints_and_sidecars(tmp_path: Path) -> None:

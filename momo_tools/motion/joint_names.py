@@ -35,6 +35,9 @@ HEAD_WORDS = (("head",), ("skull",))
 _NOT_BODY_WORDS = {"twist", "roll", "share", "helper", "corrective", "fix", "ik", "pole", "target", "ctrl",
                    "control", "prop", "weapon", "gun", "camera", "cam", "attach", "socket", "locator", "dummy",
                    "null", "offset", "jiggle", "breast", "hair", "tail", "cloth", "skirt", "cape"}
+# Joints of the face, which hang from the head.
+_FACE_WORDS = {"jaw", "eye", "eyes", "tongue", "teeth", "brow", "lid", "lip", "cheek", "nose", "ear", "chin",
+               "mouth", "face", "facial"}
 # Joints that only mark where a chain ends (Mixamo's `HeadTop_End`, `LeftToe_End`; `Nub`, `Tip`).
 _MARKER_WORDS = {"end", "nub", "tip", "top", "site", "endsite"}
 
@@ -55,6 +58,10 @@ class JointName:
     def is_marker(self) -> bool:
         """Only marks where a chain ends (`HeadTop_End`), so it stands for an end site."""
         return bool(set(self.words) & _MARKER_WORDS)
+
+    @property
+    def is_face(self) -> bool:
+        return bool(set(self.words) & _FACE_WORDS)
 
     @property
     def not_body(self) -> bool:
@@ -91,7 +98,9 @@ def parse_name(name: str) -> JointName:
     for word in raw:
         words += _unglue(word.lower())
     side, kept = None, []
-    for word in words:
+    for number, word in enumerate(words):
+        if word.isdigit() and number and words[number - 1] in _PREFIX_WORDS:
+            continue  # Bip01's number
         if word in _SIDE_WORDS and side is None:
             side = _SIDE_WORDS[word]
         elif word in _CENTRE_WORDS or word in _PREFIX_WORDS:

@@ -33,6 +33,7 @@ from momo_tools.motion.joint_names import ELBOW_WORDS, HEAD_WORDS, KNEE_WORDS, L
 
 END_SUFFIX = "/end"
 _ZERO = 1e-3      # a bone shorter than this share of the rig's reach has no length (a helper joint)
+_SYMMETRY = 0.25  # two legs, or two arms, differ by less than this share of the longer
 _ONE_POINT = 0.05  # collars closer than this share of the torso are one point on the spine, not collars
 
 
@@ -190,7 +191,7 @@ def _middle_joint(tree: _Tree, chain: list[int], words, bare: tuple[str, ...] | 
 
 def _head(tree: _Tree, top: int, end: int, attached: set[int]) -> int:
     """The head joint on the way from `top` to the head's chain end: the last joint named head, else the last
-    joint where shorter chains hung (eyes, a jaw), else the end's own joint."""
+    joint where shorter chains hung (eyes, a jaw), else the end's own joint (or the one a face joint hangs from)."""
     chain = tree.path(top, end)
     named = [p for p in chain if tree.parsed[p].says(HEAD_WORDS) and not tree.parsed[p].is_marker
              and not tree.is_end_site(p)]
@@ -200,7 +201,7 @@ def _head(tree: _Tree, top: int, end: int, attached: set[int]) -> int:
     if branching:
         return branching[-1]
     head = end
-    while head != top and tree.is_end_site(head):
+    while head != top and (tree.is_end_site(head) or tree.parsed[head].is_face or tree.parsed[head].is_marker):
         head = int(tree.rig.parents[head])
     return head
 
@@ -301,6 +302,12 @@ def match_rig(rig: Rig, source) -> JointMap:
     feet, hands, head_end = _limbs(tree, ends, source)
     pelvis = tree.lca(ends)
     upper = tree.lca(hands)
+    for limbs, top, what in ((feet, pelvis, "legs"), (hands, upper, "arms")):
+        lengths = [tree.depth[end] - tree.depth[top] for end in limbs]
+        if min(lengths) < (1 - _SYMMETRY) * max(lengths):
+            raise InputError(source, f"cannot find two {what} of one length in the skeleton (its likeliest pair "
+                                     f"measures {min(lengths):.3g} and {max(lengths):.3g} file units)",
+                             needs="joint_map")
     legs = [_leg(tree, pelvis, foot, source) for foot in feet]
     arms = [_arm(tree, upper, hand, source) for hand in hands]
     how = _order_sides(tree, pelvis, upper, legs, arms, source)
