@@ -27,6 +27,7 @@ from momo_tools.model.text_features import TextFeatures
 # Keys of a fixed-features file (.npz): text/<prompt>/<key>, one array per prompt and key.
 FIXED_KEYS = {("tokens", "distilbert"): "bert_tokens", ("sentence", "clip"): "clip_sentence",
               ("tokens", "minilm"): "minilm_tokens", ("sentence", "minilm"): "minilm_sentence"}
+NO_PROMPT = ""  # a motion without a caption: encoded as the unconditional text (features zeroed), as in guidance
 CLIP_PROMPT_TOKENS = 20  # the published code tokenises with context 22: 20 BPE tokens + start + end
 
 
@@ -163,12 +164,27 @@ class PromptEncoder:
         return TextFeatures(tokens, mask, sentence)
 
     def _encode_one(self, prompt: str) -> tuple[Tensor | None, Tensor | None]:
+        """A prompt's parts; NO_PROMPT's are the unconditional text that classifier-free guidance uses (one
+        token and the sentence, zeroed: what the model was trained on for a dropped caption)."""
         if prompt not in self._cache:
-            self._cache[prompt] = (
-                None if self.token_part is None else self.token_part(prompt),
-                None if self.sentence_part is None else self.sentence_part(prompt),
-            )
+            if prompt == NO_PROMPT:
+                self._cache[prompt] = tuple(None if part is None else torch.zeros_like(part)
+                                            for part in self._encode_one(self._any_prompt()))
+                if self._cache[prompt][0] is not None:
+                    self._cache[prompt] = (self._cache[prompt][0][:1], self._cache[prompt][1])
+            else:
+                self._cache[prompt] = (
+                    None if self.token_part is None else self.token_part(prompt),
+                    None if self.sentence_part is None else self.sentence_part(prompt),
+                )
         return self._cache[prompt]
+
+    def _any_prompt(self) -> str:
+        """A prompt this encoder can encode, for the shapes of the unconditional text."""
+        fixed = self.token_part if isinstance(self.token_part, FixedFeatures) else self.sentence_part
+        if isinstance(fixed, FixedFeatures):
+            return next(name.split("/")[1] for name in fixed.arrays.files if name.endswith(f"/{fixed.key}"))
+        return "a person"
 
 
 def build_prompt_encoder(

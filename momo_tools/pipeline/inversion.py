@@ -29,6 +29,7 @@ from momo_tools.io.outputs import (
     refuse_duplicates,
     refuse_inputs_as_outputs,
 )
+from momo_tools.model.text_encoders import NO_PROMPT
 from momo_tools.motion.bend import bend_path
 from momo_tools.pipeline.runtime import Runtime
 from momo_tools.progress import progress
@@ -164,11 +165,7 @@ def invert_files(open_runtime: Callable[[], Runtime], motions: Sequence[Path], o
     requests = []
     for path in motions:
         motion = read_motion(path, options)
-        caption = prompt or motion.caption
-        if caption is None:
-            raise InputError(path, f"no prompt (no caption sidecar {sidecar_path(Path(path)).name} beside it)",
-                             needs="prompt")
-        requests.append(InversionRequest(motion, caption, rotations))
+        requests.append(InversionRequest(motion, prompt_of(path, prompt or motion.caption), rotations))
     runtime = open_runtime()
     records = cached_inversions(runtime, requests, cache_dir, keep_trajectory)
     for target, record in zip(targets, records):
@@ -176,6 +173,15 @@ def invert_files(open_runtime: Callable[[], Runtime], motions: Sequence[Path], o
     errors = redenoising_errors_cm(runtime, records, [r.motion.features for r in requests]) if check \
         else [None] * len(records)
     return [InvertedFile(request.motion.path, target, error) for request, target, error in zip(requests, targets, errors)]
+
+
+def prompt_of(path: str | Path, prompt: str | None) -> str:
+    """A motion file's prompt: the one given or its caption, else none (the unconditional text), said in one line."""
+    if prompt is not None:
+        return prompt
+    log.info("%s: no prompt (no caption sidecar %s beside it): inverted without text, as the model's unconditional "
+             "pass", path, sidecar_path(Path(path)).name)
+    return NO_PROMPT
 
 
 @dataclass(frozen=True)

@@ -20,7 +20,6 @@ import torch
 from momo_tools import __version__
 from momo_tools.errors import InputError, SettingError
 from momo_tools.io.atomic import save_npy, save_text
-from momo_tools.io.captions import sidecar_path
 from momo_tools.io.motion_files import read_motion
 from momo_tools.io.motion_in import LoadOptions
 from momo_tools.io.outputs import (
@@ -34,7 +33,7 @@ from momo_tools.motion.humanml3d import recover_from_ric
 from momo_tools.motion.planting import plant_feet
 from momo_tools.motion.smoothing import smooth_body
 from momo_tools.pipeline.export import foot_lock_record, leader_guide
-from momo_tools.pipeline.inversion import InversionRequest, cached_inversions
+from momo_tools.pipeline.inversion import InversionRequest, cached_inversions, prompt_of
 from momo_tools.pipeline.runtime import Runtime
 from momo_tools.progress import progress
 from momo_tools.transfer.direction import apply_direction, direction_channels
@@ -56,7 +55,8 @@ class MemberSpec:
     seed: int = 0
     length: int = 120    # frames of a generated member
     copy: int = 0
-    prompt: str | None = None  # a motion file's prompt (default: its caption sidecar)
+    prompt: str | None = None  # a motion file's prompt (default: its caption sidecar, else none)
+    reading: LoadOptions | None = None  # how to read a motion file (default: the settings' reading options)
 
     @property
     def is_prompt(self) -> bool:
@@ -234,13 +234,9 @@ def _resolve_members(runtime: Runtime, jobs: Sequence[TransferJob], settings: Tr
                     elif not one.is_motion_file:
                         members[one] = _from_cache(runtime, one, settings.rotations if is_follower else ())
                     else:
-                        motion = read_motion(one.source, settings.reading)
-                        caption = one.prompt or motion.caption
-                        if caption is None:
-                            raise InputError(one.source, "no prompt (no caption sidecar "
-                                                         f"{sidecar_path(Path(one.source)).name} beside it)",
-                                             needs="follower_prompt" if is_follower else "leader_prompt")
-                        motions[one] = InversionRequest(motion, caption, settings.rotations if is_follower else ())
+                        motion = read_motion(one.source, one.reading or settings.reading)
+                        motions[one] = InversionRequest(motion, prompt_of(one.source, one.prompt or motion.caption),
+                                                        settings.rotations if is_follower else ())
                 except InputError as error:
                     failures[index] = error
                     log.warning("skipped a job: %s", error)
