@@ -241,3 +241,56 @@ def test_a_rig_without_arms_is_refused_in_one_line(smpl_walk, tmp_path):
 def test_joint_names_are_read_in_any_convention(name, side, words):
     parsed = parse_name(name)
     assert (parsed.side, parsed.words) == (side, words)
+
+
+def test_the_main_job_on_a_15_joint_rig_needs_no_map_prompt_or_conversion(tmp_path):
+    """Issue 34's rig (15 joints, centimetres, 30 fps, no caption): one `momo transfer` with no map and no prompt;
+    its BVH exported back onto the rig comes out at the rig's 30 fps."""
+    from typer.testing import CliRunner
+
+    from momo_tools.cli.main import app
+    from momo_tools.io.bvh import read_bvh
+    from momo_tools.pipeline.export import export_bvh
+
+    export_bvh(REPO / "examples" / "cmu" / "walk.bvh", tmp_path / "smpl30.bvh", fps=30)
+    mine = minimal_rig(tmp_path / "smpl30.bvh", tmp_path / "mywalk.bvh")
+    assert read_bvh(mine).fps == 30 and len(read_bvh(mine).names) == 15
+    run = CliRunner().invoke(app, ["transfer", "--leader", str(mine), "--follower",
+                                   str(REPO / "examples" / "bandai" / "walk_giant.bvh.gz"), "-o",
+                                   str(tmp_path / "out.npy"), "--bvh", "--no-cache"])
+    assert run.exit_code == 0, run.output
+    assert "no prompt (no caption sidecar mywalk.txt beside it): inverted without text" in run.stderr
+    assert json.loads((tmp_path / "out.json").read_text())["leader"]["prompt"] == ""
+    run = CliRunner().invoke(app, ["export", str(tmp_path / "out.npy"), "-o", str(tmp_path / "onmine.bvh"),
+                                   "--skeleton", str(mine)])
+    assert run.exit_code == 0, run.output
+    onmine = read_bvh(tmp_path / "onmine.bvh")
+    assert onmine.fps == 30 and onmine.names == read_bvh(mine).names
+    frames = len(np.load(tmp_path / "out.npy")) + 1  # the frames of the features' joints, at 20 fps
+    assert abs(onmine.frame_count - ((frames - 1) * 1.5 + 1)) <= 1
+
+
+def test_transfer_reads_each_member_with_its_own_options(smpl_walk, tmp_path):
+    """--leader-joint-map applies to the leader alone; a member file that is not there is refused before any model
+    loads; a reversed --steps is named so."""
+    from typer.testing import CliRunner
+
+    from momo_tools.cli.main import app
+
+    smpl, _ = smpl_walk
+    mine = minimal_rig(smpl, tmp_path / "mine.bvh")
+    (tmp_path / "map.json").write_text(json.dumps({"name": "by hand", "joints": HAND_MAP_15}))
+    follower = str(REPO / "examples" / "bandai" / "walk_giant.bvh.gz")
+    run = CliRunner().invoke(app, ["transfer", "--leader", str(mine), "--leader-joint-map", str(tmp_path / "map.json"),
+                                   "--leader-prompt", "a person walks", "--follower", follower, "-o",
+                                   str(tmp_path / "out.npy"), "--no-cache", "--sampling-steps", "10"])
+    assert run.exit_code == 0, run.output
+    run = CliRunner().invoke(app, ["transfer", "--leader", str(tmp_path / "gone.bvh"), "--follower", follower, "-o",
+                                   str(tmp_path / "o.npy")])
+    assert run.exit_code == 1 and "gone.bvh: no such file" in run.stderr
+    run = CliRunner().invoke(app, ["transfer", "--leader", str(REPO / "examples" / "cmu" / "walk.txt"),
+                                   "--follower", follower, "-o", str(tmp_path / "o.npy")])
+    assert run.exit_code == 1 and ".h5, features .npy" in run.stderr and "prompt:TEXT" in run.stderr
+    run = CliRunner().invoke(app, ["transfer", "--leader", str(mine), "--follower", follower, "-o",
+                                   str(tmp_path / "o.npy"), "--steps", "90:10"])
+    assert run.exit_code == 2 and "the range is reversed" in run.output

@@ -63,31 +63,71 @@ NoCacheOption = Annotated[bool, typer.Option("--no-cache", help="Neither read no
 
 def reading_options(joint_map: Path | None = None, up: str | None = None, fps: float | None = None,
                     scale: float | None = None, trim: str | None = None, body_models: Path | None = None,
-                    trust_pickle: bool = False, fps_option: str = "--fps"):
-    """The `LoadOptions` the reading options describe, or a usage error naming the option that is wrong."""
+                    trust_pickle: bool = False, fps_option: str | None = None, role: str = ""):
+    """The `LoadOptions` the reading options describe, or a usage error naming the option that is wrong (`role`'s
+    own option, `--leader-up`, where it is one role's)."""
     from momo_tools.errors import SettingError
     from momo_tools.io.motion_in import LoadOptions, parse_trim
 
+    def option(what: str) -> str:
+        return f"--{role}-{what}" if role else f"--{what}"
+
     if up is not None and up not in ("y", "z", "auto"):
-        raise typer.BadParameter(f"must be y, z or auto, not {up!r}", param_hint="--up")
-    for value, name in ((fps, fps_option), (scale, "--scale")):
+        raise typer.BadParameter(f"must be y, z or auto, not {up!r}", param_hint=option("up"))
+    for value, name in ((fps, fps_option or option("fps")), (scale, option("scale"))):
         if value is not None and not (math.isfinite(value) and value > 0):
             raise typer.BadParameter(f"must be a positive number, not {value:g}", param_hint=name)
     try:
         trim_range = parse_trim(trim) if trim else None
     except SettingError as error:
-        raise typer.BadParameter(error.problem, param_hint="--trim") from None
+        raise typer.BadParameter(error.problem, param_hint=option("trim")) from None
     return LoadOptions(joint_map=joint_map, scale=scale, up=up, fps=fps, trim=trim_range, body_models=body_models,
                        trust_pickle=trust_pickle)
+
+
+def _member_option(role: str, what: str, metavar: str, kind=str):
+    return Annotated[Optional[kind], typer.Option(f"--{role}-{what}", metavar=metavar,
+                                                  help=f"As --{what}, for the {role} file alone.")]
+
+
+# A transfer's leader and followers are read each on its own: these override the reading options for one role.
+LeaderJointMapOption = _member_option("leader", "joint-map", "FILE", Path)
+FollowerJointMapOption = _member_option("follower", "joint-map", "FILE", Path)
+LeaderUpOption = _member_option("leader", "up", "AXIS")
+FollowerUpOption = _member_option("follower", "up", "AXIS")
+LeaderScaleOption = _member_option("leader", "scale", "M", float)
+FollowerScaleOption = _member_option("follower", "scale", "M", float)
+LeaderFpsOption = _member_option("leader", "fps", "FPS", float)
+FollowerFpsOption = _member_option("follower", "fps", "FPS", float)
+LeaderTrimOption = _member_option("leader", "trim", "START:END")
+FollowerTrimOption = _member_option("follower", "trim", "START:END")
+
+
+def member_reading(shared, role: str, joint_map: Path | None, up: str | None, fps: float | None,
+                   scale: float | None, trim: str | None):
+    """The `LoadOptions` of one role's files: the shared reading options with the role's own (`--leader-up`...)
+    in their place; None where the role gives none."""
+    from dataclasses import replace
+
+    if all(value is None for value in (joint_map, up, fps, scale, trim)):
+        return None
+    own = reading_options(joint_map, up, fps, scale, trim, role=role)
+    given = {name: getattr(own, name) for name in ("joint_map", "up", "fps", "scale", "trim")
+             if getattr(own, name) is not None}
+    return replace(shared, **given)
 
 
 def parse_range(text: str, option: str) -> tuple[int, int]:
     """'A:B' inclusive; a negative end counts from the end (the published -1 / -10)."""
     first, sep, last = text.partition(":")
     try:
-        return int(first), int(last)
+        start, end = int(first), int(last)
     except ValueError:
         raise typer.BadParameter(f"takes START:END, got {text!r}", param_hint=option) from None
+    if (start < 0) == (end < 0) and start > end:
+        raise typer.BadParameter(f"{text}: the range is reversed (START:END with START <= END, e.g. "
+                                 f"{end}:{start})", param_hint=option)
+    return start, end
 
 
 def positive_count(value: int, option: str) -> int:

@@ -27,8 +27,8 @@ def export(
                                                   "reads.")],
     out: Annotated[Path, typer.Option("-o", "--out", metavar="FILE|DIR", help="The BVH file to write, or for "
                                                                               "several motions a folder.")],
-    fps: Annotated[float, typer.Option(metavar="FPS", help="Frame rate of the BVH (the motion is resampled from "
-                                                           "20 fps).")] = 20.0,
+    fps: Annotated[Optional[float], typer.Option(metavar="FPS", help="Frame rate of the BVH, resampled from 20 fps "
+                                                 "(default: --skeleton's rate, else 20).", show_default=False)] = None,
     rotation_order: Annotated[str, typer.Option(metavar="ORDER", help="Euler channel order of every joint, e.g. ZYX "
                                                                       "or XYZ.")] = "ZYX",
     foot_lock: Annotated[Optional[bool], typer.Option("--foot-lock/--no-foot-lock", help="Hold each foot still "
@@ -52,7 +52,7 @@ def export(
 
     if len(motions) == 1 and out.suffix.lower() != ".bvh":
         raise typer.BadParameter("one motion is written to a .bvh file", param_hint="--out")
-    if not (math.isfinite(fps) and 0 < fps <= 1000):
+    if fps is not None and not (math.isfinite(fps) and 0 < fps <= 1000):
         raise typer.BadParameter("must be a frame rate from 0 to 1000", param_hint="--fps")
     options = reading_options(joint_map, up, source_fps, scale, trim, body_models, trust_pickle, "--source-fps")
     settings = ExportSettings(fps, rotation_order, foot_lock, skeleton, skeleton_map, options)

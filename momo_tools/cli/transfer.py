@@ -19,7 +19,17 @@ from momo_tools.cli.common import (
     DeviceOption,
     DistilbertOption,
     DtypeOption,
+    FollowerFpsOption,
+    FollowerJointMapOption,
+    FollowerScaleOption,
+    FollowerTrimOption,
+    FollowerUpOption,
     JointMapOption,
+    LeaderFpsOption,
+    LeaderJointMapOption,
+    LeaderScaleOption,
+    LeaderTrimOption,
+    LeaderUpOption,
     ModelOption,
     NoCacheOption,
     QuietOption,
@@ -31,6 +41,7 @@ from momo_tools.cli.common import (
     TrustPickleOption,
     UpOption,
     cache_folder,
+    member_reading,
     open_runtime_from,
     parse_range,
     positive_count,
@@ -99,6 +110,11 @@ def transfer(
                                                       "(see momo view).")] = False,
     joint_map: JointMapOption = None, scale: ScaleOption = None, up: UpOption = None, fps: SourceFpsOption = None,
     trim: TrimOption = None, body_models: BodyModelsOption = None, trust_pickle: TrustPickleOption = False,
+    leader_joint_map: LeaderJointMapOption = None, follower_joint_map: FollowerJointMapOption = None,
+    leader_up: LeaderUpOption = None, follower_up: FollowerUpOption = None,
+    leader_scale: LeaderScaleOption = None, follower_scale: FollowerScaleOption = None,
+    leader_fps: LeaderFpsOption = None, follower_fps: FollowerFpsOption = None,
+    leader_trim: LeaderTrimOption = None, follower_trim: FollowerTrimOption = None,
     model: ModelOption = None, text_features: TextFeaturesOption = None, distilbert: DistilbertOption = None,
     clip: ClipOption = None, device: DeviceOption = "auto", dtype: DtypeOption = "float32",
     cache: CacheOption = None, no_cache: NoCacheOption = False,
@@ -108,6 +124,13 @@ def transfer(
 
     Every output path is checked before any work starts: none may be an input, two may not coincide, each must be
     writable."""
+    from momo_tools.io.motion_in import check_member_file
+
+    if manifest is None:
+        with reported("transfer", quiet):
+            for source in [leader or ""] + list(follower or []):
+                if source:
+                    check_member_file(source)
     from momo_tools.pipeline.transfer import (
         TransferSettings,
         check_outputs,
@@ -131,7 +154,12 @@ def transfer(
     positive_count(followers_per_prompt, "--followers-per-prompt")
     if batch < 2:
         raise typer.BadParameter(f"must be at least 2, not {batch}", param_hint="--batch")
+    layer_range, step_range = parse_range(layers, "--layers"), parse_range(steps, "--steps")
     reading = reading_options(joint_map, up, fps, scale, trim, body_models, trust_pickle)
+    roles = {"leader": member_reading(reading, "leader", leader_joint_map, leader_up, leader_fps, leader_scale,
+                                      leader_trim),
+             "follower": member_reading(reading, "follower", follower_joint_map, follower_up, follower_fps,
+                                        follower_scale, follower_trim)}
     frames = frames_of(length)
     extras = tuple(suffix for suffix, wanted in ((".bvh", bvh), (".gif", gif), (".html", html)) if wanted)
     with reported("transfer", quiet):
@@ -147,12 +175,14 @@ def transfer(
         else:
             if leader is None or not follower or out is None:
                 raise typer.BadParameter("give --leader, --follower and -o (or --manifest)")
-            jobs = [single_job(leader, follower, out, seed, frames, leader_prompt, follower_prompt, prompt)]
+            jobs = [single_job(leader, follower, out, seed, frames, leader_prompt, follower_prompt, prompt,
+                               roles["leader"], roles["follower"])]
             check_outputs(jobs, extras=extras)
+        for source in {spec.source for job in jobs for spec in (job.leader,) + job.followers}:
+            check_member_file(source)
         runtime = open_runtime_from(model, text_features, distilbert, clip, device, dtype, sampling_steps)
         n_layers, n_steps = len(runtime.model.denoiser.layers), runtime.model.schedule.trained_steps
-        window = TransferWindow.from_ranges(n_layers, n_steps, *parse_range(layers, "--layers"),
-                                            *parse_range(steps, "--steps"))
+        window = TransferWindow.from_ranges(n_layers, n_steps, *layer_range, *step_range)
         settings = TransferSettings(guidance=guidance, window=window, direction=direction,
                                     rotations=(0.0,) + parse_rates(rates) if rotations else (),
                                     followers_per_prompt=followers_per_prompt, cache_dir=cache_folder(cache, no_cache),

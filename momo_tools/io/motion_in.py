@@ -63,6 +63,24 @@ def motion_kind(path: Path) -> str:
     raise InputError(path, "unsupported file type (expected .bvh, .bvh.gz, an AMASS .npz or a joints .npy)")
 
 
+MEMBER_KINDS = ("a noise cache .h5, features .npy (T, 263), a motion file (.bvh, .bvh.gz, AMASS .npz, joints .npy) "
+                "or prompt:TEXT")
+
+
+def check_member_file(source: str) -> None:
+    """A transfer member that names a file names one that is there, of a kind momo reads (before any model loads)."""
+    if source.startswith("prompt:"):
+        return
+    path = Path(source)
+    if not path.is_file():
+        raise InputError(path, "no such file" if not path.exists() else "not a regular file")
+    if path.suffix.lower() != ".h5":
+        try:
+            motion_kind(path)
+        except InputError:
+            raise InputError(path, f"unsupported member: expected {MEMBER_KINDS}") from None
+
+
 def parse_trim(text: str) -> tuple[int | None, int | None]:
     """'START:END' in source frames, either side optional, Python slice semantics."""
     start, sep, end = text.partition(":")

@@ -17,7 +17,7 @@ from momo_tools.progress import progress
 
 @dataclass(frozen=True)
 class ExportSettings:
-    fps: float = FPS
+    fps: float | None = None  # None: the --skeleton file's rate, else the features' 20 fps
     order: str = "ZYX"
     foot_lock: bool | None = None  # None: as a transfer output's sidecar says, else off
     skeleton: Path | None = None   # write onto this BVH's skeleton (pipeline/retarget.py)
@@ -50,7 +50,7 @@ def export_files(motions: Sequence[Path], out: Path, settings: ExportSettings) -
                                      fps=settings.fps, foot_lock=foot_lock, options=settings.reading,
                                      guide=guide)
             else:
-                export_bvh(motion, target, fps=settings.fps, order=settings.order, foot_lock=foot_lock,
+                export_bvh(motion, target, fps=settings.fps or FPS, order=settings.order, foot_lock=foot_lock,
                            options=settings.reading, guide=guide)
             advance()
     return targets

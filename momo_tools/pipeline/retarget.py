@@ -35,15 +35,17 @@ from momo_tools.motion.joint_map import (
 )
 from momo_tools.motion.skeleton import SMPL_JOINTS, humanml3d_skeleton
 from momo_tools.motion.units import leg_length
-from momo_tools.pipeline.export import FPS, LockGuide, prepared_motion
+from momo_tools.pipeline.export import LockGuide, prepared_motion
 
 
 def export_onto_skeleton(source: str | Path, out: str | Path, skeleton_file: str | Path,
-                         joint_map: str | Path | None = None, fps: float = FPS, foot_lock: bool = False,
+                         joint_map: str | Path | None = None, fps: float | None = None, foot_lock: bool = False,
                          options: LoadOptions | None = None, guide: LockGuide | None = None) -> None:
+    """Write the motion in `source` onto `skeleton_file`'s rig, at `fps` (default: the skeleton file's rate)."""
+    bvh = read_bvh(skeleton_file)
+    fps = fps or bvh.fps
     motion = prepared_motion(source, fps, foot_lock, options, guide)
     joints = motion.joints
-    bvh = read_bvh(skeleton_file)
     names = bvh.point_names
     mapping = bvh_joint_map(bvh, Path(joint_map) if joint_map else None, [], setting="skeleton_map")
     index = {normalize_name(n): i for i, n in enumerate(names)}

@@ -507,22 +507,25 @@ def _sidecar(runtime: Runtime, job: TransferJob, follower: MemberSpec, members: 
 
 def single_job(leader: str, followers: Sequence[str], out: Path, seed: int = 0, frames: int = 120,
                leader_prompt: str | None = None, follower_prompts: Sequence[str] | None = None,
-               prompt: str | None = None) -> TransferJob:
+               prompt: str | None = None, leader_reading: LoadOptions | None = None,
+               follower_reading: LoadOptions | None = None) -> TransferJob:
     """The job of one leader and its followers: one follower writes `out` (a .npy), several write
-    `out/NN_<follower>.npy`. `follower_prompts` has one prompt for all followers or one each."""
+    `out/NN_<follower>.npy`. `follower_prompts` has one prompt for all followers or one each; the readings, where
+    given, say how the leader's and the followers' files are read."""
     prompts = list(follower_prompts or [])
     if len(prompts) not in (0, 1, len(followers)):
         raise SettingError("follower_prompt", len(prompts), f"prompts for {len(followers)} followers: give one for "
                                                             "all or one per follower")
     prompts = prompts * len(followers) if len(prompts) == 1 else prompts or [None] * len(followers)
-    specs = tuple(MemberSpec(f, seed, frames, prompt=p) for f, p in zip(followers, prompts))
+    specs = tuple(MemberSpec(f, seed, frames, prompt=p, reading=follower_reading) for f, p in zip(followers, prompts))
     if len(specs) == 1:
         if out.suffix != ".npy":
             raise SettingError("out", str(out), "one follower writes a .npy")
         outputs = (out,)
     else:
         outputs = tuple(out / f"{i:02d}_{_member_name(f)}.npy" for i, f in enumerate(followers))
-    return TransferJob(MemberSpec(leader, seed, frames, prompt=leader_prompt), specs, outputs, prompt)
+    return TransferJob(MemberSpec(leader, seed, frames, prompt=leader_prompt, reading=leader_reading), specs, outputs,
+                       prompt)
 
 
 def _member_name(text: str) -> str:
