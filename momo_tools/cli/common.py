@@ -26,8 +26,8 @@ DEFAULT_RATES_TEXT = _default_rates()  # --rates: the bent copies' turning rates
 # How motion files are read (convert, export, render, invert, transfer): one definition, so every command that reads
 # a BVH or AMASS file takes the options its error messages point to.
 JointMapOption = Annotated[Optional[Path], typer.Option(
-    "--joint-map", metavar="FILE", help="JSON map from SMPL joint names to the file's joint names, for a rig no "
-                                        "preset knows (see formats/joint_maps/).")]
+    "--joint-map", metavar="FILE", help="JSON map from SMPL joint names to the file's joint names, where the "
+                                        "matcher cannot find them (see formats/README.md); used for the files it fits.")]
 UpOption = Annotated[Optional[str], typer.Option(
     "--up", metavar="AXIS", help="The file's up axis: y, z, or auto (where the head is above the pelvis). "
                                  "Default: auto for BVH, y for joints.")]

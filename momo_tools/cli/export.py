@@ -39,8 +39,8 @@ def export(
                                                      "joints, channels and rotation orders; unmapped joints keep "
                                                      "their rest pose).")] = None,
     skeleton_map: Annotated[Optional[Path], typer.Option(metavar="FILE", help="JSON map from SMPL joints to "
-                                                         "--skeleton's joints (default: a preset detected from its "
-                                                         "names).")] = None,
+                                                         "--skeleton's joints (default: found from its hierarchy "
+                                                         "and names).")] = None,
     joint_map: JointMapOption = None, scale: ScaleOption = None, up: UpOption = None,
     source_fps: Annotated[Optional[float], typer.Option(metavar="FPS", help="Source frame rate of MOTION when it is "
                                                         "not features (momo convert's --fps).")] = None,

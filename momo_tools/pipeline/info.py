@@ -1,6 +1,7 @@
 """`momo info`: what a file is, as a dictionary a script reads and a few lines a person reads.
 
-Motion files say what `momo convert` would make of them (rig preset or why none fits, frames, rate, units, up axis,
+Motion files say what `momo convert` would make of them (how the rig was matched and its joint map, or why it could
+not be, frames, rate, units, up axis,
 dropped and resampled frames); features say their rows, duration and whether their contact channels look like
 contacts; noise caches give their provenance and whether it matches the model in use; models their architecture,
 size, text encoder and content hash; sidecars what made the file beside them.
