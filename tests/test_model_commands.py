@@ -209,11 +209,12 @@ def test_bad_inputs_are_one_line_and_write_nothing(tiny: Path, work: Path) -> No
     result = momo(tiny, "invert", "wide.npy", "-o", "wide.h5", "--prompt", WALK)
     assert result.exit_code == 1 and "wide.npy: shape (30, 251) is neither features" in result.stderr
     (work / "nocap.npy").write_bytes((work / "walk.npy").read_bytes())
-    result = momo(tiny, "invert", "nocap.npy", "-o", "nocap.h5")
-    assert result.exit_code == 1 and "nocap.npy: no prompt" in result.stderr
+    result = momo(tiny, "invert", "nocap.npy", "-o", "nocap.h5", "--no-check")
+    assert result.exit_code == 0 and "nocap.npy: no prompt (no caption sidecar nocap.txt" in result.stderr
+    assert read_noise_cache(work / "nocap.h5").prompt == ""
     result = momo(tiny, "transfer", "--leader", "walk.npy", "--follower", "prompt:a person dances", "-o", "o.npy")
     assert result.exit_code == 1 and "no bert_tokens features for the prompt 'a person dances'" in result.stderr
-    assert not any((work / name).exists() for name in ("wide.h5", "nocap.h5", "o.npy"))
+    assert not any((work / name).exists() for name in ("wide.h5", "o.npy"))
 
 
 def test_manifest_shares_across_ranks(tiny: Path, work: Path, monkeypatch) -> None:
@@ -281,12 +282,14 @@ def test_a_damaged_cache_entry_is_recomputed_with_a_note(tiny: Path, work: Path)
     assert np.isfinite(read_noise_cache(entry).noise).all(), "the entry was rewritten"
 
 
-def test_a_motion_without_a_caption_names_the_option_that_gives_its_prompt(tiny: Path, work: Path) -> None:
+def test_a_motion_without_a_caption_is_inverted_without_text(tiny: Path, work: Path) -> None:
+    """No caption and no --leader-prompt: the leader is inverted with the unconditional text, said in one line; a
+    prompt given is used."""
     (work / "bare.npy").write_bytes((work / "walk.npy").read_bytes())
-    refused = momo(tiny, "transfer", "--leader", "bare.npy", "--follower", "chicken.npy", "-o", "o.npy")
-    assert refused.exit_code == 1 and "bare.npy: no prompt" in refused.stderr
-    assert "give --leader-prompt TEXT" in refused.stderr
-    assert "error: 1" not in refused.stderr and not (work / "o.npy").exists()
+    bare = momo(tiny, "transfer", "--leader", "bare.npy", "--follower", "chicken.npy", "-o", "bare_out.npy")
+    assert bare.exit_code == 0, bare.output
+    assert "bare.npy: no prompt (no caption sidecar bare.txt beside it): inverted without text" in bare.stderr
+    assert json.loads((work / "bare_out.json").read_text())["leader"]["prompt"] == ""
     given = momo(tiny, "transfer", "--leader", "bare.npy", "--leader-prompt", WALK, "--follower", "chicken.npy",
                  "-o", "o.npy")
     assert given.exit_code == 0, given.output
