@@ -220,7 +220,8 @@ def test_exported_feet_stand_on_the_floor_of_every_foreign_rig(shared: Path, tmp
     np.save(tmp_path / "walk.npy", features)
     for rig in sorted((shared / "data" / "foreign").glob("*.bvh")):
         out = tmp_path / f"{rig.stem}.bvh"
-        run = CliRunner().invoke(app, ["export", str(tmp_path / "walk.npy"), "-o", str(out), "--skeleton", str(rig)])
+        run = CliRunner().invoke(app, ["export", str(tmp_path / "walk.npy"), "-o", str(out), "--skeleton", str(rig),
+                                       "--fps", "20"])  # the features' frames, beside which the contacts lie
         assert run.exit_code == 0, (rig.name, run.output)
         heights = lowest_foot_in_contact(out, features)
         assert len(heights) > 10 and np.abs(heights).max() < 0.01, (rig.name, np.abs(heights).max())
