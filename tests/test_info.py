@@ -42,8 +42,15 @@ def test_features_joints_and_sidecars(tmp_path: Path) -> None:
     features = describe(tmp_path / "run.npy")
     assert features["kind"] == "features" and features["rows"] == len(np.load(tmp_path / "run.npy"))
     assert features["contacts_binary"] and features["contacts_plausible"]
+    predicted = np.load(tmp_path / "run.npy")  # contacts as a model gives them: near 0 and 1, not on them
+    predicted[:, 259:263] += np.random.default_rng(1).uniform(-0.2, 0.2, predicted[:, 259:263].shape)
+    np.save(tmp_path / "predicted.npy", predicted)
+    described = describe(tmp_path / "predicted.npy")
+    assert not described["contacts_binary"] and described["contacts_plausible"]
+    assert described["contacts"].startswith("predicted by the model")
     np.save(tmp_path / "noise.npy", np.random.default_rng(0).standard_normal((30, 263)))
     assert describe(tmp_path / "noise.npy")["contacts_plausible"] is False
+    assert describe(tmp_path / "noise.npy")["contacts"].startswith("not contact labels")
     np.save(tmp_path / "joints.npy", np.zeros((11, 22, 3)))
     assert describe(tmp_path / "joints.npy") | {"path": ""} == {"kind": "joints", "path": "", "frames": 11,
                                                                 "seconds_at_20_fps": 0.5, "finite": True}

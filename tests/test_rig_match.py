@@ -285,6 +285,16 @@ def test_transfer_reads_each_member_with_its_own_options(smpl_walk, tmp_path):
                                    "--leader-prompt", "a person walks", "--follower", follower, "-o",
                                    str(tmp_path / "out.npy"), "--no-cache", "--sampling-steps", "10"])
     assert run.exit_code == 0, run.output
+    jobs = tmp_path / "jobs.jsonl"
+    job = {"leader": "mine.bvh", "follower": follower, "out": "m.npy", "leader_joint_map": "map.json",
+           "leader_prompt": "a person walks"}
+    jobs.write_text(json.dumps(job) + "\n" + json.dumps(job | {"out": "n.npy", "follower_up": "x"}) + "\n")
+    run = CliRunner().invoke(app, ["transfer", "--manifest", str(jobs), "--outputs-anywhere"])
+    assert run.exit_code == 1 and "line 2: follower_up 'x': must be y, z or auto" in run.stderr
+    jobs.write_text(json.dumps(job) + "\n")
+    run = CliRunner().invoke(app, ["transfer", "--manifest", str(jobs), "--no-cache", "--sampling-steps", "10"])
+    assert run.exit_code == 0, run.output
+    assert np.array_equal(np.load(tmp_path / "m.npy"), np.load(tmp_path / "out.npy"))
     run = CliRunner().invoke(app, ["transfer", "--leader", str(tmp_path / "gone.bvh"), "--follower", follower, "-o",
                                    str(tmp_path / "o.npy")])
     assert run.exit_code == 1 and "gone.bvh: no such file" in run.stderr

@@ -64,8 +64,8 @@ def transfer(
     follower_prompt: Annotated[Optional[list[str]], typer.Option(metavar="TEXT", help="A follower motion's prompt "
                                "(default: its caption sidecar); once for all followers or once per --follower.")] = None,
     manifest: Annotated[Optional[Path], typer.Option(metavar="FILE", help="JSON lines {leader, follower, out[, "
-                        "prompt, seed, leader_prompt, follower_prompt]}: many transfers, batched; under torchrun "
-                        "each rank takes its share.")] = None,
+                        "prompt, seed, leader_prompt, follower_prompt, leader_joint_map, follower_up, ...]}: many "
+                        "transfers, batched; under torchrun each rank takes its share.")] = None,
     outputs_anywhere: Annotated[bool, typer.Option("--outputs-anywhere", help="Let manifest outputs lie outside the "
                                                    "manifest's folder (absolute paths, ../).")] = False,
     prompt: Annotated[Optional[str], typer.Option(metavar="TEXT", help="The outputs' prompt (default: each "
@@ -164,7 +164,7 @@ def transfer(
     extras = tuple(suffix for suffix, wanted in ((".bvh", bvh), (".gif", gif), (".html", html)) if wanted)
     with reported("transfer", quiet):
         if manifest is not None:
-            jobs = read_manifest(manifest, frames, seed)
+            jobs = read_manifest(manifest, frames, seed, reading)
             check_outputs(jobs, extras=extras, extra_inputs=[manifest],
                           within=None if outputs_anywhere else manifest.parent)
             rank, world = int(os.environ.get("RANK", "0")), int(os.environ.get("WORLD_SIZE", "1"))

@@ -161,13 +161,17 @@ def apply_joint_map(points: np.ndarray, point_names: tuple[str, ...], joint_map:
 SIDES_SURE = 0.3  # the least |cosine| between the hips' axis and the character's left that tells the sides apart
 
 
+def median_cosine(a: np.ndarray, b: np.ndarray) -> float:
+    """Median over frames of the cosine between two directions [F, 3] (0 where neither has a length)."""
+    norms = np.linalg.norm(a, axis=-1) * np.linalg.norm(b, axis=-1)
+    valid = norms > 1e-12
+    return float(np.median(np.einsum("fi,fi->f", a[valid], b[valid]) / norms[valid])) if valid.any() else 0.0
+
+
 def side_agreement(axis: np.ndarray, up: np.ndarray, forward: np.ndarray) -> float:
     """Median cosine over frames between a left-minus-right `axis` and the character's left, up x forward (each
     [F, 3]): near 1 where the axis points to the character's left, near -1 where the sides are swapped."""
-    left = np.cross(up, forward)
-    norms = np.linalg.norm(axis, axis=-1) * np.linalg.norm(left, axis=-1)
-    valid = norms > 1e-12
-    return float(np.median(np.einsum("fi,fi->f", axis[valid], left[valid]) / norms[valid])) if valid.any() else 0.0
+    return median_cosine(axis, np.cross(up, forward))
 
 
 def facing(joints: np.ndarray, toes: bool = True) -> np.ndarray:

@@ -1,10 +1,11 @@
 """Find the 22 SMPL joints on any humanoid rig, from its hierarchy first and its names where they help.
 
 The hierarchy says most of it, whatever the joints are called:
-- The rig's extremities are the groups of chain ends that lie close together along the bones (a hand's fingers, a
-  head's top and eyes, a foot's toe and heel): the five that reach farthest from where they join the rest are the
-  two feet, the two hands and the head. The two feet are the pair outside the group of three; of those, the hands
-  are the pair that meets deepest (or, where all three meet at one joint, the two that reach farthest).
+- The body's five longest chains end at the two feet, the two hands and the head: the shortest branches (fingers,
+  eyes, twist bones, a heel) are cut from their ends until five ends are left, so a hand ends its arm once its
+  fingers are gone. The two feet are the pair that branches off apart from the other three; of those, the hands are
+  the pair that meets deepest (or, where all three meet at one joint, the two that reach farthest). Two legs, or
+  two arms, of unequal length are refused (an eye taken for a missing arm).
 - The pelvis is where all five meet, the upper spine (SMPL's spine3) where the hands meet; the spine joints between
   them spread over spine1..3 by their place in the chain, and the neck is the first joint on the way to the head.
 - Along a leg the knee is the joint between the two longest consecutive bones (thigh and shin), the hip the joint
@@ -27,9 +28,9 @@ from itertools import combinations
 import numpy as np
 
 from momo_tools.errors import InputError
-from momo_tools.motion.joint_map import SIDES_SURE, JointMap, facing, side_agreement
-from momo_tools.motion.skeleton import SMPL_JOINTS
+from momo_tools.motion.joint_map import SIDES_SURE, JointMap, facing, median_cosine, side_agreement
 from momo_tools.motion.joint_names import ELBOW_WORDS, HEAD_WORDS, KNEE_WORDS, LEFT, RIGHT, JointName, parse_name
+from momo_tools.motion.skeleton import SMPL_JOINTS
 
 END_SUFFIX = "/end"
 _ZERO = 1e-3      # a bone shorter than this share of the rig's reach has no length (a helper joint)
@@ -256,42 +257,39 @@ def _facing_agreement(tree: _Tree, pelvis: int, upper: int, legs: list[dict]) ->
     return side_agreement(hips, at[:, upper] - at[:, pelvis], forward)
 
 
+def _put_left_first(tree: _Tree, limbs: list[dict], geometry: float, what: str, source) -> bool:
+    """Order a pair of limbs left first (in place): by their names where both say a side (refused where the motion
+    clearly says the other), else by `geometry` (the cosine between the first's offset from the second and the
+    character's left). True where the names decided."""
+    named = [_side_of(tree, limb) for limb in limbs]
+    sure = abs(geometry) >= SIDES_SURE
+    if sorted(map(str, named)) == [LEFT, RIGHT]:
+        if sure and (geometry > 0) != (named[0] == LEFT):
+            raise InputError(source, f"the joint names put the left {what} on the character's right (left and right "
+                                     "swapped, or a mirrored rig): refused rather than converted mirrored",
+                             needs="joint_map")
+        if named[0] != LEFT:
+            limbs.reverse()
+        return True
+    if not sure:
+        raise InputError(source, f"cannot tell the left {what} from the right: the names do not say and the motion "
+                                 "does not show which way the character faces", needs="joint_map")
+    if geometry < 0:
+        limbs.reverse()
+    return False
+
+
 def _order_sides(tree: _Tree, pelvis: int, upper: int, legs: list[dict], arms: list[dict], source) -> str:
     """Put the left leg and arm first (in place); says how the sides were told."""
     at = tree.rig.positions
     geometry = _facing_agreement(tree, pelvis, upper, legs)
-    named = [_side_of(tree, leg) for leg in legs]
-    if sorted(map(str, named)) == [LEFT, RIGHT]:
-        if abs(geometry) >= SIDES_SURE and (geometry > 0) != (named[0] == LEFT):
-            raise InputError(source, "the joint names put the left leg on the character's right (left and right "
-                                     "swapped, or a mirrored rig): refused rather than converted mirrored",
-                             needs="joint_map")
-        how = "by names and hierarchy" + (" (sides checked against the motion)" if abs(geometry) >= SIDES_SURE
-                                          else "")
-        if named[0] != LEFT:
-            legs.reverse()
-    elif abs(geometry) >= SIDES_SURE:
-        how = "by hierarchy alone (sides from the motion: toes ahead, knees forward)"
-        if geometry < 0:
-            legs.reverse()
-    else:
-        raise InputError(source, "cannot tell the left leg from the right: the names do not say and the motion "
-                                 "does not show which way the character faces", needs="joint_map")
+    by_names = _put_left_first(tree, legs, geometry, "leg", source)
     hips = at[:, legs[0]["hip"]] - at[:, legs[1]["hip"]]
-    shoulders = at[:, arms[0]["shoulder"]] - at[:, arms[1]["shoulder"]]
-    arms_geometry = float(np.median(np.einsum("fi,fi->f", shoulders, hips) / np.maximum(
-        np.linalg.norm(shoulders, axis=-1) * np.linalg.norm(hips, axis=-1), 1e-12)))
-    arm_names = [_side_of(tree, arm) for arm in arms]
-    if sorted(map(str, arm_names)) == [LEFT, RIGHT]:
-        if abs(arms_geometry) >= SIDES_SURE and (arms_geometry > 0) != (arm_names[0] == LEFT):
-            raise InputError(source, "the joint names put the left arm on the character's right (left and right "
-                                     "swapped, or a mirrored rig): refused rather than converted mirrored",
-                             needs="joint_map")
-        if arm_names[0] != LEFT:
-            arms.reverse()
-    elif arms_geometry < 0:
-        arms.reverse()
-    return how
+    _put_left_first(tree, arms, median_cosine(at[:, arms[0]["shoulder"]] - at[:, arms[1]["shoulder"]], hips),
+                    "arm", source)
+    if not by_names:
+        return "by hierarchy alone (sides from the motion: toes ahead, knees forward)"
+    return "by names and hierarchy" + (" (sides checked against the motion)" if abs(geometry) >= SIDES_SURE else "")
 
 
 def match_rig(rig: Rig, source) -> JointMap:

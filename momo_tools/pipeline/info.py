@@ -23,6 +23,9 @@ from momo_tools.io.motion_in import (
 )
 from momo_tools.motion.features import CONTACTS, FPS
 
+# A model's contact channels are not 0/1 but lie near them: within CONTACT_NEAR of 0 or 1 for most values.
+CONTACT_NEAR, CONTACTS_NEAR_SHARE = 0.25, 0.9
+
 
 def describe(path: str | Path, options: LoadOptions | None = None, model=None) -> dict:
     """A JSON-able description of `path`; `model` (a loaded MotionModel) is what noise caches are checked against."""
@@ -79,13 +82,19 @@ def _array(path: Path) -> dict:
                    "finite": bool(np.isfinite(array).all())}
     if kind == "features" and description["finite"] and len(array):
         contacts = array[:, CONTACTS]
+        binary = bool(np.isin(contacts, (0.0, 1.0)).all())
+        near_binary = float((np.minimum(np.abs(contacts), np.abs(contacts - 1)) < CONTACT_NEAR).mean())
         description |= {
             "root_height_m": [round(float(array[:, 3].min()), 3), round(float(array[:, 3].max()), 3)],
             "value_range": [round(float(array.min()), 3), round(float(array.max()), 3)],
-            "contacts_binary": bool(np.isin(contacts, (0.0, 1.0)).all()),
+            "contacts_binary": binary,
+            "contacts": "0 or 1, measured from the joints (momo convert)" if binary else
+                        "predicted by the model (momo generate, transfer): near 0 or 1, and a foot is down where "
+                        "above 0.5" if near_binary >= CONTACTS_NEAR_SHARE else "not contact labels (neither 0/1 "
+                        "nor near them)",
             "frames_with_a_foot_down": round(float((contacts > 0.5).any(axis=1).mean()), 3),
         }
-        description["contacts_plausible"] = description["contacts_binary"] and \
+        description["contacts_plausible"] = (binary or near_binary >= CONTACTS_NEAR_SHARE) and \
             description["frames_with_a_foot_down"] > 0.2
     return description
 

@@ -534,8 +534,10 @@ def _member_name(text: str) -> str:
     return Path(text).name.split(".")[0]
 
 
-def read_manifest(path: Path, frames: int, seed: int):
-    """The jobs of a manifest (JSON lines); member and output paths are relative to the manifest's folder."""
+def read_manifest(path: Path, frames: int, seed: int, reading: LoadOptions = LoadOptions()):
+    """The jobs of a manifest (JSON lines); member and output paths are relative to the manifest's folder. A job may
+    read its leader's or followers' files its own way (`leader_joint_map`, `follower_up`, ... as the command line's
+    options), over `reading`."""
     jobs = []
     base = path.parent
     try:
@@ -578,13 +580,41 @@ def read_manifest(path: Path, frames: int, seed: int):
             if value is not None and not (isinstance(value, str) and value.strip()):
                 raise InputError(path, f"{where}: {key} must be a non-empty string, not {value!r}")
             prompts[key] = value
+        roles = {role: _member_reading(entry, role, reading, path, where, resolve) for role in ("leader", "follower")}
         jobs.append(TransferJob(
-            MemberSpec(resolve(leader[0]), seed_value, frames, prompt=prompts["leader_prompt"]),
-            tuple(MemberSpec(resolve(f), seed_value, frames, prompt=prompts["follower_prompt"]) for f in followers),
+            MemberSpec(resolve(leader[0]), seed_value, frames, prompt=prompts["leader_prompt"],
+                       reading=roles["leader"]),
+            tuple(MemberSpec(resolve(f), seed_value, frames, prompt=prompts["follower_prompt"],
+                             reading=roles["follower"]) for f in followers),
             tuple(Path(resolve(o)) for o in outs), prompts["prompt"]))
     if not jobs:
         raise InputError(path, "holds no job (one JSON object per line: {leader, follower, out})")
     return jobs
+
+
+def _member_reading(entry: dict, role: str, reading: LoadOptions, path: Path, where: str, resolve,
+                    ) -> LoadOptions | None:
+    """A manifest job's reading options for one role's files (`leader_up`, ...), or None where it gives none."""
+    from momo_tools.io.motion_in import parse_trim
+
+    given = {name: entry[f"{role}_{name}"] for name in ("joint_map", "up", "scale", "fps", "trim")
+             if entry.get(f"{role}_{name}") is not None}
+    if not given:
+        return None
+    try:
+        if "joint_map" in given:
+            if not isinstance(given["joint_map"], str):
+                raise SettingError(f"{role}_joint_map", given["joint_map"], "must be a path")
+            given["joint_map"] = Path(resolve(given["joint_map"]))
+        if "trim" in given:
+            given["trim"] = parse_trim(str(given["trim"]))
+        for name in ("scale", "fps"):
+            if name in given and (isinstance(given[name], bool) or not isinstance(given[name], (int, float))):
+                raise SettingError(f"{role}_{name}", given[name], "must be a positive number")
+        return replace(reading, **given)
+    except SettingError as error:
+        raise InputError(path, f"{where}: {role}_{error.setting.removeprefix(role + '_')} {error.value!r}: "
+                               f"{error.problem}") from None
 
 
 def _strings(value, path: Path, where: str, key: str) -> list[str]:
