@@ -7,7 +7,11 @@ each clip's re-denoising error (mean joint error of the inverted noise denoised 
 global) and each transfer's leader contact similarity, follower rotation similarity and the follower closeness of
 `benchmarks/smoothing.py` (lower: closer to the follower), with jitter and skating.
 
-Measured (the bundled v1 model, 2 cores): README, "Your own files".
+Measured (the bundled v1 model, 2 cores, 2026-12-19): README, "Your own files":
+
+    prompts  | inversion cm | leader contact | follower rotation | jitter | skating | to follower / to leader
+    captions | 1.95 / 39.39 | 0.959 | 1.000 | 109.2 | 0.182 | 0.277
+    none     | 2.02 / 41.22 | 0.963 | 1.000 | 109.5 | 0.132 | 0.350
 """
 
 from __future__ import annotations

@@ -22,6 +22,7 @@ motion; what cannot be told is refused in one line.
 
 from __future__ import annotations
 
+import heapq
 from dataclasses import dataclass
 from itertools import combinations
 
@@ -126,27 +127,36 @@ def _five_ends(tree: _Tree, body: np.ndarray) -> tuple[list[int], set[int]]:
     for point, parent in enumerate(parents):
         if parent >= 0 and alive[point]:
             children[parent] += 1
-    leaves = {p for p in range(len(parents)) if alive[p] and children[p] == 0}
+    leaves = [p for p in range(len(parents)) if alive[p] and children[p] == 0]
     attached: set[int] = set()
 
-    def branch(leaf: int) -> list[int]:
+    def branch(leaf: int) -> tuple[float, list[int]]:
+        """A chain end's branch: its length and points, up to (not including) the joint where it meets another."""
         points = [leaf]
         while parents[points[-1]] >= 0 and children[parents[points[-1]]] == 1:
             points.append(int(parents[points[-1]]))
-        return points
+        top = parents[points[-1]]
+        return (tree.depth[leaf] - tree.depth[top] if top >= 0 else np.inf), points
 
-    while len(leaves) > 5:
-        cut = min(leaves, key=lambda leaf: (tree.depth[leaf] - tree.depth[parents[branch(leaf)[-1]]]
-                                            if parents[branch(leaf)[-1]] >= 0 else np.inf, leaf))
-        points = branch(cut)
-        top = int(parents[points[-1]])
-        if top < 0:
+    # Cutting a branch only lengthens its siblings' (they then meet the rest higher up), so a length on the heap is
+    # a lower bound: the end popped is cut when its length is still that, and pushed back with its new one if not.
+    heap = [(branch(leaf)[0], leaf) for leaf in leaves]
+    heapq.heapify(heap)
+    left = len(leaves)
+    while left > 5 and heap:
+        length, leaf = heapq.heappop(heap)
+        now, points = branch(leaf)
+        if now != length:
+            heapq.heappush(heap, (now, leaf))
+            continue
+        if not np.isfinite(now):
             break
         alive[points] = False
+        top = int(parents[points[-1]])
         children[top] -= 1
         attached.add(top)
-        leaves.discard(cut)
-    return sorted(leaves), attached
+        left -= 1
+    return sorted(p for p in leaves if alive[p]), attached
 
 
 def _limbs(tree: _Tree, ends: list[int], source) -> tuple[list[int], list[int], int]:
