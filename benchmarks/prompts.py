@@ -2,7 +2,8 @@
 
 The six dataset-2 pairs of `benchmarks/planted_feet.py` (never dataset-1 or the foreign set) are inverted and
 transferred twice with momo transfer's defaults: once with captions (the leader "a person walks forward", the
-follower its style's caption), once with none, as `momo transfer` does a file without a caption sidecar. Figures:
+follower its style's caption), once with none, as `momo transfer` does a file without a caption sidecar, and once
+with the followers' captions alone. Figures:
 each clip's re-denoising error (mean joint error of the inverted noise denoised again, cm, root-relative and
 global) and each transfer's leader contact similarity, follower rotation similarity and the follower closeness of
 `benchmarks/smoothing.py` (lower: closer to the follower), with jitter and skating.
@@ -12,6 +13,7 @@ Measured (the bundled v1 model, 2 cores, 2026-12-19): README, "Your own files":
     prompts  | inversion cm | leader contact | follower rotation | jitter | skating | to follower / to leader
     captions | 1.95 / 39.39 | 0.959 | 1.000 | 109.2 | 0.182 | 0.277
     none     | 2.02 / 41.22 | 0.963 | 1.000 | 109.5 | 0.132 | 0.350
+    leaders' none | 1.96 / 39.23 | 0.958 | 1.000 | 108.4 | 0.180 | 0.270
 """
 
 from __future__ import annotations
@@ -50,7 +52,9 @@ def main(argv: list[str] | None = None) -> None:
             shutil.copyfile(captioned[name], bare[name])  # the features without their caption sidecar
     features = {name: np.load(path) for name, path in captioned.items()}
     print("prompts | inversion cm root-rel. / global | " + " | ".join(SHOWN) + " | to follower / to leader")
-    for label, clips in (("captions", captioned), ("none", bare)):
+    leaders = {leader for leader, _, _ in PAIRS}
+    mixed = {name: bare[name] if name in leaders else captioned[name] for name in captioned}
+    for label, clips in (("captions", captioned), ("none", bare), ("leaders' none", mixed)):
         motions = [read_motion(clips[name]) for name in clips]
         requests = [InversionRequest(m, m.caption or NO_PROMPT, ()) for m in motions]
         records = cached_inversions(runtime, requests, args.out / "cache")
