@@ -126,21 +126,6 @@ def transfer(
     writable."""
     from momo_tools.io.motion_in import check_member_file
 
-    if manifest is None:
-        with reported("transfer", quiet):
-            for source in [leader or ""] + list(follower or []):
-                if source:
-                    check_member_file(source)
-    from momo_tools.pipeline.transfer import (
-        TransferSettings,
-        check_outputs,
-        read_manifest,
-        run_transfer_jobs,
-        share_of,
-        single_job,
-    )
-    from momo_tools.transfer.window import TransferWindow
-
     if direction not in ("copy", "path", "none"):
         raise typer.BadParameter("copy, path or none", param_hint="--direction")
     if lock_by not in ("leader", "own"):
@@ -154,12 +139,28 @@ def transfer(
     positive_count(followers_per_prompt, "--followers-per-prompt")
     if batch < 2:
         raise typer.BadParameter(f"must be at least 2, not {batch}", param_hint="--batch")
+    if manifest is None and (leader is None or not follower or out is None):
+        raise typer.BadParameter("give --leader, --follower and -o (or --manifest)")
     layer_range, step_range = parse_range(layers, "--layers"), parse_range(steps, "--steps")
     reading = reading_options(joint_map, up, fps, scale, trim, body_models, trust_pickle)
     roles = {"leader": member_reading(reading, "leader", leader_joint_map, leader_up, leader_fps, leader_scale,
                                       leader_trim),
              "follower": member_reading(reading, "follower", follower_joint_map, follower_up, follower_fps,
                                         follower_scale, follower_trim)}
+    if manifest is None:  # before the heavy imports: a missing file is named at once
+        with reported("transfer", quiet):
+            for source in [leader] + list(follower):
+                check_member_file(source)
+    from momo_tools.pipeline.transfer import (
+        TransferSettings,
+        check_outputs,
+        read_manifest,
+        run_transfer_jobs,
+        share_of,
+        single_job,
+    )
+    from momo_tools.transfer.window import TransferWindow
+
     frames = frames_of(length)
     extras = tuple(suffix for suffix, wanted in ((".bvh", bvh), (".gif", gif), (".html", html)) if wanted)
     with reported("transfer", quiet):
@@ -173,13 +174,9 @@ def transfer(
                 print(f"momo transfer: rank {rank} of {world}: no job left for this process", file=sys.stderr)
                 return
         else:
-            if leader is None or not follower or out is None:
-                raise typer.BadParameter("give --leader, --follower and -o (or --manifest)")
             jobs = [single_job(leader, follower, out, seed, frames, leader_prompt, follower_prompt, prompt,
                                roles["leader"], roles["follower"])]
             check_outputs(jobs, extras=extras)
-        for source in {spec.source for job in jobs for spec in (job.leader,) + job.followers}:
-            check_member_file(source)
         runtime = open_runtime_from(model, text_features, distilbert, clip, device, dtype, sampling_steps)
         n_layers, n_steps = len(runtime.model.denoiser.layers), runtime.model.schedule.trained_steps
         window = TransferWindow.from_ranges(n_layers, n_steps, *layer_range, *step_range)
