@@ -7,6 +7,7 @@ from __future__ import annotations
 import contextlib
 from pathlib import Path
 
+import pytest
 import torch
 from torch.utils._python_dispatch import TorchDispatchMode
 
@@ -66,6 +67,9 @@ def test_the_default_model_errs_from_float32_as_real_bf16_does() -> None:
     assert 0.8 < apart(runs["emulated"], exact) / bf16_error < 1.25
     assert 0.8 < apart(runs["ATen"], exact) / bf16_error < 1.25
     between_real = apart(runs["ATen"], runs["oneDNN"])
+    if between_real == 0.0:  # e.g. a CPU with AMX bf16 units, where ATen's products go to oneDNN's kernel
+        pytest.skip("this CPU gives ATen's and oneDNN's bf16 products bit for bit alike: the emulation's closeness "
+                    "to real bf16 has no second real kernel to be measured against")
     assert apart(runs["emulated"], runs["oneDNN"]) < 1.5 * between_real
     assert apart(runs["emulated"], runs["ATen"]) < 1.5 * between_real
 
