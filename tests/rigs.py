@@ -57,6 +57,23 @@ def with_leaf(rig: EditableRig, parent: str, name: str, offset, end=(0.0, 0.05, 
                    moving=rig.moving + (False,))
 
 
+def with_joint_between(rig: EditableRig, child: str, name: str, share: float = 0.5) -> EditableRig:
+    """`name` put into the chain above `child`, `share` of the way along its bone, never rotating (a twist bone in
+    the chain): `child` keeps its place in every frame. `child` must carry no position channels."""
+    joint = rig.index(child)
+    assert not rig.moving[joint], "a joint with position channels moves along its bone"
+    offset = rig.offsets[joint]
+    inserted = with_leaf(rig, rig.names[rig.parents[joint]], name, share * offset)
+    middle = len(inserted.names) - 1
+    parents = list(inserted.parents)
+    parents[joint] = middle
+    offsets, translations = inserted.offsets.copy(), inserted.translations.copy()
+    offsets[joint] = (1 - share) * offset
+    translations[:, joint] = offsets[joint]
+    ends = {j: e for j, e in inserted.end_sites.items() if j != middle}  # it has a child now
+    return replace(inserted, parents=tuple(parents), offsets=offsets, translations=translations, end_sites=ends)
+
+
 def with_root(rig: EditableRig, name: str) -> EditableRig:
     """A still root joint at the origin above the current root."""
     frames = len(rig.rotations)

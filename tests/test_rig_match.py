@@ -15,7 +15,7 @@ from momo_tools.errors import InputError
 from momo_tools.io.motion_in import LoadOptions, convert_file, load_motion
 from momo_tools.motion.joint_names import LEFT, RIGHT, parse_name
 from momo_tools.motion.skeleton import SMPL_JOINTS
-from rigs import read_rig, renamed, scaled, with_leaf, with_root, without, write_rig
+from rigs import read_rig, renamed, scaled, with_joint_between, with_leaf, with_root, without, write_rig
 
 REPO = Path(__file__).resolve().parents[1]
 def _convention(names: dict[str, str], left: str, right: str, namespace: str = "") -> dict[str, str]:
@@ -136,6 +136,18 @@ def test_every_convention_converts_to_the_features_of_its_smpl_twin(smpl_walk, t
     assert np.abs(features - expected).max() < 1e-4, convention
     assert "matched by names and hierarchy (sides checked against the motion)" in notes[0]
     assert any(("cm" if scale == 100 else "m (") in note for note in notes)
+
+
+def test_twist_and_roll_bones_inside_the_chains_are_passed_over(smpl_walk, tmp_path):
+    """Twist and roll bones in the middle of a limb or the spine (as Daz's and MotionBuilder's rigs have them) are no
+    joints of the body: the knee, elbow and spine are found around them."""
+    smpl, expected = smpl_walk
+    rig = read_rig(smpl)
+    for child, name in (("left_elbow", "LeftArmTwist"), ("right_knee", "RightUpLegRoll"),
+                        ("left_wrist", "LeftForeArmTwist"), ("spine2", "Spine1Twist")):
+        rig = with_joint_between(rig, child, name)
+    path = write_rig(renamed(rig, CONVENTIONS["humanik"][0]), tmp_path / "twisted.bvh")
+    assert np.abs(convert_file(path)[0] - expected).max() < 1e-4
 
 
 def test_names_that_say_nothing_map_by_structure(smpl_walk, tmp_path):

@@ -218,10 +218,11 @@ def _head(tree: _Tree, top: int, end: int, attached: set[int]) -> int:
 
 
 def _spine(tree: _Tree, pelvis: int, upper: int, one_point_collars: bool) -> tuple[dict, set[str]]:
-    """spine1..3 from the spine joints between the pelvis and where the arms branch (see the module note); collars
-    that are one point on the spine put spine3 there when the spine has only one joint of its own."""
+    """spine1..3 from the spine joints between the pelvis and where the arms branch (twist bones passed over, see
+    the module note); collars that are one point on the spine put spine3 there when the spine has only one joint of
+    its own."""
     names = tree.rig.names
-    joints = [names[p] for p in tree.path(pelvis, upper)] if upper != pelvis else []
+    joints = [names[p] for p in tree.path(pelvis, upper) if not tree.parsed[p].not_body] if upper != pelvis else []
     if one_point_collars and len(joints) <= 1:
         return {"spine1": joints[0] if joints else None, "spine2": None, "spine3": None}, {"spine3"}
     n = len(joints)
