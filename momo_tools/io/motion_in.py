@@ -119,8 +119,7 @@ def _finish(path: Path, joints: np.ndarray, fps: float, options: LoadOptions, no
             up = detect_up_axis(joints)
         except ValueError as error:
             raise InputError(path, str(error), needs="up") from None
-        if up != "y":
-            notes.append(f"up axis: {up} (detected)")
+        notes.append(f"up axis: {up} (detected)")
     joints = _to_y_up(joints, up)
     if options.trim is not None:
         joints = joints[slice(*options.trim)]
