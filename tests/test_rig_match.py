@@ -310,6 +310,8 @@ def test_transfer_reads_each_member_with_its_own_options(smpl_walk, tmp_path):
     run = CliRunner().invoke(app, ["transfer", "--leader", str(tmp_path / "gone.bvh"), "--follower", follower, "-o",
                                    str(tmp_path / "o.npy")])
     assert run.exit_code == 1 and "gone.bvh: no such file" in run.stderr
+    run = CliRunner().invoke(app, ["invert", str(tmp_path / "gone.bvh"), "-o", str(tmp_path / "gone.h5")])
+    assert run.exit_code == 1 and "gone.bvh: no such file" in run.stderr and not (tmp_path / "gone.h5").exists()
     run = CliRunner().invoke(app, ["transfer", "--leader", str(REPO / "examples" / "cmu" / "walk.txt"),
                                    "--follower", follower, "-o", str(tmp_path / "o.npy")])
     assert run.exit_code == 1 and ".h5, features .npy" in run.stderr and "prompt:TEXT" in run.stderr

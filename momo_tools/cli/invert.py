@@ -33,6 +33,7 @@ from momo_tools.cli.common import (
     reading_options,
     reported,
 )
+from momo_tools.errors import InputError
 
 
 def parse_rates(text: str) -> tuple[float, ...]:
@@ -62,16 +63,20 @@ def invert(
     sampling_steps: SamplingStepsOption = None, quiet: QuietOption = False,
 ) -> None:
     """DDIM-invert motions (guidance 1, each with its prompt) into noise caches that `momo transfer` takes."""
+    options = reading_options(joint_map, up, fps, scale, trim, body_models, trust_pickle)
+    bent = (0.0,) + parse_rates(rates) if rotations else ()
+    with reported("invert", quiet):  # before the heavy imports: a missing file is named at once
+        for motion in motions:
+            if not motion.is_file():
+                raise InputError(motion, "no such file" if not motion.exists() else "not a regular file")
     from momo_tools.pipeline.inversion import invert_files
 
-    options = reading_options(joint_map, up, fps, scale, trim, body_models, trust_pickle)
     with reported("invert", quiet):
         def open_model():
             return open_runtime_from(model, text_features, distilbert, clip, device, dtype, sampling_steps)
 
-        inverted = invert_files(open_model, motions, out, options, prompt,
-                                (0.0,) + parse_rates(rates) if rotations else (),
-                                cache_folder(cache, no_cache), keep_trajectory, check)
+        inverted = invert_files(open_model, motions, out, options, prompt, bent, cache_folder(cache, no_cache),
+                                keep_trajectory, check)
         for one in inverted:
             print(one.noise)
         for one in inverted:
