@@ -110,6 +110,39 @@ def without(rig: EditableRig, name: str) -> EditableRig:
                        tuple(moving[j] for j in keep), rig.fps)
 
 
+def reparented(rig: EditableRig, child: str, parent: str) -> EditableRig:
+    """`child`, and what hangs from it, moved under `parent`, in its world place in every frame (it then carries
+    position channels)."""
+    rotations, positions = _world(rig)
+    c, p = rig.index(child), rig.index(parent)
+    into_parent = np.swapaxes(rotations[:, p], -1, -2)
+    local_rotations, translations = rig.rotations.copy(), rig.translations.copy()
+    local_rotations[:, c] = into_parent @ rotations[:, c]
+    translations[:, c] = np.einsum("fab,fb->fa", into_parent, positions[:, c] - positions[:, p])
+    offsets = rig.offsets.copy()
+    offsets[c] = translations[0, c]
+    parents = list(rig.parents)
+    parents[c] = p
+    moving = list(rig.moving)
+    moving[c] = True
+    return replace(rig, parents=tuple(parents), offsets=offsets, rotations=local_rotations,
+                   translations=translations, moving=tuple(moving))
+
+
+def _world(rig: EditableRig) -> tuple[np.ndarray, np.ndarray]:
+    """World rotations [F, J, 3, 3] and positions [F, J, 3] of every joint."""
+    rotations, positions = np.empty_like(rig.rotations), np.empty_like(rig.translations)
+    for joint in _parents_first(rig):
+        parent = rig.parents[joint]
+        if parent < 0:
+            rotations[:, joint], positions[:, joint] = rig.rotations[:, joint], rig.translations[:, joint]
+        else:
+            rotations[:, joint] = rotations[:, parent] @ rig.rotations[:, joint]
+            positions[:, joint] = positions[:, parent] + np.einsum("fab,fb->fa", rotations[:, parent],
+                                                                   rig.translations[:, joint])
+    return rotations, positions
+
+
 def scaled(rig: EditableRig, factor: float) -> EditableRig:
     return replace(rig, offsets=rig.offsets * factor, translations=rig.translations * factor,
                    end_sites={j: e * factor for j, e in rig.end_sites.items()})

@@ -15,7 +15,17 @@ from momo_tools.errors import InputError
 from momo_tools.io.motion_in import LoadOptions, convert_file, load_motion
 from momo_tools.motion.joint_names import LEFT, RIGHT, parse_name
 from momo_tools.motion.skeleton import SMPL_JOINTS
-from rigs import read_rig, renamed, scaled, with_joint_between, with_leaf, with_root, without, write_rig
+from rigs import (
+    read_rig,
+    renamed,
+    reparented,
+    scaled,
+    with_joint_between,
+    with_leaf,
+    with_root,
+    without,
+    write_rig,
+)
 
 REPO = Path(__file__).resolve().parents[1]
 def _convention(names: dict[str, str], left: str, right: str, namespace: str = "") -> dict[str, str]:
@@ -148,6 +158,18 @@ def test_twist_and_roll_bones_inside_the_chains_are_passed_over(smpl_walk, tmp_p
         rig = with_joint_between(rig, child, name)
     path = write_rig(renamed(rig, CONVENTIONS["humanik"][0]), tmp_path / "twisted.bvh")
     assert np.abs(convert_file(path)[0] - expected).max() < 1e-4
+
+
+def test_biped_thighs_hanging_from_the_spine_keep_the_pelvis(smpl_walk, tmp_path):
+    """3ds Max Biped hangs the thighs from `Bip01 Spine`, not from `Bip01 Pelvis`: the pelvis is still the joint
+    named so, and the features are the SMPL twin's."""
+    smpl, expected = smpl_walk
+    rig = read_rig(smpl)
+    for thigh in ("left_hip", "right_hip"):
+        rig = reparented(rig, thigh, "spine1")
+    names, extras, root = CONVENTIONS["3ds max biped"]
+    rig = renamed(with_root(rig, root), names)
+    assert np.abs(convert_file(write_rig(rig, tmp_path / "biped.bvh"))[0] - expected).max() < 1e-4
 
 
 def test_names_that_say_nothing_map_by_structure(smpl_walk, tmp_path):

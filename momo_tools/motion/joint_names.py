@@ -30,6 +30,7 @@ _VERTEBRA = re.compile(r"^[lLtTcCsS]\d{1,2}$")
 KNEE_WORDS = (("knee",), ("shin",), ("calf",), ("tibia",), ("crus",), ("lower", "leg"), ("low", "leg"), ("lo", "leg"))
 ELBOW_WORDS = (("elbow",), ("fore", "arm"), ("lower", "arm"), ("low", "arm"), ("lo", "arm"), ("radius",), ("ulna",))
 HEAD_WORDS = (("head",), ("skull",))
+PELVIS_WORDS = (("pelvis",), ("hips",), ("hip",))
 # Bones that are no part of the body's chains: what rides on a bone (twist, roll, helpers), what drives it (IK
 # targets, poles, controls) and what it carries (props, cameras, sockets).
 _NOT_BODY_WORDS = {"twist", "roll", "share", "helper", "corrective", "fix", "ik", "pole", "target", "ctrl",

@@ -30,7 +30,16 @@ import numpy as np
 
 from momo_tools.errors import InputError
 from momo_tools.motion.joint_map import SIDES_SURE, JointMap, facing, median_cosine, side_agreement
-from momo_tools.motion.joint_names import ELBOW_WORDS, HEAD_WORDS, KNEE_WORDS, LEFT, RIGHT, JointName, parse_name
+from momo_tools.motion.joint_names import (
+    ELBOW_WORDS,
+    HEAD_WORDS,
+    KNEE_WORDS,
+    LEFT,
+    PELVIS_WORDS,
+    RIGHT,
+    JointName,
+    parse_name,
+)
 from momo_tools.motion.skeleton import SMPL_JOINTS
 
 END_SUFFIX = "/end"
@@ -181,6 +190,18 @@ def _limbs(tree: _Tree, ends: list[int], source) -> tuple[list[int], list[int], 
                              "three (legs, then a spine that carries the arms and the head)", needs="joint_map")
 
 
+def _pelvis(tree: _Tree, meeting: int) -> int:
+    """The pelvis: where the five chains meet, or the joint above named pelvis or hips when the legs hang from the
+    first spine joint (3ds Max Biped's thighs hang from `Bip01 Spine`, below it `Bip01 Pelvis`)."""
+    pelvis = meeting
+    while tree.rig.parents[pelvis] >= 0:
+        above = tree.parsed[int(tree.rig.parents[pelvis])]
+        if above.side is not None or not above.says(PELVIS_WORDS):
+            break
+        pelvis = int(tree.rig.parents[pelvis])
+    return pelvis
+
+
 def _limb_chain(tree: _Tree, top: int, end: int) -> list[int]:
     """The points of a limb from below `top` to its end, without twist, roll or other extra bones."""
     return [p for p in tree.path(top, end) if not tree.parsed[p].not_body]
@@ -309,7 +330,7 @@ def match_rig(rig: Rig, source) -> JointMap:
     body = _body_points(tree)
     ends, attached = _five_ends(tree, body)
     feet, hands, head_end = _limbs(tree, ends, source)
-    pelvis = tree.lca(ends)
+    pelvis = _pelvis(tree, tree.lca(ends))
     upper = tree.lca(hands)
     for limbs, top, what in ((feet, pelvis, "legs"), (hands, upper, "arms")):
         lengths = [tree.depth[end] - tree.depth[top] for end in limbs]
