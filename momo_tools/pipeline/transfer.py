@@ -21,7 +21,7 @@ from momo_tools import __version__
 from momo_tools.errors import InputError, SettingError
 from momo_tools.io.atomic import save_npy, save_text
 from momo_tools.io.motion_files import read_motion
-from momo_tools.io.motion_in import LoadOptions
+from momo_tools.io.motion_in import LoadOptions, parse_trim
 from momo_tools.io.outputs import (
     check_writable,
     refuse_duplicates,
@@ -595,8 +595,6 @@ def read_manifest(path: Path, frames: int, seed: int, reading: LoadOptions = Loa
 def _member_reading(entry: dict, role: str, reading: LoadOptions, path: Path, where: str, resolve,
                     ) -> LoadOptions | None:
     """A manifest job's reading options for one role's files (`leader_up`, ...), or None where it gives none."""
-    from momo_tools.io.motion_in import parse_trim
-
     given = {name: entry[f"{role}_{name}"] for name in ("joint_map", "up", "scale", "fps", "trim")
              if entry.get(f"{role}_{name}") is not None}
     if not given:
