@@ -350,3 +350,16 @@ def test_every_foreign_rig_converts_without_a_map_and_stands_on_its_feet(shared)
         assert min(spine) > 0.01, (path.name, spine)  # no spine bone collapses
         features, _ = convert_file(path)
         assert len(features) > 10 and np.isfinite(features).all(), path.name
+
+
+def test_debug_shows_the_traceback_of_a_failure(tmp_path):
+    """A failure is one line; with `momo --debug` (or MOMO_DEBUG=1) it is its traceback, for a bug report."""
+    plain = _momo("convert", tmp_path / "gone.bvh", "-o", tmp_path / "x.npy")
+    assert plain.returncode == 1 and plain.stderr.count("\n") == 1 and "Traceback" not in plain.stderr
+    for run in (_momo("--debug", "convert", tmp_path / "gone.bvh", "-o", tmp_path / "x.npy"),
+                subprocess.run([sys.executable, "-m", "momo_tools.cli.main", "convert", str(tmp_path / "gone.bvh"),
+                                "-o", str(tmp_path / "x.npy")], capture_output=True, text=True, timeout=300,
+                               env=os.environ | {"MOMO_DEBUG": "1"})):
+        assert run.returncode == 1 and "Traceback (most recent call last)" in run.stderr
+        assert "InputError: " in run.stderr and "gone.bvh: no such file" in run.stderr
+    assert not (tmp_path / "x.npy").exists()

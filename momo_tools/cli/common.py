@@ -205,10 +205,18 @@ QuietOption = Annotated[bool, typer.Option("--quiet", "-q", help="Only warnings 
                                                                  "bars or lines.")]
 
 
+DEBUG_VARIABLE = "MOMO_DEBUG"  # 1: failures show their traceback (`momo --debug` sets it for its command)
+
+
+def debugging() -> bool:
+    return os.environ.get(DEBUG_VARIABLE) == "1"
+
+
 @contextmanager
 def reported(command: str, quiet: bool = False) -> Iterator[None]:
     """Run a command's work: the library's log lines and progress on stderr (only its warnings when `quiet`), and a
-    user's bad input, or a file system that refuses a write, as one line on stderr and exit status 1."""
+    user's bad input, or a file system that refuses a write, as one line on stderr and exit status 1 (with
+    `debugging`, the traceback instead)."""
     from momo_tools.errors import InputError
 
     library = logging.getLogger("momo_tools")
@@ -222,10 +230,14 @@ def reported(command: str, quiet: bool = False) -> Iterator[None]:
         raise
     except (InputError, ValueError, RuntimeError, FileNotFoundError) as error:
         handler.display.close()
+        if debugging():
+            raise
         print(f"momo {command}: error: {describe(error)}", file=sys.stderr)
         raise typer.Exit(1) from None
     except OSError as error:  # disk full, read-only folder, permission denied
         handler.display.close()
+        if debugging():
+            raise
         where = f"{error.filename}: " if error.filename else ""
         print(f"momo {command}: error: {where}{error.strerror or error}", file=sys.stderr)
         raise typer.Exit(1) from None

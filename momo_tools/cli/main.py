@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import os
 from typing import Annotated
 
 import typer
 
 from momo_tools.cli.cache import cache_app
+from momo_tools.cli.common import DEBUG_VARIABLE
 from momo_tools.cli.convert import convert
 from momo_tools.cli.eval import eval_app
 from momo_tools.cli.export import export
@@ -41,8 +43,12 @@ def _print_version(value: bool) -> None:
 def main(
     version: Annotated[bool, typer.Option("--version", callback=_print_version, is_eager=True,
                                           help="Print the version and exit.")] = False,
+    debug: Annotated[bool, typer.Option("--debug", help="On a failure, show its traceback instead of one line "
+                                                        "(also MOMO_DEBUG=1).")] = False,
 ) -> None:
     """momo: convert, invert, transfer and export motions (HumanML3D features, BVH, SMPL)."""
+    if debug:
+        os.environ[DEBUG_VARIABLE] = "1"
 
 
 app.command(no_args_is_help=True, cls=PlainHelpCommand)(convert)
