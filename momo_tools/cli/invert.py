@@ -33,7 +33,6 @@ from momo_tools.cli.common import (
     reading_options,
     reported,
 )
-from momo_tools.errors import InputError
 
 
 def parse_rates(text: str) -> tuple[float, ...]:
@@ -65,10 +64,11 @@ def invert(
     """DDIM-invert motions (guidance 1, each with its prompt) into noise caches that `momo transfer` takes."""
     options = reading_options(joint_map, up, fps, scale, trim, body_models, trust_pickle)
     bent = (0.0,) + parse_rates(rates) if rotations else ()
+    from momo_tools.io.motion_in import require_file
+
     with reported("invert", quiet):  # before the heavy imports: a missing file is named at once
         for motion in motions:
-            if not motion.is_file():
-                raise InputError(motion, "no such file" if not motion.exists() else "not a regular file")
+            require_file(motion)
     from momo_tools.pipeline.inversion import invert_files
 
     with reported("invert", quiet):

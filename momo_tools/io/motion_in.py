@@ -67,13 +67,18 @@ MEMBER_KINDS = ("a noise cache .h5, features .npy (T, 263), a motion file (.bvh,
                 "or prompt:TEXT")
 
 
+def require_file(path: Path) -> None:
+    """Refuse a path that is not a regular file, saying whether it is missing."""
+    if not path.is_file():
+        raise InputError(path, "no such file" if not path.exists() else "not a regular file")
+
+
 def check_member_file(source: str) -> None:
     """A transfer member that names a file names one that is there, of a kind momo reads (before any model loads)."""
     if source.startswith("prompt:"):
         return
     path = Path(source)
-    if not path.is_file():
-        raise InputError(path, "no such file" if not path.exists() else "not a regular file")
+    require_file(path)
     if path.suffix.lower() != ".h5":
         try:
             motion_kind(path)
@@ -160,22 +165,19 @@ def bvh_joint_map(bvh: BvhMotion, map_file: Path | None, notes: list[str], posit
                   setting: str = "joint_map") -> JointMap:
     """The joint map for a BVH file: the user's `map_file` where it fits the rig, else the one `match_rig` finds
     (saying so in `notes`), so one map given for several files never breaks a file it was not written for."""
-    if map_file is not None:
-        given = load_joint_map(map_file)
-        missing = unresolved_joints(given, bvh.point_names)
-        if not missing:
-            return given
-        try:
-            matched = match_rig(bvh_rig(bvh, positions), bvh.path)
-        except InputError as error:
-            raise InputError(bvh.path, f"joint map {given.name!r} finds no source joint for {', '.join(missing)}, "
-                                       f"and {error.problem}", needs=setting) from None
-        notes.append(f"joint map {given.name!r} does not fit this rig (no {missing[0]}): matched instead")
-        return matched
+    given = load_joint_map(map_file) if map_file is not None else None
+    missing = unresolved_joints(given, bvh.point_names) if given is not None else []
+    if given is not None and not missing:
+        return given
     try:
-        return match_rig(bvh_rig(bvh, positions), bvh.path)
+        matched = match_rig(bvh_rig(bvh, positions), bvh.path)
     except InputError as error:
-        raise InputError(error.path, error.problem, needs=setting) from None
+        problem = error.problem if given is None else (f"joint map {given.name!r} finds no source joint for "
+                                                       f"{', '.join(missing)}, and {error.problem}")
+        raise InputError(bvh.path, problem, needs=setting) from None
+    if given is not None:
+        notes.append(f"joint map {given.name!r} does not fit this rig (no {missing[0]}): matched instead")
+    return matched
 
 
 def load_bvh(path: Path, options: LoadOptions) -> LoadedMotion:

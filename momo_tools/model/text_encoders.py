@@ -168,10 +168,9 @@ class PromptEncoder:
         token and the sentence, zeroed: what the model was trained on for a dropped caption)."""
         if prompt not in self._cache:
             if prompt == NO_PROMPT:
-                self._cache[prompt] = tuple(None if part is None else torch.zeros_like(part)
-                                            for part in self._encode_one(self._any_prompt()))
-                if self._cache[prompt][0] is not None:
-                    self._cache[prompt] = (self._cache[prompt][0][:1], self._cache[prompt][1])
+                tokens, sentence = self._encode_one(self._any_prompt())
+                self._cache[prompt] = (None if tokens is None else torch.zeros_like(tokens[:1]),
+                                       None if sentence is None else torch.zeros_like(sentence))
             else:
                 self._cache[prompt] = (
                     None if self.token_part is None else self.token_part(prompt),

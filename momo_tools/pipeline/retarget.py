@@ -50,7 +50,8 @@ def export_onto_skeleton(source: str | Path, out: str | Path, skeleton_file: str
     mapping = bvh_joint_map(bvh, Path(joint_map) if joint_map else None, [], setting="skeleton_map")
     index = {normalize_name(n): i for i, n in enumerate(names)}
     rest = rest_positions(bvh)
-    rest_joints = apply_joint_map(rest[None], names, mapping, skeleton_file, sides_checked=False)[0]  # as `momo convert` places them
+    # as `momo convert` places them (a rest pose need not face ahead: its sides are not checked)
+    rest_joints = apply_joint_map(rest[None], names, mapping, skeleton_file, sides_checked=False)[0]
     smpl_rest = {name: rest_joints[s] for s, name in enumerate(SMPL_JOINTS)}
     animated = apply_joint_map(world_positions(replace(bvh, values=bvh.values[:50])), names, mapping, skeleton_file)
     try:

@@ -602,17 +602,16 @@ def _member_reading(entry: dict, role: str, reading: LoadOptions, path: Path, wh
     try:
         if "joint_map" in given:
             if not isinstance(given["joint_map"], str):
-                raise SettingError(f"{role}_joint_map", given["joint_map"], "must be a path")
+                raise SettingError("joint_map", given["joint_map"], "must be a path")
             given["joint_map"] = Path(resolve(given["joint_map"]))
         if "trim" in given:
             given["trim"] = parse_trim(str(given["trim"]))
         for name in ("scale", "fps"):
             if name in given and (isinstance(given[name], bool) or not isinstance(given[name], (int, float))):
-                raise SettingError(f"{role}_{name}", given[name], "must be a positive number")
+                raise SettingError(name, given[name], "must be a positive number")
         return replace(reading, **given)
     except SettingError as error:
-        raise InputError(path, f"{where}: {role}_{error.setting.removeprefix(role + '_')} {error.value!r}: "
-                               f"{error.problem}") from None
+        raise InputError(path, f"{where}: {role}_{error.setting} {error.value!r}: {error.problem}") from None
 
 
 def _strings(value, path: Path, where: str, key: str) -> list[str]:
