@@ -28,12 +28,9 @@ from momo_tools.motion.bend import DEFAULT_RATES, bend_path
 from momo_tools.motion.features import ROTATIONS
 from momo_tools.pipeline.evaluation import PAIRS, bandai_motion
 from momo_tools.pipeline.runtime import open_runtime
-from momo_tools.pipeline.transfer import (
-    MemberSpec,
-    TransferJob,
-    TransferSettings,
-    run_transfer_jobs,
-)
+from momo_tools.pipeline.transfer.jobs import MemberSpec, TransferJob
+from momo_tools.pipeline.transfer.run import run_transfer_jobs
+from momo_tools.pipeline.transfer.settings import TransferMethod, TransferSettings
 
 HERE = Path(__file__).resolve().parent
 FORWARD = ("_walk_", "_run_", "_dash_")  # leaders that go forward, so bending them makes a turn
@@ -74,8 +71,8 @@ def main(argv: list[str] | None = None) -> None:
     cache = work / "cache"
     for condition, rates in (("none", ()), ("rotations", (0.0,) + DEFAULT_RATES)):
         run_transfer_jobs(runtime, jobs[condition],
-                          TransferSettings(direction="none", plant=False, smooth=0.0, rotations=rates, cache_dir=cache,
-                                           batch_rows=48))
+                          TransferSettings(TransferMethod(direction="none", plant=False, smooth=0.0, bend_rates=rates),
+                                           cache_dir=cache, batch_rows=48))
     report = {}
     for condition in jobs:
         for direction in ("none", "copy"):

@@ -36,17 +36,18 @@ CASES = {"cold, --bvh --gif": ("cold.npy", ["--bvh", "--gif"]), "cached, --bvh -
                                                                                            ["--bvh", "--gif"]),
          "cached": ("again.npy", [])}
 PHASES = (  # (phase, module, attribute): what each phase times, inclusive
-    ("model and text encoder load", "momo_tools.cli.transfer", "open_runtime_from"),
-    ("read and convert inputs", "momo_tools.pipeline.transfer", "read_motion"),
-    ("inversion (or the cache)", "momo_tools.pipeline.transfer", "cached_inversions"),
-    ("sampling", "momo_tools.pipeline.transfer", "_sample"),
-    ("smoothing and planting again", "momo_tools.pipeline.transfer", "smooth_output"),
+    ("model and text encoder load", "momo_tools.cli.options", "open_runtime_from"),
+    ("read and convert inputs", "momo_tools.pipeline.transfer.resolve", "read_motion"),
+    ("inversion (or the cache)", "momo_tools.pipeline.transfer.resolve", "cached_inversions"),
+    ("sampling", "momo_tools.pipeline.transfer.run", "sample_batch"),
+    ("smoothing and planting again", "momo_tools.pipeline.transfer.write", "smooth_output"),
     ("BVH export (IK)", "momo_tools.pipeline.export", "export_bvh"),
-    ("GIF", "momo_tools.pipeline.transfer", "_render_panels"),
-    ("writes (.npy, .json)", "momo_tools.pipeline.transfer", "save_npy"),
-    ("writes (.npy, .json)", "momo_tools.pipeline.transfer", "save_text"),
+    ("GIF", "momo_tools.pipeline.transfer.write", "_render_panels"),
+    ("writes (.npy, .json)", "momo_tools.pipeline.transfer.write", "save_npy"),
+    ("writes (.npy, .json)", "momo_tools.pipeline.transfer.record", "save_text"),
 )
-NESTED = (("planting (in sampling and smoothing)", "momo_tools.pipeline.transfer", "plant_feet"),
+NESTED = (("planting (in sampling and smoothing)", "momo_tools.pipeline.transfer.sample", "plant_feet"),
+          ("planting (in sampling and smoothing)", "momo_tools.pipeline.transfer.write", "plant_feet"),
           ("text encoding", "momo_tools.model.text_encoders", "PromptEncoder.encode"))
 
 
@@ -159,7 +160,7 @@ def main(argv: list[str] | None = None) -> None:
               f"{phases['forwards']:.0f} network forwards; overhead ratio (wall / bare network) {wall / bare:.2f}")
         for phase in ("imports",) + tuple(dict.fromkeys(p for p, _, _ in PHASES)):
             print(f"  {phase:32s} {phases.get(phase, 0.0):6.2f} s")
-        for phase in ("network forwards",) + tuple(p for p, _, _ in NESTED) + ("network bare (replayed)",):
+        for phase in ("network forwards",) + tuple(dict.fromkeys(p for p, _, _ in NESTED)) + ("network bare (replayed)",):
             print(f"    {phase:36s} {phases.get(phase, 0.0):6.2f} s")
         timed = phases["imports"] + sum(phases.get(p, 0.0) for p in dict.fromkeys(p for p, _, _ in PHASES))
         print(f"  {'the rest of the command':32s} {phases['inside'] - timed:6.2f} s   (torch and the pipeline's "

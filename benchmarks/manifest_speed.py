@@ -28,12 +28,9 @@ from momo_tools.model.motion_model import (
 from momo_tools.model.schedule import cosine_schedule
 from momo_tools.model.text_encoders import PromptEncoder
 from momo_tools.pipeline.runtime import Runtime
-from momo_tools.pipeline.transfer import (
-    MemberSpec,
-    TransferJob,
-    TransferSettings,
-    run_transfer_jobs,
-)
+from momo_tools.pipeline.transfer.jobs import MemberSpec, TransferJob
+from momo_tools.pipeline.transfer.run import run_transfer_jobs
+from momo_tools.pipeline.transfer.settings import TransferMethod, TransferSettings
 
 FRAMES = 120
 
@@ -68,7 +65,7 @@ def manifest_against_separate(leaders: int) -> dict[str, tuple[float, int]]:
         follower = MemberSpec(str(folder / f"m{leaders}.h5"))
         jobs = [TransferJob(MemberSpec(str(folder / f"m{i}.h5")), (follower,), (folder / f"out{i}.npy",))
                 for i in range(leaders)]
-        settings = TransferSettings(direction="none", plant=False, smooth=0.0, batch_rows=64)
+        settings = TransferSettings(TransferMethod(direction="none", plant=False, smooth=0.0), batch_rows=64)
         figures = {}
         for name, batches in (("separate", [[job] for job in jobs]), ("manifest", [jobs])):
             rows.clear()

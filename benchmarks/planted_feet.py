@@ -43,7 +43,9 @@ from momo_tools.motion.planting import plant_feet
 from momo_tools.pipeline.evaluation import clip_file
 from momo_tools.pipeline.foreign import pair_figures
 from momo_tools.pipeline.runtime import open_runtime
-from momo_tools.pipeline.transfer import MemberSpec, TransferJob, TransferSettings, run_transfer_jobs
+from momo_tools.pipeline.transfer.jobs import MemberSpec, TransferJob
+from momo_tools.pipeline.transfer.run import run_transfer_jobs
+from momo_tools.pipeline.transfer.settings import TransferMethod, TransferSettings
 
 PAIRS = (  # (leader, follower, follower's caption), dataset-2 file stems
     ("walk_elderly_004", "walk_feminine_003", "a person walks forward in a feminine way"),
@@ -101,7 +103,7 @@ def main(argv: list[str] | None = None) -> None:
     features = {name: np.load(path) for name, path in clips.items()}
     tables = {}
     for name, plant in SETTINGS.items():
-        settings = TransferSettings(direction="path", plant=plant, smooth=0.0, cache_dir=args.out / "cache")
+        settings = TransferSettings(TransferMethod(direction="path", plant=plant, smooth=0.0), cache_dir=args.out / "cache")
         paths = [args.out / name.replace(" ", "-") / f"{leader}__{follower}.npy" for leader, follower in pairs]
         jobs = [TransferJob(MemberSpec(str(clips[leader])), (MemberSpec(str(clips[follower])),), (path,))
                 for (leader, follower), path in zip(pairs, paths)]

@@ -31,7 +31,9 @@ from momo_tools.model.text_encoders import NO_PROMPT
 from momo_tools.pipeline.foreign import pair_figures
 from momo_tools.pipeline.inversion import InversionRequest, cached_inversions, redenoising_errors_cm
 from momo_tools.pipeline.runtime import open_runtime
-from momo_tools.pipeline.transfer import MemberSpec, TransferJob, TransferSettings, run_transfer_jobs
+from momo_tools.pipeline.transfer.jobs import MemberSpec, TransferJob
+from momo_tools.pipeline.transfer.run import run_transfer_jobs
+from momo_tools.pipeline.transfer.settings import TransferSettings
 
 SHOWN = ("leader_contact", "follower_rotation_nn", "jitter_m_s3", "skating")
 

@@ -2,7 +2,7 @@
 
 The six dataset-2 pairs of `benchmarks/planted_feet.py` (never dataset-1 or the foreign set, which judge the choice
 afterwards) are transferred once with `--direction path --plant --smooth 0`; each output is then smoothed by every
-SIGMAS value and its feet planted again, as `momo transfer --smooth` does (`pipeline/transfer.py:smooth_output`), and
+SIGMAS value and its feet planted again, as `momo transfer --smooth` does (`pipeline/transfer/write.py:smooth_output`), and
 scored by `momo eval foreign`'s figures. The follower figure is the mean distance of the output's rotation channels
 to their nearest follower frame over that to their nearest leader frame (lower: closer to the follower), since the
 rank-based follower similarity is 1.0 on every pair of so small a set.
@@ -24,7 +24,10 @@ from scipy.spatial import cKDTree
 from momo_tools.motion.features import ROTATIONS
 from momo_tools.pipeline.foreign import pair_figures
 from momo_tools.pipeline.runtime import open_runtime
-from momo_tools.pipeline.transfer import MemberSpec, TransferJob, TransferSettings, run_transfer_jobs, smooth_output
+from momo_tools.pipeline.transfer.jobs import MemberSpec, TransferJob
+from momo_tools.pipeline.transfer.run import run_transfer_jobs
+from momo_tools.pipeline.transfer.settings import TransferMethod, TransferSettings
+from momo_tools.pipeline.transfer.write import smooth_output
 
 SIGMAS = (0.0, 0.5, 0.75, 1.0, 1.5)
 SHOWN = ("jitter_m_s3", "jitter_bvh_m_s3", "leader_contact_motion", "skating", "foot_speed_lock_leader")
@@ -49,7 +52,7 @@ def main(argv: list[str] | None = None) -> None:
         clips[leader] = _clip(args.dataset / f"dataset-2_{leader}.bvh", "a person walks forward", args.out / "clips")
         clips[follower] = _clip(args.dataset / f"dataset-2_{follower}.bvh", caption, args.out / "clips")
     features = {name: np.load(path) for name, path in clips.items()}
-    settings = TransferSettings(direction="path", plant=True, smooth=0.0, cache_dir=args.out / "cache")
+    settings = TransferSettings(TransferMethod(direction="path", plant=True, smooth=0.0), cache_dir=args.out / "cache")
     paths = [args.out / "smooth0" / f"{leader}__{follower}.npy" for leader, follower, _ in PAIRS]
     jobs = [TransferJob(MemberSpec(str(clips[leader])), (MemberSpec(str(clips[follower])),), (path,))
             for (leader, follower, _), path in zip(PAIRS, paths)]
@@ -59,7 +62,7 @@ def main(argv: list[str] | None = None) -> None:
         rows, closeness = [], []
         for (leader, follower, _), path in zip(PAIRS, paths):
             raw = np.load(path)
-            output = smooth_output(raw, features[leader][: len(raw)], replace(settings, smooth=sigma))
+            output = smooth_output(raw, features[leader][: len(raw)], replace(settings.method, smooth=sigma))
             smoothed = args.out / f"smooth{sigma:g}" / path.name
             smoothed.parent.mkdir(parents=True, exist_ok=True)
             np.save(smoothed, output)

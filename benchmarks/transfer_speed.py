@@ -36,12 +36,12 @@ from momo_tools.model.schedule import cosine_schedule
 from momo_tools.model.text_features import TextFeatures
 from momo_tools.pipeline.runtime import auto_dtype
 from momo_tools.transfer.sampling import (
-    OutputSpec,
+    OutputRows,
     mixed_attention,
     sample_transfer,
     with_outputs,
 )
-from momo_tools.transfer.window import TransferWindow
+from momo_tools.transfer.mixing_window import MixingWindow
 
 FRAMES = 196
 SAMPLE = Path(__file__).resolve().parents[1].parent / "shared" / "reference" / "humanml3d" / "new_joint_vecs" / "012314.npy"
@@ -136,8 +136,8 @@ def run_transfer(model: Denoiser, noise: torch.Tensor, guidance: float, publishe
     """One leader (row 0), one follower (row 1), one output with the follower's prompt; DDIM on `steps` of the
     100 trained steps."""
     schedule = cosine_schedule(100) if steps == 100 else cosine_schedule(100).respaced(steps)
-    window = TransferWindow.default(12, 100)
-    outputs = [OutputSpec(0, (1,))]
+    window = MixingWindow.default(12, 100)
+    outputs = [OutputRows(0, (1,))]
     text = text_features(2).rows([0, 1, 1])
     mask = torch.ones(2, FRAMES, dtype=torch.bool)
     if not published:
@@ -145,7 +145,7 @@ def run_transfer(model: Denoiser, noise: torch.Tensor, guidance: float, publishe
                                keep_members=False, dtype=dtype)[-1]
     x, mask = with_outputs(noise, mask, outputs)
     predict = mixing(published_guidance(model, text, mask, guidance, dtype), mixed_attention(outputs, 2),
-                     window.layers, window.steps, 12)
+                     window.layers, window.timesteps, 12)
     with torch.no_grad():
         return ddim_sample(every_row(predict), x, schedule)[-1]
 

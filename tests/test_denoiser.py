@@ -132,7 +132,7 @@ def test_hard_mixed_attention_takes_the_best_matching_follower_value() -> None:
     torch.manual_seed(0)
     attn = Attention(width=8, heads=2).eval()
     x = torch.randn(3, 5, 8)
-    hard = MixedAttention(outs=(2,), leaders=(0,), followers=((1,),), hard=(True,))
+    hard = MixedAttention(outs=(2,), leaders=(0,), followers=((1,),), nearest_neighbour=(True,))
     with torch.no_grad():
         out = hard(attn, x, None)
         soft = MixedAttention(outs=(2,), leaders=(0,), followers=((1,),))(attn, x, None)
@@ -145,7 +145,7 @@ def test_hard_mixed_attention_takes_the_best_matching_follower_value() -> None:
 
 
 def test_hard_and_mixed_outputs_in_one_batch_equal_each_kind_alone() -> None:
-    """`hard` is per output, so MoMo's output and the latent baseline's of one pair can share the member rows."""
+    """`nearest_neighbour` is per output, so MoMo's output and the latent baseline's of one pair can share the member rows."""
     from momo_tools.model.attention import Attention
 
     torch.manual_seed(1)
@@ -153,8 +153,8 @@ def test_hard_and_mixed_outputs_in_one_batch_equal_each_kind_alone() -> None:
     x = torch.randn(4, 5, 8)
     x[3] = x[2]
     with torch.no_grad():
-        both = MixedAttention(outs=(2, 3), leaders=(0, 0), followers=((1,), (1,)), hard=(False, True))(attn, x, None)
+        both = MixedAttention(outs=(2, 3), leaders=(0, 0), followers=((1,), (1,)), nearest_neighbour=(False, True))(attn, x, None)
         soft = MixedAttention(outs=(2,), leaders=(0,), followers=((1,),))(attn, x[:3], None)
-        hard = MixedAttention(outs=(2,), leaders=(0,), followers=((1,),), hard=(True,))(attn, x[:3], None)
+        hard = MixedAttention(outs=(2,), leaders=(0,), followers=((1,),), nearest_neighbour=(True,))(attn, x[:3], None)
     assert torch.allclose(both[2], soft[2], atol=1e-6) and torch.allclose(both[3], hard[2], atol=1e-6)
     assert torch.allclose(both[:2], soft[:2], atol=1e-6)

@@ -32,7 +32,7 @@ from momo_tools.model.config import DenoiserConfig
 from momo_tools.model.denoiser import Denoiser
 from momo_tools.model.motion_model import Normaliser, TextEncoderSpec
 from momo_tools.pipeline.export import read_export_input
-from momo_tools.pipeline.transfer import read_manifest
+from momo_tools.pipeline.transfer.manifest import read_manifest
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 SEEDS = int(os.environ.get("MOMO_FUZZ_SEEDS", "8"))  # 40 damaged BVH files each; raise it for a longer campaign

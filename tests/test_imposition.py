@@ -14,7 +14,7 @@ from momo_tools.motion.features import CONTACTS, POSITIONS, ROOT_HEIGHT, ROOT_VE
 from momo_tools.motion.humanml3d import recover_from_ric
 from momo_tools.motion.planting import LEG_JOINTS, plant_feet
 from momo_tools.transfer.direction import direction_channels
-from momo_tools.transfer.sampling import Imposition, OutputSpec
+from momo_tools.transfer.sampling import Imposition, OutputRows
 
 
 def test_imposing_sets_only_the_chosen_channels_of_the_chosen_rows() -> None:
@@ -26,7 +26,7 @@ def test_imposing_sets_only_the_chosen_channels_of_the_chosen_rows() -> None:
     x0 = imposing(lambda x, t: x * 2, torch.tensor([3]), channels, values)(x, 5)
     assert torch.equal(x0[:3], x[:3] * 2) and torch.all(x0[3][:, channels] == 7)
     assert torch.equal(x0[3][:, ~channels], x[3][:, ~channels] * 2)
-    led = Imposition(channels, {}).predictor(lambda x, t: x * 2, [OutputSpec(leader=1, followers=(2,))], members=3)
+    led = Imposition(channels, {}).predictor(lambda x, t: x * 2, [OutputRows(leader=1, followers=(2,))], members=3)
     x0 = led(x, 5)  # no values given: the output takes its leader's x0 of the same step
     assert torch.equal(x0[3][:, channels], x[1][:, channels] * 2) and torch.equal(x0[:3], x[:3] * 2)
 

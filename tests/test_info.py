@@ -60,7 +60,7 @@ def test_features_joints_and_sidecars(tmp_path: Path) -> None:
 
 def test_a_noise_cache_says_whether_it_fits_the_model(small_published: Path, tmp_path: Path) -> None:
     model = load_model(small_published / "model000000000.pt")
-    fits = Provenance(model.content_hash, model.normaliser.content_hash, "distilbert+clip", model.schedule.steps)
+    fits = Provenance(model.content_hash, model.normaliser.content_hash, "distilbert+clip", model.schedule.step_count)
     for name, provenance in (("fits.h5", fits), ("other.h5", Provenance("x" * 64, "y" * 64, "minilm", 100))):
         write_noise_cache(tmp_path / name, NoiseRecord(np.zeros((20, 263), np.float32), 20, "a person walks",
                                                        provenance, kind="generated"), "test")

@@ -400,9 +400,9 @@ def test_smooth_smooths_the_outputs_body_then_plants_its_feet_again_and_says_so(
     from momo_tools.motion.foot_lock import ankle_strides
     from momo_tools.motion.planting import plant_feet
     from momo_tools.motion.smoothing import smooth_body
-    from momo_tools.pipeline.transfer import TransferSettings
+    from momo_tools.pipeline.transfer.settings import TransferMethod
 
-    assert inspect.signature(transfer).parameters["smooth"].default == TransferSettings().smooth == 0.75
+    assert inspect.signature(transfer).parameters["smooth"].default == TransferMethod().smooth == 0.75
     common = ["transfer", "--leader", "walk.npy", "--follower", "chicken.npy"]
     for name, options in (("raw", ["--smooth", "0"]), ("smooth", []), ("free", ["--no-plant", "--smooth", "0"]),
                           ("free_smooth", ["--no-plant", "--smooth", "0.75"])):

@@ -18,7 +18,7 @@ from momo_tools.model.attention import MixedAttention
 from momo_tools.model.checkpoint import load_model
 from momo_tools.model.text_encoders import build_prompt_encoder
 from momo_tools.transfer.momo import Member, transfer
-from momo_tools.transfer.window import TransferWindow
+from momo_tools.transfer.mixing_window import MixingWindow
 
 
 class Cases:
@@ -62,7 +62,7 @@ def test_momo_checkpoint_loads_as_published(momo: Cases) -> None:
     config = momo.model.denoiser.config
     assert (config.arch, config.layers, config.width, config.heads, config.ff_size) == ("decoder", 4, 128, 4, 1024)
     assert (config.leading, config.memory, config.mask_frames) == ("tcond", "cond", True)
-    assert (momo.model.schedule.steps, momo.model.schedule.name) == (100, "cosine")
+    assert (momo.model.schedule.step_count, momo.model.schedule.name) == (100, "cosine")
     assert (momo.model.text_encoder.tokens, momo.model.text_encoder.sentence) == ("distilbert", "clip")
 
 
@@ -127,8 +127,8 @@ def test_momo_transfer(momo: Cases, name: str) -> None:
     inverted = name == "transfer_inverted"
     leader = Member(case["texts"][0], lengths[0], noise[0], inverted)
     followers = [Member(case["texts"][f], lengths[f], noise[f], inverted) for f in spec["follower"]]
-    window = TransferWindow(frozenset(spec["layers"]), frozenset(spec["steps"]))
-    assert window == TransferWindow.default(4, 100), "the reference uses the published default window"
+    window = MixingWindow(frozenset(spec["layers"]), frozenset(spec["steps"]))
+    assert window == MixingWindow.default(4, 100), "the reference uses the published default window"
     predictions = {}
     result = transfer(momo.model, momo.encoder, leader, followers, guidance=2.5, keep_members=True,
                       on_step=recorder(predictions))
@@ -160,7 +160,7 @@ def test_transfer_without_members_skips_their_late_steps_and_gives_the_same_outp
 def test_mdm_encoder_checkpoint_loads_as_published(mdm: Cases) -> None:
     config = mdm.model.denoiser.config
     assert (config.arch, config.layers, config.width, config.leading, config.mask_frames) == ("encoder", 2, 64, "tcond", False)
-    assert mdm.model.schedule.steps == 1000
+    assert mdm.model.schedule.step_count == 1000
     assert (mdm.model.text_encoder.tokens, mdm.model.text_encoder.sentence) == (None, "clip")
 
 
@@ -196,7 +196,7 @@ def test_mixed_attention_works_in_encoder_layers(mdm: Cases) -> None:
     noise = mdm.motion("generate/noise")
     texts = mdm.meta["generate"]["texts"]
     leader, follower = Member(texts[0], 40, noise[0]), Member(texts[1], 40, noise[1])
-    window = TransferWindow.from_ranges(2, 1000, 1, -1, 10, -10)
+    window = MixingWindow.from_ranges(2, 1000, 1, -1, 10, -10)
     result = transfer(mdm.model, mdm.encoder, leader, [follower], window=window, keep_members=True)
     generated = mdm.motion("generate/sample")
     assert error(result.members, generated, lengths) < 2e-4, "the members are plain generations"

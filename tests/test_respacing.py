@@ -22,9 +22,9 @@ CHICKEN = "a person walks like a chicken flapping arms"
 
 def test_a_respaced_schedule_keeps_both_ends_and_the_trained_levels() -> None:
     trained = cosine_schedule(100)
-    assert trained.respaced(100) is trained and trained.trained_steps == 100
+    assert trained.respaced(100) is trained and trained.trained_step_count == 100
     fewer = trained.respaced(25)
-    assert fewer.steps == 25 and fewer.trained_steps == 100
+    assert fewer.step_count == 25 and fewer.trained_step_count == 100
     assert fewer.timesteps[0] == 0 and fewer.timesteps[-1] == 99 and np.all(np.diff(fewer.timesteps) > 0)
     assert np.array_equal(fewer.alphas_cumprod, trained.alphas_cumprod[list(fewer.timesteps)])
     for bad in (1, 101, 2.5, True):

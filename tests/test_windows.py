@@ -10,7 +10,7 @@ import pytest
 import torch
 
 from momo_tools.diffusion.windows import WindowPlan, window_edges, window_starts
-from momo_tools.transfer.sampling import OutputSpec, windowed_attention
+from momo_tools.transfer.sampling import OutputRows, windowed_attention
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -48,7 +48,7 @@ def test_an_output_window_is_led_by_the_same_frames_and_follows_every_follower_w
     """Rows: leader (50 frames), follower (30), output of the leader: windows of 20 with overlap 10."""
     plan = WindowPlan.of([50, 30, 50], 50, 20)
     leader, follower, output = plan.windows_of(0), plan.windows_of(1), plan.windows_of(2)
-    processor, kept = windowed_attention(plan, [OutputSpec(0, (1,))], members=2)
+    processor, kept = windowed_attention(plan, [OutputRows(0, (1,))], members=2)
     assert processor.outs == tuple(output) and processor.leaders == tuple(leader)
     assert all(group == tuple(follower) for group in processor.followers)
     assert [plan.start[w] for w in output] == [plan.start[w] for w in leader]

@@ -14,15 +14,6 @@ import typer
 
 MAX_SECONDS = 600.0  # of a generated motion (--length)
 
-def _default_rates() -> str:
-    from momo_tools.motion.bend import DEFAULT_RATES
-
-    return ",".join(f"{rate:g}" for rate in DEFAULT_RATES)
-
-
-DEFAULT_RATES_TEXT = _default_rates()  # --rates: the bent copies' turning rates, degrees per second
-
-
 # How motion files are read (convert, export, render, invert, transfer): one definition, so every command that reads
 # a BVH or AMASS file takes the options its error messages point to.
 JointMapOption = Annotated[Optional[Path], typer.Option(
@@ -83,24 +74,6 @@ def reading_options(joint_map: Path | None = None, up: str | None = None, fps: f
         raise typer.BadParameter(error.problem, param_hint=option("trim")) from None
     return LoadOptions(joint_map=joint_map, scale=scale, up=up, fps=fps, trim=trim_range, body_models=body_models,
                        trust_pickle=trust_pickle)
-
-
-def _member_option(role: str, what: str, metavar: str, kind=str):
-    return Annotated[Optional[kind], typer.Option(f"--{role}-{what}", metavar=metavar,
-                                                  help=f"As --{what}, for the {role} file alone.")]
-
-
-# A transfer's leader and followers are read each on its own: these override the reading options for one role.
-LeaderJointMapOption = _member_option("leader", "joint-map", "FILE", Path)
-FollowerJointMapOption = _member_option("follower", "joint-map", "FILE", Path)
-LeaderUpOption = _member_option("leader", "up", "AXIS")
-FollowerUpOption = _member_option("follower", "up", "AXIS")
-LeaderScaleOption = _member_option("leader", "scale", "M", float)
-FollowerScaleOption = _member_option("follower", "scale", "M", float)
-LeaderFpsOption = _member_option("leader", "fps", "FPS", float)
-FollowerFpsOption = _member_option("follower", "fps", "FPS", float)
-LeaderTrimOption = _member_option("leader", "trim", "START:END")
-FollowerTrimOption = _member_option("follower", "trim", "START:END")
 
 
 def member_reading(shared, role: str, joint_map: Path | None, up: str | None, fps: float | None,

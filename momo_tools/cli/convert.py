@@ -8,21 +8,15 @@ from typing import Annotated, Optional
 
 import typer
 
+from momo_tools.cli.options import Reading, with_groups
 from momo_tools.cli.common import (
-    BodyModelsOption,
-    JointMapOption,
     QuietOption,
-    ScaleOption,
-    SourceFpsOption,
-    TrimOption,
-    TrustPickleOption,
-    UpOption,
     positive_count,
-    reading_options,
     reported,
 )
 
 
+@with_groups(reading=Reading)
 def convert(
     inputs: Annotated[list[Path], typer.Argument(metavar="INPUT", help="BVH (.bvh, .bvh.gz), AMASS .npz, joints "
                                                                          ".npy (T, 22, 3), or folders of them.")],
@@ -30,8 +24,6 @@ def convert(
                                                                           "(HumanML3D layout).")],
     text: Annotated[Optional[str], typer.Option(metavar="CAPTION", help="Caption for every input (default: a .txt "
                                                                         "sidecar beside each).")] = None,
-    joint_map: JointMapOption = None, scale: ScaleOption = None, up: UpOption = None, fps: SourceFpsOption = None,
-    trim: TrimOption = None, body_models: BodyModelsOption = None, trust_pickle: TrustPickleOption = False,
     mirror: Annotated[bool, typer.Option("--mirror", help="Also write the left/right mirrored copy M<name>, as "
                                                           "HumanML3D does.")] = False,
     jobs: Annotated[int, typer.Option("--jobs", "-j", metavar="N", help="Parallel processes.")] = 1,
@@ -40,6 +32,7 @@ def convert(
     shard: Annotated[Optional[str], typer.Option(metavar="I/N", help="Convert only every N-th input from the I-th "
                                                                      "(0-based), to split a corpus over machines.")] = None,
     quiet: QuietOption = False,
+    *, reading: Reading,
 ) -> None:
     """Convert motion files to HumanML3D 263-d features (20 fps), exactly as the published processing does.
 
@@ -55,7 +48,7 @@ def convert(
         select_shard,
     )
 
-    options = reading_options(joint_map, up, fps, scale, trim, body_models, trust_pickle)
+    options = reading.load_options()
     positive_count(jobs, "--jobs")
     try:
         shard_range = parse_shard(shard) if shard else None

@@ -7,19 +7,9 @@ from typing import Annotated, Optional
 
 import typer
 
+from momo_tools.cli.options import Caching, RuntimeChoice, with_groups
 from momo_tools.cli.common import (
-    CacheOption,
-    ClipOption,
-    DeviceOption,
-    DistilbertOption,
-    DtypeOption,
-    ModelOption,
-    NoCacheOption,
     QuietOption,
-    SamplingStepsOption,
-    TextFeaturesOption,
-    cache_folder,
-    open_runtime_from,
     parse_range,
     positive_count,
     reported,
@@ -31,6 +21,7 @@ eval_app = typer.Typer(help="Evaluate a model on a benchmark suite: report.json 
 
 
 @eval_app.command("bandai", cls=PlainHelpCommand)
+@with_groups(runtime=RuntimeChoice, caching=Caching)
 def bandai(
     dataset: Annotated[Path, typer.Option(metavar="DIR", help="Bandai-Namco's dataset-1 folder (held out: never "
                                                               "train or tune on it).")],
@@ -39,10 +30,8 @@ def bandai(
     limit: Annotated[Optional[int], typer.Option(metavar="N", help="At most N clips, prompts and pairs (a quick "
                                                                    "look).")] = None,
     seed: Annotated[int, typer.Option(metavar="N", help="Seed of the clips drawn and the generation noise.")] = 0,
-    model: ModelOption = None, text_features: TextFeaturesOption = None, distilbert: DistilbertOption = None,
-    clip: ClipOption = None, device: DeviceOption = "auto", dtype: DtypeOption = "float32",
-    cache: CacheOption = None, no_cache: NoCacheOption = False,
-    sampling_steps: SamplingStepsOption = None, quiet: QuietOption = False,
+    quiet: QuietOption = False,
+    *, runtime: RuntimeChoice, caching: Caching,
 ) -> None:
     """Held-out Bandai-Namco clips: inversion error, generation quality beside real clips, transfer on the
     held-out pairs beside the nearest-neighbour baseline."""
@@ -51,13 +40,12 @@ def bandai(
     if limit is not None:
         positive_count(limit, "--limit")
     with reported("eval", quiet):
-        runtime = open_runtime_from(model, text_features, distilbert, clip, device, dtype, sampling_steps)
-        evaluate_bandai(runtime, dataset, out, cache_folder(cache, no_cache),
-                        BandaiSettings(seed=seed, limit=limit))
+        evaluate_bandai(runtime.open(), dataset, out, caching.folder(), BandaiSettings(seed=seed, limit=limit))
     print(out / "report.md")
 
 
 @eval_app.command("mtb", cls=PlainHelpCommand)
+@with_groups(runtime=RuntimeChoice, caching=Caching)
 def mtb(
     humanml3d: Annotated[Path, typer.Option(metavar="DIR", help="HumanML3D: new_joint_vecs/, texts/, test.txt.")],
     out: Annotated[Path, typer.Option("-o", "--out", metavar="DIR", help="Report folder (report.json, report.md).")],
@@ -79,15 +67,13 @@ def mtb(
     published_quirks: Annotated[bool, typer.Option("--published-quirks", help="Score as the published code does: 512 "
                                                                               "pairs, caption length 22, padding in "
                                                                               "the similarities.")] = False,
-    model: ModelOption = None, text_features: TextFeaturesOption = None, distilbert: DistilbertOption = None,
-    clip: ClipOption = None, device: DeviceOption = "auto", dtype: DtypeOption = "float32",
-    cache: CacheOption = None, no_cache: NoCacheOption = False,
-    sampling_steps: SamplingStepsOption = None, quiet: QuietOption = False,
+    quiet: QuietOption = False,
+    *, runtime: RuntimeChoice, caching: Caching,
 ) -> None:
     """The MoMo Transfer Benchmark: leader -> follower pairs of HumanML3D's test set, MoMo beside the
     nearest-neighbour baseline (the data and the evaluator are the user's; nothing is downloaded)."""
     from momo_tools.pipeline.mtb import MTB_PAIRS, MtbSettings, evaluate_mtb
-    from momo_tools.transfer.window import TransferWindow
+    from momo_tools.transfer.mixing_window import MixingWindow
 
     if limit is not None:
         positive_count(limit, "--limit")
@@ -95,15 +81,16 @@ def mtb(
     with reported("eval", quiet):
         settings = MtbSettings(mode=mode, guidance=guidance, seed=seed, limit=limit, batch=batch,
                                published_quirks=published_quirks)
-        runtime = open_runtime_from(model, text_features, distilbert, clip, device, dtype, sampling_steps)
-        window = TransferWindow.from_ranges(len(runtime.model.denoiser.layers), runtime.model.schedule.trained_steps,
-                                            *parse_range(layers, "--layers"), *parse_range(steps, "--steps"))
-        evaluate_mtb(runtime, humanml3d, out, cache_folder(cache, no_cache), settings, window, evaluator, glove,
+        opened = runtime.open()
+        window = MixingWindow.from_ranges(len(opened.model.denoiser.layers), opened.model.schedule.trained_step_count,
+                                          *parse_range(layers, "--layers"), *parse_range(steps, "--steps"))
+        evaluate_mtb(opened, humanml3d, out, caching.folder(), settings, window, evaluator, glove,
                      pairs or MTB_PAIRS)
     print(out / "report.md")
 
 
 @eval_app.command("foreign", cls=PlainHelpCommand)
+@with_groups(runtime=RuntimeChoice, caching=Caching)
 def foreign(
     foreign: Annotated[Path, typer.Option(metavar="DIR", help="The foreign clips (../shared/data/foreign; held out: "
                                                               "never train or tune on them).")],
@@ -119,10 +106,8 @@ def foreign(
     setting: Annotated[Optional[list[str]], typer.Option(metavar="NAME", help="Only this setting: none, copy, path, "
                                                          "path+plant or path+plant+smooth (repeat for several; "
                                                          "default: all).")] = None,
-    model: ModelOption = None, text_features: TextFeaturesOption = None, distilbert: DistilbertOption = None,
-    clip: ClipOption = None, device: DeviceOption = "auto", dtype: DtypeOption = "float32",
-    cache: CacheOption = None, no_cache: NoCacheOption = False,
-    sampling_steps: SamplingStepsOption = None, quiet: QuietOption = False,
+    quiet: QuietOption = False,
+    *, runtime: RuntimeChoice, caching: Caching,
 ) -> None:
     """Transfers between clips of rigs nobody tuned on: for each --direction (and path with the feet planted while
     denoising, the default), with and without --rotations, path and pace against the leader, steps, planted-foot
@@ -132,8 +117,7 @@ def foreign(
     if limit is not None:
         positive_count(limit, "--limit")
     with reported("eval", quiet):
-        runtime = open_runtime_from(model, text_features, distilbert, clip, device, dtype, sampling_steps)
-        evaluate_foreign(runtime, foreign, examples, out, cache_folder(cache, no_cache),
+        evaluate_foreign(runtime.open(), foreign, examples, out, caching.folder(),
                          ForeignSettings(limit=limit, rotations=rotations, setting=tuple(setting or SETTINGS)), bandai)
     print(out / "report.md")
 

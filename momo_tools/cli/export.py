@@ -8,19 +8,11 @@ from typing import Annotated, Optional
 
 import typer
 
-from momo_tools.cli.common import (
-    BodyModelsOption,
-    JointMapOption,
-    QuietOption,
-    ScaleOption,
-    TrimOption,
-    TrustPickleOption,
-    UpOption,
-    reading_options,
-    reported,
-)
+from momo_tools.cli.common import QuietOption, reported
+from momo_tools.cli.options import ExportReading, with_groups
 
 
+@with_groups(reading=ExportReading)
 def export(
     motions: Annotated[list[Path], typer.Argument(metavar="MOTION", help="Features .npy (T, 263) from convert/"
                                                   "generate/transfer, joints (T, 22, 3), or any file momo convert "
@@ -41,11 +33,8 @@ def export(
     skeleton_map: Annotated[Optional[Path], typer.Option(metavar="FILE", help="JSON map from SMPL joints to "
                                                          "--skeleton's joints (default: found from its hierarchy "
                                                          "and names).")] = None,
-    joint_map: JointMapOption = None, scale: ScaleOption = None, up: UpOption = None,
-    source_fps: Annotated[Optional[float], typer.Option(metavar="FPS", help="Source frame rate of MOTION when it is "
-                                                        "not features (momo convert's --fps).")] = None,
-    trim: TrimOption = None, body_models: BodyModelsOption = None, trust_pickle: TrustPickleOption = False,
     quiet: QuietOption = False,
+    *, reading: ExportReading,
 ) -> None:
     """Write motions as BVH, rotations solved from the joint positions with twists that follow the body."""
     from momo_tools.pipeline.export_files import ExportSettings, export_files
@@ -54,7 +43,7 @@ def export(
         raise typer.BadParameter("one motion is written to a .bvh file", param_hint="--out")
     if fps is not None and not (math.isfinite(fps) and 0 < fps <= 1000):
         raise typer.BadParameter("must be a frame rate from 0 to 1000", param_hint="--fps")
-    options = reading_options(joint_map, up, source_fps, scale, trim, body_models, trust_pickle, "--source-fps")
+    options = reading.load_options()
     settings = ExportSettings(fps, rotation_order, foot_lock, skeleton, skeleton_map, options)
     with reported("export", quiet):
         written = export_files(motions, out, settings)

@@ -8,22 +8,16 @@ from typing import Annotated, Optional
 
 import typer
 
+from momo_tools.cli.options import RuntimeChoice, with_groups
 from momo_tools.cli.common import (
     MAX_SECONDS,
-    ClipOption,
-    DeviceOption,
-    DistilbertOption,
-    DtypeOption,
-    ModelOption,
     QuietOption,
-    SamplingStepsOption,
-    TextFeaturesOption,
-    open_runtime_from,
     reported,
 )
 from momo_tools.motion.features import frames_of
 
 
+@with_groups(runtime=RuntimeChoice)
 def generate(
     prompt: Annotated[str, typer.Option(metavar="TEXT", help="What the motion shows.")],
     out: Annotated[Path, typer.Option("-o", "--out", metavar="FILE", help="Features .npy (T, 263), 20 fps.")],
@@ -33,9 +27,8 @@ def generate(
     guidance: Annotated[float, typer.Option(metavar="SCALE", help="Classifier-free guidance scale.")] = 2.5,
     noise_out: Annotated[Optional[Path], typer.Option(metavar="FILE", help="Also write the starting noise as a cache (.h5), so "
                                                            "the motion can lead or follow a transfer.")] = None,
-    model: ModelOption = None, text_features: TextFeaturesOption = None, distilbert: DistilbertOption = None,
-    clip: ClipOption = None, device: DeviceOption = "auto", dtype: DtypeOption = "float32",
-    sampling_steps: SamplingStepsOption = None, quiet: QuietOption = False,
+    quiet: QuietOption = False,
+    *, runtime: RuntimeChoice,
 ) -> None:
     """Generate a motion from a prompt (DDIM, eta 0)."""
     from momo_tools.pipeline.generate import generate_file
@@ -47,6 +40,6 @@ def generate(
     if not math.isfinite(guidance):
         raise typer.BadParameter("must be a number", param_hint="--guidance")
     with reported("generate", quiet):
-        generate_file(lambda: open_runtime_from(model, text_features, distilbert, clip, device, dtype, sampling_steps),
+        generate_file(lambda: runtime.open(),
                       prompt, out, frames_of(length), seed, noise, guidance, noise_out)
         print(out)

@@ -8,33 +8,26 @@ from typing import Annotated, Optional
 
 import typer
 
+from momo_tools.cli.options import Reading, with_groups
 from momo_tools.cli.common import (
-    BodyModelsOption,
-    JointMapOption,
-    ScaleOption,
-    SourceFpsOption,
-    TrimOption,
-    TrustPickleOption,
-    UpOption,
-    reading_options,
     reported,
 )
 
 
+@with_groups(reading=Reading)
 def info(
     files: Annotated[list[Path], typer.Argument(metavar="FILE", help="Motion files, features, noise caches (.h5), "
                                                 "model folders or checkpoints, transfer or convert sidecars (.json).")],
     as_json: Annotated[bool, typer.Option("--json", help="One JSON list of descriptions on stdout.")] = False,
     model: Annotated[Optional[Path], typer.Option(metavar="PATH", help="The model noise caches are checked against "
                                                   "(default: the bundled model).")] = None,
-    joint_map: JointMapOption = None, scale: ScaleOption = None, up: UpOption = None, fps: SourceFpsOption = None,
-    trim: TrimOption = None, body_models: BodyModelsOption = None, trust_pickle: TrustPickleOption = False,
+    *, reading: Reading,
 ) -> None:
     """Describe files: what momo convert would make of a motion, a cache's provenance and whether it fits the
     model in use, a model's architecture and hash."""
     from momo_tools.pipeline.info import as_lines, describe
 
-    options = reading_options(joint_map, up, fps, scale, trim, body_models, trust_pickle)
+    options = reading.load_options()
     with reported("info"):
         checked_against = None
         if any(path.name.endswith(".h5") for path in files):

@@ -7,19 +7,13 @@ from typing import Annotated, Optional
 
 import typer
 
+from momo_tools.cli.options import Reading, with_groups
 from momo_tools.cli.common import (
-    BodyModelsOption,
-    JointMapOption,
-    ScaleOption,
-    SourceFpsOption,
-    TrimOption,
-    TrustPickleOption,
-    UpOption,
-    reading_options,
     reported,
 )
 
 
+@with_groups(reading=Reading)
 def render(
     motions: Annotated[list[Path], typer.Argument(metavar="MOTION", help="Features or joints .npy, BVH or AMASS "
                                                                          "files, one panel each.")],
@@ -27,8 +21,7 @@ def render(
                                                                           "video extra).")],
     caption: Annotated[Optional[list[str]], typer.Option(metavar="TEXT", help="Panel captions in order (default: "
                                                          "caption sidecars or file names).")] = None,
-    joint_map: JointMapOption = None, scale: ScaleOption = None, up: UpOption = None, fps: SourceFpsOption = None,
-    trim: TrimOption = None, body_models: BodyModelsOption = None, trust_pickle: TrustPickleOption = False,
+    *, reading: Reading,
 ) -> None:
     """Render motions as stick-figure animations at 20 fps, side by side, with a ground grid and their captions."""
     from momo_tools.io.outputs import check_writable, refuse_inputs_as_outputs
@@ -38,7 +31,7 @@ def render(
     captions = list(caption or [])
     if len(captions) > len(motions):
         raise typer.BadParameter(f"{len(captions)} captions for {len(motions)} motions", param_hint="--caption")
-    options = reading_options(joint_map, up, fps, scale, trim, body_models, trust_pickle)
+    options = reading.load_options()
     with reported("render"):
         refuse_inputs_as_outputs([out], motions)
         check_writable(out)

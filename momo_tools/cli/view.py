@@ -7,19 +7,13 @@ from typing import Annotated, Optional
 
 import typer
 
+from momo_tools.cli.options import Reading, with_groups
 from momo_tools.cli.common import (
-    BodyModelsOption,
-    JointMapOption,
-    ScaleOption,
-    SourceFpsOption,
-    TrimOption,
-    TrustPickleOption,
-    UpOption,
-    reading_options,
     reported,
 )
 
 
+@with_groups(reading=Reading)
 def view(
     motions: Annotated[list[Path], typer.Argument(metavar="MOTION", help="Features or joints .npy, BVH or AMASS "
                                                                          "files; a transfer output brings its leader "
@@ -29,8 +23,7 @@ def view(
                                                          "sidecars or file names).")] = None,
     title: Annotated[Optional[str], typer.Option(metavar="TEXT", help="The page's title (default: the file "
                                                  "names).")] = None,
-    joint_map: JointMapOption = None, scale: ScaleOption = None, up: UpOption = None, fps: SourceFpsOption = None,
-    trim: TrimOption = None, body_models: BodyModelsOption = None, trust_pickle: TrustPickleOption = False,
+    *, reading: Reading,
 ) -> None:
     """Write one self-contained HTML page that shows the motions in 3-D, side by side or overlaid: orbit and zoom,
     play, scrub, speed, foot contacts, captions and the leader's path on the floor."""
@@ -39,7 +32,7 @@ def view(
 
     if out.suffix.lower() not in (".html", ".htm"):
         raise typer.BadParameter(f"{out}: the page is a .html file", param_hint="--out")
-    options = reading_options(joint_map, up, fps, scale, trim, body_models, trust_pickle)
+    options = reading.load_options()
     with reported("view"):
         refuse_inputs_as_outputs([out], motions)
         check_writable(out)

@@ -52,7 +52,7 @@ def ddim_reverse_step(schedule: NoiseSchedule, x_t: Tensor, x0: Tensor, t: int) 
 def ddim_sample(predict: Predictor, noise: Tensor, schedule: NoiseSchedule, on_step: StepCallback | None = None) -> Tensor:
     """Denoise from x_{S-1} = `noise` down to x0; `on_step(t, x_t, x0_prediction)` sees every step."""
     x = noise
-    for step in reversed(range(schedule.steps)):
+    for step in reversed(range(schedule.step_count)):
         t = schedule.timestep(step)
         x0 = predict(x, t)
         if on_step is not None:
@@ -65,7 +65,7 @@ def ddim_sample(predict: Predictor, noise: Tensor, schedule: NoiseSchedule, on_s
 def ddim_invert(predict: Predictor, x0: Tensor, schedule: NoiseSchedule, on_step: StepCallback | None = None) -> Tensor:
     """Run DDIM backwards from the clean motion to its noise; `on_step(t, x_t, x0_prediction)` sees every step."""
     x = x0
-    for step in range(schedule.steps):
+    for step in range(schedule.step_count):
         t = schedule.timestep(step)
         prediction = predict(x, t)
         if on_step is not None:

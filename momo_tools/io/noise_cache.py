@@ -59,7 +59,7 @@ class NoiseRecord:
     kind: str = "inverted"
     source_hash: str = ""
     trajectory: np.ndarray | None = None
-    rotations: tuple[BentCopy, ...] = field(default=())
+    bent_copies: tuple[BentCopy, ...] = field(default=())  # the file's group `rotations`
 
 
 def content_hash(data: bytes) -> str:
@@ -83,7 +83,7 @@ def write_noise_cache(path: str | Path, record: NoiseRecord, toolkit_version: st
     disk is one clean error (HDF5's own writer can crash on one) and never leaves a file that looks valid."""
     import h5py
 
-    arrays = [record.noise] + [copy.noise for copy in record.rotations] + \
+    arrays = [record.noise] + [copy.noise for copy in record.bent_copies] + \
         ([record.trajectory] if record.trajectory is not None else [])
     if not all(np.isfinite(array).all() for array in arrays):
         raise ValueError(f"{path}: refusing to write a noise cache that holds NaN or inf")
@@ -92,9 +92,9 @@ def write_noise_cache(path: str | Path, record: NoiseRecord, toolkit_version: st
         h5.create_dataset("noise", data=np.asarray(record.noise, dtype=np.float32))
         if record.trajectory is not None:
             h5.create_dataset("trajectory", data=np.asarray(record.trajectory, dtype=np.float32), compression="gzip")
-        if record.rotations:
+        if record.bent_copies:
             group = h5.create_group("rotations")
-            for index, copy in enumerate(record.rotations):
+            for index, copy in enumerate(record.bent_copies):
                 data = group.create_dataset(f"copy{index}", data=np.asarray(copy.noise, dtype=np.float32))
                 data.attrs["rate_deg_per_s"], data.attrs["length"] = copy.rate_deg_per_s, copy.length
         attrs = h5.attrs
@@ -174,7 +174,7 @@ def read_noise_cache(path: str | Path, expected: Provenance | None = None, featu
                 if not isinstance(data, h5py.Dataset) or data.ndim != 3 or data.shape[1:] != noise.shape:
                     raise InputError(path, f"trajectory does not match the noise's shape {noise.shape}")
                 trajectory = data[()]
-            rotations = ()
+            bent_copies: tuple[BentCopy, ...] = ()
             if "rotations" in h5:
                 copies = []
                 for name, data in sorted(h5["rotations"].items(), key=lambda item: item[0]):
@@ -185,7 +185,7 @@ def read_noise_cache(path: str | Path, expected: Provenance | None = None, featu
                         raise InputError(path, f"bent copy {name}: rate {rate!r} is not a number")
                     copies.append((name, BentCopy(float(rate), _noise_array(data, f"bent copy {name}", path,
                                                                              copy_length), copy_length)))
-                rotations = tuple(copy for _, copy in sorted(copies, key=lambda item: _copy_index(item[0], path)))
+                bent_copies = tuple(copy for _, copy in sorted(copies, key=lambda item: _copy_index(item[0], path)))
             values = {name: _attribute(attrs, name, path) for name in
                       ("model_hash", "normaliser_hash", "text_encoder", "prompt", "kind", "source_hash")}
             values["dtype"] = _attribute(attrs, "dtype", path) if "dtype" in attrs else "float32"
@@ -200,7 +200,7 @@ def read_noise_cache(path: str | Path, expected: Provenance | None = None, featu
     if not isinstance(guidance, (int, float, np.integer, np.floating)) or not np.isfinite(guidance):
         raise InputError(path, f"guidance {guidance!r} is not a number")
     if features is not None and any(array.shape[1] != features for array in
-                                    [noise] + [copy.noise for copy in rotations]):
+                                    [noise] + [copy.noise for copy in bent_copies]):
         raise InputError(path, f"noise of width {noise.shape[1]}: the model takes {features} features")
     provenance = Provenance(text["model_hash"], text["normaliser_hash"], text["text_encoder"], steps, text["dtype"],
                             numerics)
@@ -212,7 +212,7 @@ def read_noise_cache(path: str | Path, expected: Provenance | None = None, featu
                                        f"{str(want)[:16]}): invert the motion again with this model")
     return NoiseRecord(noise=noise, length=length, prompt=text["prompt"], provenance=provenance,
                        guidance=float(guidance), kind=text["kind"], source_hash=text["source_hash"],
-                       trajectory=trajectory, rotations=rotations)
+                       trajectory=trajectory, bent_copies=bent_copies)
 
 
 def _copy_index(name: str, path: Path) -> int:

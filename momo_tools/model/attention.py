@@ -122,14 +122,14 @@ class MixedAttention:
     Output `outs[j]` takes its queries from row `leaders[j]`'s layer input and its keys and values from the layer
     inputs of the rows `followers[j]`, concatenated along time with their own padding masks (the leading tokens
     included). Every other row, the leaders and followers themselves included, attends to itself as usual. An output
-    whose `hard[j]` is set gives each of its queries the value of its best-matching follower key alone (the paper's
-    nearest neighbour in latent space) instead of the softmax mixture; no flags: every output mixes.
+    whose `nearest_neighbour[j]` is set gives each of its queries the value of its best-matching follower key alone
+    (the paper's nearest neighbour in latent space) instead of the softmax mixture; no flags: every output mixes.
     """
 
     outs: tuple[int, ...]
     leaders: tuple[int, ...]
     followers: tuple[tuple[int, ...], ...]
-    hard: tuple[bool, ...] = ()
+    nearest_neighbour: tuple[bool, ...] = ()
 
     def __call__(self, attn: Attention, x: Tensor, key_padding: Tensor | None) -> Tensor:
         batch, length, _ = x.shape
@@ -148,14 +148,14 @@ class MixedAttention:
         keys, values, key_padding_rows = _concatenate_followers(k, v, padding, self.followers, position)
         allowed = ~key_padding_rows[:, None, None, :]
         queries = q[leaders]
-        if not any(self.hard):
+        if not any(self.nearest_neighbour):
             mixed = attn.weigh(queries, keys, values, allowed)
         else:
-            hard = torch.tensor(self.hard, device=x.device)
+            nearest = torch.tensor(self.nearest_neighbour, device=x.device)
             mixed = torch.empty_like(queries)
-            if not bool(hard.all()):
-                mixed[~hard] = attn.weigh(queries[~hard], keys[~hard], values[~hard], allowed[~hard])
-            mixed[hard] = _nearest_value(queries[hard], keys[hard], values[hard], allowed[hard])
+            if not bool(nearest.all()):
+                mixed[~nearest] = attn.weigh(queries[~nearest], keys[~nearest], values[~nearest], allowed[~nearest])
+            mixed[nearest] = _nearest_value(queries[nearest], keys[nearest], values[nearest], allowed[nearest])
         result[torch.tensor(self.outs, device=x.device)] = attn.merge(mixed).to(result.dtype)
         return result
 

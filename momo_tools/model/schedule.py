@@ -22,13 +22,14 @@ class NoiseSchedule:
     timesteps: tuple[int, ...] | None = None  # the trained timestep of each step; None: step i is timestep i
 
     @property
-    def steps(self) -> int:
+    def step_count(self) -> int:
+        """How many DDIM steps sampling takes with this schedule (a count; a step's timestep is `timestep`)."""
         return len(self.alphas_cumprod)
 
     @property
-    def trained_steps(self) -> int:
-        """The steps of the schedule the network was trained with (mixing windows count these)."""
-        return self.timesteps[-1] + 1 if self.timesteps else self.steps
+    def trained_step_count(self) -> int:
+        """The number of timesteps of the schedule the network was trained with (mixing windows count these)."""
+        return self.timesteps[-1] + 1 if self.timesteps else self.step_count
 
     def timestep(self, step: int) -> int:
         """The network's timestep at step `step`."""
@@ -39,18 +40,18 @@ class NoiseSchedule:
         with fewer network passes; the schedule itself when `steps` is all of them."""
         if self.timesteps is not None:
             raise ValueError("a respaced schedule is respaced from the trained one")
-        if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or not 2 <= steps <= self.steps:
-            raise ValueError(f"sampling steps must be a whole number from 2 to {self.steps}, not {steps!r}")
-        if steps == self.steps:
+        if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or not 2 <= steps <= self.step_count:
+            raise ValueError(f"sampling steps must be a whole number from 2 to {self.step_count}, not {steps!r}")
+        if steps == self.step_count:
             return self
-        chosen = np.round(np.linspace(0, self.steps - 1, steps)).astype(int)
+        chosen = np.round(np.linspace(0, self.step_count - 1, steps)).astype(int)
         return NoiseSchedule(self.alphas_cumprod[chosen], self.name, tuple(int(t) for t in chosen))
 
     def alpha_bar(self, t: int) -> float:
         """alpha_bar_t; alpha_bar_{-1} = 1 (the clean motion) and alpha_bar_{steps} = 0 (pure noise)."""
         if t < 0:
             return 1.0
-        if t >= self.steps:
+        if t >= self.step_count:
             return 0.0
         return float(self.alphas_cumprod[t])
 

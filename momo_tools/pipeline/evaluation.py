@@ -41,13 +41,9 @@ from momo_tools.pipeline.inversion import (
 )
 from momo_tools.pipeline.report_figures import pictures_markdown, report_pictures
 from momo_tools.pipeline.runtime import Runtime
-from momo_tools.pipeline.transfer import (
-    MemberSpec,
-    TransferJob,
-    TransferSettings,
-    output_is_current,
-    run_transfer_jobs,
-)
+from momo_tools.pipeline.transfer.run import run_missing
+from momo_tools.pipeline.transfer.jobs import MemberSpec, TransferJob
+from momo_tools.pipeline.transfer.settings import TransferMethod, TransferSettings
 from momo_tools.progress import progress
 from momo_tools.train.bandai_captions import captions_for
 
@@ -135,7 +131,7 @@ def _generation(runtime: Runtime, real: list[MotionFile], settings: BandaiSettin
     log.info("generation: %d prompts, %d frames", len(prompts), frames)
     noise = torch.randn(len(prompts), frames, runtime.model.denoiser.config.n_features,
                         generator=torch.Generator().manual_seed(settings.seed))
-    with progress(f"generating {len(prompts)} motion(s)", runtime.model.schedule.steps) as advance:
+    with progress(f"generating {len(prompts)} motion(s)", runtime.model.schedule.step_count) as advance:
         samples = generate(runtime.model, runtime.encoder, prompts, noise.to(runtime.device), [frames] * len(prompts),
                            guidance=settings.guidance, dtype=runtime.dtype, on_step=lambda t, x, x0: advance())
     generated = runtime.model.normaliser.denormalise(samples.float()).cpu().numpy()
@@ -152,22 +148,17 @@ def _generation(runtime: Runtime, real: list[MotionFile], settings: BandaiSettin
 def _transfer(runtime: Runtime, motions: dict[str, MotionFile], pairs: list[list[str]], folder: Path,
               cache_dir: Path | None) -> tuple[dict, list[dict]]:
     clips = {name: clip_file(folder / "clips", motions[name]) for name in sorted({n for pair in pairs for n in pair})}
-    outputs = {hard: [folder / ("latent" if hard else "") / f"pair{index:02d}.npy" for index in range(len(pairs))]
-               for hard in (False, True)}
+    outputs = {nearest: [folder / ("latent" if nearest else "") / f"pair{index:02d}.npy"
+                         for index in range(len(pairs))] for nearest in (False, True)}
     # MoMo's and the latent baseline's outputs of a pair share their leader and follower rows in one batch.
     jobs = [TransferJob(MemberSpec(str(clips[leader])), (MemberSpec(str(clips[follower])),), (paths[index],),
-                        hard_attention=hard)
-            for index, (leader, follower) in enumerate(pairs) for hard, paths in outputs.items()]
-    settings = TransferSettings(direction="copy", plant=False, smooth=0.0, cache_dir=cache_dir, batch_rows=48)
-    todo = [job for job in jobs if not output_is_current(runtime, job, settings, [
-        {"source_hash": motions[Path(spec.source).with_suffix(".bvh").name].content_hash}
-        for spec in (job.leader, job.followers[0])])]
-    log.info("transfer: %d pairs, each by MoMo and the latent baseline (%d of %d outputs done before)", len(pairs),
-             len(jobs) - len(todo), len(jobs))
-    if todo:
-        failed = [r for r in run_transfer_jobs(runtime, todo, settings) if r.error]
-        if failed:
-            raise failed[0].error
+                        nearest_neighbour=nearest)
+            for index, (leader, follower) in enumerate(pairs) for nearest, paths in outputs.items()]
+    settings = TransferSettings(TransferMethod(direction="copy", plant=False, smooth=0.0), cache_dir=cache_dir,
+                                batch_rows=48)
+    run_missing(runtime, [(job, [{"source_hash": motions[Path(spec.source).with_suffix(".bvh").name].content_hash}
+                                 for spec in (job.leader, job.followers[0])]) for job in jobs], settings,
+                f"transfer: {len(pairs)} pairs, each by MoMo and the latent baseline")
     rows = []
     for index, (leader, follower) in enumerate(pairs):
         lead, follow = motions[leader].features, motions[follower].features

@@ -36,23 +36,19 @@ from momo_tools.pipeline.evaluation import bandai_motion, clip_file
 from momo_tools.pipeline.export import leader_guide, prepared_motion
 from momo_tools.pipeline.report_figures import pictures_markdown, report_pictures
 from momo_tools.pipeline.runtime import Runtime
-from momo_tools.pipeline.transfer import (
-    MemberSpec,
-    TransferJob,
-    TransferSettings,
-    output_is_current,
-    run_transfer_jobs,
-)
+from momo_tools.pipeline.transfer.run import run_missing
+from momo_tools.pipeline.transfer.jobs import MemberSpec, TransferJob
+from momo_tools.pipeline.transfer.settings import TransferMethod, TransferSettings
 
 log = logging.getLogger(__name__)
 
 PAIRS = ASSETS / "eval" / "foreign_pairs.json"
-SETTINGS = {  # name -> how the outputs are made (fields of TransferSettings)
+SETTINGS = {  # name -> how the outputs are made (fields of TransferMethod)
     "none": {"direction": "none", "plant": False, "smooth": 0.0},
     "copy": {"direction": "copy", "plant": False, "smooth": 0.0},
     "path": {"direction": "path", "plant": False, "smooth": 0.0},
     "path+plant": {"direction": "path", "plant": True, "smooth": 0.0},
-    "path+plant+smooth": {"direction": "path", "plant": True, "smooth": TransferSettings.smooth},
+    "path+plant+smooth": {"direction": "path", "plant": True, "smooth": TransferMethod.smooth},
 }
 DEFAULT = "path+plant+smooth"  # momo transfer's defaults
 LOCKS = ("none", "own", "leader")  # the foot lock off, driven by the output's contacts, or by the leader's
@@ -92,12 +88,12 @@ def evaluate_foreign(runtime: Runtime, foreign: Path, examples: Path | None, out
     motions = {name: _motion(roots, name, suite["clips"].get(name)) for name in sorted({n for p in pairs for n in p})}
     clips = {name: clip_file(out / "clips", motion) for name, motion in motions.items()}
     rows = []
-    for rotations in (False, True) if settings.rotations else (False,):
+    for bent in (False, True) if settings.rotations else (False,):
         for name, fields in ((name, SETTINGS[name]) for name in SETTINGS if name in settings.setting):
-            setting = f"{name}{' +rotations' if rotations else ''}"
-            paths = _transfer(runtime, clips, pairs, out / "outputs" / setting.replace(" +", "-"), cache_dir,
-                              TransferSettings(**fields, rotations=(0.0,) + DEFAULT_RATES if rotations else (),
-                                               cache_dir=cache_dir, batch_rows=48))
+            setting = f"{name}{' +rotations' if bent else ''}"
+            method = TransferMethod(**fields, bend_rates=(0.0,) + DEFAULT_RATES if bent else ())
+            paths = _transfer(runtime, clips, pairs, out / "outputs" / setting.replace(" +", "-"),
+                              TransferSettings(method, cache_dir=cache_dir, batch_rows=48))
             for (leader, follower), path in zip(pairs, paths):
                 figures = pair_figures(path, motions[leader].features, motions[follower].features,
                                        runtime.model.training_frames)
@@ -143,18 +139,13 @@ def _motion(roots: dict[str, Path | None], name: str, caption: str | None) -> Mo
 
 
 def _transfer(runtime: Runtime, clips: dict[str, Path], pairs: list[list[str]], folder: Path,
-              cache_dir: Path | None, settings: TransferSettings) -> list[Path]:
+              settings: TransferSettings) -> list[Path]:
     """The pairs' outputs in `folder` for one setting; outputs whose sidecar matches are not made again."""
     paths = [folder / f"pair{index:02d}.npy" for index in range(len(pairs))]
     jobs = [TransferJob(MemberSpec(str(clips[leader])), (MemberSpec(str(clips[follower])),), (path,))
             for (leader, follower), path in zip(pairs, paths)]
-    todo = [job for job in jobs if not output_is_current(runtime, job, settings, [
-        {"source": spec.source} for spec in (job.leader, job.followers[0])])]
-    log.info("%s: %d pairs (%d done before)", folder.name, len(jobs), len(jobs) - len(todo))
-    if todo:
-        failed = [result for result in run_transfer_jobs(runtime, todo, settings) if result.error]
-        if failed:
-            raise failed[0].error
+    run_missing(runtime, [(job, [{"source": spec.source} for spec in (job.leader, job.followers[0])]) for job in jobs],
+                settings, f"{folder.name}: {len(jobs)} pairs")
     return paths
 
 

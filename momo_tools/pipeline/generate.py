@@ -36,7 +36,7 @@ def generate_file(open_runtime: Callable[[], Runtime], prompt: str, out: Path, f
     else:
         start = torch.randn(frames, runtime.model.denoiser.config.n_features,
                             generator=torch.Generator().manual_seed(seed))
-    with progress("generating", runtime.model.schedule.steps) as advance:
+    with progress("generating", runtime.model.schedule.step_count) as advance:
         sample = generate(runtime.model, runtime.encoder, [prompt], start[None].to(runtime.device), [len(start)],
                           guidance=guidance, dtype=runtime.dtype, on_step=lambda t, x, x0: advance())
     features = runtime.model.normaliser.denormalise(sample.float())[0].cpu().numpy()

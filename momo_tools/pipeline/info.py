@@ -122,12 +122,12 @@ def _cache(path: Path, model) -> dict:
                    "text_encoder": record.provenance.text_encoder, "dtype": record.provenance.dtype,
                    "numerics": record.provenance.numerics,
                    "source_hash": record.source_hash,
-                   "bent_copies_deg_per_s": [copy.rate_deg_per_s for copy in record.rotations],
+                   "bent_copies_deg_per_s": [copy.rate_deg_per_s for copy in record.bent_copies],
                    "trajectory": record.trajectory is not None} | extra
     if model is not None:
         description["matches_model"] = (record.provenance.model_hash == model.content_hash
                                         and record.provenance.normaliser_hash == model.normaliser.content_hash
-                                        and record.provenance.steps == model.schedule.steps)
+                                        and record.provenance.steps == model.schedule.step_count)
         description["model"] = str(model.source)
     return description
 
@@ -140,7 +140,7 @@ def _model(path: Path) -> dict:
     description = {"kind": "model", "path": str(path), "architecture": config.arch, "layers": config.layers,
                    "width": config.width, "heads": config.heads, "prediction": config.prediction,
                    "parameters": sum(p.numel() for p in model.denoiser.parameters()),
-                   "diffusion_steps": model.schedule.steps, "schedule": model.schedule.name,
+                   "diffusion_steps": model.schedule.step_count, "schedule": model.schedule.name,
                    "text_encoder": {"tokens": model.text_encoder.tokens, "sentence": model.text_encoder.sentence},
                    "content_hash": model.content_hash, "normaliser_hash": model.normaliser.content_hash}
     folder = path if path.is_dir() else path.parent

@@ -41,7 +41,7 @@ log = logging.getLogger(__name__)
 class InversionRequest:
     motion: MotionFile
     prompt: str
-    rotations: tuple[float, ...] = ()  # turning rates of bent copies, degrees per second (0 = the motion itself)
+    bend_rates: tuple[float, ...] = ()  # turning rates of bent copies, degrees per second (0 = the motion itself)
 
 
 def _normalised_batch(runtime: Runtime, motions: Sequence[np.ndarray]) -> tuple[torch.Tensor, list[int]]:
@@ -60,14 +60,14 @@ def invert_requests(runtime: Runtime, requests: Sequence[InversionRequest], keep
         rows.append(request.motion.features)
         prompts.append(request.prompt)
         owners.append((index, None))
-        for rate in request.rotations:
+        for rate in request.bend_rates:
             if rate != 0:
                 rows.append(bend_path(request.motion.features, rate))
                 prompts.append(request.prompt)
                 owners.append((index, rate))
     x0, lengths = _normalised_batch(runtime, rows)
     trajectory: list[torch.Tensor] = []
-    with progress(f"inverting {len(requests)} motion(s)", runtime.model.schedule.steps) as advance:
+    with progress(f"inverting {len(requests)} motion(s)", runtime.model.schedule.step_count) as advance:
         def on_step(t: int, x: torch.Tensor, prediction: torch.Tensor) -> None:
             advance()
             if keep_trajectory:
@@ -85,7 +85,7 @@ def invert_requests(runtime: Runtime, requests: Sequence[InversionRequest], keep
             noise=noise[main, :length].numpy(), length=length, prompt=request.prompt, provenance=runtime.provenance,
             source_hash=request.motion.content_hash,
             trajectory=torch.stack([step[main, :length] for step in trajectory]).numpy() if keep_trajectory else None,
-            rotations=tuple(BentCopy(owners[r][1], noise[r, : lengths[r]].numpy(), lengths[r]) for r in copies),
+            bent_copies=tuple(BentCopy(owners[r][1], noise[r, : lengths[r]].numpy(), lengths[r]) for r in copies),
         ))
     return records
 
@@ -113,7 +113,7 @@ def cached_inversions(runtime: Runtime, requests: Sequence[InversionRequest], ca
     if cache_dir is not None:
         remove_stale_parts(cache_dir)
     if missing:
-        log.info("inverting %d motion(s), %d steps", len(missing), runtime.model.schedule.steps)
+        log.info("inverting %d motion(s), %d steps", len(missing), runtime.model.schedule.step_count)
         computed = invert_requests(runtime, [requests[i] for i in missing], keep_trajectory)
         for index, record in zip(missing, computed):
             results[index] = record
@@ -128,7 +128,7 @@ def _cache_path(runtime: Runtime, request: InversionRequest, cache_dir: Path | N
         return None
     frames = runtime.model.training_frames
     window = frames if len(request.motion.features) > frames else None
-    key = cache_key(runtime.provenance, request.prompt, request.motion.content_hash, tuple(request.rotations), window)
+    key = cache_key(runtime.provenance, request.prompt, request.motion.content_hash, tuple(request.bend_rates), window)
     return cache_dir / f"{key}.h5"
 
 
@@ -137,7 +137,7 @@ def redenoising_errors_cm(runtime: Runtime, records: Sequence[NoiseRecord], moti
     """Re-denoise each noise (guidance 1) and compare joints with the source: (root-relative, global) mean error, cm."""
     lengths = [r.length for r in records]
     noise = padded_batch([r.noise[: r.length] for r in records])
-    with progress(f"re-denoising {len(records)} noise(s) as a check", runtime.model.schedule.steps) as advance:
+    with progress(f"re-denoising {len(records)} noise(s) as a check", runtime.model.schedule.step_count) as advance:
         again = generate(runtime.model, runtime.encoder, [r.prompt for r in records], noise.to(runtime.device),
                          lengths, guidance=1.0, dtype=runtime.dtype, on_step=lambda t, x, x0: advance())
     features = runtime.model.normaliser.denormalise(again).cpu().numpy()
@@ -147,7 +147,7 @@ def redenoising_errors_cm(runtime: Runtime, records: Sequence[NoiseRecord], moti
 
 
 def invert_files(open_runtime: Callable[[], Runtime], motions: Sequence[Path], out: Path, options: LoadOptions,
-                 prompt: str | None = None, rotations: tuple[float, ...] = (), cache_dir: Path | None = None,
+                 prompt: str | None = None, bend_rates: tuple[float, ...] = (), cache_dir: Path | None = None,
                  keep_trajectory: bool = False, check: bool = True) -> list[InvertedFile]:
     """`momo invert`: each motion's noise into `out` (a .h5 for one motion, else a folder of `<name>.h5`).
 
@@ -165,7 +165,7 @@ def invert_files(open_runtime: Callable[[], Runtime], motions: Sequence[Path], o
     requests = []
     for path in motions:
         motion = read_motion(path, options)
-        requests.append(InversionRequest(motion, prompt_of(path, prompt or motion.caption), rotations))
+        requests.append(InversionRequest(motion, prompt_of(path, prompt or motion.caption), bend_rates))
     runtime = open_runtime()
     records = cached_inversions(runtime, requests, cache_dir, keep_trajectory)
     for target, record in zip(targets, records):

@@ -66,16 +66,10 @@ from momo_tools.motion.features import POSITIONS, ROTATIONS
 from momo_tools.pipeline.evaluation import clip_file
 from momo_tools.pipeline.report_figures import pictures_markdown, report_pictures
 from momo_tools.pipeline.runtime import Runtime
-from momo_tools.pipeline.transfer import (
-    MEMBER_SUFFIXES,
-    PROMPT_PREFIX,
-    MemberSpec,
-    TransferJob,
-    TransferSettings,
-    output_is_current,
-    run_transfer_jobs,
-)
-from momo_tools.transfer.window import TransferWindow
+from momo_tools.pipeline.transfer.run import run_missing
+from momo_tools.pipeline.transfer.jobs import MEMBER_SUFFIXES, PROMPT_PREFIX, MemberSpec, TransferJob
+from momo_tools.pipeline.transfer.settings import OutputFiles, TransferMethod, TransferSettings
+from momo_tools.transfer.mixing_window import MixingWindow
 
 log = logging.getLogger(__name__)
 
@@ -117,7 +111,7 @@ class Crop:
 
 
 def evaluate_mtb(runtime: Runtime, humanml3d: Path, out: Path, cache_dir: Path | None, settings: MtbSettings,
-                 window: TransferWindow | None = None, evaluator: Path | None = None, glove: Path | None = None,
+                 window: MixingWindow | None = None, evaluator: Path | None = None, glove: Path | None = None,
                  pairs_file: Path = MTB_PAIRS) -> dict:
     """The benchmark's figures, written to `out/report.json` and `out/report.md`; returns the report. The transfer
     outputs go to `out/outputs/` (and `out/latent/` for the latent baseline), each with its sidecar; a second run
@@ -138,7 +132,7 @@ def evaluate_mtb(runtime: Runtime, humanml3d: Path, out: Path, cache_dir: Path |
                                                     "scored (a smaller --batch, or more pairs)")
     log.info("%d of %d pairs (%s mode)", len(usable), len(pairs), settings.mode)
     t2m = _T2M(evaluator, glove, settings) if evaluator is not None else None  # read before hours of transfers
-    window = window or TransferWindow.of_model(runtime.model)
+    window = window or MixingWindow.of_model(runtime.model)
     momo, latent, references = _transfers(runtime, _jobs(crops, settings, out), crops, settings, window, cache_dir,
                                           out)
     outputs = {"momo": momo,
@@ -154,7 +148,7 @@ def evaluate_mtb(runtime: Runtime, humanml3d: Path, out: Path, cache_dir: Path |
                  "scored": len(usable), "test_motions": len(listing.test),
                  "resolved_otherwise": sorted({name for pair in usable for name in pair
                                                if listing.resolve[name].name != name})},
-        "settings": asdict(settings) | {"window": {"layers": sorted(window.layers), "steps": sorted(window.steps)}},
+        "settings": asdict(settings) | {"window": {"layers": sorted(window.layers), "steps": sorted(window.timesteps)}},
         "evaluation": "published (512 pairs, ids resolved by substring, caption length 22, padding in the "
                       "similarities, FID against every listed motion containing a benchmark id)"
                       if settings.published_quirks else "corrected (every pair, ids as named, true caption lengths, "
@@ -264,27 +258,23 @@ def _clip(crop: Crop) -> MotionFile:
 
 
 def _transfers(runtime: Runtime, members: Sequence[tuple[MemberSpec, MemberSpec]], crops: Sequence[tuple[Crop, Crop]],
-               settings: MtbSettings, window: TransferWindow, cache_dir: Path | None, out: Path,
+               settings: MtbSettings, window: MixingWindow, cache_dir: Path | None, out: Path,
                ) -> tuple[list[np.ndarray], list[np.ndarray], list[tuple[np.ndarray, np.ndarray]]]:
     """Each pair's outputs (features over the leader's length) by MoMo (`out/outputs/`) and by the latent baseline
     (`out/latent/`), through the transfer pipeline with both of a pair's outputs in one batch, and what the figures
     compare them with: the dataset's crops (inversion) or the leader and follower as generated (gen). Outputs whose
     sidecar shows this model, mode, window and members are read back, not redone."""
     gen = settings.mode == "gen"
-    paths = {hard: [out / ("latent" if hard else "outputs") / f"pair{index:03d}.npy" for index in range(len(crops))]
-             for hard in (False, True)}
-    jobs = [(TransferJob(leader, (follower,), (paths[hard][index],), hard_attention=hard), crops[index])
-            for index, (leader, follower) in enumerate(members) for hard in (False, True)]
-    transfer = TransferSettings(guidance=settings.guidance, window=window, direction="none", plant=False, smooth=0.0,
-                                cache_dir=cache_dir, batch_rows=4 * settings.pairs_per_pass, write_members=gen)
-    todo = [job for job, pair in jobs if not output_is_current(runtime, job, transfer, _descriptions(job, pair))]
-    log.info("transfer: %d pairs, each by MoMo and the latent baseline (%d of %d outputs done before)", len(crops),
-             len(jobs) - len(todo), len(jobs))
-    if todo:
-        failed = [result for result in run_transfer_jobs(runtime, todo, transfer) if result.error]
-        if failed:
-            raise failed[0].error
-    momo, latent = ([load_npy(path) for path in paths[hard]] for hard in (False, True))
+    paths = {nearest: [out / ("latent" if nearest else "outputs") / f"pair{index:03d}.npy"
+                       for index in range(len(crops))] for nearest in (False, True)}
+    jobs = [(TransferJob(leader, (follower,), (paths[nearest][index],), nearest_neighbour=nearest), crops[index])
+            for index, (leader, follower) in enumerate(members) for nearest in (False, True)]
+    transfer = TransferSettings(TransferMethod(guidance=settings.guidance, window=window, direction="none",
+                                               plant=False, smooth=0.0), OutputFiles(members=gen),
+                                cache_dir=cache_dir, batch_rows=4 * settings.pairs_per_pass)
+    run_missing(runtime, [(job, _descriptions(job, pair)) for job, pair in jobs], transfer,
+                f"transfer: {len(crops)} pairs, each by MoMo and the latent baseline")
+    momo, latent = ([load_npy(path) for path in paths[nearest]] for nearest in (False, True))
     if not gen:
         return momo, latent, [(lead.features, follow.features) for lead, follow in crops]
     return momo, latent, [tuple(load_npy(path.with_suffix(suffix)) for suffix in MEMBER_SUFFIXES)

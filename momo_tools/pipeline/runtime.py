@@ -49,7 +49,7 @@ class Runtime:
     @property
     def provenance(self) -> Provenance:
         return Provenance(self.model.content_hash, self.model.normaliser.content_hash, self.encoder.name,
-                          self.model.schedule.steps, self.precision, NUMERICS)
+                          self.model.schedule.step_count, self.precision, NUMERICS)
 
     @property
     def model_description(self) -> dict:
@@ -57,14 +57,14 @@ class Runtime:
         and precision it ran at."""
         return {"source": str(self.model.source), "hash": self.model.content_hash,
                 "normaliser_hash": self.model.normaliser.content_hash, "text_encoder": self.encoder.name,
-                "sampling_steps": self.model.schedule.steps, "dtype": self.precision, "numerics": NUMERICS}
+                "sampling_steps": self.model.schedule.step_count, "dtype": self.precision, "numerics": NUMERICS}
 
     def made(self, description: dict) -> bool:
         """Whether a sidecar's or report's model `description` is this model at these sampling steps and precision
         (outputs written before respacing existed were made with every trained step, before the precision was
         recorded in float32, before the arithmetic's version was, by version 1)."""
         return (description.get("hash") == self.model.content_hash
-                and description.get("sampling_steps", self.model.schedule.trained_steps) == self.model.schedule.steps
+                and description.get("sampling_steps", self.model.schedule.trained_step_count) == self.model.schedule.step_count
                 and description.get("dtype", "float32") == self.precision
                 and description.get("numerics", 1) == NUMERICS)
 

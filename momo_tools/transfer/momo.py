@@ -22,8 +22,8 @@ from momo_tools.diffusion.ddim import StepCallback
 from momo_tools.diffusion.motions import frame_mask, guidance_scales, padded_batch
 from momo_tools.model.motion_model import MotionModel
 from momo_tools.model.text_encoders import PromptEncoder
-from momo_tools.transfer.sampling import Imposition, OutputSpec, sample_transfer
-from momo_tools.transfer.window import TransferWindow
+from momo_tools.transfer.sampling import Imposition, OutputRows, sample_transfer
+from momo_tools.transfer.mixing_window import MixingWindow
 
 
 @dataclass(frozen=True)
@@ -38,14 +38,12 @@ class Member:
 
 @dataclass(frozen=True)
 class PlannedOutput:
-    """One output: the member that leads it, the members it follows, its prompt and guidance scale; `hard`: the
-    latent nearest-neighbour baseline's attention (each query takes its best-matching follower value alone)."""
+    """One output: the member rows it uses (its leader, its followers, its attention), its prompt and guidance
+    scale."""
 
-    leader: int
-    followers: tuple[int, ...]
+    rows: OutputRows
     prompt: str
     guidance: float
-    hard: bool = False
 
 
 def guidance_rule(inverted: Sequence[bool], guidance: float) -> tuple[list[float], float]:
@@ -69,17 +67,17 @@ class TransferBatch:
         return len(self.members) - 1
 
     def add_transfer(self, leader: int, groups: Sequence[Sequence[int]],
-                     prompts: Sequence[str | None] | None = None, hard: bool = False) -> list[int]:
+                     prompts: Sequence[str | None] | None = None, nearest_neighbour: bool = False) -> list[int]:
         """One output per follower group of one leader (rows from `add_member`); its prompt is the given one or its
-        first follower's, its guidance the rule's over this transfer's members; `hard` as in `PlannedOutput`.
+        first follower's, its guidance the rule's over this transfer's members; `nearest_neighbour` as in `OutputRows`.
         Returns the outputs' indices."""
         inverted = [self.members[row].inverted for row in [leader, *(row for group in groups for row in group)]]
         _, scale = guidance_rule(inverted, self.guidance)
         prompts = prompts or [None] * len(groups)
         start = len(self.outputs)
         for group, prompt in zip(groups, prompts):
-            self.outputs.append(PlannedOutput(leader, tuple(group), prompt or self.members[group[0]].prompt, scale,
-                                              hard))
+            self.outputs.append(PlannedOutput(OutputRows(leader, tuple(group), nearest_neighbour),
+                                              prompt or self.members[group[0]].prompt, scale))
         return list(range(start, len(self.outputs)))
 
     @property
@@ -88,7 +86,7 @@ class TransferBatch:
         return len(self.members) + len(self.outputs)
 
 
-def sample(model: MotionModel, encoder: PromptEncoder, batch: TransferBatch, window: TransferWindow | None = None,
+def sample(model: MotionModel, encoder: PromptEncoder, batch: TransferBatch, window: MixingWindow | None = None,
            keep_members: bool = False, on_step: StepCallback | None = None, dtype: torch.dtype | None = None,
            device: torch.device | str | None = None, imposition: Imposition | None = None) -> Tensor:
     """Denoise a batch: normalised [M + O, T, F] (members first) with `keep_members`, else the outputs [O, T, F].
@@ -107,12 +105,11 @@ def sample(model: MotionModel, encoder: PromptEncoder, batch: TransferBatch, win
     text = encoder.encode([m.prompt for m in members] + [o.prompt for o in batch.outputs]).to(device, noise.dtype)
     member_scales, _ = guidance_rule([m.inverted for m in members], batch.guidance)
     scales = guidance_scales(model, member_scales + [o.guidance for o in batch.outputs], batch.rows)
-    window = window or TransferWindow.of_model(model)
-    outputs = [OutputSpec(o.leader, o.followers, o.hard) for o in batch.outputs]
+    window = window or MixingWindow.of_model(model)
     if imposition is not None:
         imposition = replace(imposition, values={j: padded_batch([v], frames)[0].to(device, noise.dtype)
                                                  for j, v in imposition.values.items()})
-    return sample_transfer(model.denoiser, model.schedule, noise, mask, text, scales, outputs, window,
+    return sample_transfer(model.denoiser, model.schedule, noise, mask, text, scales, [o.rows for o in batch.outputs], window,
                            keep_members=keep_members, on_step=on_step, dtype=dtype,
                            window_frames=model.training_frames, imposition=imposition)
 
@@ -131,7 +128,7 @@ def transfer(
     leader: Member,
     followers: Sequence[Member | Sequence[Member]],
     guidance: float = 2.5,
-    window: TransferWindow | None = None,
+    window: MixingWindow | None = None,
     keep_members: bool = False,
     on_step: StepCallback | None = None,
     dtype: torch.dtype | None = None,

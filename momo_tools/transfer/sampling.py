@@ -1,7 +1,7 @@
 """The MoMo sampling loop: DDIM over members and outputs, the outputs mixing attention inside the window.
 
 A batch holds M members (rows 0..M-1, each from its own noise: generated or inverted) and one output per
-`OutputSpec`, appended after them. An output starts from its leader's noise with its leader's frame mask, and inside
+`OutputRows`, appended after them. An output starts from its leader's noise with its leader's frame mask, and inside
 the window takes queries from its leader and keys/values from its followers. Members are only denoised while an
 output still needs them, unless `keep_members` asks for their results.
 
@@ -16,7 +16,7 @@ rewrite more of it (feet planted on that path), so that the network generates th
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import torch
 from torch import Tensor
@@ -28,42 +28,46 @@ from momo_tools.model.attention import MixedAttention
 from momo_tools.model.denoiser import Denoiser
 from momo_tools.model.schedule import NoiseSchedule
 from momo_tools.model.text_features import TextFeatures
-from momo_tools.transfer.window import TransferWindow
+from momo_tools.transfer.mixing_window import MixingWindow
 
 
 @dataclass(frozen=True)
-class OutputSpec:
-    """One output: the member row that leads it and the member rows that it follows; `hard`: each of its queries
-    takes the single best-matching follower value (`MixedAttention.hard`, the latent nearest-neighbour baseline)."""
+class OutputRows:
+    """The rows of one output: the member row that leads it and the member rows that it follows;
+    `nearest_neighbour`: each of its queries takes the single best-matching follower value
+    (`MixedAttention.nearest_neighbour`, the latent nearest-neighbour baseline)."""
 
     leader: int
     followers: tuple[int, ...]
-    hard: bool = False
+    nearest_neighbour: bool = False
 
 
 @dataclass(frozen=True)
 class Imposition:
     """Channels (`channels`, a [F] bool mask) of each output's x0 set at every step: output j's to `values[j]`
     ([T, F], normalised) where given, else to its leader's x0 of the same step (the leader is then denoised
-    throughout). Then `plant(j, x0 of output j, x0 of its leader)`, where given, rewrites output j's x0 (its feet
-    planted) at every step, the last included: left to themselves, the network's last few steps slide the feet
-    again. With `plant_by_leader_rows`, some plant reads its leader's x0 (a leader without a file), which is then
-    denoised throughout too."""
+    throughout). Then output j's x0 is rewritten (its feet planted) at every step, the last included (left to
+    themselves, the network's last few steps slide the feet again): by `plants[j](x0)` where its stances are known
+    beforehand, or by `leader_plants[j](x0, its leader's x0)` where they are its leader's as denoised (a leader
+    without a file, which is then denoised throughout too)."""
 
     channels: Tensor
     values: dict[int, Tensor]
-    plant: Callable[[int, Tensor, Tensor], Tensor] | None = None
-    plant_by_leader_rows: bool = False
+    plants: dict[int, Callable[[Tensor], Tensor]] = field(default_factory=dict)
+    leader_plants: dict[int, Callable[[Tensor, Tensor], Tensor]] = field(default_factory=dict)
 
-    def predictor(self, predict: Predictor, outputs: Sequence[OutputSpec], members: int) -> Predictor:
+    def predictor(self, predict: Predictor, outputs: Sequence[OutputRows], members: int) -> Predictor:
         predict = self._imposing(predict, outputs, members)
-        if self.plant is None:
+        if not self.plants and not self.leader_plants:
             return predict
 
         def planted(x: Tensor, t: int) -> Tensor:
             x0 = predict(x, t)
             for j, output in enumerate(outputs):
-                x0[members + j] = self.plant(j, x0[members + j], x0[output.leader])
+                if j in self.plants:
+                    x0[members + j] = self.plants[j](x0[members + j])
+                elif j in self.leader_plants:
+                    x0[members + j] = self.leader_plants[j](x0[members + j], x0[output.leader])
             return x0
 
         return planted
@@ -71,9 +75,9 @@ class Imposition:
     def follows_leader_rows(self, outputs: int) -> bool:
         """Whether some output takes its channels or its planting from its leader's row (which must then be
         denoised throughout)."""
-        return (bool(self.channels.any()) and len(self.values) < outputs) or self.plant_by_leader_rows
+        return (bool(self.channels.any()) and len(self.values) < outputs) or bool(self.leader_plants)
 
-    def _imposing(self, predict: Predictor, outputs: Sequence[OutputSpec], members: int) -> Predictor:
+    def _imposing(self, predict: Predictor, outputs: Sequence[OutputRows], members: int) -> Predictor:
         if not self.channels.any():
             return predict
         given = sorted(self.values)
@@ -87,20 +91,20 @@ class Imposition:
         return predict
 
 
-def with_outputs(noise: Tensor, frame_mask: Tensor, outputs: Sequence[OutputSpec]) -> tuple[Tensor, Tensor]:
+def with_outputs(noise: Tensor, frame_mask: Tensor, outputs: Sequence[OutputRows]) -> tuple[Tensor, Tensor]:
     """The members' noise and frame mask [M, ...] with each output's leader's appended: [M + O, ...]."""
     leaders = torch.tensor([o.leader for o in outputs], dtype=torch.long)
     return (torch.cat([noise, noise[leaders.to(noise.device)]]),
             torch.cat([frame_mask, frame_mask[leaders.to(frame_mask.device)]]))
 
 
-def mixed_attention(outputs: Sequence[OutputSpec], members: int) -> MixedAttention:
+def mixed_attention(outputs: Sequence[OutputRows], members: int) -> MixedAttention:
     """The attention processor of outputs appended after `members` member rows."""
     return MixedAttention(
         outs=tuple(members + j for j in range(len(outputs))),
         leaders=tuple(o.leader for o in outputs),
         followers=tuple(tuple(o.followers) for o in outputs),
-        hard=tuple(o.hard for o in outputs),
+        nearest_neighbour=tuple(o.nearest_neighbour for o in outputs),
     )
 
 
@@ -112,8 +116,8 @@ def sample_transfer(
     frame_mask: Tensor,
     text: TextFeatures,
     scales: Tensor,
-    outputs: Sequence[OutputSpec],
-    window: TransferWindow,
+    outputs: Sequence[OutputRows],
+    window: MixingWindow,
     keep_members: bool = True,
     on_step: StepCallback | None = None,
     dtype: torch.dtype | None = None,
@@ -136,13 +140,13 @@ def sample_transfer(
     else:
         processor, kept = windowed_attention(plan, outputs, members)
         text, mask, scales = text.rows(plan.owner), plan.frame_mask(x.device), scales[list(plan.owner)]
-    predict = mixing(guided(denoiser, text, mask, scales, dtype), processor, window.layers, window.steps,
+    predict = mixing(guided(denoiser, text, mask, scales, dtype), processor, window.layers, window.timesteps,
                      len(denoiser.layers))
     if keep_members or (imposition is not None and imposition.follows_leader_rows(len(outputs))):
         rows = every_row(predict)
     else:
-        last = window.last_mixing_step
-        rows = rows_from(predict, kept, schedule.trained_steps if last is None else last)
+        last = window.last_mixing_timestep
+        rows = rows_from(predict, kept, schedule.trained_step_count if last is None else last)
     whole = rows if plan.is_identity else plan.around(rows)
     if imposition is not None:
         whole = imposition.predictor(whole, outputs, members)
@@ -150,16 +154,16 @@ def sample_transfer(
     return result if keep_members else result[members:]
 
 
-def windowed_attention(plan: WindowPlan, outputs: Sequence[OutputSpec], members: int,
+def windowed_attention(plan: WindowPlan, outputs: Sequence[OutputRows], members: int,
                        ) -> tuple[MixedAttention, Tensor]:
     """The mixed attention of window rows (each output window led by its leader's window of the same frames and
     following every window of its followers) and the output windows' indices."""
-    outs, leaders, followers, hard = [], [], [], []
+    outs, leaders, followers, nearest = [], [], [], []
     for j, output in enumerate(outputs):
         following = tuple(w for row in output.followers for w in plan.windows_of(row))
         for out_window, leader_window in zip(plan.windows_of(members + j), plan.windows_of(output.leader)):
             outs.append(out_window)
             leaders.append(leader_window)
             followers.append(following)
-            hard.append(output.hard)
-    return MixedAttention(tuple(outs), tuple(leaders), tuple(followers), tuple(hard)), torch.tensor(outs)
+            nearest.append(output.nearest_neighbour)
+    return MixedAttention(tuple(outs), tuple(leaders), tuple(followers), tuple(nearest)), torch.tensor(outs)

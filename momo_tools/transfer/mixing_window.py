@@ -1,4 +1,5 @@
-"""Where mixed attention is active: which layers, at which diffusion timesteps."""
+"""The mixing window: which layers mix attention, at which diffusion timesteps (not to be confused with the frame
+windows of long motions, `diffusion/windows.py`)."""
 
 from __future__ import annotations
 
@@ -10,25 +11,25 @@ if TYPE_CHECKING:
 
 
 @dataclass(frozen=True)
-class TransferWindow:
+class MixingWindow:
     """0-based layer indices and timesteps (t counts down from steps-1 to 0) at which outputs mix attention."""
 
     layers: frozenset[int]
-    steps: frozenset[int]
+    timesteps: frozenset[int]
 
     @classmethod
-    def default(cls, n_layers: int, n_steps: int) -> TransferWindow:
+    def default(cls, n_layers: int, n_steps: int) -> MixingWindow:
         """The published defaults: every layer but the first, timesteps 10 .. n_steps-10 (10..90 of 100)."""
         return cls.from_ranges(n_layers, n_steps, first_layer=1, last_layer=-1, first_step=10, last_step=-10)
 
     @classmethod
-    def of_model(cls, model: MotionModel) -> TransferWindow:
+    def of_model(cls, model: MotionModel) -> MixingWindow:
         """The published defaults for `model`: its layers, the timesteps it was trained with."""
-        return cls.default(len(model.denoiser.layers), model.schedule.trained_steps)
+        return cls.default(len(model.denoiser.layers), model.schedule.trained_step_count)
 
     @classmethod
     def from_ranges(cls, n_layers: int, n_steps: int, first_layer: int, last_layer: int, first_step: int,
-                    last_step: int) -> TransferWindow:
+                    last_step: int) -> MixingWindow:
         """Inclusive ranges; a negative end counts from the end (-1 = the last layer, -10 = steps-10)."""
         layer_end = last_layer if last_layer >= 0 else n_layers + last_layer
         step_end = last_step if last_step >= 0 else n_steps + last_step
@@ -39,6 +40,6 @@ class TransferWindow:
         return cls(frozenset(range(first_layer, layer_end + 1)), frozenset(range(first_step, step_end + 1)))
 
     @property
-    def last_mixing_step(self) -> int | None:
+    def last_mixing_timestep(self) -> int | None:
         """The lowest mixing timestep: sampling reaches it last, and no member pass below it affects an output."""
-        return min(self.steps) if self.steps else None
+        return min(self.timesteps) if self.timesteps else None

@@ -1,0 +1,207 @@
+"""Option groups: options that several commands share, declared once as a dataclass whose fields are typer options.
+
+`@with_groups(reading=Reading, runtime=RuntimeChoice)` adds a group's fields to a command's options and hands the
+command one value per group, so a command's signature lists only what is its own."""
+
+from __future__ import annotations
+
+import functools
+import inspect
+import math
+import typing
+from collections.abc import Callable
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Annotated, Any, Optional
+
+import typer
+
+from momo_tools.cli.common import (
+    BodyModelsOption,
+    CacheOption,
+    ClipOption,
+    DeviceOption,
+    DistilbertOption,
+    DtypeOption,
+    JointMapOption,
+    ModelOption,
+    NoCacheOption,
+    SamplingStepsOption,
+    ScaleOption,
+    SourceFpsOption,
+    TextFeaturesOption,
+    TrimOption,
+    TrustPickleOption,
+    UpOption,
+    cache_folder,
+    member_reading,
+    open_runtime_from,
+    reading_options,
+)
+
+
+def with_groups(**groups: type) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
+    """A decorator: each keyword names a command parameter that receives the group (a dataclass of options) made
+    from its options on the command line."""
+
+    def decorate(command: Callable[..., Any]) -> Callable[..., Any]:
+        signature = inspect.signature(command, eval_str=True)
+        own = [parameter for name, parameter in signature.parameters.items() if name not in groups]
+        added = []
+        for group in groups.values():
+            hints = typing.get_type_hints(group, include_extras=True)
+            added += [inspect.Parameter(f.name, inspect.Parameter.KEYWORD_ONLY, annotation=hints[f.name],
+                                        default=f.default) for f in fields(group)]
+
+        @functools.wraps(command)
+        def run(**given: Any) -> Any:
+            for name, group in groups.items():
+                given[name] = group(**{f.name: given.pop(f.name) for f in fields(group)})
+            return command(**given)
+
+        run.__signature__ = signature.replace(parameters=own + added)  # type: ignore[attr-defined]
+        return run
+
+    return decorate
+
+
+@dataclass(frozen=True)
+class Reading:
+    """How motion files are read (momo convert's options)."""
+
+    joint_map: JointMapOption = None
+    scale: ScaleOption = None
+    up: UpOption = None
+    fps: SourceFpsOption = None
+    trim: TrimOption = None
+    body_models: BodyModelsOption = None
+    trust_pickle: TrustPickleOption = False
+
+    def load_options(self):  # -> LoadOptions, imported late: reading options do not load torch
+        return reading_options(self.joint_map, self.up, self.fps, self.scale, self.trim, self.body_models,
+                               self.trust_pickle)
+
+
+@dataclass(frozen=True)
+class ExportReading:
+    """How `momo export` reads a motion file (its --fps is the BVH's rate, so the source's is --source-fps)."""
+
+    joint_map: JointMapOption = None
+    scale: ScaleOption = None
+    up: UpOption = None
+    source_fps: Annotated[Optional[float], typer.Option(
+        metavar="FPS", help="Source frame rate of MOTION when it is not features (momo convert's --fps).")] = None
+    trim: TrimOption = None
+    body_models: BodyModelsOption = None
+    trust_pickle: TrustPickleOption = False
+
+    def load_options(self):
+        return reading_options(self.joint_map, self.up, self.source_fps, self.scale, self.trim, self.body_models,
+                               self.trust_pickle, "--source-fps")
+
+
+def _member_option(role: str, what: str, metavar: str, kind: type = str) -> Any:
+    return Annotated[Optional[kind], typer.Option(f"--{role}-{what}", metavar=metavar,  # type: ignore[valid-type]
+                                                  help=f"As --{what}, for the {role} file alone.")]
+
+
+@dataclass(frozen=True)
+class MemberReadings:
+    """A transfer's leader and followers read each their own way: these override the reading options for one
+    role's files."""
+
+    leader_joint_map: _member_option("leader", "joint-map", "FILE", Path) = None
+    follower_joint_map: _member_option("follower", "joint-map", "FILE", Path) = None
+    leader_up: _member_option("leader", "up", "AXIS") = None
+    follower_up: _member_option("follower", "up", "AXIS") = None
+    leader_scale: _member_option("leader", "scale", "M", float) = None
+    follower_scale: _member_option("follower", "scale", "M", float) = None
+    leader_fps: _member_option("leader", "fps", "FPS", float) = None
+    follower_fps: _member_option("follower", "fps", "FPS", float) = None
+    leader_trim: _member_option("leader", "trim", "START:END") = None
+    follower_trim: _member_option("follower", "trim", "START:END") = None
+
+    def of(self, role: str, shared):
+        """The `LoadOptions` of `role`'s files over the `shared` ones; None where the role gives none."""
+        values = [getattr(self, f"{role}_{what}") for what in ("joint_map", "up", "fps", "scale", "trim")]
+        return member_reading(shared, role, *values)
+
+
+@dataclass(frozen=True)
+class RuntimeChoice:
+    """The model, its text encoders, and where and how it runs."""
+
+    model: ModelOption = None
+    text_features: TextFeaturesOption = None
+    distilbert: DistilbertOption = None
+    clip: ClipOption = None
+    device: DeviceOption = "auto"
+    dtype: DtypeOption = "float32"
+    sampling_steps: SamplingStepsOption = None
+
+    def open(self):  # -> Runtime
+        return open_runtime_from(self.model, self.text_features, self.distilbert, self.clip, self.device, self.dtype,
+                                 self.sampling_steps)
+
+
+@dataclass(frozen=True)
+class Caching:
+    """Where inversions are cached."""
+
+    cache: CacheOption = None
+    no_cache: NoCacheOption = False
+
+    def folder(self) -> Path | None:
+        return cache_folder(self.cache, self.no_cache)
+
+
+def _default_rates() -> str:
+    from momo_tools.motion.bend import DEFAULT_RATES
+
+    return ",".join(f"{rate:g}" for rate in DEFAULT_RATES)
+
+
+@dataclass(frozen=True)
+class Bending:
+    """Bent copies: a motion also inverted along paths that turn at these rates (momo invert), and lent by a
+    follower (momo transfer)."""
+
+    rotations: Annotated[bool, typer.Option("--rotations", help="Also invert copies whose path bends at the --rates "
+                                                                "turning rates (momo transfer: inverted followers "
+                                                                "lend them too).")] = False
+    rates: Annotated[str, typer.Option(metavar="DEG/S,...", help="Turning rates of --rotations copies, degrees per "
+                                                                 "second.")] = _default_rates()
+
+    def bend_rates(self) -> tuple[float, ...]:
+        """The motion itself (0) and the copies' rates, or none without --rotations."""
+        return (0.0,) + parse_rates(self.rates) if self.rotations else ()
+
+
+def parse_rates(text: str) -> tuple[float, ...]:
+    try:
+        rates = tuple(float(part) for part in text.split(",") if part.strip())
+    except ValueError:
+        rates = (math.nan,)
+    if not rates or not all(math.isfinite(rate) and abs(rate) <= 720 for rate in rates):
+        raise typer.BadParameter(f"comma-separated degrees per second (at most 720), got {text!r}",
+                                 param_hint="--rates")
+    return rates
+
+
+@dataclass(frozen=True)
+class ExtraFiles:
+    """What each transfer output writes besides its features and sidecar."""
+
+    bvh: Annotated[bool, typer.Option("--bvh", help="Also write each output as BVH (<out>.bvh, see momo "
+                                                    "export).")] = False
+    foot_lock: Annotated[bool, typer.Option("--foot-lock/--no-foot-lock", help="Hold the BVH's feet where they are "
+                                                                              "planted.")] = True
+    gif: Annotated[bool, typer.Option("--gif", help="Also write <out>.gif: leader | follower | output (see momo "
+                                                    "render).")] = False
+    html: Annotated[bool, typer.Option("--html", help="Also write <out>.html: leader | follower | output in 3-D "
+                                                      "(see momo view).")] = False
+
+    def files(self):  # -> OutputFiles
+        from momo_tools.pipeline.transfer.settings import OutputFiles
+
+        return OutputFiles(bvh=self.bvh, foot_lock=self.foot_lock, gif=self.gif, html=self.html)

@@ -1,0 +1,102 @@
+"""Manifests: many transfers as JSON lines, `{leader, follower, out[, prompt, seed, leader_prompt, ...]}` per line.
+
+Member and output paths are relative to the manifest's folder; every line is checked before any work, and a bad one
+is named by its number."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from dataclasses import replace
+from pathlib import Path
+
+from momo_tools.errors import InputError, SettingError
+from momo_tools.io.motion_in import LoadOptions, parse_trim
+from momo_tools.pipeline.transfer.jobs import PROMPT_PREFIX, MemberSpec, TransferJob
+
+
+def read_manifest(path: Path, frames: int, seed: int, reading: LoadOptions = LoadOptions()) -> list[TransferJob]:
+    """The jobs of a manifest (JSON lines); member and output paths are relative to the manifest's folder. A job may
+    read its leader's or followers' files its own way (`leader_joint_map`, `follower_up`, ... as the command line's
+    options), over `reading`."""
+    jobs = []
+    base = path.parent
+    try:
+        lines = path.read_text().splitlines()
+    except (OSError, UnicodeDecodeError) as error:
+        raise InputError(path, f"unreadable ({error})") from None
+
+    def resolve(text: str) -> str:
+        return text if text.startswith(PROMPT_PREFIX) or Path(text).is_absolute() else str(base / text)
+
+    for number, line in enumerate(lines, 1):
+        if not line.strip():
+            continue
+        where = f"line {number}"
+        try:
+            entry = json.loads(line)
+        except json.JSONDecodeError as error:
+            raise InputError(path, f"{where}: not JSON ({error.msg})") from None
+        if not isinstance(entry, dict):
+            raise InputError(path, f"{where}: a job is a JSON object {{leader, follower, out}}")
+        missing = [key for key in ("leader", "follower", "out") if key not in entry]
+        if missing:
+            raise InputError(path, f"{where}: no {', '.join(missing)}")
+        followers = _strings(entry["follower"], path, where, "follower")
+        outs = _strings(entry["out"], path, where, "out")
+        leader = _strings(entry["leader"], path, where, "leader")
+        if len(leader) != 1:
+            raise InputError(path, f"{where}: one leader per job")
+        if len(outs) != len(followers):
+            raise InputError(path, f"{where}: {len(followers)} follower(s) but {len(outs)} out path(s)")
+        for out in outs:
+            if not out.endswith(".npy"):
+                raise InputError(path, f"{where}: out {out!r} must end in .npy")
+        seed_value = entry.get("seed", seed)
+        if isinstance(seed_value, bool) or not isinstance(seed_value, int):
+            raise InputError(path, f"{where}: seed must be an integer, not {seed_value!r}")
+        prompts = {}
+        for key in ("prompt", "leader_prompt", "follower_prompt"):
+            value = entry.get(key)
+            if value is not None and not (isinstance(value, str) and value.strip()):
+                raise InputError(path, f"{where}: {key} must be a non-empty string, not {value!r}")
+            prompts[key] = value
+        roles = {role: _member_reading(entry, role, reading, path, where, resolve) for role in ("leader", "follower")}
+        jobs.append(TransferJob(
+            MemberSpec(resolve(leader[0]), seed_value, frames, prompt=prompts["leader_prompt"],
+                       reading=roles["leader"]),
+            tuple(MemberSpec(resolve(f), seed_value, frames, prompt=prompts["follower_prompt"],
+                             reading=roles["follower"]) for f in followers),
+            tuple(Path(resolve(o)) for o in outs), prompts["prompt"]))
+    if not jobs:
+        raise InputError(path, "holds no job (one JSON object per line: {leader, follower, out})")
+    return jobs
+
+
+def _member_reading(entry: dict, role: str, reading: LoadOptions, path: Path, where: str,
+                    resolve: Callable[[str], str]) -> LoadOptions | None:
+    """A manifest job's reading options for one role's files (`leader_up`, ...), or None where it gives none."""
+    given = {name: entry[f"{role}_{name}"] for name in ("joint_map", "up", "scale", "fps", "trim")
+             if entry.get(f"{role}_{name}") is not None}
+    if not given:
+        return None
+    try:
+        if "joint_map" in given:
+            if not isinstance(given["joint_map"], str):
+                raise SettingError("joint_map", given["joint_map"], "must be a path")
+            given["joint_map"] = Path(resolve(given["joint_map"]))
+        if "trim" in given:
+            given["trim"] = parse_trim(str(given["trim"]))
+        for name in ("scale", "fps"):
+            if name in given and (isinstance(given[name], bool) or not isinstance(given[name], (int, float))):
+                raise SettingError(name, given[name], "must be a positive number")
+        return replace(reading, **given)
+    except SettingError as error:
+        raise InputError(path, f"{where}: {role}_{error.setting} {error.value!r}: {error.problem}") from None
+
+
+def _strings(value: object, path: Path, where: str, key: str) -> list[str]:
+    values = value if isinstance(value, list) else [value]
+    if not values or not all(isinstance(v, str) and v.strip() for v in values):
+        raise InputError(path, f"{where}: {key} must be a path or prompt:TEXT (or a list of them), not {value!r}")
+    return values

@@ -1,0 +1,121 @@
+"""An output's sidecar (`<out>.json`): what made the output, written last, and read back to decide whether a kept
+output still holds for a run's settings. Its format is defined here alone."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+
+import numpy as np
+
+from momo_tools import __version__
+from momo_tools.io.atomic import save_text
+from momo_tools.motion.features import FPS
+from momo_tools.pipeline.runtime import Runtime
+from momo_tools.pipeline.transfer.jobs import MEMBER_SUFFIXES, MemberSpec, TransferJob
+from momo_tools.pipeline.transfer.settings import TransferMethod, TransferSettings
+from momo_tools.transfer.mixing_window import MixingWindow
+
+NEAREST_NEIGHBOUR = "hard (latent nearest neighbour)"  # the sidecar's `attention` of the latent baseline's outputs
+
+
+@dataclass(frozen=True)
+class TransferRecord:
+    """The sidecar's fields, in the order they are written."""
+
+    toolkit_version: str
+    model: dict
+    leader: dict          # the members' descriptions (source, kind, prompt, hash or seed)
+    follower: dict
+    prompt: str
+    guidance: float
+    window: dict          # {"layers": [...], "steps": [...]}: the mixing window's layers and timesteps
+    direction: str
+    planted: str | bool   # what planting did (False: not planted)
+    root_from: str | None
+    rotations: list[float]  # the bent copies' turning rates
+    smooth: float
+    followers_per_prompt: int
+    attention: str
+    frames: int
+    fps: int
+    foot_lock: dict       # how the BVH's feet are locked (pipeline/export.py:foot_lock_record)
+
+    def write(self, path: Path) -> None:
+        """Written last, so that a sidecar says its output is complete."""
+        save_text(path.with_suffix(".json"), json.dumps(asdict(self), indent=2) + "\n")
+
+    @classmethod
+    def read(cls, path: Path) -> TransferRecord | None:
+        """The sidecar of output `path`, or None where it is missing, unreadable or of another format."""
+        try:
+            values = json.loads(path.with_suffix(".json").read_text())
+            return cls(**values) if set(values) == {f.name for f in fields(cls)} else None
+        except (OSError, ValueError, TypeError):
+            return None
+
+
+def method_fields(runtime: Runtime, job: TransferJob, method: TransferMethod) -> dict:
+    """The sidecar fields that the method and the job alone decide: an output is only kept where they agree."""
+    window = method.window or MixingWindow.of_model(runtime.model)
+    return {"window": {"layers": sorted(window.layers), "steps": sorted(window.timesteps)},
+            "direction": method.direction,
+            "planted": planting_record(method, job.leader),
+            "rotations": list(method.bend_rates),
+            "smooth": method.smooth,
+            "attention": NEAREST_NEIGHBOUR if job.nearest_neighbour else "mixed"}
+
+
+def planting_record(method: TransferMethod, leader: MemberSpec) -> str | bool:
+    """What `plant` did to an output (False: not planted): a resumed run redoes an output planted otherwise, e.g.
+    before swings were retimed."""
+    if not method.plant:
+        return False
+    if method.lock_by == "leader":
+        whose = "the leader's" if leader.is_motion_file else "the denoised leader's"
+        return f"stances held by {whose} contacts, swings at its pace"
+    return "stances held by the output's own contacts"
+
+
+def root_source(method: TransferMethod, leader_has_file: bool) -> str | None:
+    """Whose root channels `direction` copies: `copy` the denoised leader's yaw rate, as the published code does;
+    `path` the leader's own root motion from its file when it is one (a long leader's re-denoising can drift by
+    metres), else the denoised leader's."""
+    if method.direction == "none":
+        return None
+    return "leader motion" if method.direction == "path" and leader_has_file else "denoised leader"
+
+
+def output_is_current(runtime: Runtime, job: TransferJob, settings: TransferSettings,
+                      members: Sequence[dict]) -> bool:
+    """Whether the job's first output, its sidecar (and with member files their files) are there and the sidecar
+    says this model made it with this method from a leader and follower whose descriptions hold `members` (e.g.
+    `{"source_hash": ...}` each): a resumed evaluation keeps such an output instead of redoing it."""
+    path = job.outputs[0]
+    record = TransferRecord.read(path)
+    if record is None:
+        return False
+    try:
+        for written in [path] + ([path.with_suffix(s) for s in MEMBER_SUFFIXES] if settings.files.members else []):
+            np.load(written, mmap_mode="r")  # whole and readable, without reading it
+    except (OSError, ValueError):
+        return False
+    generated = job.leader.is_prompt and job.followers[0].is_prompt  # guidance only matters then
+    return (runtime.made(record.model)
+            and method_fields(runtime, job, settings.method).items() <= asdict(record).items()
+            and (not generated or record.guidance == settings.method.guidance)
+            and all(expect.items() <= description.items()
+                    for expect, description in zip(members, (record.leader, record.follower))))
+
+
+def transfer_record(runtime: Runtime, job: TransferJob, leader: dict, follower: dict, method: TransferMethod,
+                    prompt: str, guidance: float, leader_has_file: bool, frames: int, foot_lock: dict,
+                    ) -> TransferRecord:
+    """The record of one output of `job`, made for the follower described by `follower`."""
+    return TransferRecord(
+        toolkit_version=__version__, model=runtime.model_description, leader=leader, follower=follower,
+        prompt=prompt, guidance=guidance, **method_fields(runtime, job, method),
+        root_from=root_source(method, leader_has_file), followers_per_prompt=method.followers_per_prompt,
+        frames=frames, fps=FPS, foot_lock=foot_lock)
