@@ -68,8 +68,10 @@ def main() -> None:
     reports = {}
     for precision in ("float32", "bf16"):
         emulating = emulated and precision == "bf16"
-        print(f"{precision}{' (emulated)' if emulating else ''}: momo eval bandai -> {args.out / precision}",
-              file=sys.stderr)
+        print(
+            f"{precision}{' (emulated)' if emulating else ''}: momo eval bandai -> {args.out / precision}",
+            file=sys.stderr,
+        )
         with reported("bf16_figures"), EmulatedBf16() if emulating else contextlib.nullcontext():
             runtime = open_runtime(args.model, dtype=precision)
             reports[precision] = evaluate_bandai(runtime, args.dataset, args.out / precision, cache, settings)
@@ -79,10 +81,13 @@ def main() -> None:
     for row in rows:
         change = "-" if row["change"] is None else f"{100 * row['change']:+.1f} %"
         print(f"{row['figure']:32} {row['float32']:10.4f} {row['bf16']:10.4f} {change:>8}")
-    print(f"every figure within {100 * TOLERANCE:g} % of float32: {'yes' if within else 'no'}"
-          f"{' (bf16 emulated in float32)' if emulated else ''}")
-    (args.out / "bf16_figures.json").write_text(json.dumps(
-        {"emulated": emulated, "tolerance": TOLERANCE, "within": within, "figures": rows}, indent=1) + "\n")
+    print(
+        f"every figure within {100 * TOLERANCE:g} % of float32: {'yes' if within else 'no'}"
+        f"{' (bf16 emulated in float32)' if emulated else ''}"
+    )
+    (args.out / "bf16_figures.json").write_text(
+        json.dumps({"emulated": emulated, "tolerance": TOLERANCE, "within": within, "figures": rows}, indent=1) + "\n"
+    )
 
 
 if __name__ == "__main__":

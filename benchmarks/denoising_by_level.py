@@ -43,17 +43,25 @@ def errors_by_level(runtime: Runtime, features: list[np.ndarray], captions: list
         with torch.no_grad():
             estimate = model.denoiser(x_t, torch.full((len(rows),), t), text, mask)
         guess = float(np.sqrt(model.schedule.alpha_bar(t))) * x_t
-        result[t] = {name: float((((e - x0) ** 2) * mask[..., None]).sum() / (mask.sum() * x0.shape[2]))
-                     for name, e in (("model", estimate), ("linear guess", guess))}
+        result[t] = {
+            name: float((((e - x0) ** 2) * mask[..., None]).sum() / (mask.sum() * x0.shape[2]))
+            for name, e in (("model", estimate), ("linear guess", guess))
+        }
     return result
 
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--model", type=Path, default=None)
-    parser.add_argument("--dataset", type=Path, default=HERE.parents[1] / "shared" / "data" / "bandai-namco" / "dataset-1")
-    parser.add_argument("--train-features", type=Path, default=None,
-                        help="the features folder the model was trained on (every 100th clip is used)")
+    parser.add_argument(
+        "--dataset", type=Path, default=HERE.parents[1] / "shared" / "data" / "bandai-namco" / "dataset-1"
+    )
+    parser.add_argument(
+        "--train-features",
+        type=Path,
+        default=None,
+        help="the features folder the model was trained on (every 100th clip is used)",
+    )
     args = parser.parse_args(argv)
     runtime = open_runtime(args.model, device="cpu")
     clips = sorted(args.dataset.glob("*.bvh"))

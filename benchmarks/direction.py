@@ -1,14 +1,14 @@
 """Direction handling for real motions: follower augmentation (`--rotations`) against root copy (`--direction copy`).
 
-Held-out leaders from the pairs of `momo eval bandai` (`momo_tools/assets/eval/bandai_heldout_pairs.json`) are bent into turning walks and runs (alternately +RATE and
--RATE degrees per second, the same re-encoding `--rotations` uses), so their paths leave the straight line the
-followers keep. Each pair is transferred twice with the model (inverted leader and follower): without augmentation,
-and with the follower's bent copies at the default turning rates; each output is scored as sampled
-(`--direction none`) and with the leader's root yaw velocity copied on (`--direction copy`, from the leader's source
-features). Figures: leader-trajectory distance (mean distance between the output's and the leader's root paths, m),
-heading error (mean difference of facing direction, degrees; 0 under root copy by construction), leader foot-contact
-similarity and follower rotation nearest-neighbour similarity. The rotation figure is low for every turning output:
-HumanML3D's joint rotations depend on how far a frame has turned (see `momo_tools/motion/bend.py`), and the
+Held-out leaders from the pairs of `momo eval bandai` (`momo_tools/assets/eval/bandai_heldout_pairs.json`) are bent into
+turning walks and runs (alternately +RATE and -RATE degrees per second, the same re-encoding `--rotations` uses), so
+their paths leave the straight line the followers keep. Each pair is transferred twice with the model (inverted leader
+and follower): without augmentation, and with the follower's bent copies at the default turning rates; each output is
+scored as sampled (`--direction none`) and with the leader's root yaw velocity copied on (`--direction copy`, from the
+leader's source features). Figures: leader-trajectory distance (mean distance between the output's and the leader's root
+paths, m), heading error (mean difference of facing direction, degrees; 0 under root copy by construction), leader
+foot-contact similarity and follower rotation nearest-neighbour similarity. The rotation figure is low for every turning
+output: HumanML3D's joint rotations depend on how far a frame has turned (see `momo_tools/motion/bend.py`), and the
 followers go straight.
 
     python benchmarks/direction.py [--model DIR] [--pairs 12] [--rate 30]
@@ -48,13 +48,14 @@ def write_clip(folder: Path, name: str, features: np.ndarray, caption: str) -> P
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--model", type=Path, default=None)
-    parser.add_argument("--dataset", type=Path, default=HERE.parents[1] / "shared" / "data" / "bandai-namco" / "dataset-1")
+    parser.add_argument(
+        "--dataset", type=Path, default=HERE.parents[1] / "shared" / "data" / "bandai-namco" / "dataset-1"
+    )
     parser.add_argument("--pairs", type=int, default=12)
     parser.add_argument("--rate", type=float, default=30.0, help="the leaders' turning rate, degrees per second")
     args = parser.parse_args(argv)
     runtime = open_runtime(args.model, device="cpu")
-    pairs = [p for p in json.loads(PAIRS.read_text())["pairs"]
-             if any(kind in p[0] for kind in FORWARD)][: args.pairs]
+    pairs = [p for p in json.loads(PAIRS.read_text())["pairs"] if any(kind in p[0] for kind in FORWARD)][: args.pairs]
     work = Path(tempfile.mkdtemp())
     leaders, followers, jobs = [], [], {"none": [], "rotations": []}
     for index, (leader_name, follower_name) in enumerate(pairs):
@@ -66,13 +67,24 @@ def main(argv: list[str] | None = None) -> None:
         leader_path = write_clip(work, f"leader{index:02d}", turning, lead.caption.replace("walks", "walks turning"))
         follower_path = write_clip(work, f"follower{index:02d}", follow.features, follow.caption)
         for condition in jobs:
-            jobs[condition].append(TransferJob(MemberSpec(str(leader_path)), (MemberSpec(str(follower_path)),),
-                                               (work / f"{condition}{index:02d}.npy",)))
+            jobs[condition].append(
+                TransferJob(
+                    MemberSpec(str(leader_path)),
+                    (MemberSpec(str(follower_path)),),
+                    (work / f"{condition}{index:02d}.npy",),
+                )
+            )
     cache = work / "cache"
     for condition, rates in (("none", ()), ("rotations", (0.0,) + DEFAULT_RATES)):
-        run_transfer_jobs(runtime, jobs[condition],
-                          TransferSettings(TransferMethod(direction="none", plant=False, smooth=0.0, bend_rates=rates),
-                                           cache_dir=cache, batch_rows=48))
+        run_transfer_jobs(
+            runtime,
+            jobs[condition],
+            TransferSettings(
+                TransferMethod(direction="none", plant=False, smooth=0.0, bend_rates=rates),
+                cache_dir=cache,
+                batch_rows=48,
+            ),
+        )
     report = {}
     for condition in jobs:
         for direction in ("none", "copy"):
@@ -81,12 +93,20 @@ def main(argv: list[str] | None = None) -> None:
                 out = np.load(work / f"{condition}{index:02d}.npy")
                 if direction == "copy":
                     out[:, 0] = lead[: len(out), 0]
-                rows.append([metrics.leader_trajectory_distance(out, lead), metrics.leader_heading_error_deg(out, lead),
-                             metrics.leader_contact_similarity(out, lead),
-                             metrics.follower_similarity(out, lead, follow, ROTATIONS)])
-            report[f"augmentation {condition}, direction {direction}"] = dict(zip(
-                ["trajectory_distance_m", "heading_error_deg", "leader_contact", "follower_rotation_nn"],
-                np.mean(rows, axis=0).round(4).tolist()))
+                rows.append(
+                    [
+                        metrics.leader_trajectory_distance(out, lead),
+                        metrics.leader_heading_error_deg(out, lead),
+                        metrics.leader_contact_similarity(out, lead),
+                        metrics.follower_similarity(out, lead, follow, ROTATIONS),
+                    ]
+                )
+            report[f"augmentation {condition}, direction {direction}"] = dict(
+                zip(
+                    ["trajectory_distance_m", "heading_error_deg", "leader_contact", "follower_rotation_nn"],
+                    np.mean(rows, axis=0).round(4).tolist(),
+                )
+            )
     report["pairs"], report["leader_turning_deg_per_s"] = len(pairs), args.rate
     print(json.dumps(report, indent=2))
 

@@ -32,9 +32,11 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 LEADER, FOLLOWER = REPO / "examples" / "cmu" / "walk.bvh", REPO / "examples" / "bandai" / "walk_giant.bvh.gz"
-CASES = {"cold, --bvh --gif": ("cold.npy", ["--bvh", "--gif"]), "cached, --bvh --gif": ("cached.npy",
-                                                                                           ["--bvh", "--gif"]),
-         "cached": ("again.npy", [])}
+CASES = {
+    "cold, --bvh --gif": ("cold.npy", ["--bvh", "--gif"]),
+    "cached, --bvh --gif": ("cached.npy", ["--bvh", "--gif"]),
+    "cached": ("again.npy", []),
+}
 PHASES = (  # (phase, module, attribute): what each phase times, inclusive
     ("model and text encoder load", "momo_tools.cli.options", "open_runtime_from"),
     ("read and convert inputs", "momo_tools.pipeline.transfer.resolve", "read_motion"),
@@ -46,9 +48,11 @@ PHASES = (  # (phase, module, attribute): what each phase times, inclusive
     ("writes (.npy, .json)", "momo_tools.pipeline.transfer.write", "save_npy"),
     ("writes (.npy, .json)", "momo_tools.pipeline.transfer.record", "save_text"),
 )
-NESTED = (("planting (in sampling and smoothing)", "momo_tools.pipeline.transfer.sample", "plant_feet"),
-          ("planting (in sampling and smoothing)", "momo_tools.pipeline.transfer.write", "plant_feet"),
-          ("text encoding", "momo_tools.model.text_encoders", "PromptEncoder.encode"))
+NESTED = (
+    ("planting (in sampling and smoothing)", "momo_tools.pipeline.transfer.sample", "plant_feet"),
+    ("planting (in sampling and smoothing)", "momo_tools.pipeline.transfer.write", "plant_feet"),
+    ("text encoding", "momo_tools.model.text_encoders", "PromptEncoder.encode"),
+)
 
 
 def _timed(seconds: dict, phase: str, function):
@@ -58,6 +62,7 @@ def _timed(seconds: dict, phase: str, function):
             return function(*args, **kwargs)
         finally:
             seconds[phase] += time.perf_counter() - start
+
     return wrapper
 
 
@@ -97,14 +102,29 @@ def run_inside(out: Path, extras: list[str], cache: Path) -> dict:
         def after(module, args, kwargs, output):
             seconds["network forwards"] += time.perf_counter() - calls[-1][2]
 
-        watched["hooks"] = (network.register_forward_pre_hook(before, with_kwargs=True),
-                            network.register_forward_hook(after, with_kwargs=True))
+        watched["hooks"] = (
+            network.register_forward_pre_hook(before, with_kwargs=True),
+            network.register_forward_hook(after, with_kwargs=True),
+        )
         watched["network"] = network
         return runtime
 
     cli_transfer.open_runtime_from = open_and_watch
-    result = CliRunner().invoke(app, ["transfer", "--leader", str(LEADER), "--follower", str(FOLLOWER), "-o", str(out),
-                                      "--cache", str(cache), *extras])
+    result = CliRunner().invoke(
+        app,
+        [
+            "transfer",
+            "--leader",
+            str(LEADER),
+            "--follower",
+            str(FOLLOWER),
+            "-o",
+            str(out),
+            "--cache",
+            str(cache),
+            *extras,
+        ],
+    )
     if result.exit_code != 0:
         raise SystemExit(result.output)
     seconds["inside"] = time.perf_counter() - started
@@ -141,30 +161,51 @@ def main(argv: list[str] | None = None) -> None:
     folder.mkdir(parents=True, exist_ok=True)
     cache = folder / "cache"
     momo = [sys.executable, "-m", "momo_tools.cli.main"]
-    for label, command in (("momo --help", momo + ["--help"]),
-                           ("usage error (--steps banana)", momo + ["transfer", "--leader", str(LEADER), "--follower",
-                                                                     str(FOLLOWER), "-o", str(folder / "x.npy"),
-                                                                     "--steps", "banana"])):
+    for label, command in (
+        ("momo --help", momo + ["--help"]),
+        (
+            "usage error (--steps banana)",
+            momo
+            + [
+                "transfer",
+                "--leader",
+                str(LEADER),
+                "--follower",
+                str(FOLLOWER),
+                "-o",
+                str(folder / "x.npy"),
+                "--steps",
+                "banana",
+            ],
+        ),
+    ):
         wall, _ = _timed_process(command)
         print(f"{label}: {wall:.2f} s")
     for label, (name, extras) in CASES.items():
         load_before = os.getloadavg()[0]
-        wall, done = _timed_process([sys.executable, __file__, "--inside", str(folder / name), str(cache),
-                                     json.dumps(extras)])
+        wall, done = _timed_process(
+            [sys.executable, __file__, "--inside", str(folder / name), str(cache), json.dumps(extras)]
+        )
         if done.returncode != 0:
             raise SystemExit(f"{label}: {done.stderr or done.stdout}")
         phases = json.loads(done.stdout.strip().splitlines()[-1])
         bare = phases["network bare (replayed)"]
         wall -= bare  # the replay ran in the same process, after the job
-        print(f"\n{label}: {wall:.2f} s wall (load {load_before:.2f} -> {os.getloadavg()[0]:.2f}); "
-              f"{phases['forwards']:.0f} network forwards; overhead ratio (wall / bare network) {wall / bare:.2f}")
+        print(
+            f"\n{label}: {wall:.2f} s wall (load {load_before:.2f} -> {os.getloadavg()[0]:.2f}); "
+            f"{phases['forwards']:.0f} network forwards; overhead ratio (wall / bare network) {wall / bare:.2f}"
+        )
         for phase in ("imports",) + tuple(dict.fromkeys(p for p, _, _ in PHASES)):
             print(f"  {phase:32s} {phases.get(phase, 0.0):6.2f} s")
-        for phase in ("network forwards",) + tuple(dict.fromkeys(p for p, _, _ in NESTED)) + ("network bare (replayed)",):
+        for phase in (
+            ("network forwards",) + tuple(dict.fromkeys(p for p, _, _ in NESTED)) + ("network bare (replayed)",)
+        ):
             print(f"    {phase:36s} {phases.get(phase, 0.0):6.2f} s")
         timed = phases["imports"] + sum(phases.get(p, 0.0) for p in dict.fromkeys(p for p, _, _ in PHASES))
-        print(f"  {'the rest of the command':32s} {phases['inside'] - timed:6.2f} s   (torch and the pipeline's "
-              "imports, planning, the CLI)")
+        print(
+            f"  {'the rest of the command':32s} {phases['inside'] - timed:6.2f} s   (torch and the pipeline's "
+            "imports, planning, the CLI)"
+        )
         print(f"  {'interpreter start and exit':32s} {wall - phases['inside']:6.2f} s")
 
 

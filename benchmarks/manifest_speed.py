@@ -38,8 +38,15 @@ FRAMES = 120
 def random_runtime() -> Runtime:
     torch.manual_seed(0)
     denoiser = Denoiser(DenoiserConfig(width=256, layers=4, ff_size=1024, token_dim=384, sentence_dim=384)).eval()
-    model = MotionModel(denoiser, cosine_schedule(100), humanml3d_normaliser(), TextEncoderSpec("minilm", "minilm"),
-                        True, "random-weights", Path("random"))
+    model = MotionModel(
+        denoiser,
+        cosine_schedule(100),
+        humanml3d_normaliser(),
+        TextEncoderSpec("minilm", "minilm"),
+        True,
+        "random-weights",
+        Path("random"),
+    )
 
     def tokens(prompt: str) -> torch.Tensor:
         return torch.randn(8, 384, generator=torch.Generator().manual_seed(len(prompt)))
@@ -63,8 +70,10 @@ def manifest_against_separate(leaders: int) -> dict[str, tuple[float, int]]:
             record = NoiseRecord(noise, FRAMES, f"motion number {index}", runtime.provenance)
             write_noise_cache(folder / f"m{index}.h5", record, __version__)
         follower = MemberSpec(str(folder / f"m{leaders}.h5"))
-        jobs = [TransferJob(MemberSpec(str(folder / f"m{i}.h5")), (follower,), (folder / f"out{i}.npy",))
-                for i in range(leaders)]
+        jobs = [
+            TransferJob(MemberSpec(str(folder / f"m{i}.h5")), (follower,), (folder / f"out{i}.npy",))
+            for i in range(leaders)
+        ]
         settings = TransferSettings(TransferMethod(direction="none", plant=False, smooth=0.0), batch_rows=64)
         figures = {}
         for name, batches in (("separate", [[job] for job in jobs]), ("manifest", [jobs])):
@@ -78,10 +87,12 @@ def manifest_against_separate(leaders: int) -> dict[str, tuple[float, int]]:
 
 def report_lines(leaders: int, figures: dict[str, tuple[float, int]]) -> list[str]:
     (t_sep, s_sep), (t_man, s_man) = figures["separate"], figures["manifest"]
-    return [f"{leaders} leaders x 1 follower, T = {FRAMES}, 100 steps, {torch.get_num_threads()} threads",
-            f"  separate transfers: {t_sep:7.2f} s, {s_sep:6d} sample-steps",
-            f"  one manifest run:   {t_man:7.2f} s, {s_man:6d} sample-steps",
-            f"  manifest saves {s_sep / s_man:.2f}x sample-steps and {t_sep / t_man:.2f}x time"]
+    return [
+        f"{leaders} leaders x 1 follower, T = {FRAMES}, 100 steps, {torch.get_num_threads()} threads",
+        f"  separate transfers: {t_sep:7.2f} s, {s_sep:6d} sample-steps",
+        f"  one manifest run:   {t_man:7.2f} s, {s_man:6d} sample-steps",
+        f"  manifest saves {s_sep / s_man:.2f}x sample-steps and {t_sep / t_man:.2f}x time",
+    ]
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -60,8 +60,18 @@ LONG_PAIRS = (  # (cmu-extra leader, its caption, dataset-2 follower): takes of 
     ("acrnn_martial_06", "a person does martial arts", "walk_feminine_003"),
 )
 SETTINGS = {"no plant": False, "plant": True}
-SHOWN = ("leader_contact_motion", "step_difference_motion", "path_ratio", "foot_speed", "foot_speed_lock_leader",
-         "knee_moved_cm_lock_leader", "skating", "jitter_m_s3", "follower_rotation_nn", "shin_variation")
+SHOWN = (
+    "leader_contact_motion",
+    "step_difference_motion",
+    "path_ratio",
+    "foot_speed",
+    "foot_speed_lock_leader",
+    "knee_moved_cm_lock_leader",
+    "skating",
+    "jitter_m_s3",
+    "follower_rotation_nn",
+    "shin_variation",
+)
 
 
 def _clip(path: Path, caption: str, folder: Path) -> Path:
@@ -73,14 +83,19 @@ def shin_variation(features: np.ndarray) -> float:
     """Coefficient of variation of the shins' lengths (knee to ankle) over the clip: about 0.01 for the network's own
     legs; a foot moved without its leg stretches the shin."""
     joints = recover_from_ric(features.astype(np.float64))
-    lengths = [np.linalg.norm(joints[:, knee] - joints[:, ankle], axis=-1)
-               for knee, ankle in ((Joint.LEFT_KNEE, Joint.LEFT_ANKLE), (Joint.RIGHT_KNEE, Joint.RIGHT_ANKLE))]
+    lengths = [
+        np.linalg.norm(joints[:, knee] - joints[:, ankle], axis=-1)
+        for knee, ankle in ((Joint.LEFT_KNEE, Joint.LEFT_ANKLE), (Joint.RIGHT_KNEE, Joint.RIGHT_ANKLE))
+    ]
     return float(np.mean([length.std() / length.mean() for length in lengths]))
 
 
 def _table_row(name: str, rows: list[dict]) -> str:
-    return f"{name} | " + " | ".join(f"{np.nanmean([row[k] for row in rows]):.3f}" for k in SHOWN) + \
-        f" | steps within 1: {sum(row['step_difference_motion'] <= 1 for row in rows)}/{len(rows)}"
+    return (
+        f"{name} | "
+        + " | ".join(f"{np.nanmean([row[k] for row in rows]):.3f}" for k in SHOWN)
+        + f" | steps within 1: {sum(row['step_difference_motion'] <= 1 for row in rows)}/{len(rows)}"
+    )
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -103,17 +118,27 @@ def main(argv: list[str] | None = None) -> None:
     features = {name: np.load(path) for name, path in clips.items()}
     tables = {}
     for name, plant in SETTINGS.items():
-        settings = TransferSettings(TransferMethod(direction="path", plant=plant, smooth=0.0), cache_dir=args.out / "cache")
+        settings = TransferSettings(
+            TransferMethod(direction="path", plant=plant, smooth=0.0), cache_dir=args.out / "cache"
+        )
         paths = [args.out / name.replace(" ", "-") / f"{leader}__{follower}.npy" for leader, follower in pairs]
-        jobs = [TransferJob(MemberSpec(str(clips[leader])), (MemberSpec(str(clips[follower])),), (path,))
-                for (leader, follower), path in zip(pairs, paths)]
+        jobs = [
+            TransferJob(MemberSpec(str(clips[leader])), (MemberSpec(str(clips[follower])),), (path,))
+            for (leader, follower), path in zip(pairs, paths)
+        ]
         run_transfer_jobs(runtime, [job for job in jobs if not job.outputs[0].is_file()], settings)
         if not plant:  # the same outputs with their feet locked afterwards
             locked = [args.out / "locked-after" / path.name for path in paths]
             for path, target, (leader, _) in zip(paths, locked, pairs):
                 target.parent.mkdir(parents=True, exist_ok=True)
-                np.save(target, plant_feet(np.load(path), features[leader][:, CONTACTS],
-                                           ankle_strides(recover_from_ric(features[leader].astype(np.float64)))))
+                np.save(
+                    target,
+                    plant_feet(
+                        np.load(path),
+                        features[leader][:, CONTACTS],
+                        ankle_strides(recover_from_ric(features[leader].astype(np.float64))),
+                    ),
+                )
             runs = [(name, paths), ("locked after", locked)]
         else:
             runs = [(name, paths)]
@@ -123,8 +148,11 @@ def main(argv: list[str] | None = None) -> None:
                 leading = features[leader]
                 figures = pair_figures(path, leading, features[follower], runtime.model.training_frames)
                 rows.append(figures | {"shin_variation": shin_variation(np.load(path))})
-                print(f"  {label}: {leader} <- {follower} ({len(leading)} frames): "
-                      + " ".join(f"{rows[-1][k]:.3g}" for k in SHOWN), flush=True)
+                print(
+                    f"  {label}: {leader} <- {follower} ({len(leading)} frames): "
+                    + " ".join(f"{rows[-1][k]:.3g}" for k in SHOWN),
+                    flush=True,
+                )
             tables[label] = _table_row(label, rows)
     print("setting | " + " | ".join(SHOWN))
     print("\n".join(tables.values()))

@@ -63,16 +63,25 @@ def main(argv: list[str] | None = None) -> None:
         errors = np.array(redenoising_errors_cm(runtime, records, [m.features for m in motions]))
         settings = TransferSettings(cache_dir=args.out / "cache")
         paths = [args.out / label / "out" / f"{leader}__{follower}.npy" for leader, follower, _ in PAIRS]
-        jobs = [TransferJob(MemberSpec(str(clips[leader])), (MemberSpec(str(clips[follower])),), (path,))
-                for (leader, follower, _), path in zip(PAIRS, paths)]
+        jobs = [
+            TransferJob(MemberSpec(str(clips[leader])), (MemberSpec(str(clips[follower])),), (path,))
+            for (leader, follower, _), path in zip(PAIRS, paths)
+        ]
         run_transfer_jobs(runtime, [job for job in jobs if not job.outputs[0].is_file()], settings)
-        rows = [pair_figures(path, features[leader], features[follower], runtime.model.training_frames)
-                for (leader, follower, _), path in zip(PAIRS, paths)]
-        closeness = [follower_closeness(np.load(path), features[leader], features[follower])
-                     for (leader, follower, _), path in zip(PAIRS, paths)]
-        print(f"{label} | {errors[:, 0].mean():.2f} / {errors[:, 1].mean():.2f} | "
-              + " | ".join(f"{np.mean([row[k] for row in rows]):.3f}" for k in SHOWN)
-              + f" | {np.mean(closeness):.3f}", flush=True)
+        rows = [
+            pair_figures(path, features[leader], features[follower], runtime.model.training_frames)
+            for (leader, follower, _), path in zip(PAIRS, paths)
+        ]
+        closeness = [
+            follower_closeness(np.load(path), features[leader], features[follower])
+            for (leader, follower, _), path in zip(PAIRS, paths)
+        ]
+        print(
+            f"{label} | {errors[:, 0].mean():.2f} / {errors[:, 1].mean():.2f} | "
+            + " | ".join(f"{np.mean([row[k] for row in rows]):.3f}" for k in SHOWN)
+            + f" | {np.mean(closeness):.3f}",
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

@@ -2,8 +2,8 @@
 
 The six dataset-2 pairs of `benchmarks/planted_feet.py` (never dataset-1 or the foreign set, which judge the choice
 afterwards) are transferred once with `--direction path --plant --smooth 0`; each output is then smoothed by every
-SIGMAS value and its feet planted again, as `momo transfer --smooth` does (`pipeline/transfer/write.py:smooth_output`), and
-scored by `momo eval foreign`'s figures. The follower figure is the mean distance of the output's rotation channels
+SIGMAS value and its feet planted again, as `momo transfer --smooth` does (`pipeline/transfer/write.py:smooth_output`),
+and scored by `momo eval foreign`'s figures. The follower figure is the mean distance of the output's rotation channels
 to their nearest follower frame over that to their nearest leader frame (lower: closer to the follower), since the
 rank-based follower similarity is 1.0 on every pair of so small a set.
 
@@ -35,8 +35,10 @@ SHOWN = ("jitter_m_s3", "jitter_bvh_m_s3", "leader_contact_motion", "skating", "
 
 def follower_closeness(output: np.ndarray, leader: np.ndarray, follower: np.ndarray) -> float:
     """Mean nearest-frame distance of the output's rotations to the follower's over that to the leader's."""
+
     def nearest(frames: np.ndarray) -> float:
         return float(cKDTree(frames[:, ROTATIONS]).query(output[:, ROTATIONS])[0].mean())
+
     return nearest(follower) / nearest(leader)
 
 
@@ -54,8 +56,10 @@ def main(argv: list[str] | None = None) -> None:
     features = {name: np.load(path) for name, path in clips.items()}
     settings = TransferSettings(TransferMethod(direction="path", plant=True, smooth=0.0), cache_dir=args.out / "cache")
     paths = [args.out / "smooth0" / f"{leader}__{follower}.npy" for leader, follower, _ in PAIRS]
-    jobs = [TransferJob(MemberSpec(str(clips[leader])), (MemberSpec(str(clips[follower])),), (path,))
-            for (leader, follower, _), path in zip(PAIRS, paths)]
+    jobs = [
+        TransferJob(MemberSpec(str(clips[leader])), (MemberSpec(str(clips[follower])),), (path,))
+        for (leader, follower, _), path in zip(PAIRS, paths)
+    ]
     run_transfer_jobs(runtime, [job for job in jobs if not job.outputs[0].is_file()], settings)
     print("smooth | " + " | ".join(SHOWN) + " | to follower / to leader")
     for sigma in SIGMAS:
@@ -70,8 +74,12 @@ def main(argv: list[str] | None = None) -> None:
             smoothed.with_suffix(".json").write_text(json.dumps(sidecar, indent=2) + "\n")  # the BVH lock's record
             rows.append(pair_figures(smoothed, features[leader], features[follower], runtime.model.training_frames))
             closeness.append(follower_closeness(output, features[leader], features[follower]))
-        print(f"{sigma:g} | " + " | ".join(f"{np.mean([row[k] for row in rows]):.3f}" for k in SHOWN)
-              + f" | {np.mean(closeness):.3f}", flush=True)
+        print(
+            f"{sigma:g} | "
+            + " | ".join(f"{np.mean([row[k] for row in rows]):.3f}" for k in SHOWN)
+            + f" | {np.mean(closeness):.3f}",
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

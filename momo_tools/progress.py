@@ -21,7 +21,7 @@ _tasks = itertools.count(1)
 
 @dataclass(frozen=True)
 class ProgressState:
-    task: int       # tells one piece of work from another (a batch inside an evaluation, say)
+    task: int  # tells one piece of work from another (a batch inside an evaluation, say)
     what: str
     done: int
     total: int

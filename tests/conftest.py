@@ -65,11 +65,19 @@ def pytest_terminal_summary(terminalreporter, exitstatus, config) -> None:
 
 
 PROMPTS = ("a person walks forward slowly", "a person walks like a chicken flapping arms", "a person jumps up and down")
-_PUBLISHED_NAMES = {"input_proj": "input_process.poseEmbedding", "output_proj": "output_process.poseFinal",
-                    "time_mlp.0": "embed_timestep.time_embed.0", "time_mlp.2": "embed_timestep.time_embed.2",
-                    "token_proj": "embed_text", "sentence_proj": "embed_text_clip"}
-_PUBLISHED_LAYER_PARTS = {"cross_attn": "multihead_attn", "feed_forward.linear1": "linear1",
-                          "feed_forward.linear2": "linear2"}
+_PUBLISHED_NAMES = {
+    "input_proj": "input_process.poseEmbedding",
+    "output_proj": "output_process.poseFinal",
+    "time_mlp.0": "embed_timestep.time_embed.0",
+    "time_mlp.2": "embed_timestep.time_embed.2",
+    "token_proj": "embed_text",
+    "sentence_proj": "embed_text_clip",
+}
+_PUBLISHED_LAYER_PARTS = {
+    "cross_attn": "multihead_attn",
+    "feed_forward.linear1": "linear1",
+    "feed_forward.linear2": "linear2",
+}
 
 
 @pytest.fixture(scope="session")
@@ -87,8 +95,11 @@ def small_published(tmp_path_factory: pytest.TempPathFactory) -> Path:
     folder = tmp_path_factory.mktemp("small_published")
     torch.manual_seed(0)
     width, positions = 64, 1000
-    denoiser = Denoiser(DenoiserConfig(width=width, layers=4, heads=4, ff_size=128, token_dim=768, sentence_dim=512,
-                                       max_positions=positions))
+    denoiser = Denoiser(
+        DenoiserConfig(
+            width=width, layers=4, heads=4, ff_size=128, token_dim=768, sentence_dim=512, max_positions=positions
+        )
+    )
     state = {}
     for key, value in denoiser.state_dict().items():
         module, _, leaf = key.rpartition(".")
@@ -98,17 +109,35 @@ def small_published(tmp_path_factory: pytest.TempPathFactory) -> Path:
             _, index, part = module.split(".", 2)
             for ours, theirs in _PUBLISHED_LAYER_PARTS.items():
                 if part == ours or part.startswith(ours + "."):
-                    part = theirs + part[len(ours):]
+                    part = theirs + part[len(ours) :]
             state[f"seqTransDecoder.layers.{index}.{part}.{leaf}"] = value
     state["sequence_pos_encoder.pe"] = torch.zeros(positions, 1, width)
     torch.save(state, folder / "model000000000.pt")
-    (folder / "args.json").write_text(json.dumps({
-        "arch": "trans_dec", "emb_trans_dec": "cls_tcond_cross_cond", "text_encoder_type": "bert",
-        "diffusion_steps": 100, "noise_schedule": "cosine", "cond_mask_prob": 0.1, "latent_dim": width, "layers": 4,
-        "dataset": "humanml"}))
+    (folder / "args.json").write_text(
+        json.dumps(
+            {
+                "arch": "trans_dec",
+                "emb_trans_dec": "cls_tcond_cross_cond",
+                "text_encoder_type": "bert",
+                "diffusion_steps": 100,
+                "noise_schedule": "cosine",
+                "cond_mask_prob": 0.1,
+                "latent_dim": width,
+                "layers": 4,
+                "dataset": "humanml",
+            }
+        )
+    )
     rng = np.random.default_rng(0)
-    np.savez(folder / "features.npz", **{
-        key: value for prompt in PROMPTS for key, value in (
-            (f"text/{prompt}/bert_tokens", rng.standard_normal((len(prompt.split()) + 2, 768)).astype(np.float32)),
-            (f"text/{prompt}/clip_sentence", rng.standard_normal(512).astype(np.float32)))})
+    np.savez(
+        folder / "features.npz",
+        **{
+            key: value
+            for prompt in PROMPTS
+            for key, value in (
+                (f"text/{prompt}/bert_tokens", rng.standard_normal((len(prompt.split()) + 2, 768)).astype(np.float32)),
+                (f"text/{prompt}/clip_sentence", rng.standard_normal(512).astype(np.float32)),
+            )
+        },
+    )
     return folder

@@ -30,35 +30,113 @@ FAST = ["--sampling-steps", "10"]  # the model's first 10 of 100 DDIM steps: eve
 COMMANDS: list[tuple[str, list[str], list[str]]] = [
     ("convert", ["convert", "examples/cmu/walk.bvh", "-o", "walk.npy"], ["walk.npy", "walk.json"]),
     ("export", ["export", "walk.npy", "-o", "walk.bvh"], ["walk.bvh"]),
-    ("export onto a skeleton", ["export", "walk.npy", "-o", "walk_giant_rig.bvh", "--skeleton",
-                                "examples/bandai/walk_giant.bvh.gz"], ["walk_giant_rig.bvh"]),
+    (
+        "export onto a skeleton",
+        ["export", "walk.npy", "-o", "walk_giant_rig.bvh", "--skeleton", "examples/bandai/walk_giant.bvh.gz"],
+        ["walk_giant_rig.bvh"],
+    ),
     ("render", ["render", "walk.npy", "-o", "walk.gif"], ["walk.gif"]),
     ("view", ["view", "walk.npy", "-o", "walk.html"], ["walk.html"]),
     ("info", ["info", "examples/cmu/run.bvh"], []),
-    ("invert", ["invert", "examples/cmu/walk.bvh", "examples/cmu/run.bvh", "-o", "inv", "--rotations", *FAST],
-     ["inv/walk.h5", "inv/run.h5"]),
-    ("generate", ["generate", "--prompt", "an elderly person walks forward", "--length", "2", "--seed", "3", "-o",
-                  "old.npy", "--noise-out", "old.h5", *FAST], ["old.npy", "old.h5"]),
-    ("transfer, the main job", ["transfer", "--leader", "examples/cmu/walk.bvh", "--follower",
-                                "examples/bandai/walk_giant.bvh.gz", "-o", "out.npy", "--bvh", "--gif", "--html",
-                                *FAST], ["out.npy", "out.json", "out.bvh", "out.gif", "out.html"]),
-    ("transfer from caches and a prompt", ["transfer", "--leader", "inv/walk.h5", "--follower",
-                                           "prompt:a person walks like a zombie", "--follower", "inv/run.h5",
-                                           "--rotations", "--followers-per-prompt", "2", "--length", "3", "-o",
-                                           "outs", *FAST],
-     ["outs/00_prompt.npy", "outs/00_prompt.json", "outs/01_run.npy", "outs/01_run.json"]),
-    ("transfer, the paper's settings", ["transfer", "--leader", "examples/cmu/run.bvh", "--follower",
-                                        "examples/cmu/walk.bvh", "-o", "paper.npy", "--direction", "copy",
-                                        "--no-plant", "--smooth", "0", "--bvh", "--lock-by", "own", *FAST],
-     ["paper.npy", "paper.json", "paper.bvh"]),
-    ("transfer, a manifest", ["transfer", "--manifest", "jobs.jsonl", "--batch", "4", *FAST],
-     ["m/a.npy", "m/a.json", "m/b.npy", "m/b.json"]),
+    (
+        "invert",
+        ["invert", "examples/cmu/walk.bvh", "examples/cmu/run.bvh", "-o", "inv", "--rotations", *FAST],
+        ["inv/walk.h5", "inv/run.h5"],
+    ),
+    (
+        "generate",
+        [
+            "generate",
+            "--prompt",
+            "an elderly person walks forward",
+            "--length",
+            "2",
+            "--seed",
+            "3",
+            "-o",
+            "old.npy",
+            "--noise-out",
+            "old.h5",
+            *FAST,
+        ],
+        ["old.npy", "old.h5"],
+    ),
+    (
+        "transfer, the main job",
+        [
+            "transfer",
+            "--leader",
+            "examples/cmu/walk.bvh",
+            "--follower",
+            "examples/bandai/walk_giant.bvh.gz",
+            "-o",
+            "out.npy",
+            "--bvh",
+            "--gif",
+            "--html",
+            *FAST,
+        ],
+        ["out.npy", "out.json", "out.bvh", "out.gif", "out.html"],
+    ),
+    (
+        "transfer from caches and a prompt",
+        [
+            "transfer",
+            "--leader",
+            "inv/walk.h5",
+            "--follower",
+            "prompt:a person walks like a zombie",
+            "--follower",
+            "inv/run.h5",
+            "--rotations",
+            "--followers-per-prompt",
+            "2",
+            "--length",
+            "3",
+            "-o",
+            "outs",
+            *FAST,
+        ],
+        ["outs/00_prompt.npy", "outs/00_prompt.json", "outs/01_run.npy", "outs/01_run.json"],
+    ),
+    (
+        "transfer, the paper's settings",
+        [
+            "transfer",
+            "--leader",
+            "examples/cmu/run.bvh",
+            "--follower",
+            "examples/cmu/walk.bvh",
+            "-o",
+            "paper.npy",
+            "--direction",
+            "copy",
+            "--no-plant",
+            "--smooth",
+            "0",
+            "--bvh",
+            "--lock-by",
+            "own",
+            *FAST,
+        ],
+        ["paper.npy", "paper.json", "paper.bvh"],
+    ),
+    (
+        "transfer, a manifest",
+        ["transfer", "--manifest", "jobs.jsonl", "--batch", "4", *FAST],
+        ["m/a.npy", "m/a.json", "m/b.npy", "m/b.json"],
+    ),
 ]
 
 MANIFEST = [
     {"leader": "examples/cmu/walk.bvh", "follower": "examples/cmu/run.bvh", "out": "m/a.npy"},
-    {"leader": "examples/cmu/walk.bvh", "follower": "inv/run.h5", "out": "m/b.npy", "prompt": "a person runs",
-     "leader_trim": "0:60"},
+    {
+        "leader": "examples/cmu/walk.bvh",
+        "follower": "inv/run.h5",
+        "out": "m/b.npy",
+        "prompt": "a person runs",
+        "leader_trim": "0:60",
+    },
 ]
 
 
@@ -74,6 +152,7 @@ def digest(path: Path, work: Path) -> str:
 def _h5_digest(path: Path) -> str:
     sha = hashlib.sha256()
     with h5py.File(path) as h5:
+
         def visit(name: str, item) -> None:
             sha.update(name.encode())
             for key in sorted(item.attrs):
@@ -100,12 +179,15 @@ def run_commands(work: Path) -> dict[str, dict[str, str]]:
     os.chdir(work)
     try:
         for name, arguments, files in COMMANDS:
-            result = CliRunner().invoke(app, [*arguments, "--cache", str(work / "cache")]
-                                        if arguments[0] in ("invert", "transfer") else arguments)
+            result = CliRunner().invoke(
+                app,
+                [*arguments, "--cache", str(work / "cache")] if arguments[0] in ("invert", "transfer") else arguments,
+            )
             stdout = result.stdout.replace(str(work), "<work>")
             results[name] = {"exit": str(result.exit_code), "stdout": hashlib.sha256(stdout.encode()).hexdigest()}
-            results[name] |= {file: digest(work / file, work) if (work / file).is_file() else "missing"
-                              for file in files}
+            results[name] |= {
+                file: digest(work / file, work) if (work / file).is_file() else "missing" for file in files
+            }
     finally:
         os.chdir(here)
     return results

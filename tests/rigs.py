@@ -20,9 +20,9 @@ from momo_tools.io.bvh_write import BvhSkeleton, write_bvh
 class EditableRig:
     names: tuple[str, ...]
     parents: tuple[int, ...]
-    offsets: np.ndarray       # [J, 3]
+    offsets: np.ndarray  # [J, 3]
     end_sites: dict[int, np.ndarray]
-    rotations: np.ndarray     # [F, J, 3, 3] local
+    rotations: np.ndarray  # [F, J, 3, 3] local
     translations: np.ndarray  # [F, J, 3] local (the offset where a joint has no position channels)
     moving: tuple[bool, ...]  # joints with position channels
     fps: float
@@ -35,8 +35,16 @@ def read_rig(path: Path) -> EditableRig:
     bvh = read_bvh(path)
     rotations, translations = local_transforms(bvh)
     moving = tuple(any(c.endswith("position") for c in channels) for channels in bvh.channels)
-    return EditableRig(bvh.names, tuple(int(p) for p in bvh.parents), bvh.offsets.copy(), dict(bvh.end_sites),
-                       rotations, translations, moving, bvh.fps)
+    return EditableRig(
+        bvh.names,
+        tuple(int(p) for p in bvh.parents),
+        bvh.offsets.copy(),
+        dict(bvh.end_sites),
+        rotations,
+        translations,
+        moving,
+        bvh.fps,
+    )
 
 
 def renamed(rig: EditableRig, names: dict[str, str]) -> EditableRig:
@@ -50,11 +58,16 @@ def with_leaf(rig: EditableRig, parent: str, name: str, offset, end=(0.0, 0.05, 
     offset = np.asarray(offset, float)
     ends = {j: e for j, e in rig.end_sites.items() if j != rig.index(parent)}
     ends[joint] = np.asarray(end, float)
-    return replace(rig, names=rig.names + (name,), parents=rig.parents + (rig.index(parent),),
-                   offsets=np.concatenate([rig.offsets, offset[None]]), end_sites=ends,
-                   rotations=np.concatenate([rig.rotations, np.broadcast_to(np.eye(3), (frames, 1, 3, 3))], 1),
-                   translations=np.concatenate([rig.translations, np.broadcast_to(offset, (frames, 1, 3))], 1),
-                   moving=rig.moving + (False,))
+    return replace(
+        rig,
+        names=rig.names + (name,),
+        parents=rig.parents + (rig.index(parent),),
+        offsets=np.concatenate([rig.offsets, offset[None]]),
+        end_sites=ends,
+        rotations=np.concatenate([rig.rotations, np.broadcast_to(np.eye(3), (frames, 1, 3, 3))], 1),
+        translations=np.concatenate([rig.translations, np.broadcast_to(offset, (frames, 1, 3))], 1),
+        moving=rig.moving + (False,),
+    )
 
 
 def with_joint_between(rig: EditableRig, child: str, name: str, share: float = 0.5) -> EditableRig:
@@ -78,12 +91,16 @@ def with_root(rig: EditableRig, name: str) -> EditableRig:
     """A still root joint at the origin above the current root."""
     frames = len(rig.rotations)
     shift = lambda j: j + 1 if j >= 0 else 0  # noqa: E731
-    return replace(rig, names=(name,) + rig.names, parents=(-1,) + tuple(shift(p) for p in rig.parents),
-                   offsets=np.concatenate([np.zeros((1, 3)), rig.offsets]),
-                   end_sites={j + 1: e for j, e in rig.end_sites.items()},
-                   rotations=np.concatenate([np.broadcast_to(np.eye(3), (frames, 1, 3, 3)), rig.rotations], 1),
-                   translations=np.concatenate([np.zeros((frames, 1, 3)), rig.translations], 1),
-                   moving=(True,) + rig.moving)
+    return replace(
+        rig,
+        names=(name,) + rig.names,
+        parents=(-1,) + tuple(shift(p) for p in rig.parents),
+        offsets=np.concatenate([np.zeros((1, 3)), rig.offsets]),
+        end_sites={j + 1: e for j, e in rig.end_sites.items()},
+        rotations=np.concatenate([np.broadcast_to(np.eye(3), (frames, 1, 3, 3)), rig.rotations], 1),
+        translations=np.concatenate([np.zeros((frames, 1, 3)), rig.translations], 1),
+        moving=(True,) + rig.moving,
+    )
 
 
 def without(rig: EditableRig, name: str) -> EditableRig:
@@ -95,19 +112,26 @@ def without(rig: EditableRig, name: str) -> EditableRig:
     moving, ends = list(rig.moving), dict(rig.end_sites)
     children = [c for c, p in enumerate(rig.parents) if p == joint]
     for child in children:
-        translations[:, child] = translations[:, joint] + np.einsum("fab,fb->fa", rotations[:, joint],
-                                                                     translations[:, child])
+        translations[:, child] = translations[:, joint] + np.einsum(
+            "fab,fb->fa", rotations[:, joint], translations[:, child]
+        )
         rotations[:, child] = rotations[:, joint] @ rotations[:, child]
         moving[child] = True
     if not children and not any(p == parent for c, p in enumerate(rig.parents) if c != joint):
         ends[parent] = rig.offsets[joint]
     keep = [j for j in range(len(rig.names)) if j != joint]
     new = {old: new for new, old in enumerate(keep)}
-    parents = tuple(new[parent] if p == joint else (new[p] if p >= 0 else -1) for p in
-                    (rig.parents[j] for j in keep))
-    return EditableRig(tuple(rig.names[j] for j in keep), parents, rig.offsets[keep],
-                       {new[j]: e for j, e in ends.items() if j in new}, rotations[:, keep], translations[:, keep],
-                       tuple(moving[j] for j in keep), rig.fps)
+    parents = tuple(new[parent] if p == joint else (new[p] if p >= 0 else -1) for p in (rig.parents[j] for j in keep))
+    return EditableRig(
+        tuple(rig.names[j] for j in keep),
+        parents,
+        rig.offsets[keep],
+        {new[j]: e for j, e in ends.items() if j in new},
+        rotations[:, keep],
+        translations[:, keep],
+        tuple(moving[j] for j in keep),
+        rig.fps,
+    )
 
 
 def reparented(rig: EditableRig, child: str, parent: str) -> EditableRig:
@@ -125,8 +149,14 @@ def reparented(rig: EditableRig, child: str, parent: str) -> EditableRig:
     parents[c] = p
     moving = list(rig.moving)
     moving[c] = True
-    return replace(rig, parents=tuple(parents), offsets=offsets, rotations=local_rotations,
-                   translations=translations, moving=tuple(moving))
+    return replace(
+        rig,
+        parents=tuple(parents),
+        offsets=offsets,
+        rotations=local_rotations,
+        translations=translations,
+        moving=tuple(moving),
+    )
 
 
 def _world(rig: EditableRig) -> tuple[np.ndarray, np.ndarray]:
@@ -138,23 +168,32 @@ def _world(rig: EditableRig) -> tuple[np.ndarray, np.ndarray]:
             rotations[:, joint], positions[:, joint] = rig.rotations[:, joint], rig.translations[:, joint]
         else:
             rotations[:, joint] = rotations[:, parent] @ rig.rotations[:, joint]
-            positions[:, joint] = positions[:, parent] + np.einsum("fab,fb->fa", rotations[:, parent],
-                                                                   rig.translations[:, joint])
+            positions[:, joint] = positions[:, parent] + np.einsum(
+                "fab,fb->fa", rotations[:, parent], rig.translations[:, joint]
+            )
     return rotations, positions
 
 
 def scaled(rig: EditableRig, factor: float) -> EditableRig:
-    return replace(rig, offsets=rig.offsets * factor, translations=rig.translations * factor,
-                   end_sites={j: e * factor for j, e in rig.end_sites.items()})
+    return replace(
+        rig,
+        offsets=rig.offsets * factor,
+        translations=rig.translations * factor,
+        end_sites={j: e * factor for j, e in rig.end_sites.items()},
+    )
 
 
 def write_rig(rig: EditableRig, path: Path) -> Path:
     order = _parents_first(rig)
     new = {old: new for new, old in enumerate(order)}
-    skeleton = BvhSkeleton(names=tuple(rig.names[j] for j in order),
-                           parents=np.array([new[rig.parents[j]] if rig.parents[j] >= 0 else -1 for j in order]),
-                           offsets=rig.offsets[order], end_sites={new[j]: e for j, e in rig.end_sites.items()},
-                           orders=("ZYX",) * len(order), position_channels=tuple(rig.moving[j] for j in order))
+    skeleton = BvhSkeleton(
+        names=tuple(rig.names[j] for j in order),
+        parents=np.array([new[rig.parents[j]] if rig.parents[j] >= 0 else -1 for j in order]),
+        offsets=rig.offsets[order],
+        end_sites={new[j]: e for j, e in rig.end_sites.items()},
+        orders=("ZYX",) * len(order),
+        position_channels=tuple(rig.moving[j] for j in order),
+    )
     write_bvh(path, skeleton, rig.translations[:, order], rig.rotations[:, order], rig.fps)
     return path
 

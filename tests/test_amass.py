@@ -19,15 +19,17 @@ from momo_tools.motion.skeleton import humanml3d_skeleton
 pytest.importorskip("smplx")
 
 BODY_PARENTS = [-1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 9, 9, 12, 13, 14, 16, 17, 18, 19]
-HAND_PARENTS = [p for wrist, first in ((20, 22), (21, 37)) for f in range(5)
-                for p in (wrist, first + 3 * f, first + 3 * f + 1)]
+HAND_PARENTS = [
+    p for wrist, first in ((20, 22), (21, 37)) for f in range(5) for p in (wrist, first + 3 * f, first + 3 * f + 1)
+]
 PARENTS = BODY_PARENTS + HAND_PARENTS  # SMPL-H: 52 joints
 SMPL_PARENTS = BODY_PARENTS + [20, 21]  # SMPL: 24 joints, a hand joint below each wrist
 VERTICES = 6890  # smplx picks extra joints by SMPL vertex index
 
 
 def _rest_joints(seed: int, parents=PARENTS) -> np.ndarray:
-    """Rest joints (52 for SMPL-H, 24 for SMPL) in AMASS axes (Z up): HumanML3D's skeleton turned Z up, fingers near the wrists."""
+    """Rest joints (52 for SMPL-H, 24 for SMPL) in AMASS axes (Z up): HumanML3D's skeleton turned Z up, fingers
+    near the wrists."""
     rng = np.random.default_rng(seed)
     skeleton = humanml3d_skeleton()
     joints = np.zeros((len(parents), 3))
@@ -46,10 +48,15 @@ def write_body_model(path, seed=0, parents=PARENTS):
     owner = np.concatenate([np.arange(count), rng.integers(0, count, VERTICES - count)])
     v_template = rest[owner] + np.concatenate([np.zeros((count, 3)), rng.normal(0, 0.03, (VERTICES - count, 3))])
     shapedirs = rng.normal(0, 0.01, (VERTICES, 3, 10))
-    model = dict(v_template=v_template, shapedirs=shapedirs, posedirs=np.zeros((VERTICES, 3, (count - 1) * 9)),
-                 J_regressor=np.eye(count, VERTICES), weights=np.eye(count)[owner],
-                 kintree_table=np.array([[2**32 - 1 if p < 0 else p for p in parents], list(range(count))]),
-                 f=rng.integers(0, VERTICES, (100, 3)))
+    model = dict(
+        v_template=v_template,
+        shapedirs=shapedirs,
+        posedirs=np.zeros((VERTICES, 3, (count - 1) * 9)),
+        J_regressor=np.eye(count, VERTICES),
+        weights=np.eye(count)[owner],
+        kintree_table=np.array([[2**32 - 1 if p < 0 else p for p in parents], list(range(count))]),
+        f=rng.integers(0, VERTICES, (100, 3)),
+    )
     path.parent.mkdir(parents=True, exist_ok=True)
     if path.suffix == ".pkl":
         path.write_bytes(pickle.dumps(model))
@@ -162,15 +169,18 @@ def test_body_models_never_run_their_pickles_unless_trusted(tmp_path):
     assert not marker.exists()
 
 
-@pytest.mark.parametrize("change, problem", [
-    ({"mocap_framerate": np.array([30.0, 60.0])}, "frame rate is an array"),
-    ({"mocap_framerate": np.array("fast")}, "frame rate holds"),
-    ({"mocap_framerate": np.array(0.0)}, "frame rate 0"),
-    ({"mocap_framerate": np.array(np.nan)}, "frame rate nan"),
-    ({"mocap_framerate": np.array(1e-6)}, "frame rate 1e-06"),
-    ({"poses": np.array([["a"] * 72])}, "poses holds"),
-    ({"gender": np.array("x" * 100)}, "gender"),
-])
+@pytest.mark.parametrize(
+    "change, problem",
+    [
+        ({"mocap_framerate": np.array([30.0, 60.0])}, "frame rate is an array"),
+        ({"mocap_framerate": np.array("fast")}, "frame rate holds"),
+        ({"mocap_framerate": np.array(0.0)}, "frame rate 0"),
+        ({"mocap_framerate": np.array(np.nan)}, "frame rate nan"),
+        ({"mocap_framerate": np.array(1e-6)}, "frame rate 1e-06"),
+        ({"poses": np.array([["a"] * 72])}, "poses holds"),
+        ({"gender": np.array("x" * 100)}, "gender"),
+    ],
+)
 def test_bad_amass_fields_are_one_clear_error(tmp_path, change, problem):
     write_motion(tmp_path / "clip.npz", width=72, gender="neutral", fps=30.0)
     fields = dict(np.load(tmp_path / "clip.npz")) | change

@@ -35,13 +35,29 @@ def test_joints_to_features_command_throughput(humanml3d_ref, tmp_path):
     timings = []
     for _ in range(3):
         start = time.perf_counter()
-        run = subprocess.run([sys.executable, "-m", "momo_tools.cli.main", "convert", str(source), "-o",
-                              str(tmp_path / "out.npy"), "--force"], capture_output=True, text=True, timeout=600)
+        run = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "momo_tools.cli.main",
+                "convert",
+                str(source),
+                "-o",
+                str(tmp_path / "out.npy"),
+                "--force",
+            ],
+            capture_output=True,
+            text=True,
+            timeout=600,
+        )
         timings.append(time.perf_counter() - start)
         assert run.returncode == 0, run.stderr
     best = min(timings)
-    print(f"\nmomo convert joints.npy ({frames} frames) -> features: best of 3 {best:.2f} s = {frames / best:,.0f} frames/s"
-          f" (target > 28,000; published code ~3,700 as a command)")
+    print(
+        f"\nmomo convert joints.npy ({frames} frames) -> features: best of 3 {best:.2f} s = "
+        f"{frames / best:,.0f} frames/s"
+        f" (target > 28,000; published code ~3,700 as a command)"
+    )
 
 
 def test_zoo_conversion_throughput(zoo):
@@ -51,8 +67,10 @@ def test_zoo_conversion_throughput(zoo):
     for path in files:
         convert_file(path)
     elapsed = time.perf_counter() - start
-    print(f"\nzoo BVH -> features in-process: {len(files)} files, {frames} source frames in {elapsed:.2f} s"
-          f" = {frames / elapsed:,.0f} source frames/s")
+    print(
+        f"\nzoo BVH -> features in-process: {len(files)} files, {frames} source frames in {elapsed:.2f} s"
+        f" = {frames / elapsed:,.0f} source frames/s"
+    )
 
 
 def test_transfer_speed_published_architecture(shared):
@@ -66,7 +84,10 @@ def test_bf16_figures_beside_float32(bandai1, tmp_path):
     import json
 
     script = Path(__file__).resolve().parents[1] / "benchmarks" / "bf16_figures.py"
-    subprocess.run([sys.executable, str(script), "--dataset", str(bandai1), "-o", str(tmp_path), "--limit", "2"],
-                   check=True, timeout=1800)
+    subprocess.run(
+        [sys.executable, str(script), "--dataset", str(bandai1), "-o", str(tmp_path), "--limit", "2"],
+        check=True,
+        timeout=1800,
+    )
     figures = json.loads((tmp_path / "bf16_figures.json").read_text())["figures"]
     assert len(figures) == 9 and all(row["bf16"] == row["bf16"] for row in figures)  # no NaN

@@ -20,9 +20,14 @@ def test_every_zoo_file_parses(zoo):
         assert world_positions(bvh).shape == (bvh.frame_count, len(bvh.point_names), 3)
 
 
-@pytest.mark.parametrize("name, joints", [("cmu_daz_02_01.bvh", ["lFoot", "rHand", "head"]),
-                                          ("xia_angry_13_000.bvh", ["LeftToeBase", "RightHand", "Head"]),
-                                          ("cmu_iclone_cc_002_01.bvh", ["CC_Base_L_Foot", "CC_Base_R_Hand"])])
+@pytest.mark.parametrize(
+    "name, joints",
+    [
+        ("cmu_daz_02_01.bvh", ["lFoot", "rHand", "head"]),
+        ("xia_angry_13_000.bvh", ["LeftToeBase", "RightHand", "Head"]),
+        ("cmu_iclone_cc_002_01.bvh", ["CC_Base_L_Foot", "CC_Base_R_Hand"]),
+    ],
+)
 def test_forward_kinematics_matches_bvhio(zoo, name, joints):
     path = zoo / name
     bvh = read_bvh(path)
@@ -54,8 +59,10 @@ def _truncate(text: str, where: str) -> str:
     raise AssertionError(where)
 
 
-@pytest.mark.parametrize("where, message", [("frames", "declares 162 frames"), ("hierarchy", "no MOTION"),
-                                            ("line", "frame 162 holds [0-9]+ values")])
+@pytest.mark.parametrize(
+    "where, message",
+    [("frames", "declares 162 frames"), ("hierarchy", "no MOTION"), ("line", "frame 162 holds [0-9]+ values")],
+)
 def test_truncated_files_fail_fast_naming_the_file(zoo, tmp_path, where, message):
     broken = tmp_path / f"broken_{where}.bvh"
     broken.write_text(_truncate((zoo / "m21_walk.bvh").read_text(), where))
@@ -66,13 +73,22 @@ def test_truncated_files_fail_fast_naming_the_file(zoo, tmp_path, where, message
     assert str(broken) in str(error.value)
 
 
-@pytest.mark.parametrize("text, message", [
-    ("hello\n", "not a BVH"),
-    ("HIERARCHY\nROOT a\n{\nOFFSET 0 0\nCHANNELS 0\n}\nMOTION\nFrames: 1\nFrame Time: 0.1\n\n", "Offset"),
-    ("HIERARCHY\nROOT a\n{\nOFFSET 0 0 0\nCHANNELS 1 Xrotation\nEnd Site\n{\nOFFSET 0 1 0\n}\n}\nMOTION\n"
-     "Frames: 2\nFrame Time: 0.1\n1\nx\n", "motion data"),
-    ("HIERARCHY\nROOT a\n{\nOFFSET 0 0 0\nCHANNELS 1 Xrotation\n}\nMOTION\nFrames: two\nFrame Time: 0.1\n", "frame count"),
-])
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("hello\n", "not a BVH"),
+        ("HIERARCHY\nROOT a\n{\nOFFSET 0 0\nCHANNELS 0\n}\nMOTION\nFrames: 1\nFrame Time: 0.1\n\n", "Offset"),
+        (
+            "HIERARCHY\nROOT a\n{\nOFFSET 0 0 0\nCHANNELS 1 Xrotation\nEnd Site\n{\nOFFSET 0 1 0\n}\n}\nMOTION\n"
+            "Frames: 2\nFrame Time: 0.1\n1\nx\n",
+            "motion data",
+        ),
+        (
+            "HIERARCHY\nROOT a\n{\nOFFSET 0 0 0\nCHANNELS 1 Xrotation\n}\nMOTION\nFrames: two\nFrame Time: 0.1\n",
+            "frame count",
+        ),
+    ],
+)
 def test_malformed_files_fail_with_one_clear_message(tmp_path, text, message):
     path = tmp_path / "bad.bvh"
     path.write_text(text)

@@ -136,8 +136,14 @@ def test_a_v_prediction_model_round_trips_with_its_schedule(tmp_path: Path) -> N
 
 def test_own_format_with_a_bad_description_is_named(tmp_path: Path) -> None:
     folder = tmp_path / "m"
-    save_own_model(folder, Denoiser(DenoiserConfig(width=32, layers=1, ff_size=64)), 100, "cosine",
-                   humanml3d_normaliser(), TextEncoderSpec("distilbert", "clip"))
+    save_own_model(
+        folder,
+        Denoiser(DenoiserConfig(width=32, layers=1, ff_size=64)),
+        100,
+        "cosine",
+        humanml3d_normaliser(),
+        TextEncoderSpec("distilbert", "clip"),
+    )
     description = json.loads((folder / "model.json").read_text())
     description["denoiser"]["arch"] = "gru"
     (folder / "model.json").write_text(json.dumps(description))

@@ -10,20 +10,31 @@ from momo_tools.train.cmu_captions import captions_for_description, read_descrip
 MANIFEST = Path(__file__).resolve().parents[2] / "shared" / "data" / "cmu-extra" / "MANIFEST.tsv"
 
 
-@pytest.mark.parametrize(("description", "first", "gerund"), [
-    ("walk", "a person walks", "a person walking"),
-    ("run/jog", "a person runs", "a person running"),
-    ("forward jump", "a person jumps forward", "a person jumping forward"),
-    ("jump up to grab, reach for, tiptoe", "a person jumps up to grab, reaches for and tiptoes",
-     "a person jumping up to grab, reaching for and tiptoeing"),
-    ("wash self", "a person washes themself", "a person washing themself"),
-    ("basketball - forward dribble, 90-degree left turns",
-     "a person plays basketball: forward dribble and 90-degree left turns",
-     "a person playing basketball: forward dribble and 90-degree left turns"),
-    ("playground - forward jumps, turn around", "a person jumps forward and turns around on a playground",
-     "a person jumping forward and turning around on a playground"),
-    ("salsa dance", "a person dances salsa", "a person dancing salsa"),
-])
+@pytest.mark.parametrize(
+    ("description", "first", "gerund"),
+    [
+        ("walk", "a person walks", "a person walking"),
+        ("run/jog", "a person runs", "a person running"),
+        ("forward jump", "a person jumps forward", "a person jumping forward"),
+        (
+            "jump up to grab, reach for, tiptoe",
+            "a person jumps up to grab, reaches for and tiptoes",
+            "a person jumping up to grab, reaching for and tiptoeing",
+        ),
+        ("wash self", "a person washes themself", "a person washing themself"),
+        (
+            "basketball - forward dribble, 90-degree left turns",
+            "a person plays basketball: forward dribble and 90-degree left turns",
+            "a person playing basketball: forward dribble and 90-degree left turns",
+        ),
+        (
+            "playground - forward jumps, turn around",
+            "a person jumps forward and turns around on a playground",
+            "a person jumping forward and turning around on a playground",
+        ),
+        ("salsa dance", "a person dances salsa", "a person dancing salsa"),
+    ],
+)
 def test_descriptions_read_as_sentences(description: str, first: str, gerund: str) -> None:
     captions = captions_for_description(description)
     assert captions[0] == first and captions[2] == gerund and len(set(captions)) == 3

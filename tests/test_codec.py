@@ -81,8 +81,11 @@ def test_rows_are_one_fewer_than_frames(walk):
 
 @pytest.mark.parametrize(
     "bad, message",
-    [(np.zeros((10, 21, 3)), "(T, 22, 3)"), (np.zeros((1, 22, 3)), "at least 2 frames"),
-     (np.full((5, 22, 3), np.nan), "NaN")],
+    [
+        (np.zeros((10, 21, 3)), "(T, 22, 3)"),
+        (np.zeros((1, 22, 3)), "at least 2 frames"),
+        (np.full((5, 22, 3), np.nan), "NaN"),
+    ],
 )
 def test_bad_joints_are_refused(bad, message):
     with pytest.raises(CodecError, match=message.replace("(", r"\(").replace(")", r"\)")):

@@ -15,8 +15,10 @@ from momo_tools.pipeline.compare import compare_reports
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
 V1, V2 = DOCS / "default_model_eval_bandai.json", DOCS / "default_model_v2_step1250_eval_bandai.json"
-V1_FOREIGN, V2_FOREIGN = (DOCS / "default_model_eval_foreign_bandai.json",
-                          DOCS / "default_model_v2_step1250_eval_foreign_bandai.json")
+V1_FOREIGN, V2_FOREIGN = (
+    DOCS / "default_model_eval_foreign_bandai.json",
+    DOCS / "default_model_v2_step1250_eval_foreign_bandai.json",
+)
 
 
 def row(table: str, name: str) -> list[str]:
@@ -31,8 +33,10 @@ def test_bandai_reports_side_by_side_with_the_better_value_in_bold() -> None:
     assert row(table, "generation skating (real 0.212)") == ["**0.283**", "**0.283**", ""], "a tie as printed"
     assert row(table, "transfer follower rotation NN") == ["0.652", "**0.733**", "+0.0813 (-0.0185, +0.188)"]
     assert row(table, "transfer skating") == ["0.429", "**0.285**", "-0.144 (-0.224, -0.0693)"]
-    assert "v2 against v1: better on 7 (1 beyond the pairs' 95 % interval), worse on 2 (1 beyond it), equal on 1 of " \
+    assert (
+        "v2 against v1: better on 7 (1 beyond the pairs' 95 % interval), worse on 2 (1 beyond it), equal on 1 of "
         "10 ranked figures." in table
+    )
 
 
 def test_foreign_reports_add_the_pairs_of_foreign_clips_and_the_long_leaders() -> None:
@@ -43,8 +47,10 @@ def test_foreign_reports_add_the_pairs_of_foreign_clips_and_the_long_leaders() -
     assert row(table, "path+plant: the 16 pairs of foreign clips: follower rotation NN")[:2] == ["**0.423**", "0.314"]
     assert row(table, "path+plant: the 39 leaders of 6 s and more: steps within 1 (feet)")[:2] == ["**37**", "**37**"]
     assert row(table, "path+plant: pairs with steps within 1 (feet), of 76") == ["**73**", "72", "-1 (-5, +2)"]
-    assert "v2 against v1: better on 3 (1 beyond the pairs' 95 % interval), worse on 7 (3 beyond it), equal on 1 of " \
+    assert (
+        "v2 against v1: better on 3 (1 beyond the pairs' 95 % interval), worse on 7 (3 beyond it), equal on 1 of "
         "11 ranked figures." in table
+    )
 
 
 def test_the_paired_interval_separates_a_systematic_change_from_the_pairs_spread() -> None:
@@ -72,7 +78,9 @@ def test_reports_of_other_suites_or_other_data_are_refused(tmp_path: Path) -> No
     with pytest.raises(InputError, match="other data"):
         compare_reports([V1, tmp_path / "other"])
     del other["transfer"]
-    (tmp_path / "other" / "report.json").write_text(json.dumps(other | {"dataset": json.loads(V1.read_text())["dataset"]}))
+    (tmp_path / "other" / "report.json").write_text(
+        json.dumps(other | {"dataset": json.loads(V1.read_text())["dataset"]})
+    )
     with pytest.raises(InputError, match="an incomplete bandai report \\(no 'transfer'\\)"):
         compare_reports([V1, tmp_path / "other"])
     (tmp_path / "broken.json").write_text("{")

@@ -6,12 +6,12 @@ import json
 import os
 import subprocess
 import sys
-
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
+from rigs import read_rig, without, write_rig
 
 from momo_tools.cli.common import describe
 from momo_tools.errors import InputError
@@ -19,7 +19,6 @@ from momo_tools.io.bvh import read_bvh
 from momo_tools.io.motion_in import LoadOptions, convert_file, load_motion
 from momo_tools.motion.humanml3d import recover_from_ric
 from momo_tools.motion.rotations import qrot, yaw_quat
-from rigs import read_rig, without, write_rig
 
 
 def test_bandai_bvh_reproduces_the_reference_features(humanml3d_ref, bandai_cases_bvh):
@@ -44,7 +43,7 @@ def _plausible(path, features, kept_frames, fps):
     assert abs(lowest_foot.min()) < 0.02, path  # on the floor
     starts = list(range(0, max(len(lowest_foot) - 20, 0) + 1, 20)) + [max(len(lowest_foot) - 20, 0)]
     for start in starts:  # ... in every second of the clip: no glitch frame set the floor
-        assert lowest_foot[start:start + 20].min() < 0.05, (path, start)
+        assert lowest_foot[start : start + 20].min() < 0.05, (path, start)
 
 
 def _corpus(zoo, bandai1):
@@ -113,9 +112,16 @@ def test_trim_selects_source_frames(zoo):
 
 HAND_WRITTEN_MAPS = Path(__file__).parent / "data" / "joint_maps"
 # The zoo's rigs and the maps written for them by hand (from before the matcher): it must find the same joints.
-ZOO_RIGS = {"cmu_daz_02_01": "cmu-daz", "cmu_daz_16_01": "cmu-asf", "cmu_iclone_cc_002_01": "iclone-cc",
-            "cmu_max_131_03": "cmu-max", "cmu_max_scaled_m_131_03": "cmu-max", "cmu_mb_45_01_first6frames": "cmu-mb",
-            "m21_walk": "cmu-mb", "xia_angry_13_000": "cmu-mb"}
+ZOO_RIGS = {
+    "cmu_daz_02_01": "cmu-daz",
+    "cmu_daz_16_01": "cmu-asf",
+    "cmu_iclone_cc_002_01": "iclone-cc",
+    "cmu_max_131_03": "cmu-max",
+    "cmu_max_scaled_m_131_03": "cmu-max",
+    "cmu_mb_45_01_first6frames": "cmu-mb",
+    "m21_walk": "cmu-mb",
+    "xia_angry_13_000": "cmu-mb",
+}
 
 
 @pytest.mark.parametrize("clip", sorted(ZOO_RIGS))
@@ -129,7 +135,9 @@ def test_the_matcher_finds_the_joints_a_hand_written_map_names(zoo, clip):
     matched = match_rig(bvh_rig(bvh), bvh.path)
 
     def spelled(target):
-        return None if target is None else [normalize_name(t) for t in ([target] if isinstance(target, str) else target)]
+        return (
+            None if target is None else [normalize_name(t) for t in ([target] if isinstance(target, str) else target)]
+        )
 
     assert {k: spelled(v) for k, v in matched.joints.items()} == {k: spelled(v) for k, v in by_hand.joints.items()}
 
@@ -177,8 +185,13 @@ def test_a_map_that_fits_no_rig_is_named_and_a_map_for_another_rig_gives_way(tmp
 
 
 def _momo(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "momo_tools.cli.main", *map(str, args)],
-                          capture_output=True, text=True, cwd=cwd, timeout=300)
+    return subprocess.run(
+        [sys.executable, "-m", "momo_tools.cli.main", *map(str, args)],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        timeout=300,
+    )
 
 
 def test_command_writes_a_humanml3d_folder_and_skips_fresh_outputs(zoo, tmp_path):
@@ -261,7 +274,9 @@ def test_a_single_file_keeps_its_caption_where_the_model_commands_look(zoo, tmp_
     assert (tmp_path / "out" / "leader.txt").read_text() == "a person walks\n"
     assert json.loads((tmp_path / "out" / "leader.json").read_text())["caption"] == "a person walks"
     again = _momo("convert", zoo / "m21_walk.bvh", "-o", out, "--text", "a person walks slowly")
-    assert "up to date" not in again.stderr and (tmp_path / "out" / "leader.txt").read_text() == "a person walks slowly\n"
+    assert (
+        "up to date" not in again.stderr and (tmp_path / "out" / "leader.txt").read_text() == "a person walks slowly\n"
+    )
     beside = tmp_path / "walk.bvh"
     beside.write_bytes((zoo / "m21_walk.bvh").read_bytes())
     (tmp_path / "walk.txt").write_text("a person strolls\n")
@@ -273,12 +288,18 @@ def test_a_single_file_keeps_its_caption_where_the_model_commands_look(zoo, tmp_
 
 
 def test_convert_never_imports_torch(zoo, tmp_path):
-    code = ("import sys; from momo_tools.cli.main import app\n"
-            "try:\n app(['convert', sys.argv[1], '-o', sys.argv[2]])\n"
-            "except SystemExit as e:\n assert not e.code, e.code\n"
-            "assert 'torch' not in sys.modules, 'torch was imported'\n")
-    run = subprocess.run([sys.executable, "-c", code, str(zoo / "m21_walk.bvh"), str(tmp_path / "w.npy")],
-                         capture_output=True, text=True, timeout=300)
+    code = (
+        "import sys; from momo_tools.cli.main import app\n"
+        "try:\n app(['convert', sys.argv[1], '-o', sys.argv[2]])\n"
+        "except SystemExit as e:\n assert not e.code, e.code\n"
+        "assert 'torch' not in sys.modules, 'torch was imported'\n"
+    )
+    run = subprocess.run(
+        [sys.executable, "-c", code, str(zoo / "m21_walk.bvh"), str(tmp_path / "w.npy")],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert run.returncode == 0, run.stderr
 
 
@@ -297,9 +318,14 @@ def test_interrupted_write_leaves_no_output(tmp_path, monkeypatch):
     assert os.listdir(tmp_path) == []
 
 
-@pytest.mark.parametrize("content, message", [("{not json", "cannot read the joint map"),
-                                              ('{"joints": {"tail": "Hips"}}', "unknown SMPL joints"),
-                                              ('{"pelvis": 3}', "a target is a joint name")])
+@pytest.mark.parametrize(
+    "content, message",
+    [
+        ("{not json", "cannot read the joint map"),
+        ('{"joints": {"tail": "Hips"}}', "unknown SMPL joints"),
+        ('{"pelvis": 3}', "a target is a joint name"),
+    ],
+)
 def test_bad_joint_map_files_are_named(zoo, tmp_path, content, message):
     path = tmp_path / "map.json"
     path.write_text(content)
@@ -323,8 +349,10 @@ def test_missing_toes_are_derived_from_the_ankle_and_the_forward_direction(zoo, 
     contacts barely change."""
     rig = without(without(read_rig(zoo / "m21_walk.bvh"), "LeftToeBase"), "RightToeBase")
     ankles = {rig.index("LeftFoot"), rig.index("RightFoot")}
-    write_rig(replace(rig, end_sites={j: np.zeros(3) if j in ankles else e for j, e in rig.end_sites.items()}),
-              tmp_path / "toeless.bvh")
+    write_rig(
+        replace(rig, end_sites={j: np.zeros(3) if j in ankles else e for j, e in rig.end_sites.items()}),
+        tmp_path / "toeless.bvh",
+    )
     motion = load_motion(tmp_path / "toeless.bvh")
     assert "matched" in motion.notes[0]
     real = load_motion(zoo / "m21_walk.bvh").joints
@@ -345,8 +373,10 @@ def test_every_foreign_rig_converts_without_a_map_and_stands_on_its_feet(shared)
         toes_ahead = np.einsum("fi,fi->f", joints[:, 10] - joints[:, 7], forward)
         assert np.median(toes_ahead) > 0.05, path.name  # the toes point where the body faces
         assert np.median(joints[:, 10, 1] - joints[:, 7, 1]) < 0, path.name  # and lie below the ankles
-        spine = [np.linalg.norm(joints[:, c] - joints[:, p], axis=-1).min() for p, c in ((0, 3), (3, 6), (6, 9),
-                                                                                          (9, 12), (12, 15))]
+        spine = [
+            np.linalg.norm(joints[:, c] - joints[:, p], axis=-1).min()
+            for p, c in ((0, 3), (3, 6), (6, 9), (9, 12), (12, 15))
+        ]
         assert min(spine) > 0.01, (path.name, spine)  # no spine bone collapses
         features, _ = convert_file(path)
         assert len(features) > 10 and np.isfinite(features).all(), path.name
@@ -356,10 +386,24 @@ def test_debug_shows_the_traceback_of_a_failure(tmp_path):
     """A failure is one line; with `momo --debug` (or MOMO_DEBUG=1) it is its traceback, for a bug report."""
     plain = _momo("convert", tmp_path / "gone.bvh", "-o", tmp_path / "x.npy")
     assert plain.returncode == 1 and plain.stderr.count("\n") == 1 and "Traceback" not in plain.stderr
-    for run in (_momo("--debug", "convert", tmp_path / "gone.bvh", "-o", tmp_path / "x.npy"),
-                subprocess.run([sys.executable, "-m", "momo_tools.cli.main", "convert", str(tmp_path / "gone.bvh"),
-                                "-o", str(tmp_path / "x.npy")], capture_output=True, text=True, timeout=300,
-                               env=os.environ | {"MOMO_DEBUG": "1"})):
+    for run in (
+        _momo("--debug", "convert", tmp_path / "gone.bvh", "-o", tmp_path / "x.npy"),
+        subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "momo_tools.cli.main",
+                "convert",
+                str(tmp_path / "gone.bvh"),
+                "-o",
+                str(tmp_path / "x.npy"),
+            ],
+            capture_output=True,
+            text=True,
+            timeout=300,
+            env=os.environ | {"MOMO_DEBUG": "1"},
+        ),
+    ):
         assert run.returncode == 1 and "Traceback (most recent call last)" in run.stderr
         assert "InputError: " in run.stderr and "gone.bvh: no such file" in run.stderr
     assert not (tmp_path / "x.npy").exists()

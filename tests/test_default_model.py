@@ -35,8 +35,22 @@ def test_the_main_job(tmp_path: Path, cache: Path) -> None:
     """`momo transfer --leader examples/cmu/walk.bvh --follower examples/bandai/walk_giant.bvh.gz -o out.npy --bvh
     --gif`: an output as long as the leader with its steps along its path, a BVH of it whose planted feet stay
     put, the three-panel GIF, the sidecar."""
-    result = CliRunner().invoke(app, ["transfer", "--leader", str(LEADER), "--follower", str(FOLLOWER), "-o", "out.npy",
-                                      "--bvh", "--gif", "--device", "cpu"])
+    result = CliRunner().invoke(
+        app,
+        [
+            "transfer",
+            "--leader",
+            str(LEADER),
+            "--follower",
+            str(FOLLOWER),
+            "-o",
+            "out.npy",
+            "--bvh",
+            "--gif",
+            "--device",
+            "cpu",
+        ],
+    )
     assert result.exit_code == 0, result.output
     leader, _ = convert_file(LEADER)
     out = np.load(tmp_path / "out.npy")
@@ -57,13 +71,25 @@ def test_bent_follower_copies_bring_the_path_towards_a_turning_leader(shared: Pa
     """`benchmarks/direction.py` on its first 4 held-out pairs: leaders bent into walks and runs turning at +-30
     degrees per second, followers straight. With `--rotations` the followers' bent copies let the outputs turn too,
     so their paths come closer to the leaders'; root copy (`--direction copy`) closer still."""
-    result = subprocess.run([sys.executable, str(BENCHMARKS / "direction.py"), "--pairs", "4",
-                             "--dataset", str(shared / "data" / "bandai-namco" / "dataset-1")],
-                            capture_output=True, text=True, timeout=1800)
+    result = subprocess.run(
+        [
+            sys.executable,
+            str(BENCHMARKS / "direction.py"),
+            "--pairs",
+            "4",
+            "--dataset",
+            str(shared / "data" / "bandai-namco" / "dataset-1"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=1800,
+    )
     assert result.returncode == 0, result.stderr[-2000:]
     report = json.loads(result.stdout)
-    distance = {name: report[f"augmentation {name}"]["trajectory_distance_m"]
-                for name in ("none, direction none", "rotations, direction none", "none, direction copy")}
+    distance = {
+        name: report[f"augmentation {name}"]["trajectory_distance_m"]
+        for name in ("none, direction none", "rotations, direction none", "none, direction copy")
+    }
     print(distance)
     assert distance["rotations, direction none"] < 0.85 * distance["none, direction none"], distance
     assert distance["none, direction copy"] < distance["rotations, direction none"], distance
@@ -72,8 +98,18 @@ def test_bent_follower_copies_bring_the_path_towards_a_turning_leader(shared: Pa
 def test_momo_eval_bandai_writes_a_report_and_resumes(shared: Path, tmp_path: Path, cache: Path) -> None:
     """`momo eval bandai --limit 2` with the bundled model: every figure in report.json, finite and in range, the
     tables in report.md; a second run reuses the outputs (no pair transferred again) and gives the same figures."""
-    command = ["eval", "bandai", "--dataset", str(shared / "data" / "bandai-namco" / "dataset-1"), "-o", "report",
-               "--limit", "2", "--device", "cpu"]
+    command = [
+        "eval",
+        "bandai",
+        "--dataset",
+        str(shared / "data" / "bandai-namco" / "dataset-1"),
+        "-o",
+        "report",
+        "--limit",
+        "2",
+        "--device",
+        "cpu",
+    ]
     first = CliRunner().invoke(app, command)
     assert first.exit_code == 0, first.output
     report = json.loads((tmp_path / "report" / "report.json").read_text())
@@ -82,13 +118,16 @@ def test_momo_eval_bandai_writes_a_report_and_resumes(shared: Path, tmp_path: Pa
     assert report["generation"]["generated"]["motions"] == 2 and report["generation"]["real held-out"]["motions"] == 174
     for method in ("momo", "nearest neighbour"):
         row = report["transfer"][method]
-        assert row["pairs"] == 2 and all(0 <= row[name] <= 1 for name in
-                                         ("leader_contact", "follower_rotation_nn", "follower_location_nn", "skating"))
+        assert row["pairs"] == 2 and all(
+            0 <= row[name] <= 1
+            for name in ("leader_contact", "follower_rotation_nn", "follower_location_nn", "skating")
+        )
     assert report["transfer"]["nearest neighbour"]["follower_rotation_nn"] == 1.0, "the baseline is the follower's"
     assert len(report["transfer_pairs"]) == 2 * 4, "two pairs, MoMo and three baselines"
     assert report["transfer"]["latent nearest neighbour"] != report["transfer"]["momo"], "hard attention differs"
-    assert report["transfer"]["softmax"]["jitter_m_s3"] < report["transfer"]["nearest neighbour"]["jitter_m_s3"], \
+    assert report["transfer"]["softmax"]["jitter_m_s3"] < report["transfer"]["nearest neighbour"]["jitter_m_s3"], (
         "a softmax mixture of frames moves more smoothly than frames picked one by one"
+    )
     table = (tmp_path / "report" / "report.md").read_text()
     assert "| momo | 2 |" in table and "| nearest neighbour | 2 |" in table
     pictures = report["pictures"]
@@ -96,8 +135,9 @@ def test_momo_eval_bandai_writes_a_report_and_resumes(shared: Path, tmp_path: Pa
     assert len(pictures["best"]) == len(pictures["worst"]) == 1
     assert pictures["best"][0]["score"] >= pictures["worst"][0]["score"]
     momo_rows = [r for r in report["transfer_pairs"] if r["method"] == "momo"]
-    assert {pictures["best"][0]["score"], pictures["worst"][0]["score"]} == \
-        {(r["leader_contact"] + r["follower_rotation_nn"]) / 2 for r in momo_rows}
+    assert {pictures["best"][0]["score"], pictures["worst"][0]["score"]} == {
+        (r["leader_contact"] + r["follower_rotation_nn"]) / 2 for r in momo_rows
+    }
     for entry in pictures["best"] + pictures["worst"]:
         assert Image.open(tmp_path / "report" / entry["gif"]).size == (1200, 400), "leader | follower | output"
     drawn = (tmp_path / "report" / pictures["best"][0]["gif"]).stat().st_mtime_ns
@@ -114,8 +154,21 @@ def test_momo_eval_foreign_on_a_long_leader_and_resumes(shared: Path, tmp_path: 
     feet step as the leader's do (2 steps apart without, 0 with); a second run makes nothing again, nor one of a single
     --setting. Smoothed (the default transfer), the planted output jerks less and its feet still step as the
     leader's."""
-    args = ["eval", "foreign", "--foreign", str(shared / "data" / "foreign"), "--examples", str(EXAMPLES), "-o",
-            "foreign", "--limit", "1", "--no-rotations", "--device", "cpu"]
+    args = [
+        "eval",
+        "foreign",
+        "--foreign",
+        str(shared / "data" / "foreign"),
+        "--examples",
+        str(EXAMPLES),
+        "-o",
+        "foreign",
+        "--limit",
+        "1",
+        "--no-rotations",
+        "--device",
+        "cpu",
+    ]
     first = CliRunner().invoke(app, args)
     assert first.exit_code == 0, first.output
     report = json.loads((tmp_path / "foreign" / "report.json").read_text())
@@ -136,8 +189,9 @@ def test_momo_eval_foreign_on_a_long_leader_and_resumes(shared: Path, tmp_path: 
     pictures = report["pictures"]
     assert (tmp_path / "foreign" / "pairs.png").is_file() and len(pictures["best"]) == 1 and not pictures["worst"]
     leader_rows = report["clips"][report["pairs"][0]["leader"]]["frames"]
-    assert Image.open(tmp_path / "foreign" / pictures["best"][0]["gif"]).n_frames == leader_rows + 1, \
+    assert Image.open(tmp_path / "foreign" / pictures["best"][0]["gif"]).n_frames == leader_rows + 1, (
         "the 8.9 s leader, whole"
+    )
     again = CliRunner().invoke(app, args)
     assert again.exit_code == 0 and again.stderr.count("(1 done before)") == 5, again.output
     default = CliRunner().invoke(app, args + ["--setting", "path+plant"])  # one setting: the outputs kept
@@ -147,8 +201,22 @@ def test_momo_eval_foreign_on_a_long_leader_and_resumes(shared: Path, tmp_path: 
 
 def test_an_unknown_foreign_setting_is_one_line_before_any_work(tmp_path: Path) -> None:
     (tmp_path / "foreign").mkdir()
-    result = CliRunner().invoke(app, ["eval", "foreign", "--foreign", str(tmp_path / "foreign"), "-o",
-                                      str(tmp_path / "r"), "--setting", "path+plant", "--setting", "walk",
-                                      "--device", "cpu"])
+    result = CliRunner().invoke(
+        app,
+        [
+            "eval",
+            "foreign",
+            "--foreign",
+            str(tmp_path / "foreign"),
+            "-o",
+            str(tmp_path / "r"),
+            "--setting",
+            "path+plant",
+            "--setting",
+            "walk",
+            "--device",
+            "cpu",
+        ],
+    )
     assert result.exit_code == 1 and "--setting walk: takes none, copy, path, path+plant" in result.stderr
     assert result.stderr.count("\n") == 1 and not (tmp_path / "r").exists()

@@ -18,9 +18,17 @@ from momo_tools.model.text_features import TextFeatures
 
 def inputs(seed: int = 0, batch: int = 3, frames: int = 10):
     g = torch.Generator().manual_seed(seed)
-    text = TextFeatures(torch.randn(batch, 4, 24, generator=g), torch.ones(batch, 4, dtype=torch.bool),
-                        torch.randn(batch, 16, generator=g))
-    return torch.randn(batch, frames, 263, generator=g), torch.full((batch,), 30), text, torch.ones(batch, frames, dtype=torch.bool)
+    text = TextFeatures(
+        torch.randn(batch, 4, 24, generator=g),
+        torch.ones(batch, 4, dtype=torch.bool),
+        torch.randn(batch, 16, generator=g),
+    )
+    return (
+        torch.randn(batch, frames, 263, generator=g),
+        torch.full((batch,), 30),
+        text,
+        torch.ones(batch, frames, dtype=torch.bool),
+    )
 
 
 def tiny(**changes) -> Denoiser:
@@ -145,7 +153,8 @@ def test_hard_mixed_attention_takes_the_best_matching_follower_value() -> None:
 
 
 def test_hard_and_mixed_outputs_in_one_batch_equal_each_kind_alone() -> None:
-    """`nearest_neighbour` is per output, so MoMo's output and the latent baseline's of one pair can share the member rows."""
+    """`nearest_neighbour` is per output, so MoMo's output and the latent baseline's of one pair can share the member
+    rows."""
     from momo_tools.model.attention import Attention
 
     torch.manual_seed(1)
@@ -153,7 +162,9 @@ def test_hard_and_mixed_outputs_in_one_batch_equal_each_kind_alone() -> None:
     x = torch.randn(4, 5, 8)
     x[3] = x[2]
     with torch.no_grad():
-        both = MixedAttention(outs=(2, 3), leaders=(0, 0), followers=((1,), (1,)), nearest_neighbour=(False, True))(attn, x, None)
+        both = MixedAttention(outs=(2, 3), leaders=(0, 0), followers=((1,), (1,)), nearest_neighbour=(False, True))(
+            attn, x, None
+        )
         soft = MixedAttention(outs=(2,), leaders=(0,), followers=((1,),))(attn, x[:3], None)
         hard = MixedAttention(outs=(2,), leaders=(0,), followers=((1,),), nearest_neighbour=(True,))(attn, x[:3], None)
     assert torch.allclose(both[2], soft[2], atol=1e-6) and torch.allclose(both[3], hard[2], atol=1e-6)

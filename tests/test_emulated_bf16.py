@@ -24,8 +24,9 @@ class AtenBf16Products(TorchDispatchMode):
     def __torch_dispatch__(self, func, types, args=(), kwargs=None):
         if func in PRODUCTS and any(isinstance(arg, torch.Tensor) and arg.dtype == torch.bfloat16 for arg in args):
             with torch.autocast("cpu", enabled=False):
-                return func(*[arg.contiguous() if isinstance(arg, torch.Tensor) else arg for arg in args],
-                            **(kwargs or {}))
+                return func(
+                    *[arg.contiguous() if isinstance(arg, torch.Tensor) else arg for arg in args], **(kwargs or {})
+                )
         return func(*args, **(kwargs or {}))
 
 
@@ -39,7 +40,7 @@ def test_a_linear_layer_rounds_as_bf16_kernels_do() -> None:
     exact = torch.nn.functional.linear(x, weight, bias)
     assert emulated.dtype == real.dtype == torch.bfloat16
     assert (emulated == real).float().mean() > 0.999  # 99.994 % here: the rest one bf16 step apart
-    assert (emulated.float() - exact).abs().max() < 2 ** -7 * exact.abs().max()  # bf16's rounding, no more
+    assert (emulated.float() - exact).abs().max() < 2**-7 * exact.abs().max()  # bf16's rounding, no more
 
 
 def test_the_default_model_errs_from_float32_as_real_bf16_does() -> None:
@@ -68,8 +69,10 @@ def test_the_default_model_errs_from_float32_as_real_bf16_does() -> None:
     assert 0.8 < apart(runs["ATen"], exact) / bf16_error < 1.25
     between_real = apart(runs["ATen"], runs["oneDNN"])
     if between_real == 0.0:  # e.g. a CPU with AMX bf16 units, where ATen's products go to oneDNN's kernel
-        pytest.skip("this CPU gives ATen's and oneDNN's bf16 products bit for bit alike: the emulation's closeness "
-                    "to real bf16 has no second real kernel to be measured against")
+        pytest.skip(
+            "this CPU gives ATen's and oneDNN's bf16 products bit for bit alike: the emulation's closeness "
+            "to real bf16 has no second real kernel to be measured against"
+        )
     assert apart(runs["emulated"], runs["oneDNN"]) < 1.5 * between_real
     assert apart(runs["emulated"], runs["ATen"]) < 1.5 * between_real
 

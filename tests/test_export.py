@@ -17,8 +17,14 @@ from momo_tools.motion.humanml3d import recover_from_ric
 from momo_tools.pipeline.export import export_bvh
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
-ZOO_FAMILIES = ["cmu_daz_02_01.bvh", "cmu_iclone_cc_002_01.bvh", "cmu_max_131_03.bvh", "cmu_max_scaled_m_131_03.bvh",
-                "m21_walk.bvh", "xia_neutral_01_000.bvh"]
+ZOO_FAMILIES = [
+    "cmu_daz_02_01.bvh",
+    "cmu_iclone_cc_002_01.bvh",
+    "cmu_max_131_03.bvh",
+    "cmu_max_scaled_m_131_03.bvh",
+    "m21_walk.bvh",
+    "xia_neutral_01_000.bvh",
+]
 
 
 def round_trip(features: np.ndarray, tmp_path: Path, **options) -> np.ndarray:
@@ -82,14 +88,17 @@ def test_other_frame_rates_resample(humanml3d_ref: Path, tmp_path: Path) -> None
     assert again.shape == features.shape and np.abs(again - features)[:, 4:67].max() < 1e-2
 
 
-@pytest.mark.parametrize("array,problem", [
-    (np.zeros((30, 251)), "shape (30, 251) is neither features"),
-    (np.zeros((30, 21, 3)), "shape (30, 21, 3) is neither features"),
-    (np.full((30, 263), np.nan), "holds NaN, inf"),
-    (np.zeros((0, 263)), "0 row(s): a motion needs at least 2 feature rows"),
-    (np.zeros((1, 263)), "1 row(s): a motion needs at least 2 feature rows"),
-    (np.array(["a", "b"]), "holds <U1 data"),
-])
+@pytest.mark.parametrize(
+    "array,problem",
+    [
+        (np.zeros((30, 251)), "shape (30, 251) is neither features"),
+        (np.zeros((30, 21, 3)), "shape (30, 21, 3) is neither features"),
+        (np.full((30, 263), np.nan), "holds NaN, inf"),
+        (np.zeros((0, 263)), "0 row(s): a motion needs at least 2 feature rows"),
+        (np.zeros((1, 263)), "1 row(s): a motion needs at least 2 feature rows"),
+        (np.array(["a", "b"]), "holds <U1 data"),
+    ],
+)
 def test_bad_input_is_one_line_and_writes_nothing(tmp_path: Path, array: np.ndarray, problem: str) -> None:
     np.save(tmp_path / "bad.npy", array)
     result = CliRunner().invoke(app, ["export", str(tmp_path / "bad.npy"), "-o", str(tmp_path / "bad.bvh")])
@@ -102,8 +111,9 @@ def test_bad_input_is_one_line_and_writes_nothing(tmp_path: Path, array: np.ndar
 def test_export_onto_the_source_skeleton(zoo: Path, tmp_path: Path, name: str) -> None:
     features, _ = convert_file(zoo / name)
     np.save(tmp_path / "m.npy", features)
-    result = CliRunner().invoke(app, ["export", str(tmp_path / "m.npy"), "-o", str(tmp_path / "m.bvh"),
-                                      "--skeleton", str(zoo / name)])
+    result = CliRunner().invoke(
+        app, ["export", str(tmp_path / "m.npy"), "-o", str(tmp_path / "m.bvh"), "--skeleton", str(zoo / name)]
+    )
     assert result.exit_code == 0, result.output
     source, written = read_bvh(zoo / name), read_bvh(tmp_path / "m.bvh")
     assert written.names == source.names and written.channels == source.channels
@@ -130,16 +140,18 @@ def _limb_angle_degrees(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.degrees(np.arccos(np.clip(cos, -1, 1))).mean())
 
 
-def test_export_onto_other_skeletons_keeps_unmapped_joints_at_rest(humanml3d_ref: Path, zoo: Path,
-                                                                    bandai_cases_bvh: Path, tmp_path: Path) -> None:
+def test_export_onto_other_skeletons_keeps_unmapped_joints_at_rest(
+    humanml3d_ref: Path, zoo: Path, bandai_cases_bvh: Path, tmp_path: Path
+) -> None:
     """Onto another skeleton the spine and limbs point as in the motion; the pelvis-to-hip and spine-to-collar
     directions are the target skeleton's own (HumanML3D features keep each subject's), so positions differ by them."""
     features = np.load(humanml3d_ref / "new_joint_vecs" / "012314.npy")
     np.save(tmp_path / "m.npy", features)
     for skeleton in (zoo / "cmu_iclone_cc_002_01.bvh", bandai_cases_bvh / "dataset-1_walk_happy_001.bvh"):
         out = tmp_path / f"{skeleton.stem}.bvh"
-        export_onto = CliRunner().invoke(app, ["export", str(tmp_path / "m.npy"), "-o", str(out), "--skeleton",
-                                               str(skeleton)])
+        export_onto = CliRunner().invoke(
+            app, ["export", str(tmp_path / "m.npy"), "-o", str(out), "--skeleton", str(skeleton)]
+        )
         assert export_onto.exit_code == 0, export_onto.output
         again, _ = convert_file(out)
         assert again.shape == features.shape and _limb_angle_degrees(again, features) < 3.0, skeleton.name
@@ -178,8 +190,9 @@ def test_foot_lock_holds_planted_feet_and_keeps_bone_lengths(zoo: Path, tmp_path
 def test_an_unreadable_skeleton_is_named(humanml3d_ref: Path, tmp_path: Path) -> None:
     np.save(tmp_path / "m.npy", np.load(humanml3d_ref / "new_joint_vecs" / "012314.npy"))
     (tmp_path / "rig.bvh").write_text("HIERARCHY\nROOT Hips\n{\n")
-    result = CliRunner().invoke(app, ["export", str(tmp_path / "m.npy"), "-o", str(tmp_path / "o.bvh"),
-                                      "--skeleton", str(tmp_path / "rig.bvh")])
+    result = CliRunner().invoke(
+        app, ["export", str(tmp_path / "m.npy"), "-o", str(tmp_path / "o.bvh"), "--skeleton", str(tmp_path / "rig.bvh")]
+    )
     assert result.exit_code == 1 and "rig.bvh" in result.stderr and result.stderr.count("\n") == 1
     assert not (tmp_path / "o.bvh").exists()
 
@@ -195,7 +208,9 @@ def lowest_foot_in_contact(bvh_path: Path, features: np.ndarray) -> np.ndarray:
     bvh = read_bvh(bvh_path)
     names = [normalize_name(n) for n in bvh.point_names]
     mapping = match_rig(bvh_rig(bvh), bvh_path)
-    ankles = [names.index(normalize_name(target_names(mapping.joints[f"{side}_ankle"])[0])) for side in ("left", "right")]
+    ankles = [
+        names.index(normalize_name(target_names(mapping.joints[f"{side}_ankle"])[0])) for side in ("left", "right")
+    ]
 
     def below(point: int) -> bool:
         joint = point if point < len(bvh.names) else list(bvh.end_sites)[point - len(bvh.names)]
@@ -220,8 +235,9 @@ def test_exported_feet_stand_on_the_floor_of_every_foreign_rig(shared: Path, tmp
     np.save(tmp_path / "walk.npy", features)
     for rig in sorted((shared / "data" / "foreign").glob("*.bvh")):
         out = tmp_path / f"{rig.stem}.bvh"
-        run = CliRunner().invoke(app, ["export", str(tmp_path / "walk.npy"), "-o", str(out), "--skeleton", str(rig),
-                                       "--fps", "20"])  # the features' frames, beside which the contacts lie
+        run = CliRunner().invoke(
+            app, ["export", str(tmp_path / "walk.npy"), "-o", str(out), "--skeleton", str(rig), "--fps", "20"]
+        )  # the features' frames, beside which the contacts lie
         assert run.exit_code == 0, (rig.name, run.output)
         heights = lowest_foot_in_contact(out, features)
         assert len(heights) > 10 and np.abs(heights).max() < 0.01, (rig.name, np.abs(heights).max())
@@ -239,8 +255,17 @@ def test_many_motions_go_into_a_folder_as_one_by_one(humanml3d_ref: Path, tmp_pa
     features = np.load(humanml3d_ref / "new_joint_vecs" / "012314.npy")
     np.save(tmp_path / "first.npy", features[:40])
     np.save(tmp_path / "second.npy", features[40:90])
-    many = CliRunner().invoke(app, ["export", str(tmp_path / "first.npy"), str(tmp_path / "second.npy"),
-                                    str(EXAMPLES / "cmu" / "jump.bvh.gz"), "-o", str(tmp_path / "bvh")])
+    many = CliRunner().invoke(
+        app,
+        [
+            "export",
+            str(tmp_path / "first.npy"),
+            str(tmp_path / "second.npy"),
+            str(EXAMPLES / "cmu" / "jump.bvh.gz"),
+            "-o",
+            str(tmp_path / "bvh"),
+        ],
+    )
     assert many.exit_code == 0, many.output
     assert many.stdout.split() == [str(tmp_path / "bvh" / f"{name}.bvh") for name in ("first", "second", "jump")]
     one = CliRunner().invoke(app, ["export", str(tmp_path / "second.npy"), "-o", str(tmp_path / "second.bvh")])
@@ -248,9 +273,12 @@ def test_many_motions_go_into_a_folder_as_one_by_one(humanml3d_ref: Path, tmp_pa
     assert (tmp_path / "bvh" / "second.bvh").read_bytes() == (tmp_path / "second.bvh").read_bytes()
     (tmp_path / "other").mkdir()
     np.save(tmp_path / "other" / "first.npy", features[:30])
-    clash = CliRunner().invoke(app, ["export", str(tmp_path / "first.npy"), str(tmp_path / "other" / "first.npy"),
-                                     "-o", str(tmp_path / "clash")])
+    clash = CliRunner().invoke(
+        app,
+        ["export", str(tmp_path / "first.npy"), str(tmp_path / "other" / "first.npy"), "-o", str(tmp_path / "clash")],
+    )
     assert clash.exit_code == 1 and "first.bvh" in clash.stderr and not (tmp_path / "clash").exists()
-    two_into_one = CliRunner().invoke(app, ["export", str(tmp_path / "first.npy"), str(tmp_path / "second.npy"),
-                                            "-o", str(tmp_path / "both.bvh")])
+    two_into_one = CliRunner().invoke(
+        app, ["export", str(tmp_path / "first.npy"), str(tmp_path / "second.npy"), "-o", str(tmp_path / "both.bvh")]
+    )
     assert two_into_one.exit_code == 1 and "give a folder" in two_into_one.stderr

@@ -23,8 +23,14 @@ WALK, RUN = EXAMPLES / "cmu" / "walk.bvh", EXAMPLES / "cmu" / "run.bvh"
 
 
 def momo(*args, cwd: Path | None = None, umask: int | None = None) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "momo_tools.cli.main", *map(str, args)], capture_output=True,
-                          text=True, timeout=600, cwd=cwd, preexec_fn=(lambda: os.umask(umask)) if umask else None)
+    return subprocess.run(
+        [sys.executable, "-m", "momo_tools.cli.main", *map(str, args)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        cwd=cwd,
+        preexec_fn=(lambda: os.umask(umask)) if umask else None,
+    )
 
 
 def one_error_line(run: subprocess.CompletedProcess, *needles: str) -> None:
@@ -75,10 +81,16 @@ def test_an_output_that_is_an_input_is_refused_naming_both(tmp_path: Path, case:
     commands = {
         "convert": (["convert", "joints.npy", "-o", "joints.npy"], "joints.npy", "joints.npy"),
         "export": (["export", "self.npy", "-o", "walk.bvh", "--skeleton", "walk.bvh"], "walk.bvh", "walk.bvh"),
-        "transfer": (["transfer", "--leader", "self.npy", "--follower", "walk.bvh", "-o", "self.npy"], "self.npy",
-                     "self.npy"),
-        "transfer --bvh": (["transfer", "--leader", "walk.bvh", "--follower", "self.npy", "-o", "walk.npy", "--bvh"],
-                           "walk.bvh", "walk.bvh"),
+        "transfer": (
+            ["transfer", "--leader", "self.npy", "--follower", "walk.bvh", "-o", "self.npy"],
+            "self.npy",
+            "self.npy",
+        ),
+        "transfer --bvh": (
+            ["transfer", "--leader", "walk.bvh", "--follower", "self.npy", "-o", "walk.npy", "--bvh"],
+            "walk.bvh",
+            "walk.bvh",
+        ),
         "render": (["render", "walk.bvh", "self.npy", "-o", "self.npy"], "self.npy", "self.npy"),
     }
     args, output, source = commands[case]
@@ -94,14 +106,17 @@ def _manifest(folder: Path, jobs: list[dict]) -> Path:
     return path
 
 
-@pytest.mark.parametrize("case, problem", [
-    ("same out", "two transfer outputs write this same file"),
-    ("out escapes", "outside the manifest's folder"),
-    ("absolute out", "outside the manifest's folder"),
-    ("out is an input", "is also an input"),
-    ("out is a folder", "is a folder"),
-    ("out in a file", "is a file, not a folder"),
-])
+@pytest.mark.parametrize(
+    "case, problem",
+    [
+        ("same out", "two transfer outputs write this same file"),
+        ("out escapes", "outside the manifest's folder"),
+        ("absolute out", "outside the manifest's folder"),
+        ("out is an input", "is also an input"),
+        ("out is a folder", "is a folder"),
+        ("out in a file", "is a file, not a folder"),
+    ],
+)
 def test_manifest_outputs_are_checked_before_any_work(tmp_path: Path, case: str, problem: str) -> None:
     shutil.copy(WALK, tmp_path / "walk.bvh")
     (tmp_path / "walk.txt").write_text("a person walks\n")
@@ -170,21 +185,39 @@ def test_convert_workers_stop_when_their_parent_is_killed(tmp_path: Path) -> Non
     inputs.mkdir()
     for index in range(40):
         shutil.copy(WALK, inputs / f"clip{index:02d}.bvh")
-    parent = subprocess.Popen([sys.executable, "-m", "momo_tools.cli.main", "convert", str(inputs), "-o",
-                               str(tmp_path / "out"), "--jobs", "2"], stdout=subprocess.DEVNULL,
-                              stderr=subprocess.PIPE, text=True)
+    parent = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "momo_tools.cli.main",
+            "convert",
+            str(inputs),
+            "-o",
+            str(tmp_path / "out"),
+            "--jobs",
+            "2",
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     parent.stderr.readline()  # the first result: the workers are running
     workers = [pid for pid in _processes_with(str(inputs)) if pid != parent.pid]
     assert workers
     parent.send_signal(signal.SIGKILL)
     parent.wait()
     deadline = time.monotonic() + 10
-    while time.monotonic() < deadline and any(Path(f"/proc/{pid}").exists() and
-                                              "Z" not in Path(f"/proc/{pid}/stat").read_text().split()[2]
-                                              for pid in workers if Path(f"/proc/{pid}").exists()):
+    while time.monotonic() < deadline and any(
+        Path(f"/proc/{pid}").exists() and "Z" not in Path(f"/proc/{pid}/stat").read_text().split()[2]
+        for pid in workers
+        if Path(f"/proc/{pid}").exists()
+    ):
         time.sleep(0.1)
-    alive = [pid for pid in workers if Path(f"/proc/{pid}").exists()
-             and Path(f"/proc/{pid}/stat").read_text().split()[2] != "Z"]
+    alive = [
+        pid
+        for pid in workers
+        if Path(f"/proc/{pid}").exists() and Path(f"/proc/{pid}/stat").read_text().split()[2] != "Z"
+    ]
     assert not alive, f"workers {alive} outlived their parent"
     written = len(list((tmp_path / "out" / "new_joint_vecs").glob("*.npy")))
     time.sleep(1.0)
@@ -209,20 +242,43 @@ def test_a_full_disk_is_one_line_and_leaves_nothing(tmp_path: Path, small_publis
     shutil.copy(WALK, inputs / "walk.bvh")
     out = tmp_path / "out"
     out.mkdir()
-    model = ["--model", small_published / "model000000000.pt", "--text-features", small_published / "features.npz",
-             "--no-cache", "--device", "cpu"]
+    model = [
+        "--model",
+        small_published / "model000000000.pt",
+        "--text-features",
+        small_published / "features.npz",
+        "--no-cache",
+        "--device",
+        "cpu",
+    ]
     prompts = ["--leader", "prompt:a person walks forward slowly", "--follower", "prompt:a person jumps up and down"]
     args, target = {
         "convert": (["convert", inputs / "walk.bvh", "-o", out / "walk.npy"], out / "walk.npy"),
         "convert folder": (["convert", inputs, "-o", out / "data"], out / "data"),
         "export": (["export", inputs / "walk.bvh", "-o", out / "walk.bvh"], out / "walk.bvh"),
         "render": (["render", inputs / "walk.bvh", "-o", out / "walk.gif"], out / "walk.gif"),
-        "invert": (["invert", inputs / "walk.bvh", "-o", out / "walk.h5", "--prompt", "a person walks forward slowly",
-                    "--no-check", *model], out / "walk.h5"),
+        "invert": (
+            [
+                "invert",
+                inputs / "walk.bvh",
+                "-o",
+                out / "walk.h5",
+                "--prompt",
+                "a person walks forward slowly",
+                "--no-check",
+                *model,
+            ],
+            out / "walk.h5",
+        ),
         "transfer": (["transfer", *prompts, "-o", out / "t.npy", "--length", "1", *model], out / "t.npy"),
     }[command]
-    run = subprocess.run([sys.executable, "-m", "momo_tools.cli.main", *map(str, args)], capture_output=True,
-                         text=True, timeout=600, preexec_fn=_limited_writes(16384))
+    run = subprocess.run(
+        [sys.executable, "-m", "momo_tools.cli.main", *map(str, args)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        preexec_fn=_limited_writes(16384),
+    )
     assert run.returncode == 1, run.stderr
     errors = [line for line in run.stderr.splitlines() if "error:" in line or "] failed " in line]  # folder mode
     assert len(errors) == 1 and str(target) in errors[0] and "Traceback" not in run.stderr, run.stderr  # adds a tally

@@ -79,12 +79,12 @@ def _breaking(rng: random.Random, text: str) -> tuple[str, str]:
     if kind == 5:
         braces = [m.start() for m in re.finditer(r"[{}]", text[: text.index("MOTION")])]
         where = rng.choice(braces)
-        return "a brace removed", text[:where] + text[where + 1:]
+        return "a brace removed", text[:where] + text[where + 1 :]
     if kind == 6:
         matches = list(re.finditer(r"CHANNELS (\d)", text))
         match = rng.choice(matches)
         count = rng.choice([c for c in ("0", "1", "2", "4", "9") if c != match.group(1)])
-        return f"CHANNELS {match.group(1)} -> {count}", text[: match.start(1)] + count + text[match.end(1):]
+        return f"CHANNELS {match.group(1)} -> {count}", text[: match.start(1)] + count + text[match.end(1) :]
     cut = rng.randrange(text.index("MOTION") + 10, len(text) - 40)
     while text[cut] in " \n":
         cut += 1
@@ -100,11 +100,18 @@ def _any_damage(rng: random.Random, text: str) -> str:
             data[rng.randrange(len(data))] = rng.randrange(256)
         return data.decode("latin-1")
     if kind == 1:
-        return re.sub(r"OFFSET \S+", lambda m: "OFFSET " + rng.choice(["nan", "1e300", "0", "abc", "-5"]), text,
-                      count=rng.randrange(1, 6))
+        return re.sub(
+            r"OFFSET \S+",
+            lambda m: "OFFSET " + rng.choice(["nan", "1e300", "0", "abc", "-5"]),
+            text,
+            count=rng.randrange(1, 6),
+        )
     if kind == 2:
-        return text.replace(rng.choice(["Zrotation", "Xrotation", "Yposition"]),
-                            rng.choice(["Wrotation", "Zposition", "Xrotation", ""]), rng.randrange(1, 4))
+        return text.replace(
+            rng.choice(["Zrotation", "Xrotation", "Yposition"]),
+            rng.choice(["Wrotation", "Zposition", "Xrotation", ""]),
+            rng.randrange(1, 4),
+        )
     if kind == 3:
         names = re.findall(r"JOINT (\S+)", text)
         first, second = rng.sample(names, 2)
@@ -127,7 +134,9 @@ def _assert_refused_or_finite(read, path: Path, must_fail: bool, case: str) -> N
         assert "\n" not in str(error), (case, str(error))
     else:
         assert not must_fail, f"{case}: accepted"
-        values = result[0] if isinstance(result, tuple) else getattr(result, "features", getattr(result, "joints", result))
+        values = (
+            result[0] if isinstance(result, tuple) else getattr(result, "features", getattr(result, "joints", result))
+        )
         assert np.isfinite(values).all(), f"{case}: non-finite result"
     assert time.perf_counter() - start < SECONDS, f"{case}: took {time.perf_counter() - start:.1f} s"
 
@@ -160,12 +169,20 @@ def test_hostile_bvh_files_cost_neither_memory_nor_time(tmp_path: Path, monkeypa
     """A 500-level hierarchy, 20,000 joints, and a gzip bomb (its cap lowered to 4 MiB so the test stays small)."""
     monkeypatch.setattr("momo_tools.io.bvh.MAX_TEXT_BYTES", 4 << 20)
     text = (EXAMPLES / "cmu" / "run.bvh").read_text()
-    deep = "HIERARCHY\nROOT r\n{\nOFFSET 0 0 0\nCHANNELS 3 Xposition Yposition Zposition\n" + "".join(
-        f"JOINT j{i}\n{{\nOFFSET 0 1 0\nCHANNELS 0\n" for i in range(500)) + "End Site\n{\nOFFSET 0 1 0\n}\n" + \
-        "}\n" * 501 + "MOTION\nFrames: 1\nFrame Time: 0.01\n0 0 0\n"
-    wide = "HIERARCHY\nROOT r\n{\nOFFSET 0 0 0\nCHANNELS 3 Xposition Yposition Zposition\n" + "".join(
-        f"JOINT j{i}\n{{\nOFFSET 0 1 0\nCHANNELS 0\nEnd Site\n{{\nOFFSET 0 1 0\n}}\n}}\n" for i in range(20000)) + \
-        "}\nMOTION\nFrames: 1\nFrame Time: 0.01\n0 0 0\n"
+    deep = (
+        "HIERARCHY\nROOT r\n{\nOFFSET 0 0 0\nCHANNELS 3 Xposition Yposition Zposition\n"
+        + "".join(f"JOINT j{i}\n{{\nOFFSET 0 1 0\nCHANNELS 0\n" for i in range(500))
+        + "End Site\n{\nOFFSET 0 1 0\n}\n"
+        + "}\n" * 501
+        + "MOTION\nFrames: 1\nFrame Time: 0.01\n0 0 0\n"
+    )
+    wide = (
+        "HIERARCHY\nROOT r\n{\nOFFSET 0 0 0\nCHANNELS 3 Xposition Yposition Zposition\n"
+        + "".join(
+            f"JOINT j{i}\n{{\nOFFSET 0 1 0\nCHANNELS 0\nEnd Site\n{{\nOFFSET 0 1 0\n}}\n}}\n" for i in range(20000)
+        )
+        + "}\nMOTION\nFrames: 1\nFrame Time: 0.01\n0 0 0\n"
+    )
     cases = {"deep.bvh": deep, "wide.bvh": wide}
     for name, body in cases.items():
         (tmp_path / name).write_text(body)
@@ -184,11 +201,17 @@ def _npy_cases(features: np.ndarray) -> dict[str, np.ndarray | bytes]:
     np.lib.format.write_array_header_1_0(buffer, {"descr": "<f4", "fortran_order": False, "shape": (10**12, 263)})
     header = buffer.getvalue() + b"\0" * 4096
     return {
-        "strings": np.array(["walk"] * 10), "bytes": np.array([b"walk"] * 10),
-        "structured": np.zeros(10, dtype=[("x", "f4"), ("y", "f4")]), "objects": np.array([{}, {}], dtype=object),
-        "a row": features[:1], "no rows": features[:0], "wrong width": features[:, :200],
-        "nan": np.where(np.arange(263) == 7, np.nan, features), "huge": features * 1e300,
-        "claims 10^12 rows": header, "truncated": None,
+        "strings": np.array(["walk"] * 10),
+        "bytes": np.array([b"walk"] * 10),
+        "structured": np.zeros(10, dtype=[("x", "f4"), ("y", "f4")]),
+        "objects": np.array([{}, {}], dtype=object),
+        "a row": features[:1],
+        "no rows": features[:0],
+        "wrong width": features[:, :200],
+        "nan": np.where(np.arange(263) == 7, np.nan, features),
+        "huge": features * 1e300,
+        "claims 10^12 rows": header,
+        "truncated": None,
     }
 
 
@@ -229,19 +252,46 @@ def _damage_cache(path: Path, name: str, value) -> None:
             h5.attrs[name] = value
 
 
-CACHE_DAMAGE = [(attribute, None) for attribute in ("schema_version", "length", "model_hash", "normaliser_hash",
-                                                     "text_encoder", "prompt", "steps", "guidance", "kind",
-                                                     "source_hash")] + [
-    ("length", -5), ("length", 0), ("length", 57), ("length", 10**9), ("length", 40.5), ("length", "40"),
-    ("kind", "bogus"), ("guidance", np.nan), ("guidance", "high"), ("steps", 100.7), ("steps", 0), ("steps", -1),
-    ("noise", np.zeros(40, dtype=np.float32)), ("noise", np.array([b"x"] * 40)), ("noise", "group"),
-    ("noise", np.zeros((0, 263), dtype=np.float32)), ("noise", np.zeros((1, 263), dtype=np.float32)),
-    ("noise", np.full((40, 263), np.nan, dtype=np.float32)), ("noise", np.full((40, 263), np.inf, dtype=np.float32)),
+CACHE_DAMAGE = [
+    (attribute, None)
+    for attribute in (
+        "schema_version",
+        "length",
+        "model_hash",
+        "normaliser_hash",
+        "text_encoder",
+        "prompt",
+        "steps",
+        "guidance",
+        "kind",
+        "source_hash",
+    )
+] + [
+    ("length", -5),
+    ("length", 0),
+    ("length", 57),
+    ("length", 10**9),
+    ("length", 40.5),
+    ("length", "40"),
+    ("kind", "bogus"),
+    ("guidance", np.nan),
+    ("guidance", "high"),
+    ("steps", 100.7),
+    ("steps", 0),
+    ("steps", -1),
+    ("noise", np.zeros(40, dtype=np.float32)),
+    ("noise", np.array([b"x"] * 40)),
+    ("noise", "group"),
+    ("noise", np.zeros((0, 263), dtype=np.float32)),
+    ("noise", np.zeros((1, 263), dtype=np.float32)),
+    ("noise", np.full((40, 263), np.nan, dtype=np.float32)),
+    ("noise", np.full((40, 263), np.inf, dtype=np.float32)),
 ]
 
 
-@pytest.mark.parametrize("name, value", CACHE_DAMAGE, ids=[f"{n}={v if np.ndim(v) == 0 else 'array'}"
-                                                           for n, v in CACHE_DAMAGE])
+@pytest.mark.parametrize(
+    "name, value", CACHE_DAMAGE, ids=[f"{n}={v if np.ndim(v) == 0 else 'array'}" for n, v in CACHE_DAMAGE]
+)
 def test_damaged_noise_caches_are_refused(tmp_path: Path, name: str, value) -> None:
     path = tmp_path / "walk.h5"
     _cache(path)
@@ -251,16 +301,21 @@ def test_damaged_noise_caches_are_refused(tmp_path: Path, name: str, value) -> N
         read_noise_cache(path, PROVENANCE, 263)
 
 
-@pytest.mark.parametrize("line, problem", [
-    ('{"follower": "a.npy", "out": "o.npy"}', "no leader"),
-    ('{"leader": null, "follower": "a.npy", "out": "o.npy"}', "leader must be"),
-    ('{"leader": 3, "follower": "a.npy", "out": "o.npy"}', "leader must be"),
-    ('{"leader": "a.npy", "follower": [], "out": []}', "follower must be"),
-    ('{"leader": "a.npy", "follower": "b.npy", "out": "o.h5"}', "must end in .npy"),
-    ('{"leader": "a.npy", "follower": "b.npy", "out": "o.npy", "seed": "x"}', "seed must be"),
-    ('{"leader": "a.npy", "follower": "b.npy", "out": "o.npy", "prompt": 5}', "prompt must be"),
-    ('["a.npy", "b.npy"]', "JSON object"), ("not json", "not JSON"), ("", "holds no job"),
-])
+@pytest.mark.parametrize(
+    "line, problem",
+    [
+        ('{"follower": "a.npy", "out": "o.npy"}', "no leader"),
+        ('{"leader": null, "follower": "a.npy", "out": "o.npy"}', "leader must be"),
+        ('{"leader": 3, "follower": "a.npy", "out": "o.npy"}', "leader must be"),
+        ('{"leader": "a.npy", "follower": [], "out": []}', "follower must be"),
+        ('{"leader": "a.npy", "follower": "b.npy", "out": "o.h5"}', "must end in .npy"),
+        ('{"leader": "a.npy", "follower": "b.npy", "out": "o.npy", "seed": "x"}', "seed must be"),
+        ('{"leader": "a.npy", "follower": "b.npy", "out": "o.npy", "prompt": 5}', "prompt must be"),
+        ('["a.npy", "b.npy"]', "JSON object"),
+        ("not json", "not JSON"),
+        ("", "holds no job"),
+    ],
+)
 def test_malformed_manifests_are_refused(tmp_path: Path, line: str, problem: str) -> None:
     path = tmp_path / "jobs.jsonl"
     path.write_text(line + "\n")
@@ -270,9 +325,14 @@ def test_malformed_manifests_are_refused(tmp_path: Path, line: str, problem: str
 
 def _model_folder(folder: Path) -> None:
     config = DenoiserConfig(width=32, layers=2, heads=2, ff_size=64, token_dim=384, sentence_dim=384)
-    save_own_model(folder, Denoiser(config), 100, "cosine", Normaliser(np.zeros(263, np.float32),
-                                                                        np.ones(263, np.float32)),
-                   TextEncoderSpec("minilm", "minilm"))
+    save_own_model(
+        folder,
+        Denoiser(config),
+        100,
+        "cosine",
+        Normaliser(np.zeros(263, np.float32), np.ones(263, np.float32)),
+        TextEncoderSpec("minilm", "minilm"),
+    )
 
 
 def _set(description: dict, path: str, value) -> dict:
@@ -284,11 +344,22 @@ def _set(description: dict, path: str, value) -> dict:
     return description
 
 
-MODEL_DAMAGE = [("denoiser.heads", 0), ("denoiser.layers", 10000), ("denoiser.width", 10**9),
-                ("diffusion.steps", 1e10), ("diffusion.steps", 10**9), ("diffusion.steps", 0),
-                ("diffusion.schedule", "wobbly"), ("text_encoder.tokens", "gpt"), ("denoiser.dropout", 2.0),
-                ("denoiser", [1, 2]), ("whole", [1, 2]), ("weights", "nan weights"), ("weights", "nan mean"),
-                ("weights", "zero std")]
+MODEL_DAMAGE = [
+    ("denoiser.heads", 0),
+    ("denoiser.layers", 10000),
+    ("denoiser.width", 10**9),
+    ("diffusion.steps", 1e10),
+    ("diffusion.steps", 10**9),
+    ("diffusion.steps", 0),
+    ("diffusion.schedule", "wobbly"),
+    ("text_encoder.tokens", "gpt"),
+    ("denoiser.dropout", 2.0),
+    ("denoiser", [1, 2]),
+    ("whole", [1, 2]),
+    ("weights", "nan weights"),
+    ("weights", "nan mean"),
+    ("weights", "zero std"),
+]
 
 
 @pytest.mark.parametrize("where, value", MODEL_DAMAGE, ids=[f"{w}={v}" for w, v in MODEL_DAMAGE])

@@ -45,7 +45,7 @@ def test_planting_holds_a_real_walks_feet_and_moves_nothing_but_the_legs() -> No
         assert np.allclose(lengths[0], lengths[1], atol=1e-4)
     changed = np.zeros(features.shape[1], dtype=bool)
     for joint in LEG_JOINTS:
-        changed[POSITIONS.start + (joint - 1) * 3: POSITIONS.start + joint * 3] = True
-        changed[VELOCITIES.start + joint * 3: VELOCITIES.start + (joint + 1) * 3] = True
+        changed[POSITIONS.start + (joint - 1) * 3 : POSITIONS.start + joint * 3] = True
+        changed[VELOCITIES.start + joint * 3 : VELOCITIES.start + (joint + 1) * 3] = True
     assert np.array_equal(planted[:, ~changed], features[:, ~changed])
     assert np.abs(planted[:, changed] - features[:, changed]).max() > 0.01

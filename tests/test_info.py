@@ -8,19 +8,20 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from rigs import read_rig, without, write_rig
 
 from momo_tools.io.motion_in import convert_file
 from momo_tools.io.noise_cache import NoiseRecord, Provenance, write_noise_cache
 from momo_tools.model.checkpoint import load_model
 from momo_tools.pipeline.info import describe
-from rigs import read_rig, without, write_rig
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
 
 def momo(*args) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "momo_tools.cli.main", *map(str, args)], capture_output=True,
-                          text=True, timeout=300)
+    return subprocess.run(
+        [sys.executable, "-m", "momo_tools.cli.main", *map(str, args)], capture_output=True, text=True, timeout=300
+    )
 
 
 def test_a_bvh_says_what_convert_would_make_of_it(tmp_path: Path) -> None:
@@ -52,8 +53,13 @@ def test_features_joints_and_sidecars(tmp_path: Path) -> None:
     assert describe(tmp_path / "noise.npy")["contacts_plausible"] is False
     assert describe(tmp_path / "noise.npy")["contacts"].startswith("not contact labels")
     np.save(tmp_path / "joints.npy", np.zeros((11, 22, 3)))
-    assert describe(tmp_path / "joints.npy") | {"path": ""} == {"kind": "joints", "path": "", "frames": 11,
-                                                                "seconds_at_20_fps": 0.5, "finite": True}
+    assert describe(tmp_path / "joints.npy") | {"path": ""} == {
+        "kind": "joints",
+        "path": "",
+        "frames": 11,
+        "seconds_at_20_fps": 0.5,
+        "finite": True,
+    }
     provenance = describe(tmp_path / "run.json")
     assert provenance["kind"] == "convert provenance" and provenance["outputs"] == ["run.npy", "run.txt"]
 
@@ -62,8 +68,11 @@ def test_a_noise_cache_says_whether_it_fits_the_model(small_published: Path, tmp
     model = load_model(small_published / "model000000000.pt")
     fits = Provenance(model.content_hash, model.normaliser.content_hash, "distilbert+clip", model.schedule.step_count)
     for name, provenance in (("fits.h5", fits), ("other.h5", Provenance("x" * 64, "y" * 64, "minilm", 100))):
-        write_noise_cache(tmp_path / name, NoiseRecord(np.zeros((20, 263), np.float32), 20, "a person walks",
-                                                       provenance, kind="generated"), "test")
+        write_noise_cache(
+            tmp_path / name,
+            NoiseRecord(np.zeros((20, 263), np.float32), 20, "a person walks", provenance, kind="generated"),
+            "test",
+        )
     assert describe(tmp_path / "fits.h5", model=model)["matches_model"] is True
     other = describe(tmp_path / "other.h5", model=model)
     assert other["matches_model"] is False and other["prompt"] == "a person walks" and other["length"] == 20
@@ -86,8 +95,9 @@ def test_cache_list_and_clean(tmp_path: Path) -> None:
     cache = tmp_path / "cache"
     provenance = Provenance("m" * 64, "n" * 64, "minilm", 100)
     for name in ("old", "new"):
-        write_noise_cache(cache / f"{name}.h5", NoiseRecord(np.zeros((20, 263), np.float32), 20, f"a {name} walk",
-                                                            provenance), "test")
+        write_noise_cache(
+            cache / f"{name}.h5", NoiseRecord(np.zeros((20, 263), np.float32), 20, f"a {name} walk", provenance), "test"
+        )
     os.utime(cache / "old.h5", (1_000_000, 1_000_000))
     (cache / "damaged.h5").write_bytes(b"junk")
     listed = momo("cache", "list", "--cache", cache)

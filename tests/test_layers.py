@@ -11,8 +11,21 @@ import ast
 from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parents[1] / "momo_tools"
-LAYERS = {"": 0, "errors": 0, "progress": 0, "assets": 0, "motion": 1, "io": 2, "model": 3, "diffusion": 4,
-          "transfer": 5, "eval": 5, "train": 5, "pipeline": 6, "cli": 7}
+LAYERS = {
+    "": 0,
+    "errors": 0,
+    "progress": 0,
+    "assets": 0,
+    "motion": 1,
+    "io": 2,
+    "model": 3,
+    "diffusion": 4,
+    "transfer": 5,
+    "eval": 5,
+    "train": 5,
+    "pipeline": 6,
+    "cli": 7,
+}
 TORCH_FREE = ("motion",)  # besides the convert path, which test_convert runs with torch absent
 
 
@@ -50,8 +63,9 @@ def layer_of(name: str) -> tuple[str, int]:
 
 def test_every_package_has_a_layer() -> None:
     assert {layer_of(name)[0] for name in MODULES} <= set(LAYERS)
-    assert {path.name for path in PACKAGE.iterdir() if path.is_dir() and (path / "__init__.py").exists()} \
-        == {part for part in LAYERS if part and (PACKAGE / part).is_dir()}
+    assert {path.name for path in PACKAGE.iterdir() if path.is_dir() and (path / "__init__.py").exists()} == {
+        part for part in LAYERS if part and (PACKAGE / part).is_dir()
+    }
 
 
 def test_no_import_goes_up_or_sideways() -> None:
@@ -74,7 +88,7 @@ def test_no_import_cycle() -> None:
         state[name] = 1
         for target in sorted(graph[name]):
             if state.get(target) == 1:
-                cycles.append(" -> ".join(path[path.index(target):] + [target]))
+                cycles.append(" -> ".join(path[path.index(target) :] + [target]))
             elif target not in state:
                 visit(target, path + [target])
         state[name] = 2
@@ -89,7 +103,11 @@ def test_the_motion_math_never_imports_torch() -> None:
     for name, path in MODULES.items():
         if layer_of(name)[0] in TORCH_FREE:
             tree = ast.parse(path.read_text())
-            names = {alias.name.split(".")[0] for node in ast.walk(tree) if isinstance(node, ast.Import)
-                     for alias in node.names}
+            names = {
+                alias.name.split(".")[0]
+                for node in ast.walk(tree)
+                if isinstance(node, ast.Import)
+                for alias in node.names
+            }
             names |= {(node.module or "").split(".")[0] for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)}
             assert "torch" not in names, name

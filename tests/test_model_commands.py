@@ -67,8 +67,18 @@ def test_invert_then_transfer_then_reuse_the_cache(tiny: Path, work: Path) -> No
     record = read_noise_cache(work / "inv" / "chicken.h5")
     assert record.noise.shape == (36, 263) and record.length == 36 and record.prompt == CHICKEN
     with h5py.File(work / "inv" / "chicken.h5") as h5:
-        for name in ("schema_version", "model_hash", "normaliser_hash", "text_encoder", "prompt", "steps",
-                     "guidance", "source_hash", "toolkit_version", "created"):
+        for name in (
+            "schema_version",
+            "model_hash",
+            "normaliser_hash",
+            "text_encoder",
+            "prompt",
+            "steps",
+            "guidance",
+            "source_hash",
+            "toolkit_version",
+            "created",
+        ):
             assert name in h5.attrs, name
 
     # Without --plant, so that the two leaders' outputs differ by their root channels alone (planted feet follow the
@@ -96,8 +106,19 @@ def test_invert_then_transfer_then_reuse_the_cache(tiny: Path, work: Path) -> No
     # A network output's bone lengths wander; the BVH keeps one length per bone and every bone's direction.
     expected = recover_with_next_frame(out)
     assert np.abs(bones(positions) - bones(expected)).max() < 1e-3
-    from_caches = momo(tiny, "transfer", "--leader", "inv/walk.h5", "--follower", "inv/chicken.h5", "-o", "same.npy",
-                       "--bvh", "--gif", "--no-plant")
+    from_caches = momo(
+        tiny,
+        "transfer",
+        "--leader",
+        "inv/walk.h5",
+        "--follower",
+        "inv/chicken.h5",
+        "-o",
+        "same.npy",
+        "--bvh",
+        "--gif",
+        "--no-plant",
+    )
     assert from_caches.exit_code == 0, from_caches.output
     same = np.load(work / "same.npy")  # a cache holds no motion: path takes the denoised leader's root
     assert np.allclose(same[:, 3:], out[:, 3:], atol=1e-5) and not np.allclose(same[:, :3], out[:, :3], atol=1e-5)
@@ -112,15 +133,18 @@ def test_transfer_bvh_feet_stay_planted_and_export_of_the_output_locks_them_alik
     from momo_tools.eval.usability import contact_foot_speed
     from momo_tools.pipeline.export import PACE_UNIT, LockGuide, export_bvh, leader_guide
 
-    result = momo(tiny, "transfer", "--leader", "walk.npy", "--follower", "chicken.npy", "-o", "out.npy", "--bvh",
-                  "--no-plant")  # the features as sampled: the lock of the BVH alone holds the feet
+    result = momo(
+        tiny, "transfer", "--leader", "walk.npy", "--follower", "chicken.npy", "-o", "out.npy", "--bvh", "--no-plant"
+    )  # the features as sampled: the lock of the BVH alone holds the feet
     assert result.exit_code == 0, result.output
     leader_contacts = np.load(work / "walk.npy")[:, 259:263]
     record = json.loads((work / "out.json").read_text())["foot_lock"]
     assert record["on"] and record["by"] == "leader"
     assert record["contacts"][0] == "".join("1" if c > 0.5 else "0" for c in leader_contacts[:, 0])
     pace = leader_guide(np.load(work / "walk.npy")).pace
-    assert len(record["pace"][0]) == len(leader_contacts) and np.array_equal(np.array(record["pace"]).T * PACE_UNIT, pace)
+    assert len(record["pace"][0]) == len(leader_contacts) and np.array_equal(
+        np.array(record["pace"]).T * PACE_UNIT, pace
+    )
     assert 0.02 < pace.mean() < 0.15, "metres an ankle moves in a frame of a walk (1.5 m/s here)"
     for args in (["--no-foot-lock"], []):
         exported = CliRunner().invoke(app, ["export", "out.npy", "-o", f"export{len(args)}.bvh", *args])
@@ -148,13 +172,38 @@ def test_transfer_matches_the_library_on_the_reference_case(reference_tiny: Path
     cases = np.load(tiny / "cases.npz")
     noise = torch.tensor(cases["transfer_generated/noise"])[..., 0, :].transpose(-1, -2)
     for name, row, prompt in (("leader", 0, WALK), ("follower", 1, CHICKEN)):
-        generated = momo(tiny, "generate", "--prompt", prompt, "--length", "2", "--seed", str(row), "-o",
-                         f"{name}.npy", "--noise-out", f"{name}.h5")
+        generated = momo(
+            tiny,
+            "generate",
+            "--prompt",
+            prompt,
+            "--length",
+            "2",
+            "--seed",
+            str(row),
+            "-o",
+            f"{name}.npy",
+            "--noise-out",
+            f"{name}.h5",
+        )
         assert generated.exit_code == 0, generated.output
         with h5py.File(work / f"{name}.h5", "r+") as h5:
             h5["noise"][...] = noise[row].numpy()
-    result = momo(tiny, "transfer", "--leader", "leader.h5", "--follower", "follower.h5", "-o", "out.npy",
-                  "--direction", "none", "--no-plant", "--smooth", "0")  # the published method
+    result = momo(
+        tiny,
+        "transfer",
+        "--leader",
+        "leader.h5",
+        "--follower",
+        "follower.h5",
+        "-o",
+        "out.npy",
+        "--direction",
+        "none",
+        "--no-plant",
+        "--smooth",
+        "0",
+    )  # the published method
     assert result.exit_code == 0, result.output
     from momo_tools.model.motion_model import humanml3d_normaliser
 
@@ -171,9 +220,22 @@ def test_a_cache_from_another_model_is_refused(tiny: Path, work: Path) -> None:
     state["output_process.poseFinal.bias"] += 0.01
     torch.save(state, other / "model000000000.pt")
     shutil.copy(tiny / "args.json", other / "args.json")
-    result = CliRunner().invoke(app, ["transfer", "--leader", "walk.h5", "--follower", "walk.h5", "-o", "x.npy",
-                                      "--model", str(other / "model000000000.pt"), "--text-features",
-                                      str(features_of(tiny))])
+    result = CliRunner().invoke(
+        app,
+        [
+            "transfer",
+            "--leader",
+            "walk.h5",
+            "--follower",
+            "walk.h5",
+            "-o",
+            "x.npy",
+            "--model",
+            str(other / "model000000000.pt"),
+            "--text-features",
+            str(features_of(tiny)),
+        ],
+    )
     assert result.exit_code == 1
     assert "walk.h5: made with another model hash" in result.stderr
     assert not (work / "x.npy").exists()
@@ -192,14 +254,28 @@ def test_an_interrupted_cache_write_leaves_nothing(tiny: Path, work: Path, monke
 
 
 def test_manifest_equals_one_by_one(tiny: Path, work: Path) -> None:
-    jobs = [{"leader": f"prompt:{WALK}", "follower": f"prompt:{CHICKEN}", "out": "a.npy", "seed": 1},
-            {"leader": f"prompt:{JUMP}", "follower": f"prompt:{CHICKEN}", "out": "b.npy", "seed": 1}]
+    jobs = [
+        {"leader": f"prompt:{WALK}", "follower": f"prompt:{CHICKEN}", "out": "a.npy", "seed": 1},
+        {"leader": f"prompt:{JUMP}", "follower": f"prompt:{CHICKEN}", "out": "b.npy", "seed": 1},
+    ]
     (work / "jobs.jsonl").write_text("\n".join(json.dumps(j) for j in jobs) + "\n")
     batched = momo(tiny, "transfer", "--manifest", "jobs.jsonl", "--length", "2")
     assert batched.exit_code == 0, batched.output
     for job, name in zip(jobs, ("a1.npy", "b1.npy")):
-        single = momo(tiny, "transfer", "--leader", job["leader"], "--follower", job["follower"], "-o", name,
-                      "--seed", "1", "--length", "2")
+        single = momo(
+            tiny,
+            "transfer",
+            "--leader",
+            job["leader"],
+            "--follower",
+            job["follower"],
+            "-o",
+            name,
+            "--seed",
+            "1",
+            "--length",
+            "2",
+        )
         assert single.exit_code == 0, single.output
         assert np.allclose(np.load(work / name), np.load(work / job["out"]), atol=1e-4), name
 
@@ -220,9 +296,11 @@ def test_bad_inputs_are_one_line_and_write_nothing(tiny: Path, work: Path) -> No
 def test_manifest_shares_across_ranks(tiny: Path, work: Path, monkeypatch) -> None:
     """Under torchrun (RANK, WORLD_SIZE) each process writes its share; jobs with one leader stay on one process, and
     the shares together give what one process gives."""
-    jobs = [{"leader": f"prompt:{WALK}", "follower": f"prompt:{CHICKEN}", "out": "a.npy", "seed": 1},
-            {"leader": f"prompt:{JUMP}", "follower": f"prompt:{CHICKEN}", "out": "b.npy", "seed": 1},
-            {"leader": f"prompt:{WALK}", "follower": f"prompt:{JUMP}", "out": "c.npy", "seed": 1}]
+    jobs = [
+        {"leader": f"prompt:{WALK}", "follower": f"prompt:{CHICKEN}", "out": "a.npy", "seed": 1},
+        {"leader": f"prompt:{JUMP}", "follower": f"prompt:{CHICKEN}", "out": "b.npy", "seed": 1},
+        {"leader": f"prompt:{WALK}", "follower": f"prompt:{JUMP}", "out": "c.npy", "seed": 1},
+    ]
     (work / "jobs.jsonl").write_text("\n".join(json.dumps(j) for j in jobs) + "\n")
     assert momo(tiny, "transfer", "--manifest", "jobs.jsonl", "--length", "2").exit_code == 0
     alone = {name: np.load(work / name) for name in ("a.npy", "b.npy", "c.npy")}
@@ -249,15 +327,34 @@ def test_mixed_members_get_the_same_outputs_from_the_library_and_the_command(tin
     from momo_tools.model.text_encoders import build_prompt_encoder
     from momo_tools.transfer.momo import Member, transfer
 
-    run = momo(tiny, "transfer", "--leader", f"prompt:{JUMP}", "--follower", "walk.npy", "--follower",
-               f"prompt:{CHICKEN}", "-o", "outs", "--direction", "none", "--seed", "3", "--length", "2", "--no-plant",
-               "--smooth", "0")  # as denoised
+    run = momo(
+        tiny,
+        "transfer",
+        "--leader",
+        f"prompt:{JUMP}",
+        "--follower",
+        "walk.npy",
+        "--follower",
+        f"prompt:{CHICKEN}",
+        "-o",
+        "outs",
+        "--direction",
+        "none",
+        "--seed",
+        "3",
+        "--length",
+        "2",
+        "--no-plant",
+        "--smooth",
+        "0",
+    )  # as denoised
     assert run.exit_code == 0, run.output
     written = sorted((work / "outs").glob("*.npy"))
     assert [json.loads(p.with_suffix(".json").read_text())["guidance"] for p in written] == [1.0, 1.0]
     model = load_model(tiny / "model000000000.pt")
     encoder = build_prompt_encoder(model.text_encoder, text_features=features_of(tiny))
     cache = read_noise_cache(next((work / "cache").glob("*.h5")))
+
     def drawn() -> torch.Tensor:  # a generated member's noise: seed * 1000 + copy, 2 s at 20 fps
         return torch.randn(40, 263, generator=torch.Generator().manual_seed(3 * 1000))
 
@@ -290,8 +387,9 @@ def test_a_motion_without_a_caption_is_inverted_without_text(tiny: Path, work: P
     assert bare.exit_code == 0, bare.output
     assert "bare.npy: no prompt (no caption sidecar bare.txt beside it): inverted without text" in bare.stderr
     assert json.loads((work / "bare_out.json").read_text())["leader"]["prompt"] == ""
-    given = momo(tiny, "transfer", "--leader", "bare.npy", "--leader-prompt", WALK, "--follower", "chicken.npy",
-                 "-o", "o.npy")
+    given = momo(
+        tiny, "transfer", "--leader", "bare.npy", "--leader-prompt", WALK, "--follower", "chicken.npy", "-o", "o.npy"
+    )
     assert given.exit_code == 0, given.output
     assert json.loads((work / "o.json").read_text())["leader"]["prompt"] == WALK
 
@@ -304,11 +402,15 @@ def test_transfer_html_shows_leader_follower_and_output(tiny: Path, work: Path) 
     result = momo(tiny, "transfer", "--leader", "walk.npy", "--follower", "chicken.npy", "-o", "out.npy", "--html")
     assert result.exit_code == 0, result.output
     data = page_data(work / "out.html")
-    assert [(f["role"], f["caption"]) for f in data["figures"]] == [("leader", WALK), ("follower", CHICKEN),
-                                                                     ("output", CHICKEN)]
+    assert [(f["role"], f["caption"]) for f in data["figures"]] == [
+        ("leader", WALK),
+        ("follower", CHICKEN),
+        ("output", CHICKEN),
+    ]
     output = np.array(data["figures"][2]["joints"]).reshape(-1, 22, 3)
-    np.testing.assert_allclose(output, recover_with_next_frame(np.load(work / "out.npy").astype(np.float64)),
-                               atol=5.1e-4)
+    np.testing.assert_allclose(
+        output, recover_with_next_frame(np.load(work / "out.npy").astype(np.float64)), atol=5.1e-4
+    )
     assert data["settings"]["direction"] == "path" and data["settings"]["foot_lock"]["by"] == "leader"
     viewed = CliRunner().invoke(app, ["view", "out.npy", "-o", "again.html"])
     assert viewed.exit_code == 0, viewed.output
@@ -352,7 +454,6 @@ def test_long_work_reports_progress_and_quiet_silences_it(tiny: Path, work: Path
     assert refused.exit_code == 1 and "nothing.npy" in refused.stderr
 
 
-
 def test_plant_holds_the_feet_in_the_features_on_the_leaders_path_with_the_legs_whole(tiny: Path, work: Path) -> None:
     common = ["transfer", "--leader", "walk.npy", "--follower", "chicken.npy"]
     assert momo(tiny, *common, "-o", "plain.npy", "--no-plant").exit_code == 0
@@ -372,8 +473,10 @@ def test_plant_holds_the_feet_in_the_features_on_the_leaders_path_with_the_legs_
     assert planted_speed(planted) < 0.2 * planted_speed(plain)
     assert np.array_equal(planted[:, :3], walk[:, :3])  # on the leader's path, as --direction path puts it
     assert shin_variation(planted) < 1.5 * shin_variation(plain)  # the legs bent to reach, not stretched
-    assert json.loads((work / "planted.json").read_text())["planted"] == \
-        "stances held by the leader's contacts, swings at its pace"
+    assert (
+        json.loads((work / "planted.json").read_text())["planted"]
+        == "stances held by the leader's contacts, swings at its pace"
+    )
     assert json.loads((work / "plain.json").read_text())["planted"] is False
     # A generated leader has no file: its denoising lends the path and, step by step, the contacts that plant the
     # feet and the pace of the swings (the same in both runs: members do not see the outputs); the BVH's foot lock
@@ -387,8 +490,10 @@ def test_plant_holds_the_feet_in_the_features_on_the_leaders_path_with_the_legs_
     speeds = [contact_foot_speed(recover_from_ric(f.astype(np.float64)), leaders_contacts) for f in (free, held)]
     assert np.isfinite(held).all() and speeds[1] < 0.7 * speeds[0], speeds  # 0.60 -> 0.34 m/s (legs that vary)
     assert np.allclose(held[:, :3], free[:, :3], atol=1e-5) and not np.allclose(held[:, 4:67], free[:, 4:67], atol=1e-3)
-    assert json.loads((work / "held.json").read_text())["planted"] == \
-        "stances held by the denoised leader's contacts, swings at its pace"
+    assert (
+        json.loads((work / "held.json").read_text())["planted"]
+        == "stances held by the denoised leader's contacts, swings at its pace"
+    )
 
 
 def test_smooth_smooths_the_outputs_body_then_plants_its_feet_again_and_says_so(tiny: Path, work: Path) -> None:
@@ -404,11 +509,16 @@ def test_smooth_smooths_the_outputs_body_then_plants_its_feet_again_and_says_so(
 
     assert inspect.signature(transfer).parameters["smooth"].default == TransferMethod().smooth == 0.75
     common = ["transfer", "--leader", "walk.npy", "--follower", "chicken.npy"]
-    for name, options in (("raw", ["--smooth", "0"]), ("smooth", []), ("free", ["--no-plant", "--smooth", "0"]),
-                          ("free_smooth", ["--no-plant", "--smooth", "0.75"])):
+    for name, options in (
+        ("raw", ["--smooth", "0"]),
+        ("smooth", []),
+        ("free", ["--no-plant", "--smooth", "0"]),
+        ("free_smooth", ["--no-plant", "--smooth", "0.75"]),
+    ):
         assert momo(tiny, *common, "-o", f"{name}.npy", *options).exit_code == 0
-    raw, smooth, free, free_smooth = (np.load(work / f"{name}.npy")
-                                      for name in ("raw", "smooth", "free", "free_smooth"))
+    raw, smooth, free, free_smooth = (
+        np.load(work / f"{name}.npy") for name in ("raw", "smooth", "free", "free_smooth")
+    )
     assert np.allclose(free_smooth, smooth_body(free, 0.75), atol=1e-5)
     assert not np.allclose(free_smooth, free, atol=1e-3)
     walk = np.load(work / "walk.npy")
@@ -472,14 +582,14 @@ def test_each_precision_keeps_its_own_inversions_and_outputs(tiny: Path, work: P
     assert caches == ["bf16", "bf16", "float32", "float32"]
     sidecars = {name: json.loads((work / f"{name}.json").read_text())["model"] for name in ("float32", "bf16")}
     assert sidecars["float32"]["dtype"] == "float32" and sidecars["bf16"]["dtype"] == "bf16"
-    runtime = open_runtime(tiny / "model000000000.pt", text_features=features_of(tiny), device="cpu",
-                           sampling_steps=20)
+    runtime = open_runtime(tiny / "model000000000.pt", text_features=features_of(tiny), device="cpu", sampling_steps=20)
     older = {key: value for key, value in sidecars["float32"].items() if key != "dtype"}  # before dtype was recorded
     assert runtime.made(sidecars["float32"]) and runtime.made(older) and not runtime.made(sidecars["bf16"])
 
 
-def test_a_new_version_of_the_arithmetic_makes_inversions_and_outputs_again(tiny: Path, work: Path,
-                                                                           monkeypatch) -> None:
+def test_a_new_version_of_the_arithmetic_makes_inversions_and_outputs_again(
+    tiny: Path, work: Path, monkeypatch
+) -> None:
     """A code change that changes what the same weights compute bumps NUMERICS: the cache's inversions and the
     outputs made before are not reused (sidecars and caches say which version made them), and a noise file named by
     the user is still used, with a warning."""
@@ -494,10 +604,22 @@ def test_a_new_version_of_the_arithmetic_makes_inversions_and_outputs_again(tiny
     assert sorted(read_noise_cache(path).provenance.numerics for path in (work / "cache").glob("*.h5")) == [1, 1, 2, 2]
     before, now = (json.loads((work / f"{name}.json").read_text())["model"] for name in ("before", "after"))
     assert before["numerics"] == 1 and now["numerics"] == 2
-    runtime = runtime_module.open_runtime(tiny / "model000000000.pt", text_features=features_of(tiny), device="cpu",
-                                          sampling_steps=20)
+    runtime = runtime_module.open_runtime(
+        tiny / "model000000000.pt", text_features=features_of(tiny), device="cpu", sampling_steps=20
+    )
     older = {key: value for key, value in before.items() if key != "numerics"}  # before the version was recorded
     assert runtime.made(now) and not runtime.made(before) and not runtime.made(older)
-    named = momo(tiny, "transfer", "--leader", "walk.h5", "--follower", "chicken.npy", "--no-plant",
-                 "--sampling-steps", "20", "-o", "named.npy")
+    named = momo(
+        tiny,
+        "transfer",
+        "--leader",
+        "walk.h5",
+        "--follower",
+        "chicken.npy",
+        "--no-plant",
+        "--sampling-steps",
+        "20",
+        "-o",
+        "named.npy",
+    )
     assert named.exit_code == 0 and "walk.h5: made by momo's arithmetic version 1, this one is 2" in named.stderr

@@ -17,8 +17,8 @@ from momo_tools.diffusion.motions import frame_mask, generate, invert
 from momo_tools.model.attention import MixedAttention
 from momo_tools.model.checkpoint import load_model
 from momo_tools.model.text_encoders import build_prompt_encoder
-from momo_tools.transfer.momo import Member, transfer
 from momo_tools.transfer.mixing_window import MixingWindow
+from momo_tools.transfer.momo import Member, transfer
 
 
 class Cases:
@@ -85,8 +85,9 @@ def test_momo_forward_with_mixed_attention(momo: Cases) -> None:
     mixed = MixedAttention(outs=tuple(spec["out"]), leaders=(spec["leader"],), followers=(tuple(spec["follower"]),))
     processors = [mixed if layer in spec["layers"] else None for layer in range(4)]
     with torch.no_grad():
-        out = momo.model.denoiser(momo.motion("forward/x_t"), torch.full((3,), 50), text, frame_mask(lengths, 40),
-                                  processors)
+        out = momo.model.denoiser(
+            momo.motion("forward/x_t"), torch.full((3,), 50), text, frame_mask(lengths, 40), processors
+        )
     reference = momo.motion("forward/outputs/transfer_t50")
     assert error(out, reference, lengths) < 1e-4
     plain = momo.motion("forward/outputs/plain_t50")
@@ -96,8 +97,14 @@ def test_momo_forward_with_mixed_attention(momo: Cases) -> None:
 def test_momo_inversion(momo: Cases) -> None:
     case, lengths = momo.meta["invert"], momo.lengths("invert")
     predictions, inputs = {}, {}
-    noise = invert(momo.model, momo.encoder, case["texts"], momo.motion("invert/x0"), lengths,
-                   on_step=lambda t, x, x0: (predictions.__setitem__(t, x0), inputs.__setitem__(t, x)))
+    noise = invert(
+        momo.model,
+        momo.encoder,
+        case["texts"],
+        momo.motion("invert/x0"),
+        lengths,
+        on_step=lambda t, x, x0: (predictions.__setitem__(t, x0), inputs.__setitem__(t, x)),
+    )
     reference = momo.motion("invert/noise")
     assert error(noise, reference, lengths) / float(reference.abs().max()) < 1e-5
     for row, t in enumerate(case["pred_x0_timesteps"]):
@@ -111,8 +118,15 @@ def test_momo_inversion(momo: Cases) -> None:
 def test_momo_guided_generation(momo: Cases) -> None:
     case, lengths = momo.meta["generate"], momo.lengths("generate")
     predictions = {}
-    sample = generate(momo.model, momo.encoder, case["texts"], momo.motion("generate/noise"), lengths,
-                      guidance=case["guidance"], on_step=recorder(predictions))
+    sample = generate(
+        momo.model,
+        momo.encoder,
+        case["texts"],
+        momo.motion("generate/noise"),
+        lengths,
+        guidance=case["guidance"],
+        on_step=recorder(predictions),
+    )
     assert error(sample, momo.motion("generate/sample"), lengths) < 1e-3
     for row, t in enumerate(case["pred_x0_timesteps"]):
         assert error(predictions[t], momo.motion("generate/pred_x0")[row], lengths) < 1e-3, t
@@ -130,8 +144,9 @@ def test_momo_transfer(momo: Cases, name: str) -> None:
     window = MixingWindow(frozenset(spec["layers"]), frozenset(spec["steps"]))
     assert window == MixingWindow.default(4, 100), "the reference uses the published default window"
     predictions = {}
-    result = transfer(momo.model, momo.encoder, leader, followers, guidance=2.5, keep_members=True,
-                      on_step=recorder(predictions))
+    result = transfer(
+        momo.model, momo.encoder, leader, followers, guidance=2.5, keep_members=True, on_step=recorder(predictions)
+    )
     ours = torch.cat([result.members, result.outputs])
     assert result.output_prompts == case["texts"][members:]
     assert error(ours, momo.motion(f"{name}/sample"), lengths) < 1e-3
@@ -147,7 +162,8 @@ def test_transfer_without_members_skips_their_late_steps_and_gives_the_same_outp
     followers = [Member(case["texts"][f], lengths[f], noise[f]) for f in (1, 2)]
     rows_per_step = {}  # rows through the network at each timestep: conditional and unconditional (guidance 2.5)
     hook = momo.model.denoiser.register_forward_pre_hook(
-        lambda module, args: rows_per_step.__setitem__(int(args[1][0]), args[0].shape[0]))
+        lambda module, args: rows_per_step.__setitem__(int(args[1][0]), args[0].shape[0])
+    )
     try:
         result = transfer(momo.model, momo.encoder, leader, followers)
     finally:
@@ -159,7 +175,13 @@ def test_transfer_without_members_skips_their_late_steps_and_gives_the_same_outp
 
 def test_mdm_encoder_checkpoint_loads_as_published(mdm: Cases) -> None:
     config = mdm.model.denoiser.config
-    assert (config.arch, config.layers, config.width, config.leading, config.mask_frames) == ("encoder", 2, 64, "tcond", False)
+    assert (config.arch, config.layers, config.width, config.leading, config.mask_frames) == (
+        "encoder",
+        2,
+        64,
+        "tcond",
+        False,
+    )
     assert mdm.model.schedule.step_count == 1000
     assert (mdm.model.text_encoder.tokens, mdm.model.text_encoder.sentence) == (None, "clip")
 
@@ -182,8 +204,15 @@ def test_mdm_encoder_forward(mdm: Cases, t: int, mask_frames: bool) -> None:
 def test_mdm_encoder_full_guided_generation(mdm: Cases) -> None:
     case, lengths = mdm.meta["generate"], mdm.lengths("generate")
     steps = {}
-    sample = generate(mdm.model, mdm.encoder, case["texts"], mdm.motion("generate/noise"), lengths,
-                      guidance=case["guidance"], on_step=lambda t, x, x0: steps.__setitem__(t, (x, x0)))
+    sample = generate(
+        mdm.model,
+        mdm.encoder,
+        case["texts"],
+        mdm.motion("generate/noise"),
+        lengths,
+        guidance=case["guidance"],
+        on_step=lambda t, x, x0: steps.__setitem__(t, (x, x0)),
+    )
     assert error(sample, mdm.motion("generate/sample"), lengths) < 2e-4
     for row, t in enumerate(case["x_t_timesteps"]):
         assert error(steps[t][0], mdm.motion("generate/x_t")[row], lengths) < 2e-4, t

@@ -18,10 +18,12 @@ from momo_tools.io.motion_in import convert_file
 from momo_tools.pipeline.compare import compare_reports
 
 DATA = Path(__file__).resolve().parent / "data"
-TOKENS = {"a person walks forward slowly": "a/DET person/NOUN walk/VERB forward/ADV slowly/ADV",
-          "a person walks like a chicken flapping arms": "a/DET person/NOUN walk/VERB like/ADP a/DET chicken/NOUN "
-                                                         "flap/VERB arm/NOUN",
-          "a person jumps up and down": "a/DET person/NOUN jump/VERB up/ADV and/CCONJ down/ADV"}
+TOKENS = {
+    "a person walks forward slowly": "a/DET person/NOUN walk/VERB forward/ADV slowly/ADV",
+    "a person walks like a chicken flapping arms": "a/DET person/NOUN walk/VERB like/ADP a/DET chicken/NOUN "
+    "flap/VERB arm/NOUN",
+    "a person jumps up and down": "a/DET person/NOUN jump/VERB up/ADV and/CCONJ down/ADV",
+}
 
 
 @pytest.fixture(scope="module")
@@ -31,20 +33,24 @@ def humanml3d(tmp_path_factory: pytest.TempPathFactory) -> Path:
     folder = tmp_path_factory.mktemp("humanml3d")
     (folder / "new_joint_vecs").mkdir()
     (folder / "texts").mkdir()
-    sources = sorted((DATA / "bandai").glob("*.bvh.gz")) + [DATA / "zoo" / f"{name}.bvh.gz" for name in (
-        "cmu_daz_02_01", "cmu_daz_16_01", "cmu_max_131_03", "m21_kick", "m21_walk")]
+    sources = sorted((DATA / "bandai").glob("*.bvh.gz")) + [
+        DATA / "zoo" / f"{name}.bvh.gz"
+        for name in ("cmu_daz_02_01", "cmu_daz_16_01", "cmu_max_131_03", "m21_kick", "m21_walk")
+    ]
     names = []
     for index, source in enumerate(sources):
         clip = convert_file(source)[0][:199]
         name = f"{index + 1:06d}"
         np.save(folder / "new_joint_vecs" / f"{name}.npy", clip)
         prompt = PROMPTS[index % len(PROMPTS)]
-        (folder / "texts" / f"{name}.txt").write_text(f"{prompt}#{TOKENS[prompt]}#0.0#0.0\n"
-                                                      f"a sub-clip caption#a/DET#1.0#2.5\n")
+        (folder / "texts" / f"{name}.txt").write_text(
+            f"{prompt}#{TOKENS[prompt]}#0.0#0.0\na sub-clip caption#a/DET#1.0#2.5\n"
+        )
         names.append(name)
     (folder / "test.txt").write_text("\n".join(names) + "\n")
-    (folder / "pairs.json").write_text(json.dumps([[names[i], names[(i + 3) % 8]] for i in range(8)]
-                                                  + [["000001", "999999"]]))
+    (folder / "pairs.json").write_text(
+        json.dumps([[names[i], names[(i + 3) % 8]] for i in range(8)] + [["000001", "999999"]])
+    )
     return folder
 
 
@@ -57,11 +63,32 @@ def evaluator(shared: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     return folder
 
 
-def run_mtb(small_published: Path, humanml3d: Path, out: Path, *extra: str, evaluator: Path | None = None,
-            glove: Path | None = None):
-    command = ["eval", "mtb", "--humanml3d", str(humanml3d), "--pairs", str(humanml3d / "pairs.json"), "-o", str(out),
-               "--model", str(small_published / "model000000000.pt"),
-               "--text-features", str(small_published / "features.npz"), "--device", "cpu", "--no-cache", *extra]
+def run_mtb(
+    small_published: Path,
+    humanml3d: Path,
+    out: Path,
+    *extra: str,
+    evaluator: Path | None = None,
+    glove: Path | None = None,
+):
+    command = [
+        "eval",
+        "mtb",
+        "--humanml3d",
+        str(humanml3d),
+        "--pairs",
+        str(humanml3d / "pairs.json"),
+        "-o",
+        str(out),
+        "--model",
+        str(small_published / "model000000000.pt"),
+        "--text-features",
+        str(small_published / "features.npz"),
+        "--device",
+        "cpu",
+        "--no-cache",
+        *extra,
+    ]
     if evaluator is not None:
         command += ["--evaluator", str(evaluator), "--glove", str(glove), "--batch", "4"]
     return CliRunner().invoke(app, command)
@@ -73,16 +100,27 @@ def test_only_whole_motion_captions_are_read(humanml3d: Path) -> None:
     assert item.captions[0].tokens[:3] == ("a/DET", "person/NOUN", "walk/VERB")
 
 
-def test_mtb_inversion_end_to_end(small_published: Path, humanml3d: Path, evaluator: Path, shared: Path,
-                                  tmp_path: Path) -> None:
-    result = run_mtb(small_published, humanml3d, tmp_path / "report", evaluator=evaluator,
-                     glove=shared / "reference" / "t2m_evaluator_tiny")
+def test_mtb_inversion_end_to_end(
+    small_published: Path, humanml3d: Path, evaluator: Path, shared: Path, tmp_path: Path
+) -> None:
+    result = run_mtb(
+        small_published,
+        humanml3d,
+        tmp_path / "report",
+        evaluator=evaluator,
+        glove=shared / "reference" / "t2m_evaluator_tiny",
+    )
     assert result.exit_code == 0, result.output
     report = json.loads((tmp_path / "report" / "report.json").read_text())
     assert (report["data"]["pairs"], report["data"]["scored"], report["data"]["test_motions"]) == (9, 8, 8)
     assert report["evaluation"].startswith("corrected")
-    assert list(report["methods"]) == ["momo", "nearest neighbour", "softmax", "latent nearest neighbour",
-                                       "ground truth"]
+    assert list(report["methods"]) == [
+        "momo",
+        "nearest neighbour",
+        "softmax",
+        "latent nearest neighbour",
+        "ground truth",
+    ]
     momo, baseline, softmax, latent, truth = report["methods"].values()
     assert baseline["follower_rotation"] == 1.0, "the baseline's frames are the follower's"
     assert latent != momo, "hard attention is not MoMo's mixture"
@@ -96,16 +134,18 @@ def test_mtb_inversion_end_to_end(small_published: Path, humanml3d: Path, evalua
     assert "| momo |" in table and "FID" in table and "8 of 9 pairs" in table
     rows = report["pairs_figures"]
     assert len(rows) == 8 * 4 and {r["method"] for r in rows} == set(report["methods"]) - {"ground truth"}
-    assert momo["follower_rotation"] == pytest.approx(np.mean([r["follower_rotation"] for r in rows
-                                                               if r["method"] == "momo"]))
+    assert momo["follower_rotation"] == pytest.approx(
+        np.mean([r["follower_rotation"] for r in rows if r["method"] == "momo"])
+    )
     pictures = report["pictures"]
     assert (tmp_path / "report" / pictures["plot"]).is_file() and "](pairs.png)" in table
     assert len(pictures["best"]) == len(pictures["worst"]) == 3
     assert all((tmp_path / "report" / entry["gif"]).is_file() for entry in pictures["best"] + pictures["worst"])
 
 
-def test_mtb_is_reproducible_and_the_quirks_are_explicit(small_published: Path, humanml3d: Path,
-                                                         tmp_path: Path) -> None:
+def test_mtb_is_reproducible_and_the_quirks_are_explicit(
+    small_published: Path, humanml3d: Path, tmp_path: Path
+) -> None:
     """Same seed, same figures; another seed draws other crops; --published-quirks says so and changes what the
     similarities see (padding frames count)."""
     runs = {}
@@ -119,16 +159,19 @@ def test_mtb_is_reproducible_and_the_quirks_are_explicit(small_published: Path, 
     assert runs["quirks"]["methods"]["momo"]["leader_contact"] == runs["a"]["methods"]["momo"]["leader_contact"]
     assert runs["quirks"]["methods"]["momo"]["follower_rotation"] != runs["a"]["methods"]["momo"]["follower_rotation"]
     same = compare_reports([tmp_path / "a", tmp_path / "b"], ["a", "b"])
-    assert "b against a: better on 0 (0 beyond the pairs' 95 % interval), worse on 0 (0 beyond it), equal on 4 of 4 " \
+    assert (
+        "b against a: better on 0 (0 beyond the pairs' 95 % interval), worse on 0 (0 beyond it), equal on 4 of 4 "
         "ranked figures." in same
+    )
     assert "+0 (+0, +0)" in same, "identical runs differ by nothing on every pair"
     seeds = compare_reports([tmp_path / "a", tmp_path / "seed"], ["a", "seed"])
     contact = runs["seed"]["methods"]["momo"]["leader_contact"]
     assert "| leader contact | " in seeds and f"{contact:.3f}" in seeds.split("| leader contact |")[1].splitlines()[0]
 
 
-def test_mtb_gen_mode_judges_against_the_generated_members(small_published: Path, humanml3d: Path,
-                                                           tmp_path: Path) -> None:
+def test_mtb_gen_mode_judges_against_the_generated_members(
+    small_published: Path, humanml3d: Path, tmp_path: Path
+) -> None:
     result = run_mtb(small_published, humanml3d, tmp_path / "gen", "--mode", "gen", "--limit", "2")
     assert result.exit_code == 0, result.output
     report = json.loads((tmp_path / "gen" / "report.json").read_text())
@@ -144,31 +187,53 @@ def test_mtb_gen_mode_judges_against_the_generated_members(small_published: Path
 def test_a_folder_without_the_pairs_is_one_line(small_published: Path, tmp_path: Path) -> None:
     (tmp_path / "empty" / "new_joint_vecs").mkdir(parents=True)
     (tmp_path / "empty" / "test.txt").write_text("000001\n")
-    result = CliRunner().invoke(app, ["eval", "mtb", "--humanml3d", str(tmp_path / "empty"), "-o", str(tmp_path / "r"),
-                                      "--model", str(small_published / "model000000000.pt"),
-                                      "--text-features", str(small_published / "features.npz"), "--device", "cpu"])
+    result = CliRunner().invoke(
+        app,
+        [
+            "eval",
+            "mtb",
+            "--humanml3d",
+            str(tmp_path / "empty"),
+            "-o",
+            str(tmp_path / "r"),
+            "--model",
+            str(small_published / "model000000000.pt"),
+            "--text-features",
+            str(small_published / "features.npz"),
+            "--device",
+            "cpu",
+        ],
+    )
     assert result.exit_code == 1 and "holds none of the benchmark's pairs" in result.stderr
     assert result.stderr.count("\n") == 1 and not (tmp_path / "r").exists()
 
 
-def test_the_published_listing_cuts_sub_clips_sorts_by_length_and_resolves_by_substring(humanml3d: Path,
-                                                                                          tmp_path: Path) -> None:
+def test_the_published_listing_cuts_sub_clips_sorts_by_length_and_resolves_by_substring(
+    humanml3d: Path, tmp_path: Path
+) -> None:
     """The published loader's listing: sub-clips of 40-199 rows (seconds x 20) cut out as items, motions of 200 rows
     or more dropped with their sub-clips, a motion without a whole-motion caption listed only by its sub-clips, all
     sorted by length; an id resolves to the first item whose name contains it."""
     (tmp_path / "new_joint_vecs").mkdir()
     (tmp_path / "texts").mkdir()
     real = np.concatenate([np.load(humanml3d / "new_joint_vecs" / f"{n:06d}.npy") for n in range(1, 9)])
-    motions = {"000001": (real[:150], "a person walks#a/DET#0.0#0.0\nwalks a bit#walk/VERB#1.0#4.0\n"),
-               "M000001": (real[150:250], "a person walks, mirrored#a/DET#0.0#0.0\n"),
-               "000002": (real[250:500], "too long#a/DET#0.0#0.0\na part#a/DET#0.0#3.0\n"),
-               "000003": (real[500:620], "only a part#a/DET#nan#nan\nthe part#a/DET#0.5#3.45\n")}
+    motions = {
+        "000001": (real[:150], "a person walks#a/DET#0.0#0.0\nwalks a bit#walk/VERB#1.0#4.0\n"),
+        "M000001": (real[150:250], "a person walks, mirrored#a/DET#0.0#0.0\n"),
+        "000002": (real[250:500], "too long#a/DET#0.0#0.0\na part#a/DET#0.0#3.0\n"),
+        "000003": (real[500:620], "only a part#a/DET#nan#nan\nthe part#a/DET#0.5#3.45\n"),
+    }
     for name, (features, text) in motions.items():
         np.save(tmp_path / "new_joint_vecs" / f"{name}.npy", features)
         (tmp_path / "texts" / f"{name}.txt").write_text(text)
     listed = read_published_items(tmp_path, list(motions) + ["000404"])
     assert [(item.name, len(item.features)) for item in listed] == [
-        ("000003_sub2", 59), ("000001_sub2", 60), ("M000001", 100), ("000003", 120), ("000001", 150)]
+        ("000003_sub2", 59),
+        ("000001_sub2", 60),
+        ("M000001", 100),
+        ("000003", 120),
+        ("000001", 150),
+    ]
     sub = containing(listed, "000001")
     assert sub.name == "000001_sub2" and np.array_equal(sub.features, real[20:80])
     assert [c.text for c in sub.captions] == ["walks a bit"]
@@ -176,13 +241,15 @@ def test_the_published_listing_cuts_sub_clips_sorts_by_length_and_resolves_by_su
     assert [c.text for c in containing(listed, "000003").captions] == ["the part"]
     assert containing(listed, "000002") is None
     assert containing(listed, "M000001").name == "M000001"
-    assert containing([item for item in listed if "_sub" not in item.name], "000001").name == "M000001", \
+    assert containing([item for item in listed if "_sub" not in item.name], "000001").name == "M000001", (
         "the shorter mirrored copy comes first"
+    )
     assert [c.text for c in read_item(tmp_path, "000003").captions] == ["only a part"]
 
 
-def test_mtb_outputs_are_kept_and_not_redone_while_their_provenance_matches(small_published: Path, humanml3d: Path,
-                                                                            tmp_path: Path) -> None:
+def test_mtb_outputs_are_kept_and_not_redone_while_their_provenance_matches(
+    small_published: Path, humanml3d: Path, tmp_path: Path
+) -> None:
     out = tmp_path / "report"
     first = run_mtb(small_published, humanml3d, out, "--limit", "3")
     assert first.exit_code == 0, first.output
@@ -200,7 +267,8 @@ def test_mtb_outputs_are_kept_and_not_redone_while_their_provenance_matches(smal
 
 
 def test_published_quirks_resolve_an_id_to_its_sub_clip_and_widen_the_fid_reference(
-        small_published: Path, humanml3d: Path, evaluator: Path, shared: Path, tmp_path: Path) -> None:
+    small_published: Path, humanml3d: Path, evaluator: Path, shared: Path, tmp_path: Path
+) -> None:
     folder = tmp_path / "humanml3d"
     shutil.copytree(humanml3d, folder)
     text = folder / "texts" / "000001.txt"
@@ -208,24 +276,36 @@ def test_published_quirks_resolve_an_id_to_its_sub_clip_and_widen_the_fid_refere
     glove = shared / "reference" / "t2m_evaluator_tiny"
     reports = {}
     for name, extra in (("corrected", ()), ("published", ("--published-quirks",))):
-        result = run_mtb(small_published, folder, tmp_path / name, "--limit", "4", *extra, evaluator=evaluator,
-                         glove=glove)
+        result = run_mtb(
+            small_published, folder, tmp_path / name, "--limit", "4", *extra, evaluator=evaluator, glove=glove
+        )
         assert result.exit_code == 0, result.output
         reports[name] = json.loads((tmp_path / name / "report.json").read_text())
     corrected, published = reports["corrected"]["data"], reports["published"]["data"]
     assert corrected["resolved_otherwise"] == [] and published["resolved_otherwise"] == ["000001"]
     clips = sorted(p.name for p in (tmp_path / "published" / "clips").glob("*.npy"))
     assert any(name.startswith("000001_sub3_") for name in clips) and not any(
-        name.startswith("000001_") and "_sub" not in name for name in clips)
+        name.startswith("000001_") and "_sub" not in name for name in clips
+    )
     assert corrected["fid_reference_motions"] == 7, "the four pairs hold seven distinct motions (000004 twice)"
     assert published["fid_reference_motions"] == 8, "9 listed items with a benchmark id, in whole batches of 4"
-    assert reports["published"]["methods"]["momo"]["leader_contact"] != \
-        reports["corrected"]["methods"]["momo"]["leader_contact"]
+    assert (
+        reports["published"]["methods"]["momo"]["leader_contact"]
+        != reports["corrected"]["methods"]["momo"]["leader_contact"]
+    )
 
 
 def test_fewer_pairs_than_an_r_precision_batch_is_one_line_before_any_work(
-        small_published: Path, humanml3d: Path, evaluator: Path, shared: Path, tmp_path: Path) -> None:
-    result = run_mtb(small_published, humanml3d, tmp_path / "r", "--limit", "2", evaluator=evaluator,
-                     glove=shared / "reference" / "t2m_evaluator_tiny")
+    small_published: Path, humanml3d: Path, evaluator: Path, shared: Path, tmp_path: Path
+) -> None:
+    result = run_mtb(
+        small_published,
+        humanml3d,
+        tmp_path / "r",
+        "--limit",
+        "2",
+        evaluator=evaluator,
+        glove=shared / "reference" / "t2m_evaluator_tiny",
+    )
     assert result.exit_code == 1 and "batch 4: R-precision needs at least one batch; 2 pairs" in result.stderr
     assert result.stderr.count("\n") == 1 and not (tmp_path / "r").exists()

@@ -24,20 +24,46 @@ def model(small_published: Path, tmp_path_factory: pytest.TempPathFactory) -> li
     """The small checkpoint with fixed text features for the example clips' captions."""
     folder = tmp_path_factory.mktemp("pipeline_model")
     rng = np.random.default_rng(1)
-    np.savez(folder / "features.npz", **{
-        key: value for caption in CAPTIONS.values() for key, value in (
-            (f"text/{caption}/bert_tokens", rng.standard_normal((len(caption.split()) + 2, 768)).astype(np.float32)),
-            (f"text/{caption}/clip_sentence", rng.standard_normal(512).astype(np.float32)))})
-    return ["--model", str(small_published / "model000000000.pt"), "--text-features", str(folder / "features.npz"),
-            "--device", "cpu"]
+    np.savez(
+        folder / "features.npz",
+        **{
+            key: value
+            for caption in CAPTIONS.values()
+            for key, value in (
+                (
+                    f"text/{caption}/bert_tokens",
+                    rng.standard_normal((len(caption.split()) + 2, 768)).astype(np.float32),
+                ),
+                (f"text/{caption}/clip_sentence", rng.standard_normal(512).astype(np.float32)),
+            )
+        },
+    )
+    return [
+        "--model",
+        str(small_published / "model000000000.pt"),
+        "--text-features",
+        str(folder / "features.npz"),
+        "--device",
+        "cpu",
+    ]
 
 
 def make(work: Path, model: list[str], *args: str) -> subprocess.CompletedProcess:
     momo = str(Path(sys.executable).with_name("momo"))
-    command = ["make", "-f", str(REPO / "pipelines" / "transfer.mk"), "SRC=src", "PAIRS=pairs.txt", "OUT=out",
-               f"MOMO={momo}", f"MODEL_FLAGS={' '.join(model)}", *args]
-    return subprocess.run(command, cwd=work, capture_output=True, text=True, timeout=900,
-                          env=os.environ | {"OMP_NUM_THREADS": "1"})
+    command = [
+        "make",
+        "-f",
+        str(REPO / "pipelines" / "transfer.mk"),
+        "SRC=src",
+        "PAIRS=pairs.txt",
+        "OUT=out",
+        f"MOMO={momo}",
+        f"MODEL_FLAGS={' '.join(model)}",
+        *args,
+    ]
+    return subprocess.run(
+        command, cwd=work, capture_output=True, text=True, timeout=900, env=os.environ | {"OMP_NUM_THREADS": "1"}
+    )
 
 
 def chain(work: Path) -> Path:
@@ -62,8 +88,7 @@ def made_files(out: Path) -> dict[str, bytes]:
     return files
 
 
-def test_the_chain_in_parallel_equals_the_chain_in_order_and_is_incremental(model: list[str],
-                                                                          tmp_path: Path) -> None:
+def test_the_chain_in_parallel_equals_the_chain_in_order_and_is_incremental(model: list[str], tmp_path: Path) -> None:
     serial, parallel = chain(tmp_path / "serial"), chain(tmp_path / "parallel")
     first = make(serial, model, "-j1")
     assert first.returncode == 0, first.stderr
@@ -83,10 +108,15 @@ def test_the_chain_in_parallel_equals_the_chain_in_order_and_is_incremental(mode
     assert make(parallel, model, "-q").returncode != 0
     again = make(parallel, model, "-j2")
     assert again.returncode == 0, again.stderr
-    redone = {str(path.relative_to(parallel / "out")) for path, stamp in before.items()
-              if path.stat().st_mtime_ns != stamp and "cache" not in path.parts}
-    expected = {"features/walk.npy", "noise/walk.h5"} | {f"transfers/walk__run{s}" for s in
-                                                         (".npy", ".json", ".bvh", ".gif", ".html")}
-    assert expected <= redone and not any("jump" in name or name.startswith("features/run") for name in redone), \
-        sorted(redone)
+    redone = {
+        str(path.relative_to(parallel / "out"))
+        for path, stamp in before.items()
+        if path.stat().st_mtime_ns != stamp and "cache" not in path.parts
+    }
+    expected = {"features/walk.npy", "noise/walk.h5"} | {
+        f"transfers/walk__run{s}" for s in (".npy", ".json", ".bvh", ".gif", ".html")
+    }
+    assert expected <= redone and not any("jump" in name or name.startswith("features/run") for name in redone), sorted(
+        redone
+    )
     assert make(parallel, model, "-q").returncode == 0

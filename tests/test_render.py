@@ -17,9 +17,21 @@ def test_three_panels_at_twenty_fps(humanml3d_ref: Path, tmp_path: Path) -> None
     np.save(tmp_path / "leader.npy", features[:60])
     np.save(tmp_path / "follower.npy", features[60:100])
     np.save(tmp_path / "joints.npy", np.load(humanml3d_ref / "new_joints" / "012314.npy")[:50])
-    result = CliRunner().invoke(app, ["render", str(tmp_path / "leader.npy"), str(tmp_path / "follower.npy"),
-                                      str(tmp_path / "joints.npy"), "-o", str(tmp_path / "out.gif"),
-                                      "--caption", "leader", "--caption", "follower"])
+    result = CliRunner().invoke(
+        app,
+        [
+            "render",
+            str(tmp_path / "leader.npy"),
+            str(tmp_path / "follower.npy"),
+            str(tmp_path / "joints.npy"),
+            "-o",
+            str(tmp_path / "out.gif"),
+            "--caption",
+            "leader",
+            "--caption",
+            "follower",
+        ],
+    )
     assert result.exit_code == 0, result.output
     gif = Image.open(tmp_path / "out.gif")
     durations = [frame.info["duration"] for frame in ImageSequence.Iterator(gif)]

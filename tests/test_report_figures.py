@@ -18,15 +18,23 @@ def rows_of(humanml3d_ref: Path) -> list[dict]:
     for method, shift in (("momo", 0), ("nearest neighbour", 20)):
         for start in (0, 40, 80):
             crop = features[start + shift : start + shift + 40]
-            rows.append({"method": method, "leader": f"crop{start}", "follower": "x",
-                         "contact": float(crop[:, 259:263].mean()), "speed": float(np.abs(crop[:, 1:3]).mean())})
+            rows.append(
+                {
+                    "method": method,
+                    "leader": f"crop{start}",
+                    "follower": "x",
+                    "contact": float(crop[:, 259:263].mean()),
+                    "speed": float(np.abs(crop[:, 1:3]).mean()),
+                }
+            )
     return rows
 
 
 def test_the_plot_has_a_panel_per_figure(humanml3d_ref: Path, tmp_path: Path) -> None:
     rows = rows_of(humanml3d_ref)
-    out = distribution_plot(rows, "method", [("contact", "contact share"), ("speed", "root speed")],
-                            tmp_path / "pairs.png", "test")
+    out = distribution_plot(
+        rows, "method", [("contact", "contact share"), ("speed", "root speed")], tmp_path / "pairs.png", "test"
+    )
     picture = np.asarray(Image.open(out).convert("RGB")).astype(int)
     assert picture.shape[1] == 2 * 420 and picture.shape[0] == 320, "two panels side by side"
     green = ((np.abs(picture - [0x2C, 0xA0, 0x2C]) < 30).all(axis=2)).sum()  # the first group's points and mean

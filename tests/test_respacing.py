@@ -62,12 +62,33 @@ def work(tmp_path: Path, humanml3d_ref: Path, monkeypatch) -> Path:
 
 
 def test_a_transfer_on_fewer_steps_records_them_and_keeps_its_own_cache(small_published: Path, work: Path) -> None:
-    model = ["--model", str(small_published / "model000000000.pt"), "--text-features",
-             str(small_published / "features.npz"), "--device", "cpu", "--cache", "cache"]
+    model = [
+        "--model",
+        str(small_published / "model000000000.pt"),
+        "--text-features",
+        str(small_published / "features.npz"),
+        "--device",
+        "cpu",
+        "--cache",
+        "cache",
+    ]
     outputs = {}
     for steps in ("100", "25"):
-        result = CliRunner().invoke(app, ["transfer", "--leader", "walk.npy", "--follower", "chicken.npy", "-o",
-                                          f"out{steps}.npy", "--sampling-steps", steps, *model])
+        result = CliRunner().invoke(
+            app,
+            [
+                "transfer",
+                "--leader",
+                "walk.npy",
+                "--follower",
+                "chicken.npy",
+                "-o",
+                f"out{steps}.npy",
+                "--sampling-steps",
+                steps,
+                *model,
+            ],
+        )
         assert result.exit_code == 0, result.output
         assert f"inverting 2 motion(s), {steps} steps" in result.stderr
         sidecar = json.loads((work / f"out{steps}.json").read_text())
@@ -78,6 +99,19 @@ def test_a_transfer_on_fewer_steps_records_them_and_keeps_its_own_cache(small_pu
     caches = sorted((work / "cache").glob("*.h5"))
     assert sorted(read_noise_cache(path).provenance.steps for path in caches) == [25, 25, 100, 100]
     assert not np.allclose(outputs["25"][:, 4:], outputs["100"][:, 4:], atol=1e-4)
-    refused = CliRunner().invoke(app, ["transfer", "--leader", "walk.npy", "--follower", "chicken.npy", "-o",
-                                       "x.npy", "--sampling-steps", "1", *model])
+    refused = CliRunner().invoke(
+        app,
+        [
+            "transfer",
+            "--leader",
+            "walk.npy",
+            "--follower",
+            "chicken.npy",
+            "-o",
+            "x.npy",
+            "--sampling-steps",
+            "1",
+            *model,
+        ],
+    )
     assert refused.exit_code == 1 and "--sampling-steps 1" in refused.stderr and not (work / "x.npy").exists()

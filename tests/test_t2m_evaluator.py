@@ -43,7 +43,7 @@ def test_caption_and_motion_inputs_are_the_published_ones(reference) -> None:
     assert list(lengths) == list(arrays["text_sent_len"])
     for index, case in enumerate(cases["cases"]):
         start, length = case["crop_start"], case["m_length"]
-        crop = arrays[f"motion_raw_{index}"][start: start + length]
+        crop = arrays[f"motion_raw_{index}"][start : start + length]
         assert np.array_equal(motion_input(crop, arrays["eval_mean"], arrays["eval_std"]), arrays["motion_norm"][index])
 
 
@@ -69,8 +69,9 @@ def test_embeddings_match_the_published_evaluator(reference) -> None:
     motion = evaluator.motion_embeddings(torch.from_numpy(arrays["motion_norm"]), arrays["motion_m_length"].tolist())
     assert np.abs(text.numpy() - arrays["text_emb_case_order"]).max() < 2e-5
     assert np.abs(motion.numpy() - arrays["motion_emb_case_order"]).max() < 2e-5
-    long_captions = evaluator.text_embeddings(torch.from_numpy(np.stack(words)), torch.from_numpy(np.stack(pos)),
-                                              [22] * len(lengths))  # the transfer benchmark's caption length
+    long_captions = evaluator.text_embeddings(
+        torch.from_numpy(np.stack(words)), torch.from_numpy(np.stack(pos)), [22] * len(lengths)
+    )  # the transfer benchmark's caption length
     assert np.abs(long_captions.numpy() - arrays["text_emb_caplen22_case_order"]).max() < 2e-5
     generated = arrays["gen_motion_model_norm"] * arrays["model_std"] + arrays["model_mean"]
     converted = (generated - arrays["eval_mean"]) / arrays["eval_std"]  # padding included, as published
@@ -84,21 +85,29 @@ def test_metrics_are_the_published_numbers(reference) -> None:
     for result, expected in ((batch0, cases["matching"]["batch0_only"]), (both, cases["matching"]["both_batches"])):
         assert result.score == pytest.approx(expected["matching_score"], rel=1e-6)
         assert list(result.r_precision) == expected["R_precision_top123"]
-    assert np.allclose(metrics.distance_matrix(arrays["match_text_emb"][1], arrays["match_motion_emb"][1]),
-                       arrays["match_dist_mat_1"], rtol=1e-6)
+    assert np.allclose(
+        metrics.distance_matrix(arrays["match_text_emb"][1], arrays["match_motion_emb"][1]),
+        arrays["match_dist_mat_1"],
+        rtol=1e-6,
+    )
     assert metrics.fid(arrays["fid_set_a"], arrays["fid_set_b"]) == pytest.approx(cases["fid"]["fid_a_vs_b"], rel=1e-6)
     assert metrics.fid(arrays["fid_set_c"], arrays["fid_set_d"]) == pytest.approx(
-        cases["fid"]["full_rank_case"]["fid_c_vs_d"], rel=1e-6)
+        cases["fid"]["full_rank_case"]["fid_c_vs_d"], rel=1e-6
+    )
     for name, key in (("a", "fid_set_a"), ("b", "fid_set_b")):
         draw = cases["diversity"][name]
         rng = np.random.RandomState(draw["np_random_seed"])
-        assert list(np.random.RandomState(draw["np_random_seed"]).choice(len(arrays[key]), 10, replace=False)) == \
-            draw["first_indices"]
+        assert (
+            list(np.random.RandomState(draw["np_random_seed"]).choice(len(arrays[key]), 10, replace=False))
+            == draw["first_indices"]
+        )
         assert metrics.diversity(arrays[key], 10, rng) == pytest.approx(draw["diversity"], rel=1e-6)
     assert metrics.multimodality(arrays["mm_activations"], 10, np.random.RandomState(2033)) == pytest.approx(
-        cases["multimodality"]["multimodality"], rel=1e-6)
-    negative = metrics.matching_against_ground_truth(arrays["neg_gen_text_emb"], arrays["neg_gen_motion_emb"],
-                                                     arrays["neg_gt_motion_emb"])
+        cases["multimodality"]["multimodality"], rel=1e-6
+    )
+    negative = metrics.matching_against_ground_truth(
+        arrays["neg_gen_text_emb"], arrays["neg_gen_motion_emb"], arrays["neg_gt_motion_emb"]
+    )
     assert negative.score == pytest.approx(cases["negative_samples"]["matching_score"], rel=1e-6)
     assert list(negative.r_precision) == cases["negative_samples"]["R_precision_top123"]
 

@@ -39,9 +39,17 @@ def tiny_clip(tmp_path_factory: pytest.TempPathFactory) -> Path:
     (folder / "merges.txt").write_text("#version: 0.2\n" + "\n".join(merges) + "\n")
     transformers.CLIPTokenizer(str(folder / "vocab.json"), str(folder / "merges.txt")).save_pretrained(folder)
     config = transformers.CLIPTextConfig(
-        vocab_size=len(vocab), hidden_size=128, intermediate_size=512, num_hidden_layers=2, num_attention_heads=2,
-        max_position_embeddings=77, projection_dim=16, bos_token_id=vocab["<|startoftext|>"],
-        eos_token_id=vocab["<|endoftext|>"], pad_token_id=vocab["<|endoftext|>"])
+        vocab_size=len(vocab),
+        hidden_size=128,
+        intermediate_size=512,
+        num_hidden_layers=2,
+        num_attention_heads=2,
+        max_position_embeddings=77,
+        projection_dim=16,
+        bos_token_id=vocab["<|startoftext|>"],
+        eos_token_id=vocab["<|endoftext|>"],
+        pad_token_id=vocab["<|endoftext|>"],
+    )
     torch.manual_seed(0)
     transformers.CLIPTextModelWithProjection(config).save_pretrained(folder)
     return folder
@@ -69,10 +77,20 @@ def test_minilm_matches_sentence_transformers() -> None:
     assert ours.tokens(prompt).shape == (len(prompt.split()) + 2, 384)
 
 
-AWKWARD_PROMPTS = ["a person walks forward slowly", "A man jumps UP and down!", "someone's doing a cartwheel... sits",
-                   "naïve café résumé — über", "walks 3 steps, turns 180°", "一个人在走路", "x" * 150,
-                   "  tabs\tand\nnewlines  ", "supercalifragilisticexpialidocious hopping",
-                   "the person is shuffling-sideways (left/right)", "", " ".join(["walk"] * 300)]
+AWKWARD_PROMPTS = [
+    "a person walks forward slowly",
+    "A man jumps UP and down!",
+    "someone's doing a cartwheel... sits",
+    "naïve café résumé — über",
+    "walks 3 steps, turns 180°",
+    "一个人在走路",
+    "x" * 150,
+    "  tabs\tand\nnewlines  ",
+    "supercalifragilisticexpialidocious hopping",
+    "the person is shuffling-sideways (left/right)",
+    "",
+    " ".join(["walk"] * 300),
+]
 
 
 def test_minilm_in_plain_torch_equals_transformers() -> None:
@@ -123,8 +141,13 @@ def openai_layout(hf_state: dict[str, torch.Tensor], layers: int) -> dict[str, t
         hf, oa = f"text_model.encoder.layers.{n}.", f"transformer.resblocks.{n}."
         for leaf in ("weight", "bias"):
             state[f"{oa}attn.in_proj_{leaf}"] = torch.cat([hf_state[f"{hf}self_attn.{p}_proj.{leaf}"] for p in "qkv"])
-            for theirs, ours in (("attn.out_proj", "self_attn.out_proj"), ("ln_1", "layer_norm1"),
-                                 ("ln_2", "layer_norm2"), ("mlp.c_fc", "mlp.fc1"), ("mlp.c_proj", "mlp.fc2")):
+            for theirs, ours in (
+                ("attn.out_proj", "self_attn.out_proj"),
+                ("ln_1", "layer_norm1"),
+                ("ln_2", "layer_norm2"),
+                ("mlp.c_fc", "mlp.fc1"),
+                ("mlp.c_proj", "mlp.fc2"),
+            ):
                 state[f"{oa}{theirs}.{leaf}"] = hf_state[f"{hf}{ours}.{leaf}"]
     return state
 
@@ -218,8 +241,13 @@ def test_missing_encoders_say_what_to_give() -> None:
 
 def test_fixed_features_name_the_file_and_the_missing_prompt(tmp_path: Path) -> None:
     path = tmp_path / "features.npz"
-    np.savez(path, **{"text/a walk/minilm_tokens": np.ones((4, 384), np.float32),
-                      "text/a walk/minilm_sentence": np.ones(384, np.float32)})
+    np.savez(
+        path,
+        **{
+            "text/a walk/minilm_tokens": np.ones((4, 384), np.float32),
+            "text/a walk/minilm_sentence": np.ones(384, np.float32),
+        },
+    )
     encoder = build_prompt_encoder(TextEncoderSpec("minilm", "minilm"), text_features=path)
     assert encoder.encode(["a walk"]).tokens.shape == (1, 4, 384)
     with pytest.raises(InputError, match="features.npz: no minilm_tokens features for the prompt 'a run'"):

@@ -44,7 +44,10 @@ def data(humanml3d_ref: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     folder = tmp_path_factory.mktemp("data")
     (folder / "new_joint_vecs").mkdir()
     (folder / "texts").mkdir()
-    sources = [humanml3d_ref / "new_joint_vecs" / "012314.npy", *sorted((humanml3d_ref / "bandai_cases").glob("*.vecs.npy"))]
+    sources = [
+        humanml3d_ref / "new_joint_vecs" / "012314.npy",
+        *sorted((humanml3d_ref / "bandai_cases").glob("*.vecs.npy")),
+    ]
     captions = ["a person walks in a circle", "a person bows angrily", "an old person runs", "a happy person walks"]
     for index, (source, caption) in enumerate(zip(sources, captions)):
         shutil.copy(source, folder / "new_joint_vecs" / f"clip{index}.npy")
@@ -53,8 +56,9 @@ def data(humanml3d_ref: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def settings(**changes) -> TrainSettings:
-    values = dict(steps=20, batch=4, lr=1e-3, warmup=1, max_frames=32, bf16=False, save_every=10, log_every=5,
-                  velocity_weight=0.0)
+    values = dict(
+        steps=20, batch=4, lr=1e-3, warmup=1, max_frames=32, bf16=False, save_every=10, log_every=5, velocity_weight=0.0
+    )
     return TrainSettings(**(values | changes))
 
 
@@ -87,8 +91,10 @@ def test_clips_weighted_by_frames_are_drawn_in_proportion_to_their_crops(data: P
 def test_bandai_captions_come_from_the_name_and_mirror_with_the_clip() -> None:
     assert captions_for("dataset-2_walk-turn-left_elderly_041")[0] == "an elderly person walks while turning left"
     assert captions_for("Mdataset-2_walk-turn-left_elderly_041") == [
-        "an elderly person walks while turning right", "an old person walks while turning right like an elderly person",
-        "a person walking and turning right like an elderly person"]
+        "an elderly person walks while turning right",
+        "an old person walks while turning right like an elderly person",
+        "a person walking and turning right like an elderly person",
+    ]
     assert captions_for("Mdataset-2_wave-right-hand_happy_003")[0] == "a happy person waves the left hand"
     with pytest.raises(ValueError, match="dataset-2_fly_elderly_001: not a known"):
         captions_for("dataset-2_fly_elderly_001")
@@ -127,13 +133,15 @@ def test_the_learning_rate_warms_up_then_anneals_over_the_last_steps(data: Path,
     train(data, tmp_path / "run", TINY, settings(steps=20, anneal=10, log_every=1), SPEC, make_encoder, resume=True)
     logged = [float(line.split(",")[2]) for line in (tmp_path / "run" / "loss.csv").read_text().splitlines()[1:]]
     assert logged[:11] == [1e-3] * 11 and logged[11:] == pytest.approx(
-        [learning_rate(settings(steps=20, anneal=10), step) for step in range(11, 20)], rel=1e-2)
+        [learning_rate(settings(steps=20, anneal=10), step) for step in range(11, 20)], rel=1e-2
+    )
     saved = json.loads((tmp_path / "run" / "settings.json").read_text())["train"]
     assert (saved["steps"], saved["anneal"]) == (20, 10), "the run's settings say what it ran"
     train(data, tmp_path / "run", TINY, settings(steps=25, log_every=1), SPEC, make_encoder, resume=True)
     logged = [float(line.split(",")[2]) for line in (tmp_path / "run" / "loss.csv").read_text().splitlines()[1:]]
-    assert logged[20:] == pytest.approx([learning_rate(settings(steps=25, anneal=10), step) for step in range(20, 25)],
-                                        rel=1e-2), "given no annealed steps, a resumed run keeps its own"
+    assert logged[20:] == pytest.approx(
+        [learning_rate(settings(steps=25, anneal=10), step) for step in range(20, 25)], rel=1e-2
+    ), "given no annealed steps, a resumed run keeps its own"
     with pytest.raises(ValueError, match=r"anneal \(30 steps\) must not exceed steps \(20\)"):
         TrainSettings(steps=20, anneal=30)
 
@@ -144,8 +152,10 @@ def test_a_low_noise_fine_tune_draws_only_the_lowest_timesteps(data: Path, tmp_p
 
     seen: list[float] = []
     noised = ddim.noised
-    monkeypatch.setattr("momo_tools.train.loop.noised",
-                        lambda x0, noise, alpha_bar: seen.extend(alpha_bar.tolist()) or noised(x0, noise, alpha_bar))
+    monkeypatch.setattr(
+        "momo_tools.train.loop.noised",
+        lambda x0, noise, alpha_bar: seen.extend(alpha_bar.tolist()) or noised(x0, noise, alpha_bar),
+    )
     lowest = set(make_schedule("cosine", 100).alphas_cumprod[:3].astype(np.float32).tolist())
     train(data, tmp_path / "low", TINY, settings(steps=8, low_noise=3), SPEC, make_encoder)
     assert len(seen) == 8 * 4 and set(seen) <= lowest
@@ -159,16 +169,26 @@ def test_a_low_noise_fine_tune_draws_only_the_lowest_timesteps(data: Path, tmp_p
 def test_length_groups_train_as_one_padded_batch_does(data: Path, tmp_path: Path) -> None:
     """Rows run as micro-batches of similar length: the same losses and weights as the whole padded batch (up to the
     order of float sums), with the velocity term's denominators those of the whole batch."""
-    lengths = draw_batch(load_training_folder(data), normaliser_from_clips(load_training_folder(data)), 4, 196, 0, 0).lengths
+    lengths = draw_batch(
+        load_training_folder(data), normaliser_from_clips(load_training_folder(data)), 4, 196, 0, 0
+    ).lengths
     assert len(set(lengths)) > 1, "the clips' crops must differ in length for the groups to differ in padding"
-    runs = {groups: train(data, tmp_path / f"groups{groups}", TINY,
-                          settings(steps=6, max_frames=196, velocity_weight=1.0, length_groups=groups), SPEC,
-                          make_encoder) for groups in (1, 3)}
+    runs = {
+        groups: train(
+            data,
+            tmp_path / f"groups{groups}",
+            TINY,
+            settings(steps=6, max_frames=196, velocity_weight=1.0, length_groups=groups),
+            SPEC,
+            make_encoder,
+        )
+        for groups in (1, 3)
+    }
     assert runs[3].losses == pytest.approx(runs[1].losses, rel=1e-5)
     for (name, a), b in zip(runs[1].denoiser.state_dict().items(), runs[3].denoiser.state_dict().values()):
         if name.endswith("in_proj_bias"):  # the keys' bias has no gradient (softmax ignores it): Adam scales noise
             width = a.shape[0] // 3
-            a, b = torch.cat([a[:width], a[2 * width:]]), torch.cat([b[:width], b[2 * width:]])
+            a, b = torch.cat([a[:width], a[2 * width :]]), torch.cat([b[:width], b[2 * width :]])
         assert torch.allclose(a, b, atol=1e-5), name
     with pytest.raises(ValueError, match="length_groups must be a whole number of at least 1"):
         TrainSettings(length_groups=0)
@@ -182,8 +202,9 @@ def _devices_seen(monkeypatch) -> set[str]:
     forward = Denoiser.forward
 
     def spying(self, x_t, timesteps, text, frame_mask, *rest, **options):
-        seen.update({str(x_t.device), str(timesteps.device), str(frame_mask.device),
-                     str(next(self.parameters()).device)})
+        seen.update(
+            {str(x_t.device), str(timesteps.device), str(frame_mask.device), str(next(self.parameters()).device)}
+        )
         seen.update(str(part.device) for part in (text.tokens, text.sentence) if part is not None)
         return forward(self, x_t, timesteps, text, frame_mask, *rest, **options)
 
@@ -202,15 +223,32 @@ def test_training_runs_on_the_device_it_is_given(data: Path, tmp_path: Path, mon
         assert torch.equal(a, b), name
     if torch.cuda.is_available():
         seen.clear()
-        on_gpu = train(data, tmp_path / "cuda", TINY, settings(steps=80, save_every=80), SPEC, make_encoder,
-                       device="cuda")
+        on_gpu = train(
+            data, tmp_path / "cuda", TINY, settings(steps=80, save_every=80), SPEC, make_encoder, device="cuda"
+        )
         assert seen == {"cuda:0"} and np.mean(on_gpu.losses[-10:]) < 0.7 * np.mean(on_gpu.losses[:10])
 
 
 @pytest.mark.skipif(torch.cuda.is_available(), reason="checks the message on a machine without CUDA")
 def test_a_missing_device_is_one_line(data: Path, tmp_path: Path) -> None:
-    run = subprocess.run([sys.executable, "-m", "momo_tools.cli.main", "train", str(data), "-o", str(tmp_path / "r"),
-                          "--device", "cuda", "--steps", "1"], capture_output=True, text=True, timeout=300)
+    run = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "momo_tools.cli.main",
+            "train",
+            str(data),
+            "-o",
+            str(tmp_path / "r"),
+            "--device",
+            "cuda",
+            "--steps",
+            "1",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert run.returncode == 1 and run.stderr.strip() == "momo train: error: --device cuda: no CUDA device is available"
 
 
@@ -224,22 +262,35 @@ def test_a_second_run_into_the_same_folder_is_refused(data: Path, tmp_path: Path
 def test_a_run_started_from_a_model_continues_from_its_weights(data: Path, tmp_path: Path) -> None:
     train(data, tmp_path / "first", TINY, settings(steps=40, save_every=40), SPEC, make_encoder)
     scratch = train(data, tmp_path / "scratch", TINY, settings(steps=5, seed=1), SPEC, make_encoder)
-    started = train(data, tmp_path / "started", TINY, settings(steps=5, seed=1, init=str(tmp_path / "first" / "model")),
-                    SPEC, make_encoder)
+    started = train(
+        data,
+        tmp_path / "started",
+        TINY,
+        settings(steps=5, seed=1, init=str(tmp_path / "first" / "model")),
+        SPEC,
+        make_encoder,
+    )
     assert started.losses[0] < 0.7 * scratch.losses[0]
     assert json.loads((tmp_path / "started" / "settings.json").read_text())["train"]["init"].endswith("first/model")
     fewer = tmp_path / "fewer"
     shutil.copytree(data, fewer)
     (fewer / "new_joint_vecs" / "clip0.npy").unlink()
-    tuned = train(fewer, tmp_path / "tuned", TINY, settings(steps=5, init=str(tmp_path / "first" / "model")), SPEC,
-                  make_encoder)
+    tuned = train(
+        fewer, tmp_path / "tuned", TINY, settings(steps=5, init=str(tmp_path / "first" / "model")), SPEC, make_encoder
+    )
     assert tuned.steps == 5
     first, fine_tuned = (load_model(tmp_path / name / "model").normaliser for name in ("first", "tuned"))
     assert np.array_equal(fine_tuned.mean, first.mean), "fine-tuning on other data keeps the units the weights know"
     assert not np.allclose(normaliser_from_clips(load_training_folder(fewer)).mean, first.mean)
     with pytest.raises(ValueError, match="first/model: its weights do not fit"):
-        train(data, tmp_path / "wide", dataclasses.replace(TINY, width=64), settings(init=str(tmp_path / "first" / "model")),
-              SPEC, make_encoder)
+        train(
+            data,
+            tmp_path / "wide",
+            dataclasses.replace(TINY, width=64),
+            settings(init=str(tmp_path / "first" / "model")),
+            SPEC,
+            make_encoder,
+        )
 
 
 def test_a_v_model_keeps_an_unseen_motion_at_low_noise(data: Path, tmp_path: Path) -> None:
@@ -249,8 +300,14 @@ def test_a_v_model_keeps_an_unseen_motion_at_low_noise(data: Path, tmp_path: Pat
     errors = {}
     for prediction in ("x0", "v"):
         run = tmp_path / prediction
-        train(data, run, dataclasses.replace(TINY, prediction=prediction), settings(steps=40, save_every=40), SPEC,
-              make_encoder)
+        train(
+            data,
+            run,
+            dataclasses.replace(TINY, prediction=prediction),
+            settings(steps=40, save_every=40),
+            SPEC,
+            make_encoder,
+        )
         model = load_model(run / "model")
         x0 = model.normaliser.normalise(torch.from_numpy(unseen)[None])
         text = make_encoder().encode(["a person walks"])
@@ -288,12 +345,19 @@ def test_two_data_parallel_cpu_processes_hold_identical_weights(data: Path, tmp_
         f"torch.save(summary.denoiser.state_dict(), {str(tmp_path)!r} + f'/rank{{os.environ[\"RANK\"]}}.pt')\n"
     )
     env = os.environ | {"OMP_NUM_THREADS": "1"}
-    subprocess.run([sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2", "--master_port", "29533",
-                    str(script)], check=True, env=env, timeout=600, capture_output=True)
+    subprocess.run(
+        [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2", "--master_port", "29533", str(script)],
+        check=True,
+        env=env,
+        timeout=600,
+        capture_output=True,
+    )
     ranks = [torch.load(tmp_path / f"rank{r}.pt", weights_only=True) for r in (0, 1)]
     for name in ranks[0]:
         assert torch.equal(ranks[0][name], ranks[1][name]), name
-    single = train(data, tmp_path / "single", TINY, settings(steps=6, save_every=6, length_groups=2), SPEC, make_encoder)
+    single = train(
+        data, tmp_path / "single", TINY, settings(steps=6, save_every=6, length_groups=2), SPEC, make_encoder
+    )
     changed = any(not torch.equal(ranks[0][n], v) for n, v in single.denoiser.state_dict().items())
     assert changed, "two ranks see twice the data, so their weights differ from a single process's"
 
@@ -320,8 +384,9 @@ def test_training_settings_come_from_defaults_then_the_config_then_the_options(t
         read_training_config(path)
 
 
-def test_the_v2_pipeline_keeps_its_run_and_goes_on_from_it_when_the_run_folder_is_lost(data: Path,
-                                                                                         tmp_path: Path) -> None:
+def test_the_v2_pipeline_keeps_its_run_and_goes_on_from_it_when_the_run_folder_is_lost(
+    data: Path, tmp_path: Path
+) -> None:
     """pipelines/default_model_v2.mk: `keep` copies the run's weights and log into the committed folder; with the work
     folder gone, the next make trains the steps left from the kept weights (a seed of its own), and `keep` adds
     them to the kept log, counted since the start."""
@@ -337,16 +402,31 @@ def test_the_v2_pipeline_keeps_its_run_and_goes_on_from_it_when_the_run_folder_i
         if not (work / "features" / "new_joint_vecs").exists():
             shutil.copytree(data, work / "features", dirs_exist_ok=True)
         bin_dir = str(Path(sys.executable).parent)
-        subprocess.run(["make", "-f", str(REPO / "pipelines" / "default_model_v2.mk"), f"SHARED={shared}",
-                        f"WORK={work}", f"KEPT={kept}", *args], cwd=REPO, check=True, capture_output=True, timeout=900,
-                       env=os.environ | {"PATH": bin_dir + os.pathsep + os.environ["PATH"]})
+        subprocess.run(
+            [
+                "make",
+                "-f",
+                str(REPO / "pipelines" / "default_model_v2.mk"),
+                f"SHARED={shared}",
+                f"WORK={work}",
+                f"KEPT={kept}",
+                *args,
+            ],
+            cwd=REPO,
+            check=True,
+            capture_output=True,
+            timeout=900,
+            env=os.environ | {"PATH": bin_dir + os.pathsep + os.environ["PATH"]},
+        )
 
     make("STEPS=2", "ANNEAL=1")
     make("keep")
     assert (kept / "step").read_text() == "2\n"
     first = load_model(kept / "model").denoiser.state_dict()
-    assert all(torch.equal(value, load_model(work / "run" / "model").denoiser.state_dict()[name])
-               for name, value in first.items())
+    assert all(
+        torch.equal(value, load_model(work / "run" / "model").denoiser.state_dict()[name])
+        for name, value in first.items()
+    )
     shutil.rmtree(work / "run")
     make("STEPS=5", "ANNEAL=2")
     settings_saved = json.loads((work / "run" / "settings.json").read_text())["train"]
@@ -354,5 +434,6 @@ def test_the_v2_pipeline_keeps_its_run_and_goes_on_from_it_when_the_run_folder_i
     make("keep")
     assert (kept / "step").read_text() == "5\n"
     assert [line.split(",")[0] for line in (kept / "loss.csv").read_text().splitlines()] == ["step", "2", "5"]
-    assert any(not torch.equal(value, load_model(kept / "model").denoiser.state_dict()[name])
-               for name, value in first.items()), "the kept weights are the second stretch's"
+    assert any(
+        not torch.equal(value, load_model(kept / "model").denoiser.state_dict()[name]) for name, value in first.items()
+    ), "the kept weights are the second stretch's"

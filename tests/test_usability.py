@@ -36,8 +36,8 @@ def test_path_and_speed_of_a_straight_walk() -> None:
 
 def test_steps_are_swings_between_contacts() -> None:
     features = walk(1.0, rows=40)
-    left = [1] * 5 + [0] * 5 + [1] * 5 + [0] * 5 + [1] * 20   # two swings, each landed
-    right = [0] * 3 + [1] * 30 + [0] * 7                          # lifts at the end without landing: no step
+    left = [1] * 5 + [0] * 5 + [1] * 5 + [0] * 5 + [1] * 20  # two swings, each landed
+    right = [0] * 3 + [1] * 30 + [0] * 7  # lifts at the end without landing: no step
     features[:, CONTACTS] = np.array([left, left, right, right]).T
     assert usability.step_count(features) == 2
     features[:, CONTACTS.start + 1] = 1  # the left toe stays down: that foot never swings
@@ -71,7 +71,7 @@ def test_a_planted_toe_stays_put_while_the_heel_lifts() -> None:
     frame = recover_from_ric(np.load(DATA / "humanml3d" / "new_joint_vecs" / "012314.npy")[:1].astype(np.float64))[0]
     joints = np.repeat(frame[None], 10, axis=0)
     joints[:, Joint.LEFT_ANKLE] += np.linspace(0, 0.04, 10)[:, None] * [0, 1, 1]  # heel up and forward
-    joints[:, Joint.LEFT_FOOT] += np.linspace(0, 0.06, 10)[:, None] * [0, 0, 1]   # toe dragged forward
+    joints[:, Joint.LEFT_FOOT] += np.linspace(0, 0.06, 10)[:, None] * [0, 0, 1]  # toe dragged forward
     contacts = np.zeros((10, 4))
     contacts[:, 1] = 1  # left toe planted, left ankle not
     locked = lock_feet(joints, contacts)
@@ -114,7 +114,7 @@ def test_contacts_from_the_feet_motion_reproduce_a_clips_labels() -> None:
 
 def test_a_single_frame_flicker_is_not_a_step_when_asked() -> None:
     features = walk(1.0, rows=30)
-    left = [1] * 8 + [0] * 6 + [1] * 8 + [0] + [1] * 7   # one real swing, then a one-frame lift
+    left = [1] * 8 + [0] * 6 + [1] * 8 + [0] + [1] * 7  # one real swing, then a one-frame lift
     right = [1] * 10 + [0] * 3 + [1] + [0] * 3 + [1] * 13  # one swing with a one-frame landing inside it
     features[:, CONTACTS] = np.array([left, left, right, right]).T
     assert usability.step_count(features) == 4
@@ -130,7 +130,7 @@ def _stalled(track: np.ndarray, start: int, stop: int) -> np.ndarray:
     at = frames[0] + progress * (frames[-1] - frames[0])
     stalled = track.copy()
     for axis in range(3):
-        stalled[start - 1: stop + 1, axis] = np.interp(at, np.arange(len(track)), track[:, axis])
+        stalled[start - 1 : stop + 1, axis] = np.interp(at, np.arange(len(track)), track[:, axis])
     return stalled
 
 
@@ -156,8 +156,10 @@ def test_a_swing_that_stops_halfway_is_retimed_to_the_leaders_pace() -> None:
     assert steps(retimed) == steps(leader)
     walk = lock_feet(leader, contacts, pace=ankle_strides(leader))
     for start, stop in swings:  # as the walk's own ankle goes: the same path at the same pace
-        error = [np.abs(j[start:stop, Joint.LEFT_ANKLE] - walk[start:stop, Joint.LEFT_ANKLE]).max()
-                 for j in (retimed, output)]
+        error = [
+            np.abs(j[start:stop, Joint.LEFT_ANKLE] - walk[start:stop, Joint.LEFT_ANKLE]).max()
+            for j in (retimed, output)
+        ]
         assert error[0] < 0.4 * error[1]  # 2-7 cm from it against 22-27
     shin = [np.linalg.norm(j[:, Joint.LEFT_KNEE] - j[:, Joint.LEFT_ANKLE], axis=-1) for j in (retimed, output)]
     assert np.allclose(shin[0], shin[1])
@@ -203,8 +205,8 @@ def test_smoothing_the_body_takes_out_frame_to_frame_jerk_and_keeps_the_path_and
     smoothed = smooth_body(jerky, 0.75)
     assert jitter(jerky) > 2 * jitter(clean)
     assert jitter(smoothed) < 0.5 * jitter(jerky) and abs(jitter(smoothed) - jitter(clean)) < 0.5 * jitter(clean)
-    assert np.array_equal(smoothed[:, :POSITIONS.start], jerky[:, :POSITIONS.start])
-    assert np.array_equal(smoothed[:, VELOCITIES.stop:], jerky[:, VELOCITIES.stop:])
+    assert np.array_equal(smoothed[:, : POSITIONS.start], jerky[:, : POSITIONS.start])
+    assert np.array_equal(smoothed[:, VELOCITIES.stop :], jerky[:, VELOCITIES.stop :])
     assert np.array_equal(smooth_body(jerky, 0), jerky)
     with pytest.raises(ValueError, match="a smoothing of -1 frames"):
         smooth_body(jerky, -1)

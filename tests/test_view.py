@@ -20,8 +20,15 @@ from momo_tools.pipeline.view import read_figure, side_offsets
 
 REPO = Path(__file__).resolve().parents[1]
 CHROMIUM = "/usr/bin/chromium"  # Debian's chromium package (.ci/run installs it)
-CHROMIUM_FLAGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
-                  "--disable-sync", "--no-first-run", "--disable-quic"]
+CHROMIUM_FLAGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+    "--disable-quic",
+]
 
 
 def page_data(html: Path) -> dict:
@@ -42,8 +49,9 @@ def clips(tmp_path: Path, humanml3d_ref: Path) -> Path:
 
 def test_the_page_holds_the_motions_as_read(clips: Path) -> None:
     out = clips / "view.html"
-    result = CliRunner().invoke(app, ["view", str(clips / "walk.npy"), str(clips / "run.bvh"),
-                                      str(clips / "joints.npy"), "-o", str(out)])
+    result = CliRunner().invoke(
+        app, ["view", str(clips / "walk.npy"), str(clips / "run.bvh"), str(clips / "joints.npy"), "-o", str(out)]
+    )
     assert result.exit_code == 0, result.output
     data = page_data(out)
     assert [f["name"] for f in data["figures"]] == ["walk", "run", "joints"]
@@ -56,8 +64,9 @@ def test_the_page_holds_the_motions_as_read(clips: Path) -> None:
     walk = np.load(clips / "walk.npy")
     assert np.array_equal(np.array(data["figures"][0]["contacts"]).reshape(-1, 4)[:-1], walk[:, 259:263] > 0.5)
     assert 0 < np.array(data["figures"][2]["contacts"]).sum() < 30 * 4, "a joints file's contacts are measured"
-    assert "http" not in re.sub(r'<script id="momo-data".*?</script>', "", out.read_text(), flags=re.S), \
+    assert "http" not in re.sub(r'<script id="momo-data".*?</script>', "", out.read_text(), flags=re.S), (
         "nothing is fetched"
+    )
 
 
 def test_side_by_side_paths_keep_apart(clips: Path) -> None:
@@ -90,12 +99,13 @@ def project(points: np.ndarray, camera: dict) -> np.ndarray:
     focal = camera["height"] / 2 / np.tan(camera["fov"] / 2)
     d = points - eye
     depth = d @ forward
-    return np.stack([camera["width"] / 2 + d @ right / depth * focal,
-                     camera["height"] / 2 - d @ up / depth * focal], axis=-1)
+    return np.stack(
+        [camera["width"] / 2 + d @ right / depth * focal, camera["height"] / 2 - d @ up / depth * focal], axis=-1
+    )
 
 
 def colour(hex_colour: str) -> np.ndarray:
-    return np.array([int(hex_colour[i:i + 2], 16) for i in (1, 3, 5)])
+    return np.array([int(hex_colour[i : i + 2], 16) for i in (1, 3, 5)])
 
 
 @pytest.fixture(scope="module")
@@ -116,8 +126,10 @@ def test_the_page_draws_each_figure_where_its_joints_project(clips: Path, browse
     from PIL import Image
 
     out = clips / "view.html"
-    assert CliRunner().invoke(app, ["view", str(clips / "walk.npy"), str(clips / "run.bvh"), "-o", str(out)]) \
-        .exit_code == 0
+    assert (
+        CliRunner().invoke(app, ["view", str(clips / "walk.npy"), str(clips / "run.bvh"), "-o", str(out)]).exit_code
+        == 0
+    )
     data = page_data(out)
     chains = humanml3d_skeleton().kinematic_chains
     page = browser.new_page(viewport={"width": 1000, "height": 800}, device_scale_factor=1)
@@ -142,13 +154,14 @@ def test_the_page_draws_each_figure_where_its_joints_project(clips: Path, browse
         for figure, offset in zip(data["figures"], page.evaluate("momoView.offsets()")):
             joints = np.array(figure["joints"]).reshape(-1, 22, 3)[min(frame, figure["frames"] - 1)]
             joints = joints + [offset[0], 0.0, offset[1]]
-            shades = [colour(figure["colour"]), colour(figure["light"])] if frame < figure["frames"] \
-                else [colour("#b0b0b0")]
+            shades = (
+                [colour(figure["colour"]), colour(figure["light"])] if frame < figure["frames"] else [colour("#b0b0b0")]
+            )
             hits = []
             for chain in chains:  # each bone's midpoint, within 2 pixels
                 for a, b in zip(chain[:-1], chain[1:]):
                     u, v = np.round(project(((joints[a] + joints[b]) / 2)[None], camera)[0]).astype(int)
-                    patch = picture[v - 2:v + 3, u - 2:u + 3].reshape(-1, 3)
+                    patch = picture[v - 2 : v + 3, u - 2 : u + 3].reshape(-1, 3)
                     hits.append(min(np.abs(patch - shade).max(axis=1).min() for shade in shades) < 40)
             assert np.mean(hits) >= 0.9, f"{figure['name']} at frame {frame}: {np.mean(hits):.2f} of bones drawn"
         shots[frame] = picture

@@ -11,8 +11,11 @@ import typer
 from momo_tools.cli.common import CacheOption, cache_folder, reported
 from momo_tools.cli.help import PlainHelpCommand
 
-cache_app = typer.Typer(help="List or clean the noise cache (default $MOMO_CACHE or ~/.cache/momo/noise).",
-                        no_args_is_help=True, add_completion=False)
+cache_app = typer.Typer(
+    help="List or clean the noise cache (default $MOMO_CACHE or ~/.cache/momo/noise).",
+    no_args_is_help=True,
+    add_completion=False,
+)
 
 
 @cache_app.command("list", cls=PlainHelpCommand)
@@ -32,8 +35,10 @@ def list_entries(cache: CacheOption = None) -> None:
 
 @cache_app.command("clean", cls=PlainHelpCommand)
 def clean(
-    older_than: Annotated[Optional[float], typer.Option(metavar="DAYS", help="Remove only entries older than this "
-                                                        "(default: every entry).")] = None,
+    older_than: Annotated[
+        Optional[float],
+        typer.Option(metavar="DAYS", help="Remove only entries older than this (default: every entry)."),
+    ] = None,
     damaged: Annotated[bool, typer.Option("--damaged", help="Remove only damaged entries.")] = False,
     cache: CacheOption = None,
 ) -> None:

@@ -8,31 +8,51 @@ from typing import Annotated, Optional
 
 import typer
 
-from momo_tools.cli.options import Reading, with_groups
 from momo_tools.cli.common import (
     QuietOption,
     positive_count,
     reported,
 )
+from momo_tools.cli.options import Reading, with_groups
 
 
 @with_groups(reading=Reading)
 def convert(
-    inputs: Annotated[list[Path], typer.Argument(metavar="INPUT", help="BVH (.bvh, .bvh.gz), AMASS .npz, joints "
-                                                                         ".npy (T, 22, 3), or folders of them.")],
-    out: Annotated[Path, typer.Option("-o", "--out", metavar="PATH", help="A .npy file (one input) or a folder "
-                                                                          "(HumanML3D layout).")],
-    text: Annotated[Optional[str], typer.Option(metavar="CAPTION", help="Caption for every input (default: a .txt "
-                                                                        "sidecar beside each).")] = None,
-    mirror: Annotated[bool, typer.Option("--mirror", help="Also write the left/right mirrored copy M<name>, as "
-                                                          "HumanML3D does.")] = False,
+    inputs: Annotated[
+        list[Path],
+        typer.Argument(
+            metavar="INPUT", help="BVH (.bvh, .bvh.gz), AMASS .npz, joints .npy (T, 22, 3), or folders of them."
+        ),
+    ],
+    out: Annotated[
+        Path,
+        typer.Option("-o", "--out", metavar="PATH", help="A .npy file (one input) or a folder (HumanML3D layout)."),
+    ],
+    text: Annotated[
+        Optional[str],
+        typer.Option(metavar="CAPTION", help="Caption for every input (default: a .txt sidecar beside each)."),
+    ] = None,
+    mirror: Annotated[
+        bool, typer.Option("--mirror", help="Also write the left/right mirrored copy M<name>, as HumanML3D does.")
+    ] = False,
     jobs: Annotated[int, typer.Option("--jobs", "-j", metavar="N", help="Parallel processes.")] = 1,
-    force: Annotated[bool, typer.Option("--force", help="Convert again even where the outputs are current (same "
-                                                        "input content, options and toolkit version).")] = False,
-    shard: Annotated[Optional[str], typer.Option(metavar="I/N", help="Convert only every N-th input from the I-th "
-                                                                     "(0-based), to split a corpus over machines.")] = None,
+    force: Annotated[
+        bool,
+        typer.Option(
+            "--force",
+            help="Convert again even where the outputs are current (same input content, options and toolkit version).",
+        ),
+    ] = False,
+    shard: Annotated[
+        Optional[str],
+        typer.Option(
+            metavar="I/N",
+            help="Convert only every N-th input from the I-th (0-based), to split a corpus over machines.",
+        ),
+    ] = None,
     quiet: QuietOption = False,
-    *, reading: Reading,
+    *,
+    reading: Reading,
 ) -> None:
     """Convert motion files to HumanML3D 263-d features (20 fps), exactly as the published processing does.
 
@@ -59,13 +79,13 @@ def convert(
             check_input_kind(item)
         if out.suffix.lower() == ".npy":
             if len(inputs) != 1 or inputs[0].is_dir() or mirror:
-                raise typer.BadParameter("a .npy output takes exactly one input file (and no --mirror); give a folder",
-                                         param_hint="-o")
+                raise typer.BadParameter(
+                    "a .npy output takes exactly one input file (and no --mirror); give a folder", param_hint="-o"
+                )
             source = inputs[0]
             written, notes, rows = convert_single(source, out, options, force, text)
             if not quiet:
-                print(f"{source}: {'; '.join(notes)}" + (f"; {rows} rows" if written else f" ({out})"),
-                      file=sys.stderr)
+                print(f"{source}: {'; '.join(notes)}" + (f"; {rows} rows" if written else f" ({out})"), file=sys.stderr)
             print(out)
             return
         job_list = select_shard(collect_jobs(inputs, text), shard_range)
@@ -73,8 +93,10 @@ def convert(
             raise InputError(inputs[0], f"no motion files found in {', '.join(map(str, inputs))}")
         results = convert_to_folder(job_list, out, options, mirror=mirror, force=force, workers=jobs)
     counts = {status: sum(r.status == status for r in results) for status in ("written", "skipped", "failed")}
-    print(f"converted {counts['written']}, up to date {counts['skipped']}, failed {counts['failed']} -> {out}",
-          file=sys.stderr)
+    print(
+        f"converted {counts['written']}, up to date {counts['skipped']}, failed {counts['failed']} -> {out}",
+        file=sys.stderr,
+    )
     print(out)
     if counts["failed"]:
         raise typer.Exit(1)

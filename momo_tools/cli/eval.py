@@ -7,7 +7,6 @@ from typing import Annotated, Optional
 
 import typer
 
-from momo_tools.cli.options import Caching, RuntimeChoice, with_groups
 from momo_tools.cli.common import (
     QuietOption,
     parse_range,
@@ -15,23 +14,33 @@ from momo_tools.cli.common import (
     reported,
 )
 from momo_tools.cli.help import PlainHelpCommand
+from momo_tools.cli.options import Caching, RuntimeChoice, with_groups
 
-eval_app = typer.Typer(help="Evaluate a model on a benchmark suite: report.json (every figure and setting, with "
-                            "hashes) and report.md (the tables).", no_args_is_help=True, add_completion=False)
+eval_app = typer.Typer(
+    help="Evaluate a model on a benchmark suite: report.json (every figure and setting, with "
+    "hashes) and report.md (the tables).",
+    no_args_is_help=True,
+    add_completion=False,
+)
 
 
 @eval_app.command("bandai", cls=PlainHelpCommand)
 @with_groups(runtime=RuntimeChoice, caching=Caching)
 def bandai(
-    dataset: Annotated[Path, typer.Option(metavar="DIR", help="Bandai-Namco's dataset-1 folder (held out: never "
-                                                              "train or tune on it).")],
-    out: Annotated[Path, typer.Option("-o", "--out", metavar="DIR", help="Report folder (report.json, report.md, "
-                                                                         "outputs/).")],
-    limit: Annotated[Optional[int], typer.Option(metavar="N", help="At most N clips, prompts and pairs (a quick "
-                                                                   "look).")] = None,
+    dataset: Annotated[
+        Path, typer.Option(metavar="DIR", help="Bandai-Namco's dataset-1 folder (held out: never train or tune on it).")
+    ],
+    out: Annotated[
+        Path, typer.Option("-o", "--out", metavar="DIR", help="Report folder (report.json, report.md, outputs/).")
+    ],
+    limit: Annotated[
+        Optional[int], typer.Option(metavar="N", help="At most N clips, prompts and pairs (a quick look).")
+    ] = None,
     seed: Annotated[int, typer.Option(metavar="N", help="Seed of the clips drawn and the generation noise.")] = 0,
     quiet: QuietOption = False,
-    *, runtime: RuntimeChoice, caching: Caching,
+    *,
+    runtime: RuntimeChoice,
+    caching: Caching,
 ) -> None:
     """Held-out Bandai-Namco clips: inversion error, generation quality beside real clips, transfer on the
     held-out pairs beside the nearest-neighbour baseline."""
@@ -49,26 +58,43 @@ def bandai(
 def mtb(
     humanml3d: Annotated[Path, typer.Option(metavar="DIR", help="HumanML3D: new_joint_vecs/, texts/, test.txt.")],
     out: Annotated[Path, typer.Option("-o", "--out", metavar="DIR", help="Report folder (report.json, report.md).")],
-    evaluator: Annotated[Optional[Path], typer.Option(metavar="DIR", help="The T2M evaluator: finest.tar and its "
-                                                                          "mean/std (for FID, R-precision, "
-                                                                          "matching, diversity).")] = None,
-    glove: Annotated[Optional[Path], typer.Option(metavar="DIR", help="The evaluator's word vectors "
-                                                                      "(our_vab_data.npy, words, idx).")] = None,
-    pairs: Annotated[Optional[Path], typer.Option(metavar="FILE", help="[leader_id, follower_id] pairs (default: "
-                                                                       "the 842 of MTB).")] = None,
-    mode: Annotated[str, typer.Option(metavar="MODE", help="inversion (dataset motions inverted, guidance 1) or gen "
-                                                           "(members generated from their captions).")] = "inversion",
+    evaluator: Annotated[
+        Optional[Path],
+        typer.Option(
+            metavar="DIR",
+            help="The T2M evaluator: finest.tar and its mean/std (for FID, R-precision, matching, diversity).",
+        ),
+    ] = None,
+    glove: Annotated[
+        Optional[Path], typer.Option(metavar="DIR", help="The evaluator's word vectors (our_vab_data.npy, words, idx).")
+    ] = None,
+    pairs: Annotated[
+        Optional[Path], typer.Option(metavar="FILE", help="[leader_id, follower_id] pairs (default: the 842 of MTB).")
+    ] = None,
+    mode: Annotated[
+        str,
+        typer.Option(
+            metavar="MODE",
+            help="inversion (dataset motions inverted, guidance 1) or gen (members generated from their captions).",
+        ),
+    ] = "inversion",
     layers: Annotated[str, typer.Option(metavar="START:END", help="Mixing layers (published 1:-1).")] = "1:-1",
     steps: Annotated[str, typer.Option(metavar="START:END", help="Mixing timesteps (published 10:-10).")] = "10:-10",
     guidance: Annotated[float, typer.Option(metavar="SCALE", help="Guidance of generated members.")] = 2.5,
     seed: Annotated[int, typer.Option(metavar="N", help="Seed of the crops (published 10).")] = 10,
     limit: Annotated[Optional[int], typer.Option(metavar="N", help="At most N pairs (a quick look).")] = None,
     batch: Annotated[int, typer.Option(metavar="N", help="R-precision batch (published 32).")] = 32,
-    published_quirks: Annotated[bool, typer.Option("--published-quirks", help="Score as the published code does: 512 "
-                                                                              "pairs, caption length 22, padding in "
-                                                                              "the similarities.")] = False,
+    published_quirks: Annotated[
+        bool,
+        typer.Option(
+            "--published-quirks",
+            help="Score as the published code does: 512 pairs, caption length 22, padding in the similarities.",
+        ),
+    ] = False,
     quiet: QuietOption = False,
-    *, runtime: RuntimeChoice, caching: Caching,
+    *,
+    runtime: RuntimeChoice,
+    caching: Caching,
 ) -> None:
     """The MoMo Transfer Benchmark: leader -> follower pairs of HumanML3D's test set, MoMo beside the
     nearest-neighbour baseline (the data and the evaluator are the user's; nothing is downloaded)."""
@@ -79,35 +105,58 @@ def mtb(
         positive_count(limit, "--limit")
     positive_count(batch, "--batch")
     with reported("eval", quiet):
-        settings = MtbSettings(mode=mode, guidance=guidance, seed=seed, limit=limit, batch=batch,
-                               published_quirks=published_quirks)
+        settings = MtbSettings(
+            mode=mode, guidance=guidance, seed=seed, limit=limit, batch=batch, published_quirks=published_quirks
+        )
         opened = runtime.open()
-        window = MixingWindow.from_ranges(len(opened.model.denoiser.layers), opened.model.schedule.trained_step_count,
-                                          *parse_range(layers, "--layers"), *parse_range(steps, "--steps"))
-        evaluate_mtb(opened, humanml3d, out, caching.folder(), settings, window, evaluator, glove,
-                     pairs or MTB_PAIRS)
+        window = MixingWindow.from_ranges(
+            len(opened.model.denoiser.layers),
+            opened.model.schedule.trained_step_count,
+            *parse_range(layers, "--layers"),
+            *parse_range(steps, "--steps"),
+        )
+        evaluate_mtb(opened, humanml3d, out, caching.folder(), settings, window, evaluator, glove, pairs or MTB_PAIRS)
     print(out / "report.md")
 
 
 @eval_app.command("foreign", cls=PlainHelpCommand)
 @with_groups(runtime=RuntimeChoice, caching=Caching)
 def foreign(
-    foreign: Annotated[Path, typer.Option(metavar="DIR", help="The foreign clips (../shared/data/foreign; held out: "
-                                                              "never train or tune on them).")],
-    out: Annotated[Path, typer.Option("-o", "--out", metavar="DIR", help="Report folder (report.json, report.md, "
-                                                                         "clips/, outputs/).")],
-    examples: Annotated[Optional[Path], typer.Option(metavar="DIR", help="The repository's examples/ folder (its "
-                                                                         "pairs are left out without it).")] = None,
-    bandai: Annotated[Optional[Path], typer.Option(metavar="DIR", help="Bandai-Namco's dataset-1 folder: adds its 60 "
-                                                                       "held-out pairs.")] = None,
+    foreign: Annotated[
+        Path,
+        typer.Option(
+            metavar="DIR", help="The foreign clips (../shared/data/foreign; held out: never train or tune on them)."
+        ),
+    ],
+    out: Annotated[
+        Path,
+        typer.Option("-o", "--out", metavar="DIR", help="Report folder (report.json, report.md, clips/, outputs/)."),
+    ],
+    examples: Annotated[
+        Optional[Path],
+        typer.Option(metavar="DIR", help="The repository's examples/ folder (its pairs are left out without it)."),
+    ] = None,
+    bandai: Annotated[
+        Optional[Path], typer.Option(metavar="DIR", help="Bandai-Namco's dataset-1 folder: adds its 60 held-out pairs.")
+    ] = None,
     limit: Annotated[Optional[int], typer.Option(metavar="N", help="At most N pairs (a quick look).")] = None,
-    rotations: Annotated[bool, typer.Option("--rotations/--no-rotations", help="Also run every direction with the "
-                                                                               "followers' bent copies.")] = True,
-    setting: Annotated[Optional[list[str]], typer.Option(metavar="NAME", help="Only this setting: none, copy, path, "
-                                                         "path+plant or path+plant+smooth (repeat for several; "
-                                                         "default: all).")] = None,
+    rotations: Annotated[
+        bool,
+        typer.Option("--rotations/--no-rotations", help="Also run every direction with the followers' bent copies."),
+    ] = True,
+    setting: Annotated[
+        Optional[list[str]],
+        typer.Option(
+            metavar="NAME",
+            help="Only this setting: none, copy, path, "
+            "path+plant or path+plant+smooth (repeat for several; "
+            "default: all).",
+        ),
+    ] = None,
     quiet: QuietOption = False,
-    *, runtime: RuntimeChoice, caching: Caching,
+    *,
+    runtime: RuntimeChoice,
+    caching: Caching,
 ) -> None:
     """Transfers between clips of rigs nobody tuned on: for each --direction (and path with the feet planted while
     denoising, the default), with and without --rotations, path and pace against the leader, steps, planted-foot
@@ -117,18 +166,31 @@ def foreign(
     if limit is not None:
         positive_count(limit, "--limit")
     with reported("eval", quiet):
-        evaluate_foreign(runtime.open(), foreign, examples, out, caching.folder(),
-                         ForeignSettings(limit=limit, rotations=rotations, setting=tuple(setting or SETTINGS)), bandai)
+        evaluate_foreign(
+            runtime.open(),
+            foreign,
+            examples,
+            out,
+            caching.folder(),
+            ForeignSettings(limit=limit, rotations=rotations, setting=tuple(setting or SETTINGS)),
+            bandai,
+        )
     print(out / "report.md")
 
 
 @eval_app.command("compare", cls=PlainHelpCommand)
 def compare(
-    reports: Annotated[list[Path], typer.Argument(metavar="REPORT...", help="Two or more report.json files (or "
-                                                                           "their folders) of one suite, the "
-                                                                           "reference first.")],
-    label: Annotated[Optional[list[str]], typer.Option(metavar="NAME", help="A column's name, once per report "
-                                                                            "(default: folder and model hash).")] = None,
+    reports: Annotated[
+        list[Path],
+        typer.Argument(
+            metavar="REPORT...",
+            help="Two or more report.json files (or their folders) of one suite, the reference first.",
+        ),
+    ],
+    label: Annotated[
+        Optional[list[str]],
+        typer.Option(metavar="NAME", help="A column's name, once per report (default: folder and model hash)."),
+    ] = None,
 ) -> None:
     """Reports side by side: a markdown table of their headline figures (the best of each row in bold) and how many
     figures each wins against the first."""

@@ -8,12 +8,12 @@ from typing import Annotated, Optional
 
 import typer
 
-from momo_tools.cli.options import RuntimeChoice, with_groups
 from momo_tools.cli.common import (
     MAX_SECONDS,
     QuietOption,
     reported,
 )
+from momo_tools.cli.options import RuntimeChoice, with_groups
 from momo_tools.motion.features import frames_of
 
 
@@ -23,12 +23,20 @@ def generate(
     out: Annotated[Path, typer.Option("-o", "--out", metavar="FILE", help="Features .npy (T, 263), 20 fps.")],
     length: Annotated[float, typer.Option(metavar="SECONDS", help="Seconds (20 frames each).")] = 6.0,
     seed: Annotated[int, typer.Option(metavar="N", help="Seed of the starting noise.")] = 0,
-    noise: Annotated[Optional[Path], typer.Option(metavar="FILE", help="Start from this noise cache (.h5) instead of a seed.")] = None,
+    noise: Annotated[
+        Optional[Path], typer.Option(metavar="FILE", help="Start from this noise cache (.h5) instead of a seed.")
+    ] = None,
     guidance: Annotated[float, typer.Option(metavar="SCALE", help="Classifier-free guidance scale.")] = 2.5,
-    noise_out: Annotated[Optional[Path], typer.Option(metavar="FILE", help="Also write the starting noise as a cache (.h5), so "
-                                                           "the motion can lead or follow a transfer.")] = None,
+    noise_out: Annotated[
+        Optional[Path],
+        typer.Option(
+            metavar="FILE",
+            help="Also write the starting noise as a cache (.h5), so the motion can lead or follow a transfer.",
+        ),
+    ] = None,
     quiet: QuietOption = False,
-    *, runtime: RuntimeChoice,
+    *,
+    runtime: RuntimeChoice,
 ) -> None:
     """Generate a motion from a prompt (DDIM, eta 0)."""
     from momo_tools.pipeline.generate import generate_file
@@ -40,6 +48,5 @@ def generate(
     if not math.isfinite(guidance):
         raise typer.BadParameter("must be a number", param_hint="--guidance")
     with reported("generate", quiet):
-        generate_file(lambda: runtime.open(),
-                      prompt, out, frames_of(length), seed, noise, guidance, noise_out)
+        generate_file(lambda: runtime.open(), prompt, out, frames_of(length), seed, noise, guidance, noise_out)
         print(out)

@@ -23,10 +23,12 @@ class PlainHelpCommand(TyperCommand):
 
     def format_options(self, ctx, formatter) -> None:
         params = self.get_params(ctx)
-        arguments = [(_argument_label(p), p.help or "") for p in params
-                     if p.param_type_name == "argument" and not p.hidden]
-        options = [record for p in params if p.param_type_name == "option"
-                   for record in [p.get_help_record(ctx)] if record]
+        arguments = [
+            (_argument_label(p), p.help or "") for p in params if p.param_type_name == "argument" and not p.hidden
+        ]
+        options = [
+            record for p in params if p.param_type_name == "option" for record in [p.get_help_record(ctx)] if record
+        ]
         for title, rows in (("Arguments", arguments), ("Options", options)):
             if rows:
                 with formatter.section(title):

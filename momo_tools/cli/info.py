@@ -8,20 +8,29 @@ from typing import Annotated, Optional
 
 import typer
 
-from momo_tools.cli.options import Reading, with_groups
 from momo_tools.cli.common import (
     reported,
 )
+from momo_tools.cli.options import Reading, with_groups
 
 
 @with_groups(reading=Reading)
 def info(
-    files: Annotated[list[Path], typer.Argument(metavar="FILE", help="Motion files, features, noise caches (.h5), "
-                                                "model folders or checkpoints, transfer or convert sidecars (.json).")],
+    files: Annotated[
+        list[Path],
+        typer.Argument(
+            metavar="FILE",
+            help="Motion files, features, noise caches (.h5), "
+            "model folders or checkpoints, transfer or convert sidecars (.json).",
+        ),
+    ],
     as_json: Annotated[bool, typer.Option("--json", help="One JSON list of descriptions on stdout.")] = False,
-    model: Annotated[Optional[Path], typer.Option(metavar="PATH", help="The model noise caches are checked against "
-                                                  "(default: the bundled model).")] = None,
-    *, reading: Reading,
+    model: Annotated[
+        Optional[Path],
+        typer.Option(metavar="PATH", help="The model noise caches are checked against (default: the bundled model)."),
+    ] = None,
+    *,
+    reading: Reading,
 ) -> None:
     """Describe files: what momo convert would make of a motion, a cache's provenance and whether it fits the
     model in use, a model's architecture and hash."""

@@ -41,10 +41,12 @@ def _print_version(value: bool) -> None:
 
 @app.callback()
 def main(
-    version: Annotated[bool, typer.Option("--version", callback=_print_version, is_eager=True,
-                                          help="Print the version and exit.")] = False,
-    debug: Annotated[bool, typer.Option("--debug", help="On a failure, show its traceback instead of one line "
-                                                        "(also MOMO_DEBUG=1).")] = False,
+    version: Annotated[
+        bool, typer.Option("--version", callback=_print_version, is_eager=True, help="Print the version and exit.")
+    ] = False,
+    debug: Annotated[
+        bool, typer.Option("--debug", help="On a failure, show its traceback instead of one line (also MOMO_DEBUG=1).")
+    ] = False,
 ) -> None:
     """momo: convert, invert, transfer and export motions (HumanML3D features, BVH, SMPL)."""
     if debug:

@@ -50,8 +50,10 @@ def with_groups(**groups: type) -> Callable[[Callable[..., Any]], Callable[..., 
         added = []
         for group in groups.values():
             hints = typing.get_type_hints(group, include_extras=True)
-            added += [inspect.Parameter(f.name, inspect.Parameter.KEYWORD_ONLY, annotation=hints[f.name],
-                                        default=f.default) for f in fields(group)]
+            added += [
+                inspect.Parameter(f.name, inspect.Parameter.KEYWORD_ONLY, annotation=hints[f.name], default=f.default)
+                for f in fields(group)
+            ]
 
         @functools.wraps(command)
         def run(**given: Any) -> Any:
@@ -78,8 +80,9 @@ class Reading:
     trust_pickle: TrustPickleOption = False
 
     def load_options(self):  # -> LoadOptions, imported late: reading options do not load torch
-        return reading_options(self.joint_map, self.up, self.fps, self.scale, self.trim, self.body_models,
-                               self.trust_pickle)
+        return reading_options(
+            self.joint_map, self.up, self.fps, self.scale, self.trim, self.body_models, self.trust_pickle
+        )
 
 
 @dataclass(frozen=True)
@@ -89,20 +92,36 @@ class ExportReading:
     joint_map: JointMapOption = None
     scale: ScaleOption = None
     up: UpOption = None
-    source_fps: Annotated[Optional[float], typer.Option(
-        metavar="FPS", help="Source frame rate of MOTION when it is not features (momo convert's --fps).")] = None
+    source_fps: Annotated[
+        Optional[float],
+        typer.Option(metavar="FPS", help="Source frame rate of MOTION when it is not features (momo convert's --fps)."),
+    ] = None
     trim: TrimOption = None
     body_models: BodyModelsOption = None
     trust_pickle: TrustPickleOption = False
 
     def load_options(self):
-        return reading_options(self.joint_map, self.up, self.source_fps, self.scale, self.trim, self.body_models,
-                               self.trust_pickle, "--source-fps")
+        return reading_options(
+            self.joint_map,
+            self.up,
+            self.source_fps,
+            self.scale,
+            self.trim,
+            self.body_models,
+            self.trust_pickle,
+            "--source-fps",
+        )
 
 
 def _member_option(role: str, what: str, metavar: str, kind: type = str) -> Any:
-    return Annotated[Optional[kind], typer.Option(f"--{role}-{what}", metavar=metavar,  # type: ignore[valid-type]
-                                                  help=f"As --{what}, for the {role} file alone.")]
+    return Annotated[
+        Optional[kind],
+        typer.Option(
+            f"--{role}-{what}",
+            metavar=metavar,  # type: ignore[valid-type]
+            help=f"As --{what}, for the {role} file alone.",
+        ),
+    ]
 
 
 @dataclass(frozen=True)
@@ -140,8 +159,9 @@ class RuntimeChoice:
     sampling_steps: SamplingStepsOption = None
 
     def open(self):  # -> Runtime
-        return open_runtime_from(self.model, self.text_features, self.distilbert, self.clip, self.device, self.dtype,
-                                 self.sampling_steps)
+        return open_runtime_from(
+            self.model, self.text_features, self.distilbert, self.clip, self.device, self.dtype, self.sampling_steps
+        )
 
 
 @dataclass(frozen=True)
@@ -166,11 +186,18 @@ class Bending:
     """Bent copies: a motion also inverted along paths that turn at these rates (momo invert), and lent by a
     follower (momo transfer)."""
 
-    rotations: Annotated[bool, typer.Option("--rotations", help="Also invert copies whose path bends at the --rates "
-                                                                "turning rates (momo transfer: inverted followers "
-                                                                "lend them too).")] = False
-    rates: Annotated[str, typer.Option(metavar="DEG/S,...", help="Turning rates of --rotations copies, degrees per "
-                                                                 "second.")] = _default_rates()
+    rotations: Annotated[
+        bool,
+        typer.Option(
+            "--rotations",
+            help="Also invert copies whose path bends at the --rates "
+            "turning rates (momo transfer: inverted followers "
+            "lend them too).",
+        ),
+    ] = False
+    rates: Annotated[
+        str, typer.Option(metavar="DEG/S,...", help="Turning rates of --rotations copies, degrees per second.")
+    ] = _default_rates()
 
     def bend_rates(self) -> tuple[float, ...]:
         """The motion itself (0) and the copies' rates, or none without --rotations."""
@@ -183,8 +210,9 @@ def parse_rates(text: str) -> tuple[float, ...]:
     except ValueError:
         rates = (math.nan,)
     if not rates or not all(math.isfinite(rate) and abs(rate) <= 720 for rate in rates):
-        raise typer.BadParameter(f"comma-separated degrees per second (at most 720), got {text!r}",
-                                 param_hint="--rates")
+        raise typer.BadParameter(
+            f"comma-separated degrees per second (at most 720), got {text!r}", param_hint="--rates"
+        )
     return rates
 
 
@@ -192,14 +220,18 @@ def parse_rates(text: str) -> tuple[float, ...]:
 class ExtraFiles:
     """What each transfer output writes besides its features and sidecar."""
 
-    bvh: Annotated[bool, typer.Option("--bvh", help="Also write each output as BVH (<out>.bvh, see momo "
-                                                    "export).")] = False
-    foot_lock: Annotated[bool, typer.Option("--foot-lock/--no-foot-lock", help="Hold the BVH's feet where they are "
-                                                                              "planted.")] = True
-    gif: Annotated[bool, typer.Option("--gif", help="Also write <out>.gif: leader | follower | output (see momo "
-                                                    "render).")] = False
-    html: Annotated[bool, typer.Option("--html", help="Also write <out>.html: leader | follower | output in 3-D "
-                                                      "(see momo view).")] = False
+    bvh: Annotated[bool, typer.Option("--bvh", help="Also write each output as BVH (<out>.bvh, see momo export).")] = (
+        False
+    )
+    foot_lock: Annotated[
+        bool, typer.Option("--foot-lock/--no-foot-lock", help="Hold the BVH's feet where they are planted.")
+    ] = True
+    gif: Annotated[
+        bool, typer.Option("--gif", help="Also write <out>.gif: leader | follower | output (see momo render).")
+    ] = False
+    html: Annotated[
+        bool, typer.Option("--html", help="Also write <out>.html: leader | follower | output in 3-D (see momo view).")
+    ] = False
 
     def files(self):  # -> OutputFiles
         from momo_tools.pipeline.transfer.settings import OutputFiles

@@ -18,8 +18,13 @@ LINES_PER_TASK, LONGEST_GAP_S = 20, 300.0
 class ProgressDisplay:
     """Bars or lines for the work in progress, one per task; `command` prefixes the plain lines."""
 
-    def __init__(self, command: str, stream: TextIO | None = None, terminal: bool | None = None,
-                 line_every_s: float = LINE_EVERY_S) -> None:
+    def __init__(
+        self,
+        command: str,
+        stream: TextIO | None = None,
+        terminal: bool | None = None,
+        line_every_s: float = LINE_EVERY_S,
+    ) -> None:
         self.command = command
         self.stream = stream or sys.stderr
         self.terminal = self.stream.isatty() if terminal is None else terminal
@@ -55,9 +60,15 @@ class ProgressDisplay:
             if state.finished:
                 return
             size = shutil.get_terminal_size((100, 24))  # a terminal that reports no size (tqdm would hide the bar)
-            bar = self.bars[state.task] = tqdm(total=state.total, desc=f"momo {self.command}: {state.what}",
-                                               unit=state.unit, file=self.stream, ncols=size.columns,
-                                               nrows=size.lines, leave=True)
+            bar = self.bars[state.task] = tqdm(
+                total=state.total,
+                desc=f"momo {self.command}: {state.what}",
+                unit=state.unit,
+                file=self.stream,
+                ncols=size.columns,
+                nrows=size.lines,
+                leave=True,
+            )
         bar.update(state.done - bar.n)
         if state.finished:
             bar.close()

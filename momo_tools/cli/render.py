@@ -7,21 +7,27 @@ from typing import Annotated, Optional
 
 import typer
 
-from momo_tools.cli.options import Reading, with_groups
 from momo_tools.cli.common import (
     reported,
 )
+from momo_tools.cli.options import Reading, with_groups
 
 
 @with_groups(reading=Reading)
 def render(
-    motions: Annotated[list[Path], typer.Argument(metavar="MOTION", help="Features or joints .npy, BVH or AMASS "
-                                                                         "files, one panel each.")],
-    out: Annotated[Path, typer.Option("-o", "--out", metavar="FILE", help="A .gif, or .mp4 with an ffmpeg (the "
-                                                                          "video extra).")],
-    caption: Annotated[Optional[list[str]], typer.Option(metavar="TEXT", help="Panel captions in order (default: "
-                                                         "caption sidecars or file names).")] = None,
-    *, reading: Reading,
+    motions: Annotated[
+        list[Path],
+        typer.Argument(metavar="MOTION", help="Features or joints .npy, BVH or AMASS files, one panel each."),
+    ],
+    out: Annotated[
+        Path, typer.Option("-o", "--out", metavar="FILE", help="A .gif, or .mp4 with an ffmpeg (the video extra).")
+    ],
+    caption: Annotated[
+        Optional[list[str]],
+        typer.Option(metavar="TEXT", help="Panel captions in order (default: caption sidecars or file names)."),
+    ] = None,
+    *,
+    reading: Reading,
 ) -> None:
     """Render motions as stick-figure animations at 20 fps, side by side, with a ground grid and their captions."""
     from momo_tools.io.outputs import check_writable, refuse_inputs_as_outputs

@@ -22,54 +22,111 @@ from momo_tools.cli.options import (
 from momo_tools.motion.features import frames_of
 
 
-@with_groups(reading=Reading, members=MemberReadings, bending=Bending, extras=ExtraFiles, runtime=RuntimeChoice,
-             caching=Caching)
+@with_groups(
+    reading=Reading, members=MemberReadings, bending=Bending, extras=ExtraFiles, runtime=RuntimeChoice, caching=Caching
+)
 def transfer(
-    reading: Reading, members: MemberReadings, bending: Bending, extras: ExtraFiles, runtime: RuntimeChoice,
+    reading: Reading,
+    members: MemberReadings,
+    bending: Bending,
+    extras: ExtraFiles,
+    runtime: RuntimeChoice,
     caching: Caching,
-    out: Annotated[Optional[Path], typer.Option("-o", "--out", metavar="PATH", help="Output .npy (one follower) or "
-                                                                                    "folder.")] = None,
-    leader: Annotated[Optional[str], typer.Option(metavar="MEMBER", help="Noise cache .h5, motion file, or "
-                                                                         "prompt:TEXT.")] = None,
-    follower: Annotated[Optional[list[str]], typer.Option(metavar="MEMBER", help="Noise cache, motion file or "
-                                                          "prompt:TEXT; repeat for several (one output each).")] = None,
-    leader_prompt: Annotated[Optional[str], typer.Option(metavar="TEXT", help="The leader motion's prompt (default: "
-                                                                              "its caption sidecar).")] = None,
-    follower_prompt: Annotated[Optional[list[str]], typer.Option(metavar="TEXT", help="A follower motion's prompt "
-                               "(default: its caption sidecar); once for all followers or once per --follower.")] = None,
-    manifest: Annotated[Optional[Path], typer.Option(metavar="FILE", help="JSON lines {leader, follower, out[, "
-                        "prompt, seed, leader_prompt, follower_prompt, leader_joint_map, follower_up, ...]}: many "
-                        "transfers, batched; under torchrun each rank takes its share.")] = None,
-    outputs_anywhere: Annotated[bool, typer.Option("--outputs-anywhere", help="Let manifest outputs lie outside the "
-                                                   "manifest's folder (absolute paths, ../).")] = False,
-    prompt: Annotated[Optional[str], typer.Option(metavar="TEXT", help="The outputs' prompt (default: each "
-                                                                       "follower's).")] = None,
-    layers: Annotated[str, typer.Option(metavar="START:END", help="Mixing layers, 0-based, inclusive (published "
-                                                                  "1:-1).")] = "1:-1",
-    steps: Annotated[str, typer.Option(metavar="START:END", help="Mixing timesteps, inclusive (published "
-                                                                 "10:-10).")] = "10:-10",
-    guidance: Annotated[float, typer.Option(metavar="SCALE", help="Scale for generated members (inverted ones and "
-                                                                  "their outputs use 1).")] = 2.5,
-    followers_per_prompt: Annotated[int, typer.Option(metavar="K", help="Seeds of a generated follower, "
-                                                                        "concatenated.")] = 1,
-    direction: Annotated[str, typer.Option(metavar="MODE", help="path: the leader's root yaw and planar velocity "
-                                                                "onto the output (its trajectory at its pace); "
-                                                                "copy: the yaw velocity only (the paper's); "
-                                                                "none.")] = "path",
-    plant: Annotated[bool, typer.Option("--plant/--no-plant", help="Plant the output's feet (by --lock-by's "
-                                                                  "contacts, on --direction's path) while "
-                                                                  "denoising, so the body is generated around feet "
-                                                                  "that stick.")] = True,
-    lock_by: Annotated[str, typer.Option(metavar="WHOSE", help="Contacts the planting and the BVH's foot lock follow: "
-                                                               "leader or own (the output's).")] = "leader",
-    smooth: Annotated[float, typer.Option(metavar="FRAMES", help="Smooth the output's body along time by a Gaussian "
-                                                                 "of this many frames, then plant its feet again "
-                                                                 "(takes out much of the jerk that mixing adds; 0: "
-                                                                 "none, the paper's).")] = 0.75,
+    out: Annotated[
+        Optional[Path], typer.Option("-o", "--out", metavar="PATH", help="Output .npy (one follower) or folder.")
+    ] = None,
+    leader: Annotated[
+        Optional[str], typer.Option(metavar="MEMBER", help="Noise cache .h5, motion file, or prompt:TEXT.")
+    ] = None,
+    follower: Annotated[
+        Optional[list[str]],
+        typer.Option(
+            metavar="MEMBER", help="Noise cache, motion file or prompt:TEXT; repeat for several (one output each)."
+        ),
+    ] = None,
+    leader_prompt: Annotated[
+        Optional[str], typer.Option(metavar="TEXT", help="The leader motion's prompt (default: its caption sidecar).")
+    ] = None,
+    follower_prompt: Annotated[
+        Optional[list[str]],
+        typer.Option(
+            metavar="TEXT",
+            help="A follower motion's prompt "
+            "(default: its caption sidecar); once for all followers or once per --follower.",
+        ),
+    ] = None,
+    manifest: Annotated[
+        Optional[Path],
+        typer.Option(
+            metavar="FILE",
+            help="JSON lines {leader, follower, out[, "
+            "prompt, seed, leader_prompt, follower_prompt, leader_joint_map, follower_up, ...]}: many "
+            "transfers, batched; under torchrun each rank takes its share.",
+        ),
+    ] = None,
+    outputs_anywhere: Annotated[
+        bool,
+        typer.Option(
+            "--outputs-anywhere", help="Let manifest outputs lie outside the manifest's folder (absolute paths, ../)."
+        ),
+    ] = False,
+    prompt: Annotated[
+        Optional[str], typer.Option(metavar="TEXT", help="The outputs' prompt (default: each follower's).")
+    ] = None,
+    layers: Annotated[
+        str, typer.Option(metavar="START:END", help="Mixing layers, 0-based, inclusive (published 1:-1).")
+    ] = "1:-1",
+    steps: Annotated[
+        str, typer.Option(metavar="START:END", help="Mixing timesteps, inclusive (published 10:-10).")
+    ] = "10:-10",
+    guidance: Annotated[
+        float,
+        typer.Option(metavar="SCALE", help="Scale for generated members (inverted ones and their outputs use 1)."),
+    ] = 2.5,
+    followers_per_prompt: Annotated[
+        int, typer.Option(metavar="K", help="Seeds of a generated follower, concatenated.")
+    ] = 1,
+    direction: Annotated[
+        str,
+        typer.Option(
+            metavar="MODE",
+            help="path: the leader's root yaw and planar velocity "
+            "onto the output (its trajectory at its pace); "
+            "copy: the yaw velocity only (the paper's); "
+            "none.",
+        ),
+    ] = "path",
+    plant: Annotated[
+        bool,
+        typer.Option(
+            "--plant/--no-plant",
+            help="Plant the output's feet (by --lock-by's "
+            "contacts, on --direction's path) while "
+            "denoising, so the body is generated around feet "
+            "that stick.",
+        ),
+    ] = True,
+    lock_by: Annotated[
+        str,
+        typer.Option(
+            metavar="WHOSE", help="Contacts the planting and the BVH's foot lock follow: leader or own (the output's)."
+        ),
+    ] = "leader",
+    smooth: Annotated[
+        float,
+        typer.Option(
+            metavar="FRAMES",
+            help="Smooth the output's body along time by a Gaussian "
+            "of this many frames, then plant its feet again "
+            "(takes out much of the jerk that mixing adds; 0: "
+            "none, the paper's).",
+        ),
+    ] = 0.75,
     seed: Annotated[int, typer.Option(metavar="N", help="Seed of generated members.")] = 0,
     length: Annotated[float, typer.Option(metavar="SECONDS", help="Seconds of generated members.")] = 6.0,
-    batch: Annotated[int, typer.Option(metavar="N", help="Most motions per network pass (members + outputs, at "
-                                                         "least 2).")] = 64,
+    batch: Annotated[
+        int, typer.Option(metavar="N", help="Most motions per network pass (members + outputs, at least 2).")
+    ] = 64,
     quiet: QuietOption = False,
 ) -> None:
     """Transfer the leader's outline onto each follower's style (Monkey See, Monkey Do).
@@ -91,22 +148,33 @@ def transfer(
                 check_member_file(source)
         from momo_tools.pipeline.transfer.settings import TransferMethod, TransferSettings
 
-        method = TransferMethod(guidance=guidance, direction=direction, bend_rates=bending.bend_rates(),  # type: ignore[arg-type]
-                                followers_per_prompt=followers_per_prompt, plant=plant, lock_by=lock_by, smooth=smooth)
+        method = TransferMethod(
+            guidance=guidance,
+            direction=direction,
+            bend_rates=bending.bend_rates(),  # type: ignore[arg-type]
+            followers_per_prompt=followers_per_prompt,
+            plant=plant,
+            lock_by=lock_by,
+            smooth=smooth,
+        )
         settings = TransferSettings(method, extras.files(), shared, caching.folder(), batch)
     from dataclasses import replace
 
-    from momo_tools.pipeline.transfer.run import run_transfer_jobs
     from momo_tools.pipeline.transfer.jobs import check_outputs, share_of, single_job
     from momo_tools.pipeline.transfer.manifest import read_manifest
+    from momo_tools.pipeline.transfer.run import run_transfer_jobs
     from momo_tools.transfer.mixing_window import MixingWindow
 
     frames = frames_of(length)
     with reported("transfer", quiet):
         if manifest is not None:
             jobs = read_manifest(manifest, frames, seed, shared)
-            check_outputs(jobs, extras=settings.files.extras, extra_inputs=[manifest],
-                          within=None if outputs_anywhere else manifest.parent)
+            check_outputs(
+                jobs,
+                extras=settings.files.extras,
+                extra_inputs=[manifest],
+                within=None if outputs_anywhere else manifest.parent,
+            )
             rank, world = int(os.environ.get("RANK", "0")), int(os.environ.get("WORLD_SIZE", "1"))
             jobs = share_of(jobs, rank, world)
             if not jobs:
@@ -114,12 +182,25 @@ def transfer(
                 return
         else:
             assert leader is not None and follower and out is not None
-            jobs = [single_job(leader, follower, out, seed, frames, leader_prompt, follower_prompt, prompt,
-                               roles["leader"], roles["follower"])]
+            jobs = [
+                single_job(
+                    leader,
+                    follower,
+                    out,
+                    seed,
+                    frames,
+                    leader_prompt,
+                    follower_prompt,
+                    prompt,
+                    roles["leader"],
+                    roles["follower"],
+                )
+            ]
             check_outputs(jobs, extras=settings.files.extras)
         opened = runtime.open()
-        window = MixingWindow.from_ranges(len(opened.model.denoiser.layers), opened.model.schedule.trained_step_count,
-                                          *layer_range, *step_range)
+        window = MixingWindow.from_ranges(
+            len(opened.model.denoiser.layers), opened.model.schedule.trained_step_count, *layer_range, *step_range
+        )
         settings = replace(settings, method=replace(method, window=window))
         results = run_transfer_jobs(opened, jobs, settings)
         for result in results:

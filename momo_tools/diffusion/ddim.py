@@ -49,7 +49,9 @@ def ddim_reverse_step(schedule: NoiseSchedule, x_t: Tensor, x0: Tensor, t: int) 
 
 
 @torch.no_grad()
-def ddim_sample(predict: Predictor, noise: Tensor, schedule: NoiseSchedule, on_step: StepCallback | None = None) -> Tensor:
+def ddim_sample(
+    predict: Predictor, noise: Tensor, schedule: NoiseSchedule, on_step: StepCallback | None = None
+) -> Tensor:
     """Denoise from x_{S-1} = `noise` down to x0; `on_step(t, x_t, x0_prediction)` sees every step."""
     x = noise
     for step in reversed(range(schedule.step_count)):

@@ -35,11 +35,11 @@ def guided_prediction(
         return denoiser(x_t, timesteps, text, frame_mask, self_attention)
     rows = guided.to(x_t.device)
     both_text = concatenate([text, text.rows(guided).unconditional()])
-    both = denoiser(torch.cat([x_t, x_t[rows]]), timesteps, both_text, torch.cat([frame_mask, frame_mask[rows]]),
-                    self_attention)
+    both = denoiser(
+        torch.cat([x_t, x_t[rows]]), timesteps, both_text, torch.cat([frame_mask, frame_mask[rows]]), self_attention
+    )
     cond, uncond = both[:batch].float(), both[batch:].float()
     scale = scales[guided].to(x_t.device, torch.float32)[:, None, None]
     result = cond.clone()
     result[rows] = uncond + scale * (cond[rows] - uncond)
     return result
-

@@ -36,22 +36,25 @@ def autocast(like: Tensor, dtype: torch.dtype | None) -> torch.autocast:
     return torch.autocast(like.device.type, dtype=dtype or torch.bfloat16, enabled=dtype is not None)
 
 
-def guided(denoiser: Denoiser, text: TextFeatures, frame_mask: Tensor, scales: Tensor,
-           dtype: torch.dtype | None = None) -> RowPredictor:
+def guided(
+    denoiser: Denoiser, text: TextFeatures, frame_mask: Tensor, scales: Tensor, dtype: torch.dtype | None = None
+) -> RowPredictor:
     """x0 = uncond + s * (cond - uncond) per row (one network pass; rows with s = 1 skip the unconditional half),
     the network under autocast in `dtype`, the result in x_t's dtype."""
 
     def predict(x: Tensor, t: int, rows: Tensor, self_attention: Processors = None) -> Tensor:
         with autocast(x, dtype):
-            x0 = guided_prediction(denoiser, x, t, text.rows(rows), frame_mask[rows.to(frame_mask.device)],
-                                   scales[rows], self_attention)
+            x0 = guided_prediction(
+                denoiser, x, t, text.rows(rows), frame_mask[rows.to(frame_mask.device)], scales[rows], self_attention
+            )
         return x0.to(x.dtype)
 
     return predict
 
 
-def mixing(predict: RowPredictor, processor: AttentionProcessor, layers: frozenset[int], steps: frozenset[int],
-           n_layers: int) -> RowPredictor:
+def mixing(
+    predict: RowPredictor, processor: AttentionProcessor, layers: frozenset[int], steps: frozenset[int], n_layers: int
+) -> RowPredictor:
     """`predict` with `processor` as the self-attention of `layers` at timesteps `steps` (the whole batch then:
     the processor's row indices refer to it)."""
     processors = [processor if layer in layers else None for layer in range(n_layers)]
@@ -86,8 +89,9 @@ def rows_from(predict: RowPredictor, kept: Tensor, below: int) -> Predictor:
     return partial
 
 
-def imposing(predict: Predictor, rows: Tensor, channels: Tensor, values: Tensor | None = None,
-             sources: Tensor | None = None) -> Predictor:
+def imposing(
+    predict: Predictor, rows: Tensor, channels: Tensor, values: Tensor | None = None, sources: Tensor | None = None
+) -> Predictor:
     """`predict` with x0[rows][..., channels] replaced at every step (`channels` a [F] bool mask) by `values`
     [len(rows), T, F], or where `values` is None by the same step's x0 of the rows `sources`: inpainting in x0, as
     DDIM's update then carries the imposed channels into x_t."""
@@ -95,7 +99,11 @@ def imposing(predict: Predictor, rows: Tensor, channels: Tensor, values: Tensor 
     def imposed(x: Tensor, t: int) -> Tensor:
         x0 = predict(x, t)
         target = rows.to(x.device)
-        given = values.to(x0) if values is not None else x0[sources.to(x.device)]
+        if values is not None:
+            given = values.to(x0)
+        else:
+            assert sources is not None  # `imposing` takes values or sources
+            given = x0[sources.to(x.device)]
         x0[target] = torch.where(channels.to(x.device), given, x0[target])
         return x0
 

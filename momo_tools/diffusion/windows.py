@@ -78,15 +78,23 @@ class WindowPlan:
             starts = window_starts(row_length, size, overlap)
             for k, first in enumerate(starts):
                 valid = min(size, row_length - first)
-                ramp = _ramp_weights(first, size, starts[k - 1] + size if k else None,
-                                     starts[k + 1] if k + 1 < len(starts) else None)
+                ramp = _ramp_weights(
+                    first, size, starts[k - 1] + size if k else None, starts[k + 1] if k + 1 < len(starts) else None
+                )
                 ramp[valid:] = 0
                 owner.append(row)
                 start.append(first)
                 length.append(valid)
                 weights.append(ramp)
-        return cls(len(lengths), frames, min(size, frames), tuple(owner), tuple(start), tuple(length),
-                   torch.stack(weights)[:, : min(size, frames)])
+        return cls(
+            len(lengths),
+            frames,
+            min(size, frames),
+            tuple(owner),
+            tuple(start),
+            tuple(length),
+            torch.stack(weights)[:, : min(size, frames)],
+        )
 
     @property
     def is_identity(self) -> bool:

@@ -21,6 +21,7 @@ def leader_contact_similarity(output: np.ndarray, leader: np.ndarray) -> float:
 
 def follower_similarity(output: np.ndarray, leader: np.ndarray, follower: np.ndarray, channels: slice) -> float:
     """Fraction of output frames whose nearest frame (L2 over `channels`) is one of the follower's, not the leader's."""
+
     def nearest(frames: np.ndarray) -> np.ndarray:
         distance = np.linalg.norm(output[:, None, channels] - frames[None, :, channels], axis=-1)
         return distance.min(axis=1)

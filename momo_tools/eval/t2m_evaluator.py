@@ -23,27 +23,112 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
-from momo_tools.errors import InputError
+from momo_tools.errors import InputError, MomoError
 from momo_tools.io.word_vectors import WordVectors
 from momo_tools.motion.features import POSE
 
 UNIT_LENGTH = 4
 MAX_MOTION_FRAMES = 196
 MAX_TEXT_TOKENS = 20
-POS = ("VERB", "NOUN", "DET", "ADP", "NUM", "AUX", "PRON", "ADJ", "ADV", "Loc_VIP", "Body_VIP", "Obj_VIP", "Act_VIP",
-       "Desc_VIP", "OTHER")
+POS = (
+    "VERB",
+    "NOUN",
+    "DET",
+    "ADP",
+    "NUM",
+    "AUX",
+    "PRON",
+    "ADJ",
+    "ADV",
+    "Loc_VIP",
+    "Body_VIP",
+    "Obj_VIP",
+    "Act_VIP",
+    "Desc_VIP",
+    "OTHER",
+)
 # Words whose POS slot is their list's, whatever their tag; looked up in this order.
 VIP_WORDS = {
-    "Loc_VIP": ("left", "right", "clockwise", "counterclockwise", "anticlockwise", "forward", "back", "backward", "up",
-                "down", "straight", "curve"),
-    "Body_VIP": ("arm", "chin", "foot", "feet", "face", "hand", "mouth", "leg", "waist", "eye", "knee", "shoulder",
-                 "thigh"),
+    "Loc_VIP": (
+        "left",
+        "right",
+        "clockwise",
+        "counterclockwise",
+        "anticlockwise",
+        "forward",
+        "back",
+        "backward",
+        "up",
+        "down",
+        "straight",
+        "curve",
+    ),
+    "Body_VIP": (
+        "arm",
+        "chin",
+        "foot",
+        "feet",
+        "face",
+        "hand",
+        "mouth",
+        "leg",
+        "waist",
+        "eye",
+        "knee",
+        "shoulder",
+        "thigh",
+    ),
     "Obj_VIP": ("stair", "dumbbell", "chair", "window", "floor", "car", "ball", "handrail", "baseball", "basketball"),
-    "Act_VIP": ("walk", "run", "swing", "pick", "bring", "kick", "put", "squat", "throw", "hop", "dance", "jump",
-                "turn", "stumble", "stop", "sit", "lift", "lower", "raise", "wash", "stand", "kneel", "stroll",
-                "rub", "bend", "balance", "flap", "jog", "shuffle", "lean", "rotate", "spin", "spread", "climb"),
-    "Desc_VIP": ("slowly", "carefully", "fast", "careful", "slow", "quickly", "happy", "angry", "sad", "happily",
-                 "angrily", "sadly"),
+    "Act_VIP": (
+        "walk",
+        "run",
+        "swing",
+        "pick",
+        "bring",
+        "kick",
+        "put",
+        "squat",
+        "throw",
+        "hop",
+        "dance",
+        "jump",
+        "turn",
+        "stumble",
+        "stop",
+        "sit",
+        "lift",
+        "lower",
+        "raise",
+        "wash",
+        "stand",
+        "kneel",
+        "stroll",
+        "rub",
+        "bend",
+        "balance",
+        "flap",
+        "jog",
+        "shuffle",
+        "lean",
+        "rotate",
+        "spin",
+        "spread",
+        "climb",
+    ),
+    "Desc_VIP": (
+        "slowly",
+        "carefully",
+        "fast",
+        "careful",
+        "slow",
+        "quickly",
+        "happy",
+        "angry",
+        "sad",
+        "happily",
+        "angrily",
+        "sadly",
+    ),
 }
 
 
@@ -51,8 +136,13 @@ class MovementEncoder(nn.Module):
     def __init__(self, features: int, hidden: int, latent: int) -> None:
         super().__init__()
         self.main = nn.Sequential(
-            nn.Conv1d(features, hidden, 4, 2, 1), nn.Dropout(0.2), nn.LeakyReLU(0.2, inplace=True),
-            nn.Conv1d(hidden, latent, 4, 2, 1), nn.Dropout(0.2), nn.LeakyReLU(0.2, inplace=True))
+            nn.Conv1d(features, hidden, 4, 2, 1),
+            nn.Dropout(0.2),
+            nn.LeakyReLU(0.2, inplace=True),
+            nn.Conv1d(hidden, latent, 4, 2, 1),
+            nn.Dropout(0.2),
+            nn.LeakyReLU(0.2, inplace=True),
+        )
         self.out_net = nn.Linear(latent, latent)
 
     def forward(self, motion: Tensor) -> Tensor:
@@ -61,8 +151,9 @@ class MovementEncoder(nn.Module):
 
 
 def _head(inputs: int, hidden: int, output: int) -> nn.Sequential:
-    return nn.Sequential(nn.Linear(inputs, hidden), nn.LayerNorm(hidden), nn.LeakyReLU(0.2, inplace=True),
-                         nn.Linear(hidden, output))
+    return nn.Sequential(
+        nn.Linear(inputs, hidden), nn.LayerNorm(hidden), nn.LeakyReLU(0.2, inplace=True), nn.Linear(hidden, output)
+    )
 
 
 class _BiGRUEncoder(nn.Module):
@@ -129,14 +220,21 @@ def load_evaluator(path: str | Path) -> T2MEvaluator:
     try:
         checkpoint = torch.load(path, map_location="cpu", weights_only=True)
         movement, text, motion = (checkpoint[k] for k in ("movement_encoder", "text_encoder", "motion_encoder"))
-        shapes = {"features": movement["main.0.weight"].shape[1], "hidden": movement["main.0.weight"].shape[0],
-                  "latent": movement["out_net.weight"].shape[0], "word": text["pos_emb.weight"].shape[0],
-                  "pos": text["pos_emb.weight"].shape[1], "text_hidden": text["input_emb.weight"].shape[0],
-                  "output": text["output_net.3.weight"].shape[0], "motion_hidden": motion["input_emb.weight"].shape[0]}
+        shapes = {
+            "features": movement["main.0.weight"].shape[1],
+            "hidden": movement["main.0.weight"].shape[0],
+            "latent": movement["out_net.weight"].shape[0],
+            "word": text["pos_emb.weight"].shape[0],
+            "pos": text["pos_emb.weight"].shape[1],
+            "text_hidden": text["input_emb.weight"].shape[0],
+            "output": text["output_net.3.weight"].shape[0],
+            "motion_hidden": motion["input_emb.weight"].shape[0],
+        }
         evaluator = T2MEvaluator(
             MovementEncoder(shapes["features"], shapes["hidden"], shapes["latent"]),
             TextEncoder(shapes["word"], shapes["pos"], shapes["text_hidden"], shapes["output"]),
-            MotionEncoder(shapes["latent"], shapes["motion_hidden"], shapes["output"]))
+            MotionEncoder(shapes["latent"], shapes["motion_hidden"], shapes["output"]),
+        )
         for module, state in ((evaluator.movement, movement), (evaluator.text, text), (evaluator.motion, motion)):
             module.load_state_dict({k: v.float() for k, v in state.items()})
             module.eval()
@@ -168,8 +266,12 @@ def caption_inputs(tokens: Sequence[str], vectors: WordVectors) -> tuple[np.ndar
     return words, pos, length
 
 
-def draw_item(captions: Sequence[str], frames: int, numpy_rng: np.random.RandomState, python_rng: random.Random,
-              ) -> tuple[str, int, int]:
+def draw_item(
+    captions: Sequence[str],
+    frames: int,
+    numpy_rng: np.random.RandomState,
+    python_rng: random.Random,
+) -> tuple[str, int, int]:
     """(caption, crop start, crop length) of a test item as the published evaluation loader draws them: a caption
     (Python's generator), then "single" with probability 2/3 or "double" (numpy's legacy generator) for a crop of
     floor(n / 4) or floor(n / 4) - 1 units of 4 frames, then its start (Python's generator). Ground-truth metrics
@@ -194,8 +296,9 @@ def motion_input(features: np.ndarray, mean: np.ndarray, std: np.ndarray) -> np.
     """[196, 263] float64: the features normalised with the evaluator's statistics, then zero-padded to 196 frames
     (already cropped: at most 196 frames, a multiple of 4)."""
     if len(features) > MAX_MOTION_FRAMES or len(features) % UNIT_LENGTH:
-        raise ValueError(f"a motion of {len(features)} frames: crop it to a multiple of {UNIT_LENGTH}, at most "
-                         f"{MAX_MOTION_FRAMES}")
+        raise MomoError(
+            f"a motion of {len(features)} frames: crop it to a multiple of {UNIT_LENGTH}, at most {MAX_MOTION_FRAMES}"
+        )
     padded = np.zeros((MAX_MOTION_FRAMES, features.shape[1]))
     padded[: len(features)] = (features - mean) / std
     return padded

@@ -14,6 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import linalg
 
+from momo_tools.errors import MomoError
+
 R_PRECISION_BATCH = 32
 TOP_K = 3
 
@@ -33,7 +35,7 @@ def _top_k_hits(distances: np.ndarray, k: int = TOP_K) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Matching:
-    score: float                 # mean distance of each text to its own motion
+    score: float  # mean distance of each text to its own motion
     r_precision: tuple[float, ...]  # top-1 .. top-k
 
 
@@ -42,7 +44,7 @@ def matching(text: np.ndarray, motion: np.ndarray, batch: int = R_PRECISION_BATC
     as the evaluation loaders drop it)."""
     batches = len(text) // batch
     if batches == 0:
-        raise ValueError(f"{len(text)} pairs: R-precision needs at least one batch of {batch}")
+        raise MomoError(f"{len(text)} pairs: R-precision needs at least one batch of {batch}")
     trace, hits = np.float32(0), np.zeros(TOP_K, dtype=np.int64)
     for index in range(batches):
         rows = slice(index * batch, (index + 1) * batch)
@@ -53,14 +55,16 @@ def matching(text: np.ndarray, motion: np.ndarray, batch: int = R_PRECISION_BATC
     return Matching(float(trace / count), tuple(float(h) / count for h in hits))
 
 
-def matching_against_ground_truth(generated_text: np.ndarray, generated_motion: np.ndarray,
-                                  truth_motion: np.ndarray, batch: int = R_PRECISION_BATCH) -> Matching:
+def matching_against_ground_truth(
+    generated_text: np.ndarray, generated_motion: np.ndarray, truth_motion: np.ndarray, batch: int = R_PRECISION_BATCH
+) -> Matching:
     """The transfer benchmark's variant: each generated text ranks its own generated motion among the batch's
     ground-truth motions (its own column replaced); ground-truth texts play no part."""
     batches = min(len(generated_text), len(truth_motion)) // batch
     if batches == 0:
-        raise ValueError(f"{min(len(generated_text), len(truth_motion))} pairs: R-precision needs at least one batch "
-                         f"of {batch}")
+        raise MomoError(
+            f"{min(len(generated_text), len(truth_motion))} pairs: R-precision needs at least one batch of {batch}"
+        )
     trace, hits = np.float32(0), np.zeros(TOP_K, dtype=np.int64)
     for index in range(batches):
         rows = slice(index * batch, (index + 1) * batch)
@@ -78,8 +82,9 @@ def activation_statistics(activations: np.ndarray) -> tuple[np.ndarray, np.ndarr
     return np.mean(activations, axis=0), np.cov(activations, rowvar=False)
 
 
-def frechet_distance(mu1: np.ndarray, sigma1: np.ndarray, mu2: np.ndarray, sigma2: np.ndarray,
-                     eps: float = 1e-6) -> float:
+def frechet_distance(
+    mu1: np.ndarray, sigma1: np.ndarray, mu2: np.ndarray, sigma2: np.ndarray, eps: float = 1e-6
+) -> float:
     """|mu1 - mu2|^2 + tr(S1) + tr(S2) - 2 tr sqrt(S1 S2); the ground truth's statistics go first."""
     mu1, mu2 = np.atleast_1d(mu1), np.atleast_1d(mu2)
     sigma1, sigma2 = np.atleast_2d(sigma1), np.atleast_2d(sigma2)
@@ -90,8 +95,9 @@ def frechet_distance(mu1: np.ndarray, sigma1: np.ndarray, mu2: np.ndarray, sigma
         root = linalg.sqrtm((sigma1 + offset).dot(sigma2 + offset))
     if np.iscomplexobj(root):
         if not np.allclose(np.diagonal(root).imag, 0, atol=1e-3):
-            raise ValueError(f"the covariances' product has a square root with imaginary part "
-                             f"{np.max(np.abs(root.imag)):g}")
+            raise ValueError(
+                f"the covariances' product has a square root with imaginary part {np.max(np.abs(root.imag)):g}"
+            )
         root = root.real
     return float(difference.dot(difference) + np.trace(sigma1) + np.trace(sigma2) - 2 * np.trace(root))
 
@@ -103,7 +109,7 @@ def fid(truth: np.ndarray, generated: np.ndarray) -> float:
 def diversity(activations: np.ndarray, times: int, rng: np.random.RandomState) -> float:
     """Mean distance between `times` pairs of rows, each side drawn without repeats (a row may meet itself)."""
     if len(activations) < times:
-        raise ValueError(f"{len(activations)} samples: diversity needs at least {times}")
+        raise MomoError(f"{len(activations)} samples: diversity needs at least {times}")
     first = rng.choice(len(activations), times, replace=False)
     second = rng.choice(len(activations), times, replace=False)
     return float(np.linalg.norm(activations[first] - activations[second], axis=1).mean())
@@ -113,7 +119,7 @@ def multimodality(activations: np.ndarray, times: int, rng: np.random.RandomStat
     """[texts, repeats, D]: mean distance between `times` pairs of repeats of the same text."""
     repeats = activations.shape[1]
     if repeats < times:
-        raise ValueError(f"{repeats} repeats per text: multimodality needs at least {times}")
+        raise MomoError(f"{repeats} repeats per text: multimodality needs at least {times}")
     first = rng.choice(repeats, times, replace=False)
     second = rng.choice(repeats, times, replace=False)
     return float(np.linalg.norm(activations[:, first] - activations[:, second], axis=2).mean())

@@ -12,7 +12,9 @@ import numpy as np
 from momo_tools.motion.features import CONTACTS, FPS, Joint
 from momo_tools.motion.humanml3d import frame_contacts, recover_from_ric
 
-PATH_SAMPLE_FRAMES = int(FPS) // 2  # the path is measured every 0.5 s, so that the body's sway does not count as distance
+PATH_SAMPLE_FRAMES = (
+    int(FPS) // 2
+)  # the path is measured every 0.5 s, so that the body's sway does not count as distance
 FOOT_COLUMNS = ((Joint.LEFT_ANKLE, 0), (Joint.LEFT_FOOT, 1), (Joint.RIGHT_ANKLE, 2), (Joint.RIGHT_FOOT, 3))
 SEAM_FRAMES = 4  # frames either side of a window edge in which the seam's jitter is measured
 
@@ -108,5 +110,5 @@ def seam_jitter_ratio(features: np.ndarray, edges: list[int]) -> float:
     over the edges, over the clip's own mean jitter; nan without edges. About 1: no seam. (Real motion jerks too:
     compare with the same figure of the leader at the same frames.)"""
     jerk = _jerk(recover_from_ric(features.astype(np.float64)))
-    near = [jerk[max(0, edge - SEAM_FRAMES): edge + SEAM_FRAMES].mean() for edge in edges if 0 < edge < len(features)]
+    near = [jerk[max(0, edge - SEAM_FRAMES) : edge + SEAM_FRAMES].mean() for edge in edges if 0 < edge < len(features)]
     return float(np.mean(near) / jerk.mean()) if near and jerk.mean() > 0 else float("nan")

@@ -99,8 +99,11 @@ def _load_model_data(path: Path, trust_pickle: bool) -> dict:
     `trust_pickle`, the user's explicit word that the file is trusted."""
     if path.suffix == ".pkl":
         if not trust_pickle:
-            raise InputError(path, "is a pickle, which runs code when loaded (the .npz body models of AMASS's "
-                                   "download are not)", needs="trust_pickle")
+            raise InputError(
+                path,
+                "is a pickle, which runs code when loaded (the .npz body models of AMASS's download are not)",
+                needs="trust_pickle",
+            )
         with open(path, "rb") as handle:
             return dict(pickle.load(handle, encoding="latin1"))
     if trust_pickle:
@@ -111,9 +114,13 @@ def _load_model_data(path: Path, trust_pickle: bool) -> dict:
     except InputError as error:
         if "object data" not in str(error):
             raise
-        raise InputError(path, "holds pickled (object) entries, which run code when loaded (re-saved with plain "
-                               "arrays it would not: np.savez(out, **{k: np.asarray(v.todense() if hasattr(v, "
-                               "'todense') else v) for k, v in data.items()}))", needs="trust_pickle") from None
+        raise InputError(
+            path,
+            "holds pickled (object) entries, which run code when loaded (re-saved with plain "
+            "arrays it would not: np.savez(out, **{k: np.asarray(v.todense() if hasattr(v, "
+            "'todense') else v) for k, v in data.items()}))",
+            needs="trust_pickle",
+        ) from None
 
 
 def body_joints(motion: dict, model_path: Path, trust_pickle: bool = False) -> np.ndarray:
@@ -135,20 +142,34 @@ def body_joints(motion: dict, model_path: Path, trust_pickle: bool = False) -> n
         model = smplx.SMPL(model_path=str(model_path), dtype=torch.float64, **common)
         pose_args = {"body_pose": poses[:, 3:72]}
     elif kind == "smplh":
-        model = smplx.SMPLH(model_path=str(model_path), use_pca=False, flat_hand_mean=True, dtype=torch.float64,
-                            **common)
-        pose_args = {"body_pose": poses[:, 3:66], "left_hand_pose": poses[:, 66:111],
-                     "right_hand_pose": poses[:, 111:156]}
+        model = smplx.SMPLH(
+            model_path=str(model_path), use_pca=False, flat_hand_mean=True, dtype=torch.float64, **common
+        )
+        pose_args = {
+            "body_pose": poses[:, 3:66],
+            "left_hand_pose": poses[:, 66:111],
+            "right_hand_pose": poses[:, 111:156],
+        }
     else:
-        model = smplx.SMPLX(model_path=str(model_path), use_pca=False, flat_hand_mean=True, dtype=torch.float64,
-                            **common)
-        pose_args = {"body_pose": poses[:, 3:66], "jaw_pose": poses[:, 66:69], "leye_pose": poses[:, 69:72],
-                     "reye_pose": poses[:, 72:75], "left_hand_pose": poses[:, 75:120],
-                     "right_hand_pose": poses[:, 120:165]}
+        model = smplx.SMPLX(
+            model_path=str(model_path), use_pca=False, flat_hand_mean=True, dtype=torch.float64, **common
+        )
+        pose_args = {
+            "body_pose": poses[:, 3:66],
+            "jaw_pose": poses[:, 66:69],
+            "leye_pose": poses[:, 69:72],
+            "reye_pose": poses[:, 72:75],
+            "left_hand_pose": poses[:, 75:120],
+            "right_hand_pose": poses[:, 120:165],
+        }
     betas = torch.as_tensor(motion["betas"][:num_betas], dtype=torch.float64).expand(frames, -1)
     with torch.no_grad():
-        output = model(betas=betas, global_orient=poses[:, :3],
-                       transl=torch.as_tensor(motion["trans"], dtype=torch.float64), **pose_args)
+        output = model(
+            betas=betas,
+            global_orient=poses[:, :3],
+            transl=torch.as_tensor(motion["trans"], dtype=torch.float64),
+            **pose_args,
+        )
     return output.joints[:, :22].numpy()
 
 

@@ -22,8 +22,7 @@ def _header(handle, path: Path, kinds: str = NUMERIC_KINDS) -> tuple[tuple[int, 
     """(shape, dtype, bytes the data needs) from an open `.npy` stream positioned at its start."""
     try:
         version = np.lib.format.read_magic(handle)
-        read_header = np.lib.format.read_array_header_1_0 if version == (1, 0) else \
-            np.lib.format.read_array_header_2_0
+        read_header = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
         shape, _, dtype = read_header(handle)
     except (ValueError, OSError, SyntaxError, TypeError) as error:
         raise InputError(path, f"not a readable .npy array ({error})") from None
@@ -40,8 +39,11 @@ def load_npy(path: str | Path) -> np.ndarray:
             shape, dtype, needed = _header(handle, path)
             available = path.stat().st_size - handle.tell()
             if needed > available:
-                raise InputError(path, f"truncated .npy: its header claims shape {shape} ({needed:,} bytes of "
-                                       f"{dtype}) but it holds {available:,} bytes")
+                raise InputError(
+                    path,
+                    f"truncated .npy: its header claims shape {shape} ({needed:,} bytes of "
+                    f"{dtype}) but it holds {available:,} bytes",
+                )
             return np.load(path, allow_pickle=False)
     except InputError:
         raise
@@ -66,8 +68,9 @@ def load_npz(path: str | Path) -> dict[str, np.ndarray]:
                 with archive.open(info) as handle:
                     shape, dtype, needed = _header(handle, Path(f"{path}:{name}"), NUMERIC_KINDS + "US")
                     if needed > info.file_size:
-                        raise InputError(path, f"array {name!r} claims shape {shape} but the file holds "
-                                               f"{info.file_size:,} bytes")
+                        raise InputError(
+                            path, f"array {name!r} claims shape {shape} but the file holds {info.file_size:,} bytes"
+                        )
                     handle.seek(0)
                     arrays[name] = np.lib.format.read_array(handle, allow_pickle=False)
     except InputError:

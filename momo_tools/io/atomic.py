@@ -17,6 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
+from momo_tools.errors import MomoError
+
 _PART = re.compile(r"^\..+\.(\d+)\.[^.]+\.part(\.[A-Za-z0-9]+)?$")
 _umask_lock = threading.Lock()
 
@@ -45,7 +47,7 @@ def _pid_alive(pid: int) -> bool:
 
 def remove_stale_parts(folder: str | Path) -> list[Path]:
     """Delete the temporary files in `folder` whose writing process no longer exists; returns what was removed."""
-    removed = []
+    removed: list[Path] = []
     try:
         entries = list(os.scandir(folder))
     except OSError:
@@ -82,7 +84,7 @@ def write_failure(path: str | Path, error: OSError) -> OSError:
     return OSError(error.errno, reason, str(path))
 
 
-def write_atomically(path: str | Path, write: Callable[[Path], None], suffix: str = "") -> None:
+def write_atomically(path: str | Path, write: Callable[[Path], object], suffix: str = "") -> None:
     """Call `write(tmp)` on a temporary file beside `path`, then rename it onto `path`."""
     try:
         tmp = _temporary_path(path, suffix)
@@ -125,7 +127,7 @@ def write_folder_atomically(folder: str | Path, write: Callable[[Path], None]) -
 
 def save_npy(path: str | Path, array: np.ndarray) -> None:
     if not np.all(np.isfinite(array)):
-        raise ValueError(f"{path}: refusing to write an array that holds NaN or inf")
+        raise MomoError(f"{path}: refusing to write an array that holds NaN or inf")
 
     def write(tmp: Path) -> None:
         with open(tmp, "wb") as handle:

@@ -27,13 +27,13 @@ END_SITE_SUFFIX = "/end"
 ROTATION_CHANNELS = ("Xrotation", "Yrotation", "Zrotation")
 _POSITION_CHANNELS = ("Xposition", "Yposition", "Zposition")
 # Bounds that no real capture reaches, so a damaged or hostile file is refused before it costs memory or time.
-MAX_TEXT_BYTES = 512 << 20       # decompressed text (an hour at 120 fps with 100 channels is about 350 MB)
+MAX_TEXT_BYTES = 512 << 20  # decompressed text (an hour at 120 fps with 100 channels is about 350 MB)
 MAX_JOINTS = 2000
-MAX_DEPTH = 200                 # nesting of the hierarchy (bvhio walks it recursively)
-MIN_FRAME_TIME, MAX_FRAME_TIME = 1e-4, 10.0   # 10,000 fps to 0.1 fps
+MAX_DEPTH = 200  # nesting of the hierarchy (bvhio walks it recursively)
+MIN_FRAME_TIME, MAX_FRAME_TIME = 1e-4, 10.0  # 10,000 fps to 0.1 fps
 MAX_DURATION_S = 4 * 3600.0
-MAX_VALUE = 1e8                 # of any offset or channel value (degrees, or units of at most a few km)
-_FK_CHUNK = 500_000             # frames x joints per forward-kinematics pass
+MAX_VALUE = 1e8  # of any offset or channel value (degrees, or units of at most a few km)
+_FK_CHUNK = 500_000  # frames x joints per forward-kinematics pass
 
 
 @dataclass(frozen=True)
@@ -160,7 +160,7 @@ def _split_header(path: Path, text: str) -> tuple[str, int, float, str]:
     depth = _nesting_depth(hierarchy)
     if depth > MAX_DEPTH:
         raise InputError(path, f"the hierarchy nests {depth} levels deep (at most {MAX_DEPTH})")
-    rest = text[match.end():]
+    rest = text[match.end() :]
     frames = re.match(r"\s*Frames:\s*(\S+)\s*\n\s*Frame\s+Time:\s*(\S+)[ \t]*\r?\n?", rest)
     if frames is None:
         raise InputError(path, "malformed BVH: MOTION must be followed by 'Frames: N' and 'Frame Time: T'")
@@ -171,11 +171,14 @@ def _split_header(path: Path, text: str) -> tuple[str, int, float, str]:
     if frame_count < 0:
         raise InputError(path, f"malformed BVH: frame count {frame_count}")
     if not (MIN_FRAME_TIME <= frame_time <= MAX_FRAME_TIME):
-        raise InputError(path, f"Frame Time {frame_time:g} s: expected {MIN_FRAME_TIME:g} to {MAX_FRAME_TIME:g} s "
-                               "(10,000 to 0.1 frames per second)")
+        raise InputError(
+            path,
+            f"Frame Time {frame_time:g} s: expected {MIN_FRAME_TIME:g} to {MAX_FRAME_TIME:g} s "
+            "(10,000 to 0.1 frames per second)",
+        )
     if (frame_count - 1) * frame_time > MAX_DURATION_S:
         raise InputError(path, f"{frame_count} frames of {frame_time:g} s: longer than {MAX_DURATION_S / 3600:g} hours")
-    return hierarchy, frame_count, frame_time, rest[frames.end():]
+    return hierarchy, frame_count, frame_time, rest[frames.end() :]
 
 
 def _parse_hierarchy(path: Path, hierarchy: str):
@@ -229,8 +232,9 @@ def read_bvh(path: str | Path) -> BvhMotion:
         if not joint.Children:
             end_sites[index] = np.array(tuple(joint.EndSite), dtype=np.float64)
         stack.extend((child, index) for child in reversed(joint.Children))
-    points = np.concatenate([np.array(offsets, dtype=np.float64).reshape(-1, 3)] +
-                            [offset.reshape(1, 3) for offset in end_sites.values()])
+    points = np.concatenate(
+        [np.array(offsets, dtype=np.float64).reshape(-1, 3)] + [offset.reshape(1, 3) for offset in end_sites.values()]
+    )
     if not (np.isfinite(points).all() and np.abs(points).max(initial=0) <= MAX_VALUE):
         raise InputError(path, f"an OFFSET is not a finite number below {MAX_VALUE:g}")
     duplicates = sorted(name for name, count in Counter(names).items() if count > 1)
@@ -258,17 +262,19 @@ def _motion_values(path: Path, text: str, frame_count: int, width: int) -> np.nd
     Parsed in blocks of lines by numpy, so memory stays a small multiple of the text (no Python float per value)."""
     lines = [line for line in text.splitlines() if line.strip()]
     if len(lines) < frame_count:
-        raise InputError(path, f"truncated BVH: the header declares {frame_count} frames but the file holds "
-                               f"{len(lines)}")
+        raise InputError(
+            path, f"truncated BVH: the header declares {frame_count} frames but the file holds {len(lines)}"
+        )
     values = np.empty((frame_count, width))
     block = 4096
     for start in range(0, frame_count, block):
-        rows = lines[start: min(start + block, frame_count)]
+        rows = lines[start : min(start + block, frame_count)]
         for number, line in enumerate(rows, start + 1):
             count = len(line.split())
             if count != width:
-                raise InputError(path, f"frame {number} holds {count} values, but the hierarchy declares {width} "
-                                       "channels")
+                raise InputError(
+                    path, f"frame {number} holds {count} values, but the hierarchy declares {width} channels"
+                )
         with warnings.catch_warnings():
             warnings.simplefilter("error", DeprecationWarning)  # numpy warns, then stops, at a token it cannot read
             try:
@@ -278,7 +284,7 @@ def _motion_values(path: Path, text: str, frame_count: int, width: int) -> np.nd
         if numbers.size != len(rows) * width:
             bad = next((token for line in rows for token in line.split() if not _is_number(token)), "?")
             raise InputError(path, f"malformed BVH motion data: {bad[:20]!r} is not a number")
-        values[start: start + len(rows)] = numbers.reshape(len(rows), width)
+        values[start : start + len(rows)] = numbers.reshape(len(rows), width)
     return values
 
 
@@ -334,8 +340,10 @@ def world_positions(bvh: BvhMotion) -> np.ndarray:
     chunk = max(1, _FK_CHUNK // max(1, len(bvh.names)))
     if bvh.frame_count <= chunk:
         return _world_positions(bvh)
-    parts = [_world_positions(replace(bvh, values=bvh.values[start: start + chunk]))
-             for start in range(0, bvh.frame_count, chunk)]
+    parts = [
+        _world_positions(replace(bvh, values=bvh.values[start : start + chunk]))
+        for start in range(0, bvh.frame_count, chunk)
+    ]
     return np.concatenate(parts)
 
 
@@ -353,7 +361,5 @@ def _world_positions(bvh: BvhMotion) -> np.ndarray:
             positions[:, j] = positions[:, parent] + np.einsum(
                 "fab,fb->fa", world_rotations[:, parent], local_translations[:, j]
             )
-    ends = [
-        positions[:, j] + world_rotations[:, j] @ offset for j, offset in bvh.end_sites.items()
-    ]
+    ends = [positions[:, j] + world_rotations[:, j] @ offset for j, offset in bvh.end_sites.items()]
     return np.concatenate([positions, np.stack(ends, axis=1)], axis=1) if ends else positions

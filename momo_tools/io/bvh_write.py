@@ -16,10 +16,10 @@ AXES = {"X": "Xrotation", "Y": "Yrotation", "Z": "Zrotation"}
 @dataclass(frozen=True)
 class BvhSkeleton:
     names: tuple[str, ...]
-    parents: np.ndarray            # parent index, -1 for the root; parents come before their children
-    offsets: np.ndarray            # [J, 3] in the parent's frame
+    parents: np.ndarray  # parent index, -1 for the root; parents come before their children
+    offsets: np.ndarray  # [J, 3] in the parent's frame
     end_sites: dict[int, np.ndarray]  # leaf joint -> End Site offset
-    orders: tuple[str, ...]        # per joint, e.g. "ZYX": the channel order, R = R_Z R_Y R_X
+    orders: tuple[str, ...]  # per joint, e.g. "ZYX": the channel order, R = R_Z R_Y R_X
     position_channels: tuple[bool, ...] = ()  # joints that also carry X/Y/Z position channels (default: the root)
 
 
@@ -29,8 +29,9 @@ def euler_channels(local: np.ndarray, order: str) -> np.ndarray:
     return np.degrees(np.unwrap(angles, axis=0))
 
 
-def write_bvh(path: str | Path, skeleton: BvhSkeleton, translations: np.ndarray, local: np.ndarray, fps: float,
-              decimals: int = 6) -> None:
+def write_bvh(
+    path: str | Path, skeleton: BvhSkeleton, translations: np.ndarray, local: np.ndarray, fps: float, decimals: int = 6
+) -> None:
     """`translations` [F, J, 3] fill the position channels (the root's world position; another joint's position in
     its parent's frame, which replaces its offset); `local` [F, J, 3, 3] are parent-relative rotations."""
     count = len(skeleton.names)

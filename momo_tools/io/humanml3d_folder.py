@@ -26,7 +26,7 @@ class Caption:
 @dataclass(frozen=True)
 class Item:
     name: str
-    features: np.ndarray          # [T, 263] float32
+    features: np.ndarray  # [T, 263] float32
     captions: tuple[Caption, ...]
 
 
@@ -112,7 +112,7 @@ def read_published_items(folder: str | Path, names: list[str]) -> list[Item]:
             if start == end == 0.0:
                 whole.append(caption)
                 continue
-            clip = features[int(start * FPS): int(end * FPS)]
+            clip = features[int(start * FPS) : int(end * FPS)]
             if _kept(len(clip)):
                 items.append(Item(f"{name}_sub{number}", clip, (caption,)))
         if whole:

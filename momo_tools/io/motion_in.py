@@ -7,12 +7,12 @@ from pathlib import Path
 
 import numpy as np
 
-from momo_tools.errors import InputError, SettingError
+from momo_tools.errors import CodecError, InputError, SettingError
 from momo_tools.io.arrays import load_npy
 from momo_tools.io.bvh import BvhMotion, bvh_rig, read_bvh, world_positions
 from momo_tools.motion.cleanup import leading_glitch_frames
 from momo_tools.motion.features import FEATURE_DIM, FPS, Joint
-from momo_tools.motion.humanml3d import CodecError, joints_to_features
+from momo_tools.motion.humanml3d import joints_to_features
 from momo_tools.motion.joint_map import JointMap, apply_joint_map, load_joint_map, unresolved_joints
 from momo_tools.motion.resample import resample_linear
 from momo_tools.motion.rig_match import match_rig
@@ -63,8 +63,9 @@ def motion_kind(path: Path) -> str:
     raise InputError(path, "unsupported file type (expected .bvh, .bvh.gz, an AMASS .npz or a joints .npy)")
 
 
-MEMBER_KINDS = ("a noise cache .h5, features .npy (T, 263), a motion file (.bvh, .bvh.gz, AMASS .npz, joints .npy) "
-                "or prompt:TEXT")
+MEMBER_KINDS = (
+    "a noise cache .h5, features .npy (T, 263), a motion file (.bvh, .bvh.gz, AMASS .npz, joints .npy) or prompt:TEXT"
+)
 
 
 def require_file(path: Path) -> None:
@@ -114,8 +115,9 @@ def _to_y_up(joints: np.ndarray, up: str) -> np.ndarray:
     raise SettingError("up", up, "must be y, z or auto")
 
 
-def _finish(path: Path, joints: np.ndarray, fps: float, options: LoadOptions, notes: list[str],
-            drop_glitches: bool = True) -> LoadedMotion:
+def _finish(
+    path: Path, joints: np.ndarray, fps: float, options: LoadOptions, notes: list[str], drop_glitches: bool = True
+) -> LoadedMotion:
     """Shared tail: trim, units, leading glitches (mocap sources only), resampling to 20 fps, checks."""
     source_frames = len(joints)
     up = options.up
@@ -128,7 +130,8 @@ def _finish(path: Path, joints: np.ndarray, fps: float, options: LoadOptions, no
     joints = _to_y_up(joints, up)
     if options.trim is not None:
         joints = joints[slice(*options.trim)]
-        notes.append(f"kept source frames {options.trim[0] or 0}:{options.trim[1] if options.trim[1] is not None else source_frames}")
+        first, last = options.trim
+        notes.append(f"kept source frames {first or 0}:{last if last is not None else source_frames}")
         if len(joints) == 0:
             kept = f"{options.trim[0] or ''}:{options.trim[1] if options.trim[1] is not None else ''}"
             raise InputError(path, f"the trim {kept} keeps no frame of {source_frames}")
@@ -161,8 +164,13 @@ def _finish(path: Path, joints: np.ndarray, fps: float, options: LoadOptions, no
     return LoadedMotion(joints=joints, notes=notes)
 
 
-def bvh_joint_map(bvh: BvhMotion, map_file: Path | None, notes: list[str], positions: np.ndarray | None = None,
-                  setting: str = "joint_map") -> JointMap:
+def bvh_joint_map(
+    bvh: BvhMotion,
+    map_file: Path | None,
+    notes: list[str],
+    positions: np.ndarray | None = None,
+    setting: str = "joint_map",
+) -> JointMap:
     """The joint map for a BVH file: the user's `map_file` where it fits the rig, else the one `match_rig` finds
     (saying so in `notes`), so one map given for several files never breaks a file it was not written for."""
     given = load_joint_map(map_file) if map_file is not None else None
@@ -172,8 +180,11 @@ def bvh_joint_map(bvh: BvhMotion, map_file: Path | None, notes: list[str], posit
     try:
         matched = match_rig(bvh_rig(bvh, positions), bvh.path)
     except InputError as error:
-        problem = error.problem if given is None else (f"joint map {given.name!r} finds no source joint for "
-                                                       f"{', '.join(missing)}, and {error.problem}")
+        problem = (
+            error.problem
+            if given is None
+            else (f"joint map {given.name!r} finds no source joint for {', '.join(missing)}, and {error.problem}")
+        )
         raise InputError(bvh.path, problem, needs=setting) from None
     if given is not None:
         notes.append(f"joint map {given.name!r} does not fit this rig (no {missing[0]}): matched instead")
@@ -189,15 +200,22 @@ def load_bvh(path: Path, options: LoadOptions) -> LoadedMotion:
     joint_map = bvh_joint_map(bvh, options.joint_map, notes, positions)
     joints = apply_joint_map(positions, bvh.point_names, joint_map, path)
     fps = options.fps or bvh.fps
-    notes.insert(0, f"skeleton: {joint_map.name} ({len(bvh.names)} joints), {bvh.frame_count} frames at {fps:g} fps"
-                 + (" (given)" if options.fps else ""))
+    notes.insert(
+        0,
+        f"skeleton: {joint_map.name} ({len(bvh.names)} joints), {bvh.frame_count} frames at {fps:g} fps"
+        + (" (given)" if options.fps else ""),
+    )
     return _finish(path, joints, fps, replace(options, up=options.up or "auto"), notes)
 
 
 def load_joints_file(path: Path, options: LoadOptions) -> LoadedMotion:
     joints = load_npy(path)
     if joints.ndim != 3 or joints.shape[1:] != (22, 3):
-        hint = " (that is a features file, already converted)" if joints.ndim == 2 and joints.shape[1] == FEATURE_DIM else ""
+        hint = (
+            " (that is a features file, already converted)"
+            if joints.ndim == 2 and joints.shape[1] == FEATURE_DIM
+            else ""
+        )
         raise InputError(path, f"expected joints of shape (T, 22, 3) in SMPL order, got {joints.shape}{hint}")
     if not np.all(np.isfinite(joints)):
         raise InputError(path, "the joints contain NaN or inf")

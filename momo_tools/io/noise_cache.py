@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from momo_tools.errors import InputError
+from momo_tools.errors import InputError, MomoError
 from momo_tools.io.atomic import write_atomically
 
 SCHEMA_VERSION = 1
@@ -51,7 +51,7 @@ class BentCopy:
 
 @dataclass(frozen=True)
 class NoiseRecord:
-    noise: np.ndarray          # [T, 263] float32
+    noise: np.ndarray  # [T, 263] float32
     length: int
     prompt: str
     provenance: Provenance
@@ -66,14 +66,25 @@ def content_hash(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
-def cache_key(provenance: Provenance, prompt: str, source_hash: str, rotations: tuple[float, ...],
-              window: int | None = None) -> str:
+def cache_key(
+    provenance: Provenance, prompt: str, source_hash: str, rotations: tuple[float, ...], window: int | None = None
+) -> str:
     """The file name a cache directory stores this inversion under. `window`: the frames of the overlapping windows a
     motion longer than the model's training crops is inverted in (None for a motion inverted whole)."""
-    parts = [provenance.model_hash, provenance.normaliser_hash, provenance.text_encoder, str(provenance.steps), prompt,
-             source_hash, ",".join(f"{r:g}" for r in rotations)] + ([f"windows of {window}"] if window else []) \
-        + ([f"dtype {provenance.dtype}"] if provenance.dtype != "float32" else []) \
-        + ([f"numerics {provenance.numerics}"] if provenance.numerics != 1 else [])  # older keys as they always were
+    parts = (
+        [
+            provenance.model_hash,
+            provenance.normaliser_hash,
+            provenance.text_encoder,
+            str(provenance.steps),
+            prompt,
+            source_hash,
+            ",".join(f"{r:g}" for r in rotations),
+        ]
+        + ([f"windows of {window}"] if window else [])
+        + ([f"dtype {provenance.dtype}"] if provenance.dtype != "float32" else [])
+        + ([f"numerics {provenance.numerics}"] if provenance.numerics != 1 else [])
+    )  # older keys as they always were
     text = "\n".join(parts)
     return hashlib.sha256(text.encode()).hexdigest()[:32]
 
@@ -83,10 +94,13 @@ def write_noise_cache(path: str | Path, record: NoiseRecord, toolkit_version: st
     disk is one clean error (HDF5's own writer can crash on one) and never leaves a file that looks valid."""
     import h5py
 
-    arrays = [record.noise] + [copy.noise for copy in record.bent_copies] + \
-        ([record.trajectory] if record.trajectory is not None else [])
+    arrays = (
+        [record.noise]
+        + [copy.noise for copy in record.bent_copies]
+        + ([record.trajectory] if record.trajectory is not None else [])
+    )
     if not all(np.isfinite(array).all() for array in arrays):
-        raise ValueError(f"{path}: refusing to write a noise cache that holds NaN or inf")
+        raise MomoError(f"{path}: refusing to write a noise cache that holds NaN or inf")
     image = io.BytesIO()
     with h5py.File(image, "w") as h5:
         h5.create_dataset("noise", data=np.asarray(record.noise, dtype=np.float32))
@@ -124,8 +138,13 @@ def _attribute(attrs: dict, name: str, path: Path):
 
 def _whole(value, name: str, path: Path, least: int) -> int:
     """An attribute that must be a whole number >= `least` (refusing 100.7, '5', NaN)."""
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)) \
-            or not np.isfinite(value) or float(value) != int(value) or int(value) < least:
+    if (
+        isinstance(value, (bool, np.bool_))
+        or not isinstance(value, (int, float, np.integer, np.floating))
+        or not np.isfinite(value)
+        or float(value) != int(value)
+        or int(value) < least
+    ):
         raise InputError(path, f"attribute {name} is {value!r}: expected a whole number of at least {least}")
     return int(value)
 
@@ -145,8 +164,9 @@ def _noise_array(dataset, name: str, path: Path, rows: int | None = None) -> np.
     if not isinstance(dataset, h5py.Dataset):
         raise InputError(path, f"{name} is not a dataset")
     if dataset.ndim != 2 or dataset.dtype.kind != "f":
-        raise InputError(path, f"{name} has shape {dataset.shape} of {dataset.dtype}: expected a float [frames, "
-                               "features] array")
+        raise InputError(
+            path, f"{name} has shape {dataset.shape} of {dataset.dtype}: expected a float [frames, features] array"
+        )
     if rows is not None and dataset.shape[0] != rows:
         raise InputError(path, f"{name} holds {dataset.shape[0]} frames but the cache's length is {rows}")
     array = dataset[()]
@@ -178,16 +198,25 @@ def read_noise_cache(path: str | Path, expected: Provenance | None = None, featu
             if "rotations" in h5:
                 copies = []
                 for name, data in sorted(h5["rotations"].items(), key=lambda item: item[0]):
-                    copy_length = _whole(_attribute(dict(data.attrs), "length", path), f"{name} length", path,
-                                         MIN_LENGTH)
+                    copy_length = _whole(
+                        _attribute(dict(data.attrs), "length", path), f"{name} length", path, MIN_LENGTH
+                    )
                     rate = _attribute(dict(data.attrs), "rate_deg_per_s", path)
                     if not isinstance(rate, (int, float, np.integer, np.floating)) or not np.isfinite(rate):
                         raise InputError(path, f"bent copy {name}: rate {rate!r} is not a number")
-                    copies.append((name, BentCopy(float(rate), _noise_array(data, f"bent copy {name}", path,
-                                                                             copy_length), copy_length)))
+                    copies.append(
+                        (
+                            name,
+                            BentCopy(
+                                float(rate), _noise_array(data, f"bent copy {name}", path, copy_length), copy_length
+                            ),
+                        )
+                    )
                 bent_copies = tuple(copy for _, copy in sorted(copies, key=lambda item: _copy_index(item[0], path)))
-            values = {name: _attribute(attrs, name, path) for name in
-                      ("model_hash", "normaliser_hash", "text_encoder", "prompt", "kind", "source_hash")}
+            values = {
+                name: _attribute(attrs, name, path)
+                for name in ("model_hash", "normaliser_hash", "text_encoder", "prompt", "kind", "source_hash")
+            }
             values["dtype"] = _attribute(attrs, "dtype", path) if "dtype" in attrs else "float32"
             steps = _whole(_attribute(attrs, "steps", path), "steps", path, 1)
             numerics = _whole(_attribute(attrs, "numerics", path), "numerics", path, 1) if "numerics" in attrs else 1
@@ -199,20 +228,33 @@ def read_noise_cache(path: str | Path, expected: Provenance | None = None, featu
         raise InputError(path, f"kind {text['kind']!r}: expected {' or '.join(KINDS)}")
     if not isinstance(guidance, (int, float, np.integer, np.floating)) or not np.isfinite(guidance):
         raise InputError(path, f"guidance {guidance!r} is not a number")
-    if features is not None and any(array.shape[1] != features for array in
-                                    [noise] + [copy.noise for copy in bent_copies]):
+    if features is not None and any(
+        array.shape[1] != features for array in [noise] + [copy.noise for copy in bent_copies]
+    ):
         raise InputError(path, f"noise of width {noise.shape[1]}: the model takes {features} features")
-    provenance = Provenance(text["model_hash"], text["normaliser_hash"], text["text_encoder"], steps, text["dtype"],
-                            numerics)
+    provenance = Provenance(
+        text["model_hash"], text["normaliser_hash"], text["text_encoder"], steps, text["dtype"], numerics
+    )
     if expected is not None:
         for name in CHECKED:
             have, want = getattr(provenance, name), getattr(expected, name)
             if have != want:
-                raise InputError(path, f"made with another {name.replace('_', ' ')} ({str(have)[:16]}, this run uses "
-                                       f"{str(want)[:16]}): invert the motion again with this model")
-    return NoiseRecord(noise=noise, length=length, prompt=text["prompt"], provenance=provenance,
-                       guidance=float(guidance), kind=text["kind"], source_hash=text["source_hash"],
-                       trajectory=trajectory, bent_copies=bent_copies)
+                raise InputError(
+                    path,
+                    f"made with another {name.replace('_', ' ')} ({str(have)[:16]}, this run uses "
+                    f"{str(want)[:16]}): invert the motion again with this model",
+                )
+    return NoiseRecord(
+        noise=noise,
+        length=length,
+        prompt=text["prompt"],
+        provenance=provenance,
+        guidance=float(guidance),
+        kind=text["kind"],
+        source_hash=text["source_hash"],
+        trajectory=trajectory,
+        bent_copies=bent_copies,
+    )
 
 
 def _copy_index(name: str, path: Path) -> int:

@@ -31,8 +31,9 @@ def refuse_inputs_as_outputs(outputs: Iterable[str | Path], inputs: Iterable[str
     for out in outputs:
         for source in inputs:
             if same_path(out, source):
-                raise InputError(out, f"is also an input ({source}): writing it would destroy that input; "
-                                      "choose another output path")
+                raise InputError(
+                    out, f"is also an input ({source}): writing it would destroy that input; choose another output path"
+                )
 
 
 def refuse_duplicates(outputs: Iterable[str | Path], what: str = "output") -> None:

@@ -30,8 +30,9 @@ class _Module:
             self.attributes = state
 
 
-def _rebuild_tensor(storage: torch.Tensor, offset: int, size, stride, requires_grad=False, hooks=None,
-                    metadata=None) -> torch.Tensor:
+def _rebuild_tensor(
+    storage: torch.Tensor, offset: int, size, stride, requires_grad=False, hooks=None, metadata=None
+) -> torch.Tensor:
     return storage.as_strided(tuple(size), tuple(stride), offset)
 
 
@@ -53,10 +54,21 @@ _FUNCTIONS = {
     ("torch.jit._pickle", "build_boollist"): _identity,
     ("torch.jit._pickle", "build_tensorlist"): _identity,
 }
-_STORAGES = {f"{name}Storage": dtype for name, dtype in (
-    ("Float", torch.float32), ("Half", torch.float16), ("Double", torch.float64), ("BFloat16", torch.bfloat16),
-    ("Long", torch.int64), ("Int", torch.int32), ("Short", torch.int16), ("Char", torch.int8), ("Byte", torch.uint8),
-    ("Bool", torch.bool))}
+_STORAGES = {
+    f"{name}Storage": dtype
+    for name, dtype in (
+        ("Float", torch.float32),
+        ("Half", torch.float16),
+        ("Double", torch.float64),
+        ("BFloat16", torch.bfloat16),
+        ("Long", torch.int64),
+        ("Int", torch.int32),
+        ("Short", torch.int16),
+        ("Char", torch.int8),
+        ("Byte", torch.uint8),
+        ("Bool", torch.bool),
+    )
+}
 
 
 class _Storage:
@@ -76,8 +88,9 @@ class _DataUnpickler(pickle.Unpickler):
             return _FUNCTIONS[(module, name)]
         if module == "torch" and name in _STORAGES:
             return _Storage(_STORAGES[name])
-        raise InputError(self.path, f"holds a pickled {module}.{name}, which a weights file never needs: refused "
-                                    "(it could run code)")
+        raise InputError(
+            self.path, f"holds a pickled {module}.{name}, which a weights file never needs: refused (it could run code)"
+        )
 
     def persistent_load(self, pid):
         if not (isinstance(pid, tuple) and len(pid) >= 3 and pid[0] == "storage" and isinstance(pid[1], _Storage)):
@@ -97,8 +110,9 @@ def _collect(node, prefix: str, out: dict[str, torch.Tensor]) -> None:
 def is_torchscript(path: str | Path) -> bool:
     try:
         with zipfile.ZipFile(path) as archive:
-            return any(name.endswith("/data.pkl") for name in archive.namelist()) and \
-                any("/code/" in name for name in archive.namelist())
+            return any(name.endswith("/data.pkl") for name in archive.namelist()) and any(
+                "/code/" in name for name in archive.namelist()
+            )
     except (zipfile.BadZipFile, OSError):
         return False
 

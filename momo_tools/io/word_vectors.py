@@ -24,8 +24,8 @@ PREFIX = "our_vab"
 
 @dataclass(frozen=True)
 class WordVectors:
-    vectors: np.ndarray       # [V, D] float32
-    rows: dict[str, int]      # word -> row of `vectors`
+    vectors: np.ndarray  # [V, D] float32
+    rows: dict[str, int]  # word -> row of `vectors`
 
     def __contains__(self, word: str) -> bool:
         return word in self.rows

@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Protocol, cast
 
 import torch
 import torch.nn.functional as F
@@ -36,7 +36,9 @@ class Attention(nn.Module):
     def project(self, inputs: Tensor, which: int) -> Tensor:
         """Project `inputs` [B, S, D] with W_q (0), W_k (1) or W_v (2) and split heads -> [B, H, S, D/H]."""
         d = self.width
-        out = F.linear(inputs, self.in_proj_weight[which * d : (which + 1) * d], self.in_proj_bias[which * d : (which + 1) * d])
+        out = F.linear(
+            inputs, self.in_proj_weight[which * d : (which + 1) * d], self.in_proj_bias[which * d : (which + 1) * d]
+        )
         batch, length, _ = out.shape
         return out.view(batch, length, self.heads, d // self.heads).transpose(1, 2)
 
@@ -198,7 +200,8 @@ class CapturingAttention:
     calls: list[dict[str, Tensor]] = field(default_factory=list)
 
     def __call__(self, attn: Attention, x: Tensor, key_padding: Tensor | None) -> Tensor:
-        return self.inner(_Recording(attn, self.calls), x, key_padding)
+        recording = cast(Attention, _Recording(attn, self.calls))  # Attention's interface, its calls recorded
+        return self.inner(recording, x, key_padding)
 
 
 class _Recording:
@@ -217,6 +220,7 @@ class _Recording:
         if allowed is not None:
             scores = scores.masked_fill(~allowed, float("-inf"))
         maps = scores.softmax(dim=-1)
-        self._calls.append({"q": q.detach().cpu(), "k": k.detach().cpu(), "v": v.detach().cpu(),
-                            "maps": maps.detach().cpu()})
+        self._calls.append(
+            {"q": q.detach().cpu(), "k": k.detach().cpu(), "v": v.detach().cpu(), "maps": maps.detach().cpu()}
+        )
         return maps @ v

@@ -59,6 +59,7 @@ def load_model(path: str | Path, use_ema: bool = True, mask_frames: bool | None 
 
 # --- the published layout -------------------------------------------------------------------------------------
 
+
 def load_published_model(path: Path, use_ema: bool = True, mask_frames: bool | None = None) -> MotionModel:
     args_path = path.parent / "args.json"
     if not args_path.is_file():
@@ -106,8 +107,9 @@ def _read_state_dict(path: Path, use_ema: bool) -> dict[str, torch.Tensor]:
     return {key: value.detach() for key, value in loaded.items()}
 
 
-def published_config(args: dict[str, Any], state: dict[str, torch.Tensor], path: Path,
-                     mask_frames: bool | None) -> tuple[DenoiserConfig, TextEncoderSpec]:
+def published_config(
+    args: dict[str, Any], state: dict[str, torch.Tensor], path: Path, mask_frames: bool | None
+) -> tuple[DenoiserConfig, TextEncoderSpec]:
     """The denoiser shape of a published checkpoint: sizes from the weights, semantics from args.json."""
     arch = args.get("arch", "trans_enc")
     if arch not in ("trans_dec", "trans_enc"):
@@ -143,9 +145,17 @@ def published_config(args: dict[str, Any], state: dict[str, torch.Tensor], path:
         mask_frames = _published_mask_frames(args)
     try:
         config = DenoiserConfig(
-            arch="decoder" if arch == "trans_dec" else "encoder", n_features=n_features, width=width,
-            layers=max(layer_ids) + 1, heads=PUBLISHED_HEADS, ff_size=ff_size, leading=leading, memory=memory,
-            token_dim=token_dim, sentence_dim=sentence_dim, mask_frames=mask_frames,
+            arch="decoder" if arch == "trans_dec" else "encoder",
+            n_features=n_features,
+            width=width,
+            layers=max(layer_ids) + 1,
+            heads=PUBLISHED_HEADS,
+            ff_size=ff_size,
+            leading=leading,
+            memory=memory,
+            token_dim=token_dim,
+            sentence_dim=sentence_dim,
+            mask_frames=mask_frames,
             max_positions=positions.shape[0] if positions is not None else 5000,
         )
     except ValueError as error:
@@ -170,8 +180,15 @@ def _rename_published_keys(state: dict[str, torch.Tensor], args: dict[str, Any],
         "embed_text": text_key,
         "embed_text_clip": "sentence_proj",
     }
-    layer_parts = {"self_attn": "self_attn", "multihead_attn": "cross_attn", "linear1": "feed_forward.linear1",
-                   "linear2": "feed_forward.linear2", "norm1": "norm1", "norm2": "norm2", "norm3": "norm3"}
+    layer_parts = {
+        "self_attn": "self_attn",
+        "multihead_attn": "cross_attn",
+        "linear1": "feed_forward.linear1",
+        "linear2": "feed_forward.linear2",
+        "norm1": "norm1",
+        "norm2": "norm2",
+        "norm3": "norm3",
+    }
     renamed, unknown = {}, []
     for key, value in state.items():
         if key in POSITION_BUFFERS or key.startswith(IGNORED_PREFIXES):
@@ -186,7 +203,9 @@ def _rename_published_keys(state: dict[str, torch.Tensor], args: dict[str, Any],
             continue
         unknown.append(key)
     if unknown:
-        raise InputError(path, f"unknown checkpoint keys: {', '.join(unknown[:5])}" + (" ..." if len(unknown) > 5 else ""))
+        raise InputError(
+            path, f"unknown checkpoint keys: {', '.join(unknown[:5])}" + (" ..." if len(unknown) > 5 else "")
+        )
     return renamed
 
 
@@ -203,7 +222,9 @@ def _load_weights(denoiser: Denoiser, state: dict[str, torch.Tensor], path: Path
         raise InputError(path, "weights do not fit the model: " + "; ".join(parts))
     for key, value in state.items():
         if value.shape != expected[key].shape:
-            raise InputError(path, f"{key} has shape {tuple(value.shape)}, the model needs {tuple(expected[key].shape)}")
+            raise InputError(
+                path, f"{key} has shape {tuple(value.shape)}, the model needs {tuple(expected[key].shape)}"
+            )
         if value.is_floating_point() and not torch.isfinite(value).all():
             raise InputError(path, f"{key} holds NaN or inf weights")
     denoiser.load_state_dict(state)
@@ -211,8 +232,16 @@ def _load_weights(denoiser: Denoiser, state: dict[str, torch.Tensor], path: Path
 
 # --- the own layout -------------------------------------------------------------------------------------------
 
-def save_own_model(folder: str | Path, denoiser: Denoiser, diffusion_steps: int, noise_schedule: str,
-                   normaliser: Normaliser, text_encoder: TextEncoderSpec, extra: dict[str, Any] | None = None) -> None:
+
+def save_own_model(
+    folder: str | Path,
+    denoiser: Denoiser,
+    diffusion_steps: int,
+    noise_schedule: str,
+    normaliser: Normaliser,
+    text_encoder: TextEncoderSpec,
+    extra: dict[str, Any] | None = None,
+) -> None:
     """Write `model.json` + `weights.pt` into a temporary folder beside `folder`, then put it in place."""
     description = {
         "format": FORMAT,
@@ -222,8 +251,11 @@ def save_own_model(folder: str | Path, denoiser: Denoiser, diffusion_steps: int,
         "text_encoder": {"tokens": text_encoder.tokens, "sentence": text_encoder.sentence},
         **(extra or {}),
     }
-    weights = {"state_dict": {k: v.detach().cpu() for k, v in denoiser.state_dict().items()},
-               "mean": torch.as_tensor(normaliser.mean), "std": torch.as_tensor(normaliser.std)}
+    weights = {
+        "state_dict": {k: v.detach().cpu() for k, v in denoiser.state_dict().items()},
+        "mean": torch.as_tensor(normaliser.mean),
+        "std": torch.as_tensor(normaliser.std),
+    }
 
     def write(tmp: Path) -> None:
         (tmp / "model.json").write_text(json.dumps(description, indent=2) + "\n")
@@ -247,8 +279,9 @@ def load_own_model(folder: Path) -> MotionModel:
     except (KeyError, TypeError, ValueError, AttributeError) as error:
         raise InputError(description_path, f"bad model description ({error})") from None
     if text.tokens not in TOKEN_ENCODERS or text.sentence not in SENTENCE_ENCODERS:
-        raise InputError(description_path, f"unknown text encoder {text} (tokens: distilbert or minilm; "
-                                           "sentence: clip or minilm)")
+        raise InputError(
+            description_path, f"unknown text encoder {text} (tokens: distilbert or minilm; sentence: clip or minilm)"
+        )
     try:
         weights = torch.load(weights_path, map_location="cpu", weights_only=True)
         state, mean, std = weights["state_dict"], weights["mean"], weights["std"]
@@ -256,8 +289,9 @@ def load_own_model(folder: Path) -> MotionModel:
     except Exception as error:
         raise InputError(weights_path, f"not a readable momo weights file ({type(error).__name__}: {error})") from None
     if mean.shape != (config.n_features,) or std.shape != (config.n_features,):
-        raise InputError(weights_path, f"normaliser of shape {mean.shape} / {std.shape}: the model has "
-                                       f"{config.n_features} features")
+        raise InputError(
+            weights_path, f"normaliser of shape {mean.shape} / {std.shape}: the model has {config.n_features} features"
+        )
     if not (np.isfinite(mean).all() and np.isfinite(std).all() and (std > 0).all()):
         raise InputError(weights_path, "the normaliser's mean or std holds NaN, inf or a std <= 0")
     try:

@@ -7,8 +7,16 @@ from typing import Any, Literal
 
 TOKEN_MODES = ("none", "t", "tcond", "cond")
 # Far beyond any motion model, small enough that a corrupt description fails at once instead of allocating for it.
-SIZE_BOUNDS = {"n_features": (1, 4096), "width": (1, 8192), "layers": (1, 128), "heads": (1, 256),
-               "ff_size": (1, 65536), "token_dim": (1, 8192), "sentence_dim": (1, 8192), "max_positions": (1, 100_000)}
+SIZE_BOUNDS = {
+    "n_features": (1, 4096),
+    "width": (1, 8192),
+    "layers": (1, 128),
+    "heads": (1, 256),
+    "ff_size": (1, 65536),
+    "token_dim": (1, 8192),
+    "sentence_dim": (1, 8192),
+    "max_positions": (1, 100_000),
+}
 
 
 @dataclass(frozen=True)

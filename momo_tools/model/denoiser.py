@@ -53,8 +53,14 @@ class EncoderLayer(nn.Module):
         self.norm1, self.norm2 = nn.LayerNorm(d), nn.LayerNorm(d)
         self.dropout1, self.dropout2 = Dropout(config.dropout), Dropout(config.dropout)
 
-    def forward(self, x: Tensor, padding: Tensor | None, memory: Tensor | None, memory_padding: Tensor | None,
-                processor: AttentionProcessor | None) -> Tensor:
+    def forward(
+        self,
+        x: Tensor,
+        padding: Tensor | None,
+        memory: Tensor | None,
+        memory_padding: Tensor | None,
+        processor: AttentionProcessor | None,
+    ) -> Tensor:
         x = self.norm1(x + self.dropout1(self.self_attn(x, padding, processor)))
         return self.norm2(x + self.dropout2(self.feed_forward(x)))
 
@@ -71,8 +77,14 @@ class DecoderLayer(nn.Module):
         self.norm1, self.norm2, self.norm3 = nn.LayerNorm(d), nn.LayerNorm(d), nn.LayerNorm(d)
         self.dropout1, self.dropout2, self.dropout3 = (Dropout(config.dropout) for _ in range(3))
 
-    def forward(self, x: Tensor, padding: Tensor | None, memory: Tensor | None, memory_padding: Tensor | None,
-                processor: AttentionProcessor | None) -> Tensor:
+    def forward(
+        self,
+        x: Tensor,
+        padding: Tensor | None,
+        memory: Tensor | None,
+        memory_padding: Tensor | None,
+        processor: AttentionProcessor | None,
+    ) -> Tensor:
         x = self.norm1(x + self.dropout1(self.self_attn(x, padding, processor)))
         if memory is not None:
             x = self.norm2(x + self.dropout2(self.cross_attn.attend_memory(x, memory, memory_padding)))
@@ -80,7 +92,11 @@ class DecoderLayer(nn.Module):
 
 
 class Denoiser(nn.Module):
-    def __init__(self, config: DenoiserConfig, alphas_cumprod: Sequence[float] | None = None) -> None:
+    positions: Tensor  # buffers, registered in __init__
+    signal: Tensor
+    noise_level: Tensor
+
+    def __init__(self, config: DenoiserConfig, alphas_cumprod: Sequence[float] | np.ndarray | None = None) -> None:
         """`alphas_cumprod` (the noise schedule's alpha_bar_t) is needed when the network predicts v."""
         super().__init__()
         self.config = config
@@ -96,8 +112,8 @@ class Denoiser(nn.Module):
         self.time_mlp = nn.Sequential(nn.Linear(d, d), nn.SiLU(), nn.Linear(d, d))
         uses_tokens = config.has_cross_attention and "cond" in config.memory and config.token_dim is not None
         uses_sentence = "cond" in config.leading or ("cond" in config.memory and not uses_tokens)
-        self.token_proj = nn.Linear(config.token_dim, d) if uses_tokens else None
-        self.sentence_proj = nn.Linear(config.sentence_dim, d) if uses_sentence else None
+        self.token_proj = nn.Linear(config.token_dim, d) if uses_tokens and config.token_dim else None
+        self.sentence_proj = nn.Linear(config.sentence_dim, d) if uses_sentence and config.sentence_dim else None
         layer = DecoderLayer if config.arch == "decoder" else EncoderLayer
         self.layers = nn.ModuleList(layer(config) for _ in range(config.layers))
         self.input_dropout = Dropout(config.dropout)
@@ -127,11 +143,11 @@ class Denoiser(nn.Module):
             h = torch.cat([leading[:, None], h], dim=1)
             padding = torch.cat([padding.new_zeros(batch, 1), padding], dim=1)
         h = self.input_dropout(h + self.positions[: h.shape[1]])
-        padding = padding if self.config.mask_frames else None
+        key_padding = padding if self.config.mask_frames else None
         memory, memory_padding = self._memory(time, text)
         for index, layer in enumerate(self.layers):
             processor = self_attention[index] if self_attention is not None else None
-            h = layer(h, padding, memory, memory_padding, processor)
+            h = layer(h, key_padding, memory, memory_padding, processor)
         if leading is not None:
             h = h[:, 1:]
         output = self._output_in_float32(h)
@@ -152,6 +168,7 @@ class Denoiser(nn.Module):
             return None
         if mode == "t":
             return time
+        assert self.sentence_proj is not None and text.sentence is not None  # the config asks for a sentence
         sentence = self.sentence_proj(text.sentence)
         return sentence + time if mode == "tcond" else sentence
 
@@ -162,7 +179,9 @@ class Denoiser(nn.Module):
         if mode == "t":
             return time[:, None], None
         if self.token_proj is not None:
+            assert text.tokens is not None and text.token_mask is not None  # the config asks for tokens
             memory, padding = self.token_proj(text.tokens), ~text.token_mask
         else:
+            assert self.sentence_proj is not None and text.sentence is not None
             memory, padding = self.sentence_proj(text.sentence)[:, None], None
         return (memory + time[:, None] if mode == "tcond" else memory), padding

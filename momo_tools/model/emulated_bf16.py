@@ -50,8 +50,16 @@ def _widened(value):
     return value.float() if isinstance(value, Tensor) and value.dtype == torch.bfloat16 else value
 
 
-def _attention(query: Tensor, key: Tensor, value: Tensor, dropout_p: float = 0.0, is_causal: bool = False, *,
-               attn_mask: Tensor | None = None, scale: float | None = None) -> tuple[Tensor, Tensor]:
+def _attention(
+    query: Tensor,
+    key: Tensor,
+    value: Tensor,
+    dropout_p: float = 0.0,
+    is_causal: bool = False,
+    *,
+    attn_mask: Tensor | None = None,
+    scale: float | None = None,
+) -> tuple[Tensor, Tensor]:
     """The CPU flash kernel's rounding in one key block: scores and softmax sums in float32, the unnormalised
     probabilities rounded to bf16 for their product with the values, the output rounded to bf16."""
     if dropout_p or is_causal:

@@ -32,15 +32,16 @@ def read_safetensors(path: str | Path) -> dict[str, Tensor]:
     data = path.read_bytes()
     try:
         size = int.from_bytes(data[:8], "little")
-        header = json.loads(data[8: 8 + size])
+        header = json.loads(data[8 : 8 + size])
         start = 8 + size
         tensors = {}
         for name, entry in header.items():
             if name == "__metadata__":
                 continue
             first, last = entry["data_offsets"]
-            array = np.frombuffer(data, dtype=_SAFETENSORS_DTYPES[entry["dtype"]], count=math.prod(entry["shape"]),
-                                  offset=start + first)
+            array = np.frombuffer(
+                data, dtype=_SAFETENSORS_DTYPES[entry["dtype"]], count=math.prod(entry["shape"]), offset=start + first
+            )
             if array.nbytes != last - first:
                 raise ValueError(f"{name}: {last - first} bytes for shape {entry['shape']}")
             tensors[name] = torch.from_numpy(array.reshape(entry["shape"]).copy())
@@ -57,9 +58,19 @@ def _is_punctuation(character: str) -> bool:
 
 
 def _is_cjk(code: int) -> bool:
-    return any(low <= code <= high for low, high in (
-        (0x4E00, 0x9FFF), (0x3400, 0x4DBF), (0x20000, 0x2A6DF), (0x2A700, 0x2B73F), (0x2B740, 0x2B81F),
-        (0x2B820, 0x2CEAF), (0xF900, 0xFAFF), (0x2F800, 0x2FA1F)))
+    return any(
+        low <= code <= high
+        for low, high in (
+            (0x4E00, 0x9FFF),
+            (0x3400, 0x4DBF),
+            (0x20000, 0x2A6DF),
+            (0x2A700, 0x2B73F),
+            (0x2B740, 0x2B81F),
+            (0x2B820, 0x2CEAF),
+            (0xF900, 0xFAFF),
+            (0x2F800, 0x2FA1F),
+        )
+    )
 
 
 def _basic_words(text: str) -> list[str]:
@@ -134,17 +145,22 @@ class BertEncoder:
     def __call__(self, ids: list[int]) -> Tensor:
         """Last hidden states [L, D] of one token sequence."""
         tokens = torch.tensor(ids)
-        x = self.w["embeddings.word_embeddings.weight"][tokens] + \
-            self.w["embeddings.position_embeddings.weight"][: len(ids)] + \
-            self.w["embeddings.token_type_embeddings.weight"][0]
+        x = (
+            self.w["embeddings.word_embeddings.weight"][tokens]
+            + self.w["embeddings.position_embeddings.weight"][: len(ids)]
+            + self.w["embeddings.token_type_embeddings.weight"][0]
+        )
         x = self._norm(x, "embeddings.LayerNorm")
         for layer in range(self.layers):
             name = f"encoder.layer.{layer}"
-            q, k, v = (self._linear(x, f"{name}.attention.self.{part}").view(len(ids), self.heads, -1).transpose(0, 1)
-                       for part in ("query", "key", "value"))
+            q, k, v = (
+                self._linear(x, f"{name}.attention.self.{part}").view(len(ids), self.heads, -1).transpose(0, 1)
+                for part in ("query", "key", "value")
+            )
             attended = F.scaled_dot_product_attention(q, k, v).transpose(0, 1).reshape(len(ids), -1)
-            x = self._norm(x + self._linear(attended, f"{name}.attention.output.dense"),
-                           f"{name}.attention.output.LayerNorm")
+            x = self._norm(
+                x + self._linear(attended, f"{name}.attention.output.dense"), f"{name}.attention.output.LayerNorm"
+            )
             hidden = F.gelu(self._linear(x, f"{name}.intermediate.dense"))
             x = self._norm(x + self._linear(hidden, f"{name}.output.dense"), f"{name}.output.LayerNorm")
         return x
@@ -157,5 +173,6 @@ def load_minilm(folder: str | Path) -> tuple[WordPieceTokenizer, BertEncoder]:
     except (OSError, ValueError) as error:
         raise InputError(folder, f"not a MiniLM folder (config.json: {error})") from None
     weights = read_safetensors(folder / "model.safetensors")
-    return WordPieceTokenizer(folder / "vocab.txt"), BertEncoder(weights, int(config["num_attention_heads"]),
-                                                                 float(config.get("layer_norm_eps", 1e-12)))
+    return WordPieceTokenizer(folder / "vocab.txt"), BertEncoder(
+        weights, int(config["num_attention_heads"]), float(config.get("layer_norm_eps", 1e-12))
+    )

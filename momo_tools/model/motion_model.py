@@ -35,10 +35,14 @@ class Normaliser:
     std: np.ndarray
 
     def normalise(self, features: Tensor) -> Tensor:
-        return (features - torch.as_tensor(self.mean, device=features.device)) / torch.as_tensor(self.std, device=features.device)
+        return (features - torch.as_tensor(self.mean, device=features.device)) / torch.as_tensor(
+            self.std, device=features.device
+        )
 
     def denormalise(self, features: Tensor) -> Tensor:
-        return features * torch.as_tensor(self.std, device=features.device) + torch.as_tensor(self.mean, device=features.device)
+        return features * torch.as_tensor(self.std, device=features.device) + torch.as_tensor(
+            self.mean, device=features.device
+        )
 
     @property
     def content_hash(self) -> str:

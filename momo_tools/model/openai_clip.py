@@ -83,10 +83,18 @@ def text_model_from_openai(checkpoint: Path):
     layers = 1 + max(int(m.group(1)) for k in state if (m := re.match(r"transformer\.resblocks\.(\d+)\.", k)))
     vocab, positions = state["token_embedding.weight"].shape[0], state["positional_embedding"].shape[0]
     config = transformers.CLIPTextConfig(
-        vocab_size=vocab, hidden_size=width, intermediate_size=state["transformer.resblocks.0.mlp.c_fc.weight"].shape[0],
-        num_hidden_layers=layers, num_attention_heads=max(width // 64, 1),  # OpenAI CLIP: 64-wide heads
-        max_position_embeddings=positions, projection_dim=state["text_projection"].shape[1], hidden_act="quick_gelu",
-        bos_token_id=vocab - 2, eos_token_id=vocab - 1, pad_token_id=vocab - 1)
+        vocab_size=vocab,
+        hidden_size=width,
+        intermediate_size=state["transformer.resblocks.0.mlp.c_fc.weight"].shape[0],
+        num_hidden_layers=layers,
+        num_attention_heads=max(width // 64, 1),  # OpenAI CLIP: 64-wide heads
+        max_position_embeddings=positions,
+        projection_dim=state["text_projection"].shape[1],
+        hidden_act="quick_gelu",
+        bos_token_id=vocab - 2,
+        eos_token_id=vocab - 1,
+        pad_token_id=vocab - 1,
+    )
     converted = {
         "text_model.embeddings.token_embedding.weight": state["token_embedding.weight"],
         "text_model.embeddings.position_embedding.weight": state["positional_embedding"],
@@ -97,10 +105,19 @@ def text_model_from_openai(checkpoint: Path):
     for n in range(layers):
         old, new = f"transformer.resblocks.{n}.", f"text_model.encoder.layers.{n}."
         for part, q in zip(("q", "k", "v"), range(3)):
-            converted[f"{new}self_attn.{part}_proj.weight"] = state[f"{old}attn.in_proj_weight"][q * width : (q + 1) * width]
-            converted[f"{new}self_attn.{part}_proj.bias"] = state[f"{old}attn.in_proj_bias"][q * width : (q + 1) * width]
-        for ours, theirs in (("self_attn.out_proj", "attn.out_proj"), ("layer_norm1", "ln_1"), ("layer_norm2", "ln_2"),
-                             ("mlp.fc1", "mlp.c_fc"), ("mlp.fc2", "mlp.c_proj")):
+            converted[f"{new}self_attn.{part}_proj.weight"] = state[f"{old}attn.in_proj_weight"][
+                q * width : (q + 1) * width
+            ]
+            converted[f"{new}self_attn.{part}_proj.bias"] = state[f"{old}attn.in_proj_bias"][
+                q * width : (q + 1) * width
+            ]
+        for ours, theirs in (
+            ("self_attn.out_proj", "attn.out_proj"),
+            ("layer_norm1", "ln_1"),
+            ("layer_norm2", "ln_2"),
+            ("mlp.fc1", "mlp.c_fc"),
+            ("mlp.fc2", "mlp.c_proj"),
+        ):
             converted[f"{new}{ours}.weight"] = state[f"{old}{theirs}.weight"]
             converted[f"{new}{ours}.bias"] = state[f"{old}{theirs}.bias"]
     model = transformers.CLIPTextModelWithProjection(config)

@@ -55,11 +55,12 @@ def concatenate(batches: Sequence[TextFeatures]) -> TextFeatures:
     first = batches[0]
     tokens = mask = sentence = None
     if first.tokens is not None:
-        longest = max(b.tokens.shape[1] for b in batches)
-        tokens = torch.cat([_pad_tokens(b.tokens, longest, 0.0) for b in batches])
-        mask = torch.cat([_pad_tokens(b.token_mask, longest, False) for b in batches])
+        token_batches = [(b.tokens, b.token_mask) for b in batches if b.tokens is not None and b.token_mask is not None]
+        longest = max(t.shape[1] for t, _ in token_batches)
+        tokens = torch.cat([_pad_tokens(t, longest, 0.0) for t, _ in token_batches])
+        mask = torch.cat([_pad_tokens(m, longest, False) for _, m in token_batches])
     if first.sentence is not None:
-        sentence = torch.cat([b.sentence for b in batches])
+        sentence = torch.cat([b.sentence for b in batches if b.sentence is not None])
     return TextFeatures(tokens, mask, sentence)
 
 

@@ -17,31 +17,79 @@ from momo_tools.motion.features import Joint as J
 from momo_tools.motion.skeleton import Skeleton, humanml3d_skeleton
 
 # joint -> (child that gives the bone direction, how the second direction is found)
-BONE_CHILD = {J.PELVIS: J.SPINE1, J.SPINE1: J.SPINE2, J.SPINE2: J.SPINE3, J.SPINE3: J.NECK, J.NECK: J.HEAD,
-              J.LEFT_HIP: J.LEFT_KNEE, J.RIGHT_HIP: J.RIGHT_KNEE,
-              J.LEFT_KNEE: J.LEFT_ANKLE, J.RIGHT_KNEE: J.RIGHT_ANKLE,
-              J.LEFT_ANKLE: J.LEFT_FOOT, J.RIGHT_ANKLE: J.RIGHT_FOOT,
-              J.LEFT_COLLAR: J.LEFT_SHOULDER, J.RIGHT_COLLAR: J.RIGHT_SHOULDER,
-              J.LEFT_SHOULDER: J.LEFT_ELBOW, J.RIGHT_SHOULDER: J.RIGHT_ELBOW,
-              J.LEFT_ELBOW: J.LEFT_WRIST, J.RIGHT_ELBOW: J.RIGHT_WRIST}
+BONE_CHILD: dict[int, int] = {
+    J.PELVIS: J.SPINE1,
+    J.SPINE1: J.SPINE2,
+    J.SPINE2: J.SPINE3,
+    J.SPINE3: J.NECK,
+    J.NECK: J.HEAD,
+    J.LEFT_HIP: J.LEFT_KNEE,
+    J.RIGHT_HIP: J.RIGHT_KNEE,
+    J.LEFT_KNEE: J.LEFT_ANKLE,
+    J.RIGHT_KNEE: J.RIGHT_ANKLE,
+    J.LEFT_ANKLE: J.LEFT_FOOT,
+    J.RIGHT_ANKLE: J.RIGHT_FOOT,
+    J.LEFT_COLLAR: J.LEFT_SHOULDER,
+    J.RIGHT_COLLAR: J.RIGHT_SHOULDER,
+    J.LEFT_SHOULDER: J.LEFT_ELBOW,
+    J.RIGHT_SHOULDER: J.RIGHT_ELBOW,
+    J.LEFT_ELBOW: J.LEFT_WRIST,
+    J.RIGHT_ELBOW: J.RIGHT_WRIST,
+}
 _LEFT_ARM = (J.LEFT_SHOULDER, J.LEFT_ELBOW, J.LEFT_WRIST)
 _RIGHT_ARM = (J.RIGHT_SHOULDER, J.RIGHT_ELBOW, J.RIGHT_WRIST)
 _LEFT_LEG = (J.LEFT_HIP, J.LEFT_KNEE, J.LEFT_ANKLE)
 _RIGHT_LEG = (J.RIGHT_HIP, J.RIGHT_KNEE, J.RIGHT_ANKLE)
-HINGES = {J.LEFT_SHOULDER: _LEFT_ARM, J.LEFT_ELBOW: _LEFT_ARM, J.RIGHT_SHOULDER: _RIGHT_ARM, J.RIGHT_ELBOW: _RIGHT_ARM,
-          J.LEFT_HIP: _LEFT_LEG, J.LEFT_KNEE: _LEFT_LEG, J.RIGHT_HIP: _RIGHT_LEG, J.RIGHT_KNEE: _RIGHT_LEG}
+HINGES: dict[int, tuple[int, int, int]] = {
+    J.LEFT_SHOULDER: _LEFT_ARM,
+    J.LEFT_ELBOW: _LEFT_ARM,
+    J.RIGHT_SHOULDER: _RIGHT_ARM,
+    J.RIGHT_ELBOW: _RIGHT_ARM,
+    J.LEFT_HIP: _LEFT_LEG,
+    J.LEFT_KNEE: _LEFT_LEG,
+    J.RIGHT_HIP: _RIGHT_LEG,
+    J.RIGHT_KNEE: _RIGHT_LEG,
+}
 # The BVH rest pose is a T-pose (Y up, facing +Z, the body's left at +X): each joint's bone direction and the
 # direction that fixes its twist there. Elbows bend forward and knees backward about these hinge axes.
-REST_BONE = {J.PELVIS: (0, 1, 0), J.SPINE1: (0, 1, 0), J.SPINE2: (0, 1, 0), J.SPINE3: (0, 1, 0), J.NECK: (0, 1, 0),
-             J.LEFT_HIP: (0, -1, 0), J.RIGHT_HIP: (0, -1, 0), J.LEFT_KNEE: (0, -1, 0), J.RIGHT_KNEE: (0, -1, 0),
-             J.LEFT_ANKLE: (0, 0, 1), J.RIGHT_ANKLE: (0, 0, 1), J.LEFT_COLLAR: (1, 0, 0), J.RIGHT_COLLAR: (-1, 0, 0),
-             J.LEFT_SHOULDER: (1, 0, 0), J.RIGHT_SHOULDER: (-1, 0, 0), J.LEFT_ELBOW: (1, 0, 0),
-             J.RIGHT_ELBOW: (-1, 0, 0)}
-REST_SECOND = {J.PELVIS: (1, 0, 0), J.SPINE1: (1, 0, 0), J.SPINE2: (1, 0, 0), J.SPINE3: (1, 0, 0), J.NECK: (1, 0, 0),
-               J.LEFT_HIP: (1, 0, 0), J.RIGHT_HIP: (1, 0, 0), J.LEFT_KNEE: (1, 0, 0), J.RIGHT_KNEE: (1, 0, 0),
-               J.LEFT_ANKLE: (1, 0, 0), J.RIGHT_ANKLE: (1, 0, 0), J.LEFT_COLLAR: (0, 0, 1), J.RIGHT_COLLAR: (0, 0, 1),
-               J.LEFT_SHOULDER: (0, -1, 0), J.RIGHT_SHOULDER: (0, 1, 0), J.LEFT_ELBOW: (0, -1, 0),
-               J.RIGHT_ELBOW: (0, 1, 0)}
+REST_BONE: dict[int, tuple[float, float, float]] = {
+    J.PELVIS: (0, 1, 0),
+    J.SPINE1: (0, 1, 0),
+    J.SPINE2: (0, 1, 0),
+    J.SPINE3: (0, 1, 0),
+    J.NECK: (0, 1, 0),
+    J.LEFT_HIP: (0, -1, 0),
+    J.RIGHT_HIP: (0, -1, 0),
+    J.LEFT_KNEE: (0, -1, 0),
+    J.RIGHT_KNEE: (0, -1, 0),
+    J.LEFT_ANKLE: (0, 0, 1),
+    J.RIGHT_ANKLE: (0, 0, 1),
+    J.LEFT_COLLAR: (1, 0, 0),
+    J.RIGHT_COLLAR: (-1, 0, 0),
+    J.LEFT_SHOULDER: (1, 0, 0),
+    J.RIGHT_SHOULDER: (-1, 0, 0),
+    J.LEFT_ELBOW: (1, 0, 0),
+    J.RIGHT_ELBOW: (-1, 0, 0),
+}
+REST_SECOND: dict[int, tuple[float, float, float]] = {
+    J.PELVIS: (1, 0, 0),
+    J.SPINE1: (1, 0, 0),
+    J.SPINE2: (1, 0, 0),
+    J.SPINE3: (1, 0, 0),
+    J.NECK: (1, 0, 0),
+    J.LEFT_HIP: (1, 0, 0),
+    J.RIGHT_HIP: (1, 0, 0),
+    J.LEFT_KNEE: (1, 0, 0),
+    J.RIGHT_KNEE: (1, 0, 0),
+    J.LEFT_ANKLE: (1, 0, 0),
+    J.RIGHT_ANKLE: (1, 0, 0),
+    J.LEFT_COLLAR: (0, 0, 1),
+    J.RIGHT_COLLAR: (0, 0, 1),
+    J.LEFT_SHOULDER: (0, -1, 0),
+    J.RIGHT_SHOULDER: (0, 1, 0),
+    J.LEFT_ELBOW: (0, -1, 0),
+    J.RIGHT_ELBOW: (0, 1, 0),
+}
 STRAIGHT = np.sin(np.deg2rad(15.0))  # below this bend the hinge axis blends into the parent's
 
 
@@ -71,8 +119,9 @@ def _second_direction(joint: int, joints: np.ndarray, parent_axis: np.ndarray) -
         return _across(joints, J.LEFT_COLLAR, J.RIGHT_COLLAR, J.SPINE3)
     if joint in (J.SPINE1, J.SPINE2):
         weight = 1 / 3 if joint == J.SPINE1 else 2 / 3
-        return (1 - weight) * _across(joints, J.LEFT_HIP, J.RIGHT_HIP,
-        J.PELVIS) + weight * _across(joints, J.LEFT_COLLAR, J.RIGHT_COLLAR, J.SPINE3)
+        return (1 - weight) * _across(joints, J.LEFT_HIP, J.RIGHT_HIP, J.PELVIS) + weight * _across(
+            joints, J.LEFT_COLLAR, J.RIGHT_COLLAR, J.SPINE3
+        )
     if joint in HINGES:
         return _hinge_axes(joints, *HINGES[joint], parent_axis[0] if parent_axis.ndim > 1 else parent_axis)
     return parent_axis
@@ -102,7 +151,7 @@ def joint_frames(joints: np.ndarray, skeleton: Skeleton | None = None) -> tuple[
         if joint not in BONE_CHILD:
             global_rotation[:, joint] = parent_rotation
             continue
-        rest_bone, rest_second = np.array(REST_BONE[joint], float), np.array(REST_SECOND[joint], float)
+        rest_bone, rest_second = np.array(REST_BONE[joint], np.float64), np.array(REST_SECOND[joint], np.float64)
         rest_frames[joint] = frame_from(rest_bone[None], rest_second[None])[0]
         bone = joints[:, BONE_CHILD[joint]] - joints[:, joint]
         fallback = parent_rotation @ rest_second

@@ -31,7 +31,8 @@ def leading_glitch_frames(joints: np.ndarray, fps: float) -> int:
     window = min(int(np.ceil(LEAD_WINDOW_S * fps)), max(len(pose_speed) // 2, 1))
     pose_median = float(np.median(pose_speed))
     glitch = (pose_speed[:window] > max(_POSE_SPEED_FACTOR * pose_median, _POSE_SPEED_MIN)) | (
-        jump_speed[:window] > max(_JUMP_FACTOR * float(np.median(jump_speed)), _JUMP_SPEED))
+        jump_speed[:window] > max(_JUMP_FACTOR * float(np.median(jump_speed)), _JUMP_SPEED)
+    )
     hits = np.flatnonzero(glitch)
     if not len(hits):
         return 0

@@ -16,9 +16,16 @@ import numpy as np
 
 from momo_tools.motion.features import Joint
 
-FEET = ((Joint.LEFT_HIP, Joint.LEFT_KNEE, Joint.LEFT_ANKLE, Joint.LEFT_FOOT),
-        (Joint.RIGHT_HIP, Joint.RIGHT_KNEE, Joint.RIGHT_ANKLE, Joint.RIGHT_FOOT))
-CONTACT_COLUMNS = {7: 0, 10: 1, 8: 2, 11: 3}  # joint -> column of the (left ankle, left toe, right ankle, right toe) contacts
+FEET = (
+    (Joint.LEFT_HIP, Joint.LEFT_KNEE, Joint.LEFT_ANKLE, Joint.LEFT_FOOT),
+    (Joint.RIGHT_HIP, Joint.RIGHT_KNEE, Joint.RIGHT_ANKLE, Joint.RIGHT_FOOT),
+)
+CONTACT_COLUMNS = {
+    7: 0,
+    10: 1,
+    8: 2,
+    11: 3,
+}  # joint -> column of the (left ankle, left toe, right ankle, right toe) contacts
 BLEND = 3  # frames to blend into and out of a lock
 
 
@@ -35,7 +42,9 @@ def _held_positions(track: np.ndarray, flags: np.ndarray) -> np.ndarray:
     for start, stop in _stretches(flags):
         anchor = track[start:stop, [0, 2]].mean(axis=0)
         for frame in range(max(0, start - BLEND), min(len(track), stop + BLEND)):
-            inside = 1.0 if start <= frame < stop else 1.0 - (min(abs(frame - start), abs(frame - stop + 1)) / (BLEND + 1))
+            inside = (
+                1.0 if start <= frame < stop else 1.0 - (min(abs(frame - start), abs(frame - stop + 1)) / (BLEND + 1))
+            )
             if inside > weight[frame]:
                 weight[frame] = inside
                 target[frame, [0, 2]] = anchor
@@ -59,7 +68,7 @@ def _retimed_swings(track: np.ndarray, swinging: np.ndarray, strides: np.ndarray
         first, last = max(start - 1, 0), min(stop + 1, len(track))
         frames = slice(first, last)
         covered = _covered(track[frames])
-        wanted = _cumulative(strides[first: last - 1])
+        wanted = _cumulative(strides[first : last - 1])
         if covered[-1] < 1e-6 or wanted[-1] < 1e-6:
             continue
         at = np.interp(wanted / wanted[-1] * covered[-1], covered, np.arange(len(covered)))

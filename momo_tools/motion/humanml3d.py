@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
+from momo_tools.errors import CodecError
 from momo_tools.motion.features import (
     FEATURE_DIM,
     NUM_JOINTS,
@@ -44,10 +45,6 @@ _LEG_BONES = (Joint.RIGHT_KNEE, Joint.RIGHT_ANKLE)  # the right thigh and shin s
 
 _CHAIN_START_JOINTS = (1, 2, 3, 13, 14)
 _CHUNK_FRAMES = 2048  # frames encoded at a time: large batches of small arrays run faster when they fit the cache
-
-
-class CodecError(ValueError):
-    """The joints cannot be encoded (wrong shape, too short, degenerate skeleton)."""
 
 
 def _check_joints(joints: np.ndarray) -> np.ndarray:
@@ -171,7 +168,7 @@ def canonicalize(joints: np.ndarray) -> np.ndarray:
     origin = positions[0, 0] * np.array([1.0, 0.0, 1.0]) + np.array([0.0, floor, 0.0])
     facing = face_z_rotation(positions - origin)
     for start in range(0, len(positions), _CHUNK_FRAMES):
-        chunk = positions[start:start + _CHUNK_FRAMES]
+        chunk = positions[start : start + _CHUNK_FRAMES]
         chunk[:] = qrot(facing, chunk - origin)
     return positions
 
@@ -187,9 +184,8 @@ def joints_to_features(joints: np.ndarray, foot_threshold: float = FOOT_THRESHOL
     features = np.empty((len(positions) - 1, FEATURE_DIM), dtype=np.float32)
     for start in range(0, len(features), _CHUNK_FRAMES):
         stop = min(start + _CHUNK_FRAMES, len(features))
-        features[start:stop] = _encode_rows(positions[start:stop + 1], heading[start:stop + 1], foot_threshold)
+        features[start:stop] = _encode_rows(positions[start : stop + 1], heading[start : stop + 1], foot_threshold)
     return features
-
 
 
 def _encode_rows(positions: np.ndarray, heading: np.ndarray, foot_threshold: float) -> np.ndarray:

@@ -27,9 +27,25 @@ Target = str | list[str] | None
 
 # Joints that must come from the source: interpolating them would invent the motion's ends or the hips' width.
 _REQUIRED = frozenset(
-    {"pelvis", "left_hip", "right_hip", "left_knee", "right_knee", "left_ankle", "right_ankle", "left_foot",
-     "right_foot", "head", "left_wrist", "right_wrist", "left_elbow", "right_elbow", "left_shoulder",
-     "right_shoulder", "neck"}
+    {
+        "pelvis",
+        "left_hip",
+        "right_hip",
+        "left_knee",
+        "right_knee",
+        "left_ankle",
+        "right_ankle",
+        "left_foot",
+        "right_foot",
+        "head",
+        "left_wrist",
+        "right_wrist",
+        "left_elbow",
+        "right_elbow",
+        "left_shoulder",
+        "right_shoulder",
+        "neck",
+    }
 )
 
 
@@ -64,8 +80,11 @@ def load_joint_map(path: str | Path) -> JointMap:
     if unknown:
         raise InputError(path, f"unknown SMPL joints {unknown}; the names are: {', '.join(SMPL_JOINTS)}")
     for smpl, target in joints.items():
-        ok = target is None or isinstance(target, str) or (
-            isinstance(target, list) and target and all(isinstance(t, str) for t in target))
+        ok = (
+            target is None
+            or isinstance(target, str)
+            or (isinstance(target, list) and target and all(isinstance(t, str) for t in target))
+        )
         if not ok:
             raise InputError(path, f"{smpl}: a target is a joint name, a list of names or null, not {target!r}")
     return JointMap(str(data.get("name", path.stem)), dict(joints))
@@ -94,8 +113,11 @@ def _derive_feet(joints: np.ndarray, derived: frozenset[str]) -> None:
     """Toes ahead of and below each ankle: ahead along the body's forward direction (across the hips, times the
     leg's mean up direction), scaled by the leg's length (in place)."""
     index = {name: j for j, name in enumerate(SMPL_JOINTS)}
-    up = np.median(joints[:, [index["left_hip"], index["right_hip"]]].mean(axis=1)
-                   - joints[:, [index["left_ankle"], index["right_ankle"]]].mean(axis=1), axis=0)
+    up = np.median(
+        joints[:, [index["left_hip"], index["right_hip"]]].mean(axis=1)
+        - joints[:, [index["left_ankle"], index["right_ankle"]]].mean(axis=1),
+        axis=0,
+    )
     up /= np.linalg.norm(up)
     across = joints[:, index["left_hip"]] - joints[:, index["right_hip"]]
     forward = np.cross(across, up)
@@ -132,8 +154,13 @@ def _derive_spine3(joints: np.ndarray, placed: np.ndarray, derived: frozenset[st
     placed[index["spine3"]] = True
 
 
-def apply_joint_map(points: np.ndarray, point_names: tuple[str, ...], joint_map: JointMap,
-                    source: str | Path, sides_checked: bool = True) -> np.ndarray:
+def apply_joint_map(
+    points: np.ndarray,
+    point_names: tuple[str, ...],
+    joint_map: JointMap,
+    source: str | Path,
+    sides_checked: bool = True,
+) -> np.ndarray:
     """SMPL-22 joints (F, 22, 3) from source points (F, P, 3) named `point_names`; refused where the left hip lies on
     the character's right (`check_sides`; not `sides_checked`: a rest pose, which need not stand or face ahead)."""
     missing = unresolved_joints(joint_map, point_names)
@@ -179,9 +206,14 @@ def facing(joints: np.ndarray, toes: bool = True) -> np.ndarray:
     the toes were derived from the sides themselves) the knees, which bend forward."""
     index = {name: j for j, name in enumerate(SMPL_JOINTS)}
     if toes:
-        return sum(joints[:, index[f"{s}_foot"]] - joints[:, index[f"{s}_ankle"]] for s in ("left", "right"))
-    return sum(joints[:, index[f"{s}_knee"]] - (joints[:, index[f"{s}_hip"]] + joints[:, index[f"{s}_ankle"]]) / 2
-               for s in ("left", "right"))
+        return np.sum([joints[:, index[f"{s}_foot"]] - joints[:, index[f"{s}_ankle"]] for s in ("left", "right")], 0)
+    return np.sum(
+        [
+            joints[:, index[f"{s}_knee"]] - (joints[:, index[f"{s}_hip"]] + joints[:, index[f"{s}_ankle"]]) / 2
+            for s in ("left", "right")
+        ],
+        0,
+    )
 
 
 def check_sides(joints: np.ndarray, joint_map: JointMap, source: str | Path) -> None:
@@ -192,12 +224,17 @@ def check_sides(joints: np.ndarray, joint_map: JointMap, source: str | Path) -> 
     forward = facing(joints, toes=not {"left_foot", "right_foot"} & joint_map.derived)
     hips = joints[:, index["left_hip"]] - joints[:, index["right_hip"]]
     if side_agreement(hips, up, forward) < -SIDES_SURE:
-        raise InputError(source, f"joint map {joint_map.name!r} puts the left hip on the character's right (left and "
-                                 "right swapped): refused rather than converted mirrored", needs="joint_map")
+        raise InputError(
+            source,
+            f"joint map {joint_map.name!r} puts the left hip on the character's right (left and "
+            "right swapped): refused rather than converted mirrored",
+            needs="joint_map",
+        )
 
 
 def _interpolate_along_chains(joints: np.ndarray, placed: np.ndarray, source: str | Path) -> None:
-    """Fill unplaced interior chain joints, evenly spaced between their nearest placed neighbours (in place); chains run root first."""
+    """Fill unplaced interior chain joints, evenly spaced between their nearest placed neighbours (in place); chains
+    run root first."""
     for chain in humanml3d_skeleton().kinematic_chains:
         anchors = [k for k, j in enumerate(chain) if placed[j]]
         for k, j in enumerate(chain):

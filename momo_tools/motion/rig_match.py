@@ -43,7 +43,7 @@ from momo_tools.motion.joint_names import (
 from momo_tools.motion.skeleton import SMPL_JOINTS
 
 END_SUFFIX = "/end"
-_ZERO = 1e-3      # a bone shorter than this share of the rig's reach has no length (a helper joint)
+_ZERO = 1e-3  # a bone shorter than this share of the rig's reach has no length (a helper joint)
 _SYMMETRY = 0.25  # two legs, or two arms, differ by less than this share of the longer
 _ONE_POINT = 0.05  # collars closer than this share of the torso are one point on the spine, not collars
 
@@ -55,8 +55,8 @@ class Rig:
     real rigs need not stand upright)."""
 
     names: tuple[str, ...]
-    parents: np.ndarray    # (P,), -1 for the root
-    offsets: np.ndarray    # (P, 3) rest offsets from the parent
+    parents: np.ndarray  # (P,), -1 for the root
+    offsets: np.ndarray  # (P, 3) rest offsets from the parent
     positions: np.ndarray  # (F, P, 3)
 
 
@@ -121,7 +121,8 @@ def _body_points(tree: _Tree) -> np.ndarray:
     body = np.ones(len(parents), dtype=bool)
     for point, parent in enumerate(parents):
         dropped = (all_extra[point] and not tree.is_end_site(point)) or (
-            tree.is_end_site(point) and tree.length[point] <= tree.zero)
+            tree.is_end_site(point) and tree.length[point] <= tree.zero
+        )
         body[point] = not dropped and (parent < 0 or body[parent])
     return body
 
@@ -171,8 +172,11 @@ def _five_ends(tree: _Tree, body: np.ndarray) -> tuple[list[int], set[int]]:
 def _limbs(tree: _Tree, ends: list[int], source) -> tuple[list[int], list[int], int]:
     """(feet, hands, head) among the five chain ends (see the module note)."""
     if len(ends) < 5:
-        raise InputError(source, f"cannot find two legs, two arms and a head in the skeleton: its bones end in "
-                                 f"{len(ends)} place(s)", needs="joint_map")
+        raise InputError(
+            source,
+            f"cannot find two legs, two arms and a head in the skeleton: its bones end in {len(ends)} place(s)",
+            needs="joint_map",
+        )
     for legs in combinations(ends, 2):
         rest = [e for e in ends if e not in legs]
         top = tree.lca(rest)
@@ -186,8 +190,12 @@ def _limbs(tree: _Tree, ends: list[int], source) -> tuple[list[int], list[int], 
             hands = sorted(rest, key=lambda e: -tree.depth[e])[:2]
         head = next(e for e in rest if e not in hands)
         return list(legs), hands, head
-    raise InputError(source, "cannot tell the legs from the arms: no two chain ends branch off apart from the other "
-                             "three (legs, then a spine that carries the arms and the head)", needs="joint_map")
+    raise InputError(
+        source,
+        "cannot tell the legs from the arms: no two chain ends branch off apart from the other "
+        "three (legs, then a spine that carries the arms and the head)",
+        needs="joint_map",
+    )
 
 
 def _pelvis(tree: _Tree, meeting: int) -> int:
@@ -211,10 +219,14 @@ def _middle_joint(tree: _Tree, chain: list[int], words, bare: tuple[str, ...] | 
     """The index in `chain` of the knee or elbow: the one joint named so, else the joint between the two longest
     consecutive bones (thigh and shin, upper arm and forearm)."""
     if len(chain) < 3:
-        raise InputError(source, f"cannot find the joints of a {limb}: its chain has {len(chain)} point(s) of length",
-                         needs="joint_map")
-    named = [k for k, p in enumerate(chain[:-1]) if 0 < k and (tree.parsed[p].says(words)
-                                                               or tree.parsed[p].words == bare)]
+        raise InputError(
+            source,
+            f"cannot find the joints of a {limb}: its chain has {len(chain)} point(s) of length",
+            needs="joint_map",
+        )
+    named = [
+        k for k, p in enumerate(chain[:-1]) if 0 < k and (tree.parsed[p].says(words) or tree.parsed[p].words == bare)
+    ]
     if len(named) == 1:
         return named[0]
     bones = [np.linalg.norm(tree.rest[chain[k]] - tree.rest[chain[k - 1]]) for k in range(1, len(chain))]
@@ -225,8 +237,9 @@ def _head(tree: _Tree, top: int, end: int, attached: set[int]) -> int:
     """The head joint on the way from `top` to the head's chain end: the last joint named head, else the last
     joint where shorter chains hung (eyes, a jaw), else the end's own joint (or the one a face joint hangs from)."""
     chain = tree.path(top, end)
-    named = [p for p in chain if tree.parsed[p].says(HEAD_WORDS) and not tree.parsed[p].is_marker
-             and not tree.is_end_site(p)]
+    named = [
+        p for p in chain if tree.parsed[p].says(HEAD_WORDS) and not tree.parsed[p].is_marker and not tree.is_end_site(p)
+    ]
     if named:
         return named[-1]
     branching = [p for p in chain if p in attached]
@@ -257,18 +270,32 @@ def _spine(tree: _Tree, pelvis: int, upper: int, one_point_collars: bool) -> tup
     return {"spine1": joints[0], "spine2": middle, "spine3": joints[-1]}, set()
 
 
+def _found(joint: int | None) -> int:
+    """A limb joint that every matched limb has (only a foot or a collar may be missing)."""
+    assert joint is not None
+    return joint
+
+
 def _leg(tree: _Tree, pelvis: int, foot: int, source) -> dict[str, int | None]:
     chain = _limb_chain(tree, pelvis, foot)
     knee = _middle_joint(tree, chain, KNEE_WORDS, ("leg",), source, "leg")
-    return {"hip": chain[knee - 1], "knee": chain[knee], "ankle": chain[knee + 1],
-            "foot": chain[knee + 2] if knee + 2 < len(chain) else None}
+    return {
+        "hip": chain[knee - 1],
+        "knee": chain[knee],
+        "ankle": chain[knee + 1],
+        "foot": chain[knee + 2] if knee + 2 < len(chain) else None,
+    }
 
 
 def _arm(tree: _Tree, upper: int, hand: int, source) -> dict[str, int | None]:
     chain = _limb_chain(tree, upper, hand)
     elbow = _middle_joint(tree, chain, ELBOW_WORDS, None, source, "arm")
-    return {"collar": chain[elbow - 2] if elbow >= 2 else None, "shoulder": chain[elbow - 1],
-            "elbow": chain[elbow], "wrist": chain[elbow + 1]}
+    return {
+        "collar": chain[elbow - 2] if elbow >= 2 else None,
+        "shoulder": chain[elbow - 1],
+        "elbow": chain[elbow],
+        "wrist": chain[elbow + 1],
+    }
 
 
 def _side_of(tree: _Tree, limb: dict[str, int | None]) -> str | None:
@@ -297,15 +324,22 @@ def _put_left_first(tree: _Tree, limbs: list[dict], geometry: float, what: str, 
     sure = abs(geometry) >= SIDES_SURE
     if sorted(map(str, named)) == [LEFT, RIGHT]:
         if sure and (geometry > 0) != (named[0] == LEFT):
-            raise InputError(source, f"the joint names put the left {what} on the character's right (left and right "
-                                     "swapped, or a mirrored rig): refused rather than converted mirrored",
-                             needs="joint_map")
+            raise InputError(
+                source,
+                f"the joint names put the left {what} on the character's right (left and right "
+                "swapped, or a mirrored rig): refused rather than converted mirrored",
+                needs="joint_map",
+            )
         if named[0] != LEFT:
             limbs.reverse()
         return True
     if not sure:
-        raise InputError(source, f"cannot tell the left {what} from the right: the names do not say and the motion "
-                                 "does not show which way the character faces", needs="joint_map")
+        raise InputError(
+            source,
+            f"cannot tell the left {what} from the right: the names do not say and the motion "
+            "does not show which way the character faces",
+            needs="joint_map",
+        )
     if geometry < 0:
         limbs.reverse()
     return False
@@ -317,8 +351,9 @@ def _order_sides(tree: _Tree, pelvis: int, upper: int, legs: list[dict], arms: l
     geometry = _facing_agreement(tree, pelvis, upper, legs)
     by_names = _put_left_first(tree, legs, geometry, "leg", source)
     hips = at[:, legs[0]["hip"]] - at[:, legs[1]["hip"]]
-    _put_left_first(tree, arms, median_cosine(at[:, arms[0]["shoulder"]] - at[:, arms[1]["shoulder"]], hips),
-                    "arm", source)
+    _put_left_first(
+        tree, arms, median_cosine(at[:, arms[0]["shoulder"]] - at[:, arms[1]["shoulder"]], hips), "arm", source
+    )
     if not by_names:
         return "by hierarchy alone (sides from the motion: toes ahead, knees forward)"
     return "by names and hierarchy" + (" (sides checked against the motion)" if abs(geometry) >= SIDES_SURE else "")
@@ -335,9 +370,12 @@ def match_rig(rig: Rig, source) -> JointMap:
     for limbs, top, what in ((feet, pelvis, "legs"), (hands, upper, "arms")):
         lengths = [tree.depth[end] - tree.depth[top] for end in limbs]
         if min(lengths) < (1 - _SYMMETRY) * max(lengths):
-            raise InputError(source, f"cannot find two {what} of one length in the skeleton (its likeliest pair "
-                                     f"measures {min(lengths):.3g} and {max(lengths):.3g} file units)",
-                             needs="joint_map")
+            raise InputError(
+                source,
+                f"cannot find two {what} of one length in the skeleton (its likeliest pair "
+                f"measures {min(lengths):.3g} and {max(lengths):.3g} file units)",
+                needs="joint_map",
+            )
     legs = [_leg(tree, pelvis, foot, source) for foot in feet]
     arms = [_arm(tree, upper, hand, source) for hand in hands]
     how = _order_sides(tree, pelvis, upper, legs, arms, source)
@@ -347,19 +385,24 @@ def match_rig(rig: Rig, source) -> JointMap:
     neck_chain = tree.path(upper, head)
     neck = neck_chain[0] if len(neck_chain) > 1 else None
     collars = [arm["collar"] for arm in arms]
-    one_point = None not in collars and np.linalg.norm(tree.rest[collars[0]] - tree.rest[collars[1]]) < \
-        _ONE_POINT * max(np.linalg.norm(tree.rest[head] - tree.rest[pelvis]), 1e-12)
+    one_point = None not in collars and bool(
+        np.linalg.norm(tree.rest[collars[0]] - tree.rest[collars[1]])
+        < _ONE_POINT * max(float(np.linalg.norm(tree.rest[head] - tree.rest[pelvis])), 1e-12)
+    )
     joints, derived = _spine(tree, pelvis, upper, one_point)
     if one_point and "spine3" not in derived:
         collars = [None, None]  # a spine of its own: the collars between it and the shoulders
     joints |= {"pelvis": names[pelvis], "neck": names[neck] if neck is not None else None, "head": names[head]}
     for side, leg, arm, collar in zip(("left", "right"), legs, arms, collars):
-        joints |= {f"{side}_hip": names[leg["hip"]], f"{side}_knee": names[leg["knee"]],
-                   f"{side}_ankle": names[leg["ankle"]],
-                   f"{side}_foot": names[leg["foot"]] if leg["foot"] is not None else None,
-                   f"{side}_collar": names[collar] if collar is not None else None,
-                   f"{side}_shoulder": names[arm["shoulder"]], f"{side}_elbow": names[arm["elbow"]],
-                   f"{side}_wrist": names[arm["wrist"]]}
+        joints |= {
+            f"{side}_hip": names[_found(leg["hip"])],
+            f"{side}_knee": names[_found(leg["knee"])],
+            f"{side}_ankle": names[_found(leg["ankle"])],
+            f"{side}_foot": names[leg["foot"]] if leg["foot"] is not None else None,
+            f"{side}_collar": names[collar] if collar is not None else None,
+            f"{side}_shoulder": names[_found(arm["shoulder"])],
+            f"{side}_elbow": names[_found(arm["elbow"])],
+            f"{side}_wrist": names[_found(arm["wrist"])],
+        }
     derived |= {smpl for smpl in ("left_foot", "right_foot", "neck") if joints[smpl] is None}
-    return JointMap(f"matched {how}", {smpl: joints[smpl] for smpl in SMPL_JOINTS},
-                    frozenset(derived))
+    return JointMap(f"matched {how}", {smpl: joints[smpl] for smpl in SMPL_JOINTS}, frozenset(derived))

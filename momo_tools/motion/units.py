@@ -15,10 +15,14 @@ def leg_length(joints: np.ndarray) -> float:
     """Median over frames of the mean of the two legs' hip-knee-ankle lengths of SMPL-22 joints [F, 22, 3], in
     the joints' units (the one measure of body size: unit detection and retargeting both use it)."""
     legs = []
-    for hip, knee, ankle in ((Joint.LEFT_HIP, Joint.LEFT_KNEE, Joint.LEFT_ANKLE),
-                             (Joint.RIGHT_HIP, Joint.RIGHT_KNEE, Joint.RIGHT_ANKLE)):
-        legs.append(np.linalg.norm(joints[:, knee] - joints[:, hip], axis=-1)
-                    + np.linalg.norm(joints[:, ankle] - joints[:, knee], axis=-1))
+    for hip, knee, ankle in (
+        (Joint.LEFT_HIP, Joint.LEFT_KNEE, Joint.LEFT_ANKLE),
+        (Joint.RIGHT_HIP, Joint.RIGHT_KNEE, Joint.RIGHT_ANKLE),
+    ):
+        legs.append(
+            np.linalg.norm(joints[:, knee] - joints[:, hip], axis=-1)
+            + np.linalg.norm(joints[:, ankle] - joints[:, knee], axis=-1)
+        )
     return float(np.median(np.mean(legs, axis=0)))
 
 

@@ -16,7 +16,7 @@ class CacheEntry:
     path: Path
     bytes: int
     age_days: float
-    prompt: str | None   # None: the entry is damaged (it would be recomputed, never used)
+    prompt: str | None  # None: the entry is damaged (it would be recomputed, never used)
     model_hash: str | None
 
 

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from momo_tools.errors import InputError
+from momo_tools.errors import InputError, MomoError
 from momo_tools.pipeline.foreign import LONG, is_bandai_pair
 
 
@@ -67,8 +67,11 @@ def bandai_figures(report: dict) -> list[Figure]:
         Figure("inversion, root-relative cm", report["inversion_cm"]["root_relative"], False),
         Figure("inversion, global cm", report["inversion_cm"]["global"], False),
         Figure(f"generation skating (real {real['skating']:.3f})", generated["skating"], False),
-        Figure(f"generation floor penetration mm (real {1000 * real['penetration_m']:.1f})",
-               1000 * generated["penetration_m"], False),
+        Figure(
+            f"generation floor penetration mm (real {1000 * real['penetration_m']:.1f})",
+            1000 * generated["penetration_m"],
+            False,
+        ),
         Figure(f"generation jitter m/s³ (real {real['jitter_m_s3']:.0f})", generated["jitter_m_s3"], False),
         transfer("transfer leader contact", "leader_contact", True),
         transfer("transfer follower rotation NN", "follower_rotation_nn", True),
@@ -102,8 +105,12 @@ def foreign_figures(report: dict) -> list[Figure]:
             mean("skating", rows, "skating", False),
             mean("jitter m/s³, features", rows, "jitter_m_s3", False),
             mean("jitter m/s³, BVH", rows, "jitter_bvh_m_s3", False),
-            mean(f"the {len(foreign)} pairs of foreign clips: follower rotation NN", foreign, "follower_rotation_nn",
-                 True),
+            mean(
+                f"the {len(foreign)} pairs of foreign clips: follower rotation NN",
+                foreign,
+                "follower_rotation_nn",
+                True,
+            ),
             mean(f"the {len(foreign)} pairs of foreign clips: jitter m/s³, BVH", foreign, "jitter_bvh_m_s3", False),
             mean(f"the {len(long)} leaders of 6 s and more: follower rotation NN", long, "follower_rotation_nn", True),
             count(f"the {len(long)} leaders of 6 s and more: steps within 1 (feet)", long, "step_difference_motion"),
@@ -111,32 +118,50 @@ def foreign_figures(report: dict) -> list[Figure]:
     return figures
 
 
-MTB_HIGHER = {"leader_contact": True, "follower_rotation": True, "follower_location": True,
-              "leader_trajectory_m": False, "fid": False, "r_precision_top1": True, "r_precision_top2": True,
-              "r_precision_top3": True, "matching_score": False, "diversity": None}  # diversity: near real's
+MTB_HIGHER = {
+    "leader_contact": True,
+    "follower_rotation": True,
+    "follower_location": True,
+    "leader_trajectory_m": False,
+    "fid": False,
+    "r_precision_top1": True,
+    "r_precision_top2": True,
+    "r_precision_top3": True,
+    "matching_score": False,
+    "diversity": None,
+}  # diversity: near real's
 
 
 def mtb_figures(report: dict) -> list[Figure]:
     momo = report["methods"]["momo"]
     rows = [row for row in report.get("pairs_figures", []) if row["method"] == "momo"]
-    return [Figure(name.replace("_", " "), value, MTB_HIGHER.get(name),
-                   _per_pair(rows, name) if rows and name in rows[0] else None)
-            for name, value in momo.items() if name != "pairs" and isinstance(value, (int, float))]
+    return [
+        Figure(
+            name.replace("_", " "),
+            value,
+            MTB_HIGHER.get(name),
+            _per_pair(rows, name) if rows and name in rows[0] else None,
+        )
+        for name, value in momo.items()
+        if name != "pairs" and isinstance(value, (int, float))
+    ]
 
 
 FIGURES_OF = {"bandai": bandai_figures, "foreign": foreign_figures, "mtb": mtb_figures}
-DATA_OF = {"bandai": lambda r: r["dataset"]["hash"],
-           "foreign": lambda r: sorted((name, clip["hash"]) for name, clip in r["clips"].items()),
-           "mtb": lambda r: (r["data"]["pairs"], r["data"]["scored"], r["settings"].get("mode"))}
+DATA_OF = {
+    "bandai": lambda r: r["dataset"]["hash"],
+    "foreign": lambda r: sorted((name, clip["hash"]) for name, clip in r["clips"].items()),
+    "mtb": lambda r: (r["data"]["pairs"], r["data"]["scored"], r["settings"].get("mode")),
+}
 
 
 def compare_reports(paths: Sequence[str | Path], labels: Sequence[str] | None = None) -> str:
     """A markdown table of the reports' figures (columns in the order given, the best value of a row in bold) and,
     for each report after the first, how many ranked figures it wins, loses and ties against the first."""
     if len(paths) < 2:
-        raise ValueError("compare needs at least two reports")
+        raise MomoError("compare needs at least two reports")
     if labels and len(labels) != len(paths):
-        raise ValueError(f"{len(labels)} labels for {len(paths)} reports")
+        raise MomoError(f"{len(labels)} labels for {len(paths)} reports")
     reports = [read_report(path) for path in paths]
     suite = reports[0]["suite"]
     for path, report in zip(paths[1:], reports[1:]):
@@ -148,9 +173,14 @@ def compare_reports(paths: Sequence[str | Path], labels: Sequence[str] | None = 
     tables = [{figure.name: figure for figure in _figures(path, report)} for path, report in zip(paths, reports)]
     names = [name for name in tables[0] if all(name in table for table in tables[1:])]
     later = labels[1:]
-    lines = [f"| {suite} figure | " + " | ".join(labels) + " | " +
-             " | ".join(f"{label} - {labels[0]} (95 % interval over the pairs)" for label in later) + " |",
-             "|---|" + "---:|" * (len(labels) + len(later))]
+    lines = [
+        f"| {suite} figure | "
+        + " | ".join(labels)
+        + " | "
+        + " | ".join(f"{label} - {labels[0]} (95 % interval over the pairs)" for label in later)
+        + " |",
+        "|---|" + "---:|" * (len(labels) + len(later)),
+    ]
     tally = {label: {"better": 0, "worse": 0, "clear better": 0, "clear worse": 0} for label in later}
     ranked = [name for name in names if tables[0][name].higher_is_better is not None]
     for name in names:
@@ -161,8 +191,9 @@ def compare_reports(paths: Sequence[str | Path], labels: Sequence[str] | None = 
         differences = []
         for label, table in zip(later, tables[1:]):
             interval = paired_interval(first, table[name])
-            differences.append("" if interval is None else
-                               f"{interval[0]:+.3g} ({interval[1]:+.3g}, {interval[2]:+.3g})")
+            differences.append(
+                "" if interval is None else f"{interval[0]:+.3g} ({interval[1]:+.3g}, {interval[2]:+.3g})"
+            )
             if first.higher_is_better is None:
                 continue
             sign = _sign(table[name].value, first.value, first.higher_is_better)
@@ -175,9 +206,11 @@ def compare_reports(paths: Sequence[str | Path], labels: Sequence[str] | None = 
     lines.append("")
     for label in later:
         counts = tally[label]
-        lines.append(f"{label} against {labels[0]}: better on {counts['better']} ({counts['clear better']} beyond "
-                     f"the pairs' 95 % interval), worse on {counts['worse']} ({counts['clear worse']} beyond it), "
-                     f"equal on {len(ranked) - counts['better'] - counts['worse']} of {len(ranked)} ranked figures.")
+        lines.append(
+            f"{label} against {labels[0]}: better on {counts['better']} ({counts['clear better']} beyond "
+            f"the pairs' 95 % interval), worse on {counts['worse']} ({counts['clear worse']} beyond it), "
+            f"equal on {len(ranked) - counts['better'] - counts['worse']} of {len(ranked)} ranked figures."
+        )
     return "\n".join(lines) + "\n"
 
 
@@ -193,8 +226,11 @@ def paired_interval(first: Figure, other: Figure, resamples: int = 2000) -> tupl
     the difference of means, or of counts for a count; None where the reports hold no per-pair values."""
     if first.pairs is None or other.pairs is None:
         return None
-    keys = [key for key in first.pairs if key in other.pairs
-            and np.isfinite(first.pairs[key]) and np.isfinite(other.pairs[key])]
+    keys = [
+        key
+        for key in first.pairs
+        if key in other.pairs and np.isfinite(first.pairs[key]) and np.isfinite(other.pairs[key])
+    ]
     if not keys:
         return None
     differences = np.array([other.pairs[key] - first.pairs[key] for key in keys])

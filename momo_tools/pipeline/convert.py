@@ -67,7 +67,9 @@ def collect_jobs(inputs: list[Path], text: str | None) -> list[ConvertJob]:
     sources: list[Path] = []
     for item in inputs:
         if item.is_dir():
-            sources.extend(sorted(p for p in item.rglob("*") if p.is_file() and p.name.lower().endswith(FOLDER_SUFFIXES)))
+            sources.extend(
+                sorted(p for p in item.rglob("*") if p.is_file() and p.name.lower().endswith(FOLDER_SUFFIXES))
+            )
         else:
             sources.append(item)
     jobs, seen = [], {}
@@ -97,7 +99,7 @@ def parse_shard(text: str) -> tuple[int, int]:
 
 
 def select_shard(jobs: list[ConvertJob], shard: tuple[int, int] | None) -> list[ConvertJob]:
-    return jobs if shard is None else jobs[shard[0]::shard[1]]
+    return jobs if shard is None else jobs[shard[0] :: shard[1]]
 
 
 MANIFEST = "momo-convert.json"  # a folder's provenance: {"motions": {name: record}}
@@ -107,8 +109,13 @@ def _outputs(out: Path, name: str) -> list[Path]:
     return [out / "new_joint_vecs" / f"{name}.npy", out / "new_joints" / f"{name}.npy"]
 
 
-def conversion_record(source: Path, options: LoadOptions, *, mirrored: bool = False, caption: str | None = None,
-                      ) -> dict:
+def conversion_record(
+    source: Path,
+    options: LoadOptions,
+    *,
+    mirrored: bool = False,
+    caption: str | None = None,
+) -> dict:
     """What an output of `source` depends on: the input's content, every reading option, the toolkit version."""
     from momo_tools import __version__
 
@@ -116,10 +123,14 @@ def conversion_record(source: Path, options: LoadOptions, *, mirrored: bool = Fa
     return {
         "toolkit_version": __version__,
         "source_sha256": file_sha256(source),
-        "options": {"joint_map": file_sha256(joint_map) if joint_map and Path(joint_map).is_file() else None,
-                    "scale": options.scale, "up": options.up, "fps": options.fps,
-                    "trim": list(options.trim) if options.trim else None,
-                    "body_models": str(options.body_models) if options.body_models else None},
+        "options": {
+            "joint_map": file_sha256(joint_map) if joint_map and Path(joint_map).is_file() else None,
+            "scale": options.scale,
+            "up": options.up,
+            "fps": options.fps,
+            "trim": list(options.trim) if options.trim else None,
+            "body_models": str(options.body_models) if options.body_models else None,
+        },
         "mirrored": mirrored,
         "caption": caption,
     }
@@ -130,8 +141,9 @@ def sidecar_of(out: Path) -> Path:
     return out.with_suffix(".json")
 
 
-def convert_single(source: Path, out: Path, options: LoadOptions, force: bool = False,
-                   text: str | None = None) -> tuple[bool, list[str], int]:
+def convert_single(
+    source: Path, out: Path, options: LoadOptions, force: bool = False, text: str | None = None
+) -> tuple[bool, list[str], int]:
     """Convert one file to `out` (.npy) unless its provenance sidecar says it is current: (written, notes, rows).
 
     The caption (`text`, else the source's `.txt` sidecar) goes into `out`'s own caption sidecar (`x.npy` ->
@@ -140,8 +152,10 @@ def convert_single(source: Path, out: Path, options: LoadOptions, force: bool = 
     caption = text if text is not None else (source_caption.read_text().strip() if source_caption.is_file() else None)
     shared = caption_file.resolve() == source_caption.resolve() and source_caption.is_file()
     if shared and caption != source_caption.read_text().strip():
-        raise InputError(caption_file, "is the input's caption sidecar, and --text would overwrite it: write the "
-                                       "output to another folder or name")
+        raise InputError(
+            caption_file,
+            "is the input's caption sidecar, and --text would overwrite it: write the output to another folder or name",
+        )
     outputs = [out] + ([caption_file] if caption is not None and not shared else [])
     refuse_inputs_as_outputs([out, sidecar_of(out)], [source])
     wanted = conversion_record(source, options, caption=caption)
@@ -171,8 +185,9 @@ def _expected(out: Path, name: str, caption: str | None) -> list[Path]:
     return _outputs(out, name) + ([out / "texts" / f"{name}.txt"] if caption is not None else [])
 
 
-def convert_job(job: ConvertJob, out: Path, options: LoadOptions, mirror: bool, force: bool,
-                recorded: dict) -> ConvertResult:
+def convert_job(
+    job: ConvertJob, out: Path, options: LoadOptions, mirror: bool, force: bool, recorded: dict
+) -> ConvertResult:
     """Convert one file into the folder `out`; never raises for bad input (the result says what went wrong).
 
     `recorded` holds the folder manifest's records of this job's names; the job is skipped only when each matches
@@ -184,9 +199,13 @@ def convert_job(job: ConvertJob, out: Path, options: LoadOptions, mirror: bool, 
         return ConvertResult(job, "failed", f"{job.source}: cannot read: {error.strerror or error}")
     if mirror:  # the same input and options: its record differs only in what is mirrored
         wanted[f"M{job.name}"] = wanted[job.name] | {
-            "mirrored": True, "caption": mirror_caption(job.caption) if job.caption else None}
-    if not force and all(is_current(recorded.get(name), record, _expected(out, name, record["caption"]), out)
-                         for name, record in wanted.items()):
+            "mirrored": True,
+            "caption": mirror_caption(job.caption) if job.caption else None,
+        }
+    if not force and all(
+        is_current(recorded.get(name), record, _expected(out, name, record["caption"]), out)
+        for name, record in wanted.items()
+    ):
         return ConvertResult(job, "skipped", "up to date")
     try:
         motion = load_motion(job.source, options)
@@ -213,6 +232,7 @@ def _read_manifest(out: Path) -> dict:
 
 def _stop_with_parent(parent: int) -> None:
     """Worker initialiser: exit as soon as the parent process is gone (killed), so no orphan keeps writing."""
+
     def watch() -> None:
         while os.getppid() == parent:
             time.sleep(0.2)
@@ -221,8 +241,15 @@ def _stop_with_parent(parent: int) -> None:
     threading.Thread(target=watch, daemon=True).start()
 
 
-def convert_to_folder(jobs: list[ConvertJob], out: Path, options: LoadOptions, *, mirror: bool = False,
-                      force: bool = False, workers: int = 1) -> list[ConvertResult]:
+def convert_to_folder(
+    jobs: list[ConvertJob],
+    out: Path,
+    options: LoadOptions,
+    *,
+    mirror: bool = False,
+    force: bool = False,
+    workers: int = 1,
+) -> list[ConvertResult]:
     """Convert every job into a HumanML3D-layout folder, in `workers` processes; a progress line per job."""
     if out.exists() and not out.is_dir():
         raise InputError(out, "is a file: a folder output (HumanML3D layout) needs a folder, a single input a .npy")
@@ -252,10 +279,12 @@ def convert_to_folder(jobs: list[ConvertJob], out: Path, options: LoadOptions, *
     with progress(f"converting {len(jobs)} file(s)", len(jobs), "file") as advance:
         try:
             if workers > 1 and len(jobs) > 1:
-                with ProcessPoolExecutor(max_workers=workers, initializer=_stop_with_parent,
-                                         initargs=(os.getpid(),)) as pool:
-                    futures = [pool.submit(convert_job, job, out, options, mirror, force, recorded(job))
-                               for job in jobs]
+                with ProcessPoolExecutor(
+                    max_workers=workers, initializer=_stop_with_parent, initargs=(os.getpid(),)
+                ) as pool:
+                    futures = [
+                        pool.submit(convert_job, job, out, options, mirror, force, recorded(job)) for job in jobs
+                    ]
                     for future in futures:
                         report(future.result())
                         advance()

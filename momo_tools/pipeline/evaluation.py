@@ -41,8 +41,8 @@ from momo_tools.pipeline.inversion import (
 )
 from momo_tools.pipeline.report_figures import pictures_markdown, report_pictures
 from momo_tools.pipeline.runtime import Runtime
-from momo_tools.pipeline.transfer.run import run_missing
 from momo_tools.pipeline.transfer.jobs import MemberSpec, TransferJob
+from momo_tools.pipeline.transfer.run import run_missing
 from momo_tools.pipeline.transfer.settings import TransferMethod, TransferSettings
 from momo_tools.progress import progress
 from momo_tools.train.bandai_captions import captions_for
@@ -50,28 +50,46 @@ from momo_tools.train.bandai_captions import captions_for
 log = logging.getLogger(__name__)
 
 PAIRS = ASSETS / "eval" / "bandai_heldout_pairs.json"
-PROMPTS = ("a person walks forward", "an elderly person walks forward", "an energetic person runs forward",
-           "an exhausted person walks forward", "a person walks while turning left", "a youthful person walks forward",
-           "a woman walks forward in a feminine way", "a man walks forward in a masculine way",
-           "a person walks while turning right", "a person runs forward", "a tired person runs forward",
-           "a person waves both hands", "an old person waves the right hand", "a person raises both hands up",
-           "an energetic person waves the left hand", "a person raises the left hand up",
-           "a young person raises the right hand up", "an elderly person walks while turning left",
-           "a person waves the right hand", "an exhausted person raises both hands up")
+PROMPTS = (
+    "a person walks forward",
+    "an elderly person walks forward",
+    "an energetic person runs forward",
+    "an exhausted person walks forward",
+    "a person walks while turning left",
+    "a youthful person walks forward",
+    "a woman walks forward in a feminine way",
+    "a man walks forward in a masculine way",
+    "a person walks while turning right",
+    "a person runs forward",
+    "a tired person runs forward",
+    "a person waves both hands",
+    "an old person waves the right hand",
+    "a person raises both hands up",
+    "an energetic person waves the left hand",
+    "a person raises the left hand up",
+    "a young person raises the right hand up",
+    "an elderly person walks while turning left",
+    "a person waves the right hand",
+    "an exhausted person raises both hands up",
+)
 METHODS = ("momo", "nearest neighbour", "softmax", "latent nearest neighbour")
 TRANSFER_FIGURES = ("leader_contact", "follower_rotation_nn", "follower_location_nn", "skating", "jitter_m_s3")
-FIGURE_LABELS = {"leader_contact": "leader foot-contact similarity", "follower_rotation_nn": "follower rotation NN",
-                 "follower_location_nn": "follower location NN", "skating": "foot skating ratio",
-                 "jitter_m_s3": "jitter m/s³"}
+FIGURE_LABELS = {
+    "leader_contact": "leader foot-contact similarity",
+    "follower_rotation_nn": "follower rotation NN",
+    "follower_location_nn": "follower location NN",
+    "skating": "foot skating ratio",
+    "jitter_m_s3": "jitter m/s³",
+}
 
 
 @dataclass(frozen=True)
 class BandaiSettings:
-    inversion_clips: int = 30      # drawn with `seed` from the dataset
+    inversion_clips: int = 30  # drawn with `seed` from the dataset
     generation_seconds: float = 4.0
-    guidance: float = 2.5          # of the generated motions
+    guidance: float = 2.5  # of the generated motions
     seed: int = 0
-    limit: int | None = None       # at most this many clips, prompts and pairs (a quick look)
+    limit: int | None = None  # at most this many clips, prompts and pairs (a quick look)
 
 
 def bandai_motion(path: Path) -> MotionFile:
@@ -80,8 +98,9 @@ def bandai_motion(path: Path) -> MotionFile:
     return MotionFile(path, features, captions_for(path.stem)[0], content_hash(features.tobytes()))
 
 
-def evaluate_bandai(runtime: Runtime, dataset: Path, out: Path, cache_dir: Path | None,
-                    settings: BandaiSettings = BandaiSettings()) -> dict:
+def evaluate_bandai(
+    runtime: Runtime, dataset: Path, out: Path, cache_dir: Path | None, settings: BandaiSettings = BandaiSettings()
+) -> dict:
     """Every figure of the suite, written to `out/report.json` and `out/report.md`; returns the report."""
     clips = sorted(Path(dataset).glob("*.bvh"))
     if not clips:
@@ -129,52 +148,104 @@ def _generation(runtime: Runtime, real: list[MotionFile], settings: BandaiSettin
     prompts = list(PROMPTS[: settings.limit])
     frames = frames_of(settings.generation_seconds)
     log.info("generation: %d prompts, %d frames", len(prompts), frames)
-    noise = torch.randn(len(prompts), frames, runtime.model.denoiser.config.n_features,
-                        generator=torch.Generator().manual_seed(settings.seed))
+    noise = torch.randn(
+        len(prompts),
+        frames,
+        runtime.model.denoiser.config.n_features,
+        generator=torch.Generator().manual_seed(settings.seed),
+    )
     with progress(f"generating {len(prompts)} motion(s)", runtime.model.schedule.step_count) as advance:
-        samples = generate(runtime.model, runtime.encoder, prompts, noise.to(runtime.device), [frames] * len(prompts),
-                           guidance=settings.guidance, dtype=runtime.dtype, on_step=lambda t, x, x0: advance())
+        samples = generate(
+            runtime.model,
+            runtime.encoder,
+            prompts,
+            noise.to(runtime.device),
+            [frames] * len(prompts),
+            guidance=settings.guidance,
+            dtype=runtime.dtype,
+            on_step=lambda t, x, x0: advance(),
+        )
     generated = runtime.model.normaliser.denormalise(samples.float()).cpu().numpy()
 
     def figures(group) -> dict:
-        return {"motions": len(group),
-                "skating": float(np.mean([metrics.foot_skating_ratio(f) for f in group])),
-                "penetration_m": float(np.mean([metrics.floor_penetration(f) for f in group])),
-                "jitter_m_s3": float(np.mean([metrics.jitter(f) for f in group]))}
+        return {
+            "motions": len(group),
+            "skating": float(np.mean([metrics.foot_skating_ratio(f) for f in group])),
+            "penetration_m": float(np.mean([metrics.floor_penetration(f) for f in group])),
+            "jitter_m_s3": float(np.mean([metrics.jitter(f) for f in group])),
+        }
 
     return {"generated": figures(list(generated)), "real held-out": figures([m.features for m in real])}
 
 
-def _transfer(runtime: Runtime, motions: dict[str, MotionFile], pairs: list[list[str]], folder: Path,
-              cache_dir: Path | None) -> tuple[dict, list[dict]]:
+def _transfer(
+    runtime: Runtime, motions: dict[str, MotionFile], pairs: list[list[str]], folder: Path, cache_dir: Path | None
+) -> tuple[dict, list[dict]]:
     clips = {name: clip_file(folder / "clips", motions[name]) for name in sorted({n for pair in pairs for n in pair})}
-    outputs = {nearest: [folder / ("latent" if nearest else "") / f"pair{index:02d}.npy"
-                         for index in range(len(pairs))] for nearest in (False, True)}
+    outputs = {
+        nearest: [folder / ("latent" if nearest else "") / f"pair{index:02d}.npy" for index in range(len(pairs))]
+        for nearest in (False, True)
+    }
     # MoMo's and the latent baseline's outputs of a pair share their leader and follower rows in one batch.
-    jobs = [TransferJob(MemberSpec(str(clips[leader])), (MemberSpec(str(clips[follower])),), (paths[index],),
-                        nearest_neighbour=nearest)
-            for index, (leader, follower) in enumerate(pairs) for nearest, paths in outputs.items()]
-    settings = TransferSettings(TransferMethod(direction="copy", plant=False, smooth=0.0), cache_dir=cache_dir,
-                                batch_rows=48)
-    run_missing(runtime, [(job, [{"source_hash": motions[Path(spec.source).with_suffix(".bvh").name].content_hash}
-                                 for spec in (job.leader, job.followers[0])]) for job in jobs], settings,
-                f"transfer: {len(pairs)} pairs, each by MoMo and the latent baseline")
+    jobs = [
+        TransferJob(
+            MemberSpec(str(clips[leader])),
+            (MemberSpec(str(clips[follower])),),
+            (paths[index],),
+            nearest_neighbour=nearest,
+        )
+        for index, (leader, follower) in enumerate(pairs)
+        for nearest, paths in outputs.items()
+    ]
+    settings = TransferSettings(
+        TransferMethod(direction="copy", plant=False, smooth=0.0), cache_dir=cache_dir, batch_rows=48
+    )
+    run_missing(
+        runtime,
+        [
+            (
+                job,
+                [
+                    {"source_hash": motions[Path(spec.source).with_suffix(".bvh").name].content_hash}
+                    for spec in (job.leader, job.followers[0])
+                ],
+            )
+            for job in jobs
+        ],
+        settings,
+        f"transfer: {len(pairs)} pairs, each by MoMo and the latent baseline",
+    )
     rows = []
     for index, (leader, follower) in enumerate(pairs):
         lead, follow = motions[leader].features, motions[follower].features
-        for method, result in (("momo", np.load(outputs[False][index])),
-                               ("nearest neighbour", metrics.nearest_neighbour_baseline(lead, follow)),
-                               ("softmax", metrics.softmax_baseline(lead, follow)),
-                               ("latent nearest neighbour", np.load(outputs[True][index]))):
-            values = (metrics.leader_contact_similarity(result, lead),
-                      metrics.follower_similarity(result, lead, follow, ROTATIONS),
-                      metrics.follower_similarity(result, lead, follow, POSITIONS),
-                      metrics.foot_skating_ratio(result), metrics.jitter(result))
-            rows.append({"leader": leader, "follower": follower, "method": method,
-                         **{name: float(value) for name, value in zip(TRANSFER_FIGURES, values)}})
-    summary = {method: {"pairs": len(pairs), **{name: float(np.mean([r[name] for r in rows if r["method"] == method]))
-                                                for name in TRANSFER_FIGURES}}
-               for method in METHODS}
+        for method, result in (
+            ("momo", np.load(outputs[False][index])),
+            ("nearest neighbour", metrics.nearest_neighbour_baseline(lead, follow)),
+            ("softmax", metrics.softmax_baseline(lead, follow)),
+            ("latent nearest neighbour", np.load(outputs[True][index])),
+        ):
+            values = (
+                metrics.leader_contact_similarity(result, lead),
+                metrics.follower_similarity(result, lead, follow, ROTATIONS),
+                metrics.follower_similarity(result, lead, follow, POSITIONS),
+                metrics.foot_skating_ratio(result),
+                metrics.jitter(result),
+            )
+            rows.append(
+                {
+                    "leader": leader,
+                    "follower": follower,
+                    "method": method,
+                    **{name: float(value) for name, value in zip(TRANSFER_FIGURES, values)},
+                }
+            )
+    summary = {
+        method: {
+            "pairs": len(pairs),
+            **{name: float(np.mean([r[name] for r in rows if r["method"] == method])) for name in TRANSFER_FIGURES},
+        }
+        for method in METHODS
+    }
     return summary, rows
 
 
@@ -185,13 +256,24 @@ def _pictures(rows: list[dict], motions: dict[str, MotionFile], out: Path) -> di
 
     def show(row: dict):
         leader, follower = motions[row["leader"]], motions[row["follower"]]
-        return (leader.features, follower.features, out / "outputs" / f"pair{row['index']:02d}.npy",
-                [f"leader: {leader.caption}", f"follower: {follower.caption}", "output"])
+        return (
+            leader.features,
+            follower.features,
+            out / "outputs" / f"pair{row['index']:02d}.npy",
+            [f"leader: {leader.caption}", f"follower: {follower.caption}", "output"],
+        )
 
-    return report_pictures(out, rows, "method", [(name, FIGURE_LABELS[name]) for name in TRANSFER_FIGURES],
-                           "Held-out Bandai transfer by method", momo,
-                           lambda row: (row["leader_contact"] + row["follower_rotation_nn"]) / 2,
-                           "the mean of leader contact and follower rotation similarity (MoMo)", show)
+    return report_pictures(
+        out,
+        rows,
+        "method",
+        [(name, FIGURE_LABELS[name]) for name in TRANSFER_FIGURES],
+        "Held-out Bandai transfer by method",
+        momo,
+        lambda row: (row["leader_contact"] + row["follower_rotation_nn"]) / 2,
+        "the mean of leader contact and follower rotation similarity (MoMo)",
+        show,
+    )
 
 
 def clip_file(folder: Path, motion: MotionFile) -> Path:
@@ -207,23 +289,40 @@ def report_markdown(report: dict) -> str:
     """The report's tables, as a person reads them."""
     model, data = report["model"], report["dataset"]
     inversion, generation, transfer = report["inversion_cm"], report["generation"], report["transfer"]
-    lines = [f"# momo eval bandai — {Path(model['source']).name}", "",
-             f"Model `{model['hash'][:12]}` ({model['text_encoder']}), dataset {data['path']} ({data['clips']} clips, "
-             f"`{data['hash'][:12]}`), toolkit {report['toolkit_version']}.", "",
-             "## Inversion (re-denoised noise against the clip, mean joint error)", "",
-             "| clips | root-relative cm | global cm |", "|---:|---:|---:|",
-             f"| {inversion['clips']} | {inversion['root_relative']:.2f} | {inversion['global']:.2f} |", "",
-             "## Generation", "", "| | motions | skating | penetration m | jitter m/s³ |", "|---|---:|---:|---:|---:|"]
+    lines = [
+        f"# momo eval bandai — {Path(model['source']).name}",
+        "",
+        f"Model `{model['hash'][:12]}` ({model['text_encoder']}), dataset {data['path']} ({data['clips']} clips, "
+        f"`{data['hash'][:12]}`), toolkit {report['toolkit_version']}.",
+        "",
+        "## Inversion (re-denoised noise against the clip, mean joint error)",
+        "",
+        "| clips | root-relative cm | global cm |",
+        "|---:|---:|---:|",
+        f"| {inversion['clips']} | {inversion['root_relative']:.2f} | {inversion['global']:.2f} |",
+        "",
+        "## Generation",
+        "",
+        "| | motions | skating | penetration m | jitter m/s³ |",
+        "|---|---:|---:|---:|---:|",
+    ]
     for name, row in generation.items():
-        lines.append(f"| {name} | {row['motions']} | {row['skating']:.3f} | {row['penetration_m']:.4f} | "
-                     f"{row['jitter_m_s3']:.1f} |")
-    lines += ["", "## Transfer (held-out pairs, direction copy)", "",
-              "| method | pairs | leader contact | follower rotation NN | follower location NN | skating | "
-              "jitter m/s³ |",
-              "|---|---:|---:|---:|---:|---:|---:|"]
+        lines.append(
+            f"| {name} | {row['motions']} | {row['skating']:.3f} | {row['penetration_m']:.4f} | "
+            f"{row['jitter_m_s3']:.1f} |"
+        )
+    lines += [
+        "",
+        "## Transfer (held-out pairs, direction copy)",
+        "",
+        "| method | pairs | leader contact | follower rotation NN | follower location NN | skating | jitter m/s³ |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
     for method, row in transfer.items():
-        lines.append(f"| {method} | {row['pairs']} | {row['leader_contact']:.3f} | {row['follower_rotation_nn']:.3f} | "
-                     f"{row['follower_location_nn']:.3f} | {row['skating']:.3f} | {row['jitter_m_s3']:.1f} |")
+        lines.append(
+            f"| {method} | {row['pairs']} | {row['leader_contact']:.3f} | {row['follower_rotation_nn']:.3f} | "
+            f"{row['follower_location_nn']:.3f} | {row['skating']:.3f} | {row['jitter_m_s3']:.1f} |"
+        )
     if "pictures" in report:
         lines += pictures_markdown(report["pictures"])
     return "\n".join(lines) + "\n"

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from momo_tools.errors import InputError
+from momo_tools.errors import InputError, MomoError
 from momo_tools.io.bvh_write import BvhSkeleton, write_bvh
 from momo_tools.io.motion_files import features_or_joints
 from momo_tools.io.motion_in import MAX_METRES, MIN_ROWS, LoadOptions, convert_file
@@ -24,8 +24,13 @@ from momo_tools.motion.humanml3d import recover_with_next_frame
 from momo_tools.motion.resample import resample_linear
 from momo_tools.motion.skeleton import SMPL_JOINTS, humanml3d_skeleton
 
-END_SITES = {Joint.HEAD: (0.0, 0.12, 0.0), Joint.LEFT_WRIST: (0.0, -0.08, 0.0), Joint.RIGHT_WRIST: (0.0, -0.08, 0.0),
-             Joint.LEFT_FOOT: (0.0, 0.0, 0.05), Joint.RIGHT_FOOT: (0.0, 0.0, 0.05)}
+END_SITES = {
+    Joint.HEAD: (0.0, 0.12, 0.0),
+    Joint.LEFT_WRIST: (0.0, -0.08, 0.0),
+    Joint.RIGHT_WRIST: (0.0, -0.08, 0.0),
+    Joint.LEFT_FOOT: (0.0, 0.0, 0.05),
+    Joint.RIGHT_FOOT: (0.0, 0.0, 0.05),
+}
 ORDERS = {"".join(p) for p in ("XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX")}
 # HumanML3D's skeleton keeps each bone's direction, not rigid bodies: the hips move against the pelvis and the collars
 # against spine3 as the torso twists. These joints carry position channels (their place in the parent's frame), so
@@ -35,7 +40,7 @@ TRANSLATING = (0, 1, 2, 13, 14)
 
 @dataclass(frozen=True)
 class ExportedMotion:
-    joints: np.ndarray    # [F, 22, 3] the positions the BVH reproduces
+    joints: np.ndarray  # [F, 22, 3] the positions the BVH reproduces
     contacts: np.ndarray  # [F, 4] foot contacts (left ankle, left toe, right ankle, right toe), from the features
     fps: float
     from_joints: bool = False  # read from a joints file, which holds no contacts (all zero here)
@@ -53,8 +58,11 @@ def read_export_input(path: str | Path, options: LoadOptions | None = None) -> E
     kind, array = features_or_joints(path)
     rows = len(array) - 1 if kind == "joints" else len(array)
     if rows < MIN_ROWS:
-        raise InputError(path, f"{len(array)} {'frame' if kind == 'joints' else 'row'}(s): a motion needs at least "
-                               f"{MIN_ROWS} feature rows ({MIN_ROWS + 1} joint frames)")
+        raise InputError(
+            path,
+            f"{len(array)} {'frame' if kind == 'joints' else 'row'}(s): a motion needs at least "
+            f"{MIN_ROWS} feature rows ({MIN_ROWS + 1} joint frames)",
+        )
     array = array.astype(np.float64)
     if not np.isfinite(array).all() or np.abs(array).max() > MAX_METRES:
         raise InputError(path, f"holds NaN, inf or values beyond {MAX_METRES:g}")
@@ -74,6 +82,7 @@ class LockGuide:
     """What a foot lock follows instead of the motion's own contacts: another motion's (a transfer's leader) contacts
     [T, 4] for T feature rows and, to retime the swings between its stances, its `ankle_strides` [T, 2] (between the
     T + 1 frames written), in steps of PACE_UNIT so that a sidecar holds them exactly."""
+
     contacts: np.ndarray
     pace: np.ndarray | None = None
 
@@ -110,20 +119,30 @@ def transfer_foot_lock(motion: Path) -> tuple[bool, LockGuide | None]:
     if not isinstance(record, dict):
         return False, None
     channels = record.get("contacts")
-    if not (isinstance(channels, list) and len(channels) == 4 and all(isinstance(c, str) for c in channels)
-            and len({len(c) for c in channels}) == 1):
+    if not (
+        isinstance(channels, list)
+        and len(channels) == 4
+        and all(isinstance(c, str) for c in channels)
+        and len({len(c) for c in channels}) == 1
+    ):
         return bool(record.get("on")), None
     contacts = np.array([[c == "1" for c in channel] for channel in channels], np.float64).T
     sides = record.get("pace")
-    if not (isinstance(sides, list) and len(sides) == 2 and all(isinstance(side, list) and len(side) == len(contacts)
-                                                                and all(isinstance(v, int) for v in side)
-                                                                for side in sides)):
+    if not (
+        isinstance(sides, list)
+        and len(sides) == 2
+        and all(
+            isinstance(side, list) and len(side) == len(contacts) and all(isinstance(v, int) for v in side)
+            for side in sides
+        )
+    ):
         return bool(record.get("on")), LockGuide(contacts)
     return bool(record.get("on")), LockGuide(contacts, np.array(sides, np.float64).T * PACE_UNIT)
 
 
-def prepared_motion(source: str | Path, fps: float, foot_lock: bool, options: LoadOptions | None,
-                    guide: LockGuide | None = None) -> ExportedMotion:
+def prepared_motion(
+    source: str | Path, fps: float, foot_lock: bool, options: LoadOptions | None, guide: LockGuide | None = None
+) -> ExportedMotion:
     """The motion to write: read, its planted feet held still when asked (at 20 fps, where the contacts are; by
     `guide` when given, else the motion's own contacts), then resampled to the output rate."""
     motion = read_export_input(source, options)
@@ -140,13 +159,20 @@ def prepared_motion(source: str | Path, fps: float, foot_lock: bool, options: Lo
     return ExportedMotion(joints, contacts, fps)
 
 
-def export_bvh(source: str | Path, out: str | Path, fps: float = FPS, order: str = "ZYX", foot_lock: bool = False,
-               options: LoadOptions | None = None, guide: LockGuide | None = None) -> ExportedMotion:
+def export_bvh(
+    source: str | Path,
+    out: str | Path,
+    fps: float = FPS,
+    order: str = "ZYX",
+    foot_lock: bool = False,
+    options: LoadOptions | None = None,
+    guide: LockGuide | None = None,
+) -> ExportedMotion:
     """Write `out` (.bvh) for the motion in `source`; returns what was written (positions at the output rate).
     `guide`: what the foot lock follows instead of the motion's own contacts."""
     order = order.upper()
     if order not in ORDERS:
-        raise ValueError(f"rotation order must be one of {', '.join(sorted(ORDERS))}, not {order!r}")
+        raise MomoError(f"rotation order must be one of {', '.join(sorted(ORDERS))}, not {order!r}")
     motion = prepared_motion(source, fps, foot_lock, options, guide)
     joints, contacts = motion.joints, motion.contacts
     skeleton = humanml3d_skeleton()
@@ -158,8 +184,13 @@ def export_bvh(source: str | Path, out: str | Path, fps: float = FPS, order: str
     for joint in TRANSLATING[1:]:
         parent = skeleton.parents[joint]
         translations[:, joint] = np.einsum("fji,fj->fi", rotation[:, parent], joints[:, joint] - joints[:, parent])
-    bvh = BvhSkeleton(names=SMPL_JOINTS, parents=skeleton.parents, offsets=offsets,
-                      end_sites={j: np.array(v) for j, v in END_SITES.items()}, orders=(order,) * len(SMPL_JOINTS),
-                      position_channels=tuple(j in TRANSLATING for j in range(len(SMPL_JOINTS))))
+    bvh = BvhSkeleton(
+        names=SMPL_JOINTS,
+        parents=skeleton.parents,
+        offsets=offsets,
+        end_sites={j: np.array(v) for j, v in END_SITES.items()},
+        orders=(order,) * len(SMPL_JOINTS),
+        position_channels=tuple(j in TRANSLATING for j in range(len(SMPL_JOINTS))),
+    )
     write_bvh(out, bvh, translations, local, fps)
     return ExportedMotion(joints, contacts, fps)

@@ -20,7 +20,7 @@ class ExportSettings:
     fps: float | None = None  # None: the --skeleton file's rate, else the features' 20 fps
     order: str = "ZYX"
     foot_lock: bool | None = None  # None: as a transfer output's sidecar says, else off
-    skeleton: Path | None = None   # write onto this BVH's skeleton (pipeline/retarget.py)
+    skeleton: Path | None = None  # write onto this BVH's skeleton (pipeline/retarget.py)
     skeleton_map: Path | None = None
     reading: LoadOptions | None = None
 
@@ -46,11 +46,25 @@ def export_files(motions: Sequence[Path], out: Path, settings: ExportSettings) -
             transfer_lock, guide = transfer_foot_lock(motion)
             foot_lock = transfer_lock if settings.foot_lock is None else settings.foot_lock
             if settings.skeleton is not None:
-                export_onto_skeleton(motion, target, settings.skeleton, joint_map=settings.skeleton_map,
-                                     fps=settings.fps, foot_lock=foot_lock, options=settings.reading,
-                                     guide=guide)
+                export_onto_skeleton(
+                    motion,
+                    target,
+                    settings.skeleton,
+                    joint_map=settings.skeleton_map,
+                    fps=settings.fps,
+                    foot_lock=foot_lock,
+                    options=settings.reading,
+                    guide=guide,
+                )
             else:
-                export_bvh(motion, target, fps=settings.fps or FPS, order=settings.order, foot_lock=foot_lock,
-                           options=settings.reading, guide=guide)
+                export_bvh(
+                    motion,
+                    target,
+                    fps=settings.fps or FPS,
+                    order=settings.order,
+                    foot_lock=foot_lock,
+                    options=settings.reading,
+                    guide=guide,
+                )
             advance()
     return targets

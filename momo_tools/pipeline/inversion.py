@@ -52,8 +52,11 @@ def _normalised_batch(runtime: Runtime, motions: Sequence[np.ndarray]) -> tuple[
     return (normalised * mask).to(runtime.device), lengths
 
 
-def invert_requests(runtime: Runtime, requests: Sequence[InversionRequest], keep_trajectory: bool = False,
-                    ) -> list[NoiseRecord]:
+def invert_requests(
+    runtime: Runtime,
+    requests: Sequence[InversionRequest],
+    keep_trajectory: bool = False,
+) -> list[NoiseRecord]:
     """Invert every motion (and its bent copies) in one batch, each with its own prompt, guidance 1."""
     rows, prompts, owners = [], [], []
     for index, request in enumerate(requests):
@@ -68,6 +71,7 @@ def invert_requests(runtime: Runtime, requests: Sequence[InversionRequest], keep
     x0, lengths = _normalised_batch(runtime, rows)
     trajectory: list[torch.Tensor] = []
     with progress(f"inverting {len(requests)} motion(s)", runtime.model.schedule.step_count) as advance:
+
         def on_step(t: int, x: torch.Tensor, prediction: torch.Tensor) -> None:
             advance()
             if keep_trajectory:
@@ -81,17 +85,25 @@ def invert_requests(runtime: Runtime, requests: Sequence[InversionRequest], keep
         mine = [row for row, owner in enumerate(owners) if owner[0] == index]
         main, copies = mine[0], mine[1:]
         length = lengths[main]
-        records.append(NoiseRecord(
-            noise=noise[main, :length].numpy(), length=length, prompt=request.prompt, provenance=runtime.provenance,
-            source_hash=request.motion.content_hash,
-            trajectory=torch.stack([step[main, :length] for step in trajectory]).numpy() if keep_trajectory else None,
-            bent_copies=tuple(BentCopy(owners[r][1], noise[r, : lengths[r]].numpy(), lengths[r]) for r in copies),
-        ))
+        records.append(
+            NoiseRecord(
+                noise=noise[main, :length].numpy(),
+                length=length,
+                prompt=request.prompt,
+                provenance=runtime.provenance,
+                source_hash=request.motion.content_hash,
+                trajectory=torch.stack([step[main, :length] for step in trajectory]).numpy()
+                if keep_trajectory
+                else None,
+                bent_copies=tuple(BentCopy(owners[r][1], noise[r, : lengths[r]].numpy(), lengths[r]) for r in copies),
+            )
+        )
     return records
 
 
-def cached_inversions(runtime: Runtime, requests: Sequence[InversionRequest], cache_dir: Path | None,
-                      keep_trajectory: bool = False) -> list[NoiseRecord]:
+def cached_inversions(
+    runtime: Runtime, requests: Sequence[InversionRequest], cache_dir: Path | None, keep_trajectory: bool = False
+) -> list[NoiseRecord]:
     """Inversions read from `cache_dir` when present (keyed by model, prompt, source and rotations), else computed
     in one batch and stored there."""
     results: list[NoiseRecord | None] = [None] * len(requests)
@@ -104,8 +116,11 @@ def cached_inversions(runtime: Runtime, requests: Sequence[InversionRequest], ca
             except InputError as error:  # damaged or foreign: never used, computed again
                 log.warning("ignoring the cache entry (%s); inverting again", error)
                 record = None
-            if record is not None and record.source_hash == request.motion.content_hash and (
-                    not keep_trajectory or record.trajectory is not None):
+            if (
+                record is not None
+                and record.source_hash == request.motion.content_hash
+                and (not keep_trajectory or record.trajectory is not None)
+            ):
                 results[index] = record
                 log.info("%s: inversion from cache %s", request.motion.path, path)
                 continue
@@ -132,23 +147,45 @@ def _cache_path(runtime: Runtime, request: InversionRequest, cache_dir: Path | N
     return cache_dir / f"{key}.h5"
 
 
-def redenoising_errors_cm(runtime: Runtime, records: Sequence[NoiseRecord], motions: Sequence[np.ndarray],
-                            ) -> list[tuple[float, float]]:
+def redenoising_errors_cm(
+    runtime: Runtime,
+    records: Sequence[NoiseRecord],
+    motions: Sequence[np.ndarray],
+) -> list[tuple[float, float]]:
     """Re-denoise each noise (guidance 1) and compare joints with the source: (root-relative, global) mean error, cm."""
     lengths = [r.length for r in records]
     noise = padded_batch([r.noise[: r.length] for r in records])
     with progress(f"re-denoising {len(records)} noise(s) as a check", runtime.model.schedule.step_count) as advance:
-        again = generate(runtime.model, runtime.encoder, [r.prompt for r in records], noise.to(runtime.device),
-                         lengths, guidance=1.0, dtype=runtime.dtype, on_step=lambda t, x, x0: advance())
+        again = generate(
+            runtime.model,
+            runtime.encoder,
+            [r.prompt for r in records],
+            noise.to(runtime.device),
+            lengths,
+            guidance=1.0,
+            dtype=runtime.dtype,
+            on_step=lambda t, x, x0: advance(),
+        )
     features = runtime.model.normaliser.denormalise(again).cpu().numpy()
-    return [metrics.reconstruction_error_cm(features[row, : record.length].astype(np.float64),
-                                            source[: record.length].astype(np.float64))
-            for row, (record, source) in enumerate(zip(records, motions))]
+    return [
+        metrics.reconstruction_error_cm(
+            features[row, : record.length].astype(np.float64), source[: record.length].astype(np.float64)
+        )
+        for row, (record, source) in enumerate(zip(records, motions))
+    ]
 
 
-def invert_files(open_runtime: Callable[[], Runtime], motions: Sequence[Path], out: Path, options: LoadOptions,
-                 prompt: str | None = None, bend_rates: tuple[float, ...] = (), cache_dir: Path | None = None,
-                 keep_trajectory: bool = False, check: bool = True) -> list[InvertedFile]:
+def invert_files(
+    open_runtime: Callable[[], Runtime],
+    motions: Sequence[Path],
+    out: Path,
+    options: LoadOptions,
+    prompt: str | None = None,
+    bend_rates: tuple[float, ...] = (),
+    cache_dir: Path | None = None,
+    keep_trajectory: bool = False,
+    check: bool = True,
+) -> list[InvertedFile]:
     """`momo invert`: each motion's noise into `out` (a .h5 for one motion, else a folder of `<name>.h5`).
 
     Every input is read and every output checked before the model is opened (`open_runtime`); `check` re-denoises
@@ -170,17 +207,25 @@ def invert_files(open_runtime: Callable[[], Runtime], motions: Sequence[Path], o
     records = cached_inversions(runtime, requests, cache_dir, keep_trajectory)
     for target, record in zip(targets, records):
         write_noise_cache(target, record, __version__)
-    errors = redenoising_errors_cm(runtime, records, [r.motion.features for r in requests]) if check \
+    errors = (
+        redenoising_errors_cm(runtime, records, [r.motion.features for r in requests])
+        if check
         else [None] * len(records)
-    return [InvertedFile(request.motion.path, target, error) for request, target, error in zip(requests, targets, errors)]
+    )
+    return [
+        InvertedFile(request.motion.path, target, error) for request, target, error in zip(requests, targets, errors)
+    ]
 
 
 def prompt_of(path: str | Path, prompt: str | None) -> str:
     """A motion file's prompt: the one given or its caption, else none (the unconditional text), said in one line."""
     if prompt is not None:
         return prompt
-    log.info("%s: no prompt (no caption sidecar %s beside it): inverted without text, as the model's unconditional "
-             "pass", path, sidecar_path(Path(path)).name)
+    log.info(
+        "%s: no prompt (no caption sidecar %s beside it): inverted without text, as the model's unconditional pass",
+        path,
+        sidecar_path(Path(path)).name,
+    )
     return NO_PROMPT
 
 

@@ -38,7 +38,7 @@ import numpy as np
 import torch
 
 from momo_tools import __version__
-from momo_tools.errors import InputError, SettingError
+from momo_tools.errors import InputError, MomoError, SettingError
 from momo_tools.eval import metrics, t2m_metrics
 from momo_tools.eval.t2m_evaluator import (
     MAX_MOTION_FRAMES,
@@ -66,8 +66,8 @@ from momo_tools.motion.features import POSITIONS, ROTATIONS
 from momo_tools.pipeline.evaluation import clip_file
 from momo_tools.pipeline.report_figures import pictures_markdown, report_pictures
 from momo_tools.pipeline.runtime import Runtime
-from momo_tools.pipeline.transfer.run import run_missing
 from momo_tools.pipeline.transfer.jobs import MEMBER_SUFFIXES, PROMPT_PREFIX, MemberSpec, TransferJob
+from momo_tools.pipeline.transfer.run import run_missing
 from momo_tools.pipeline.transfer.settings import OutputFiles, TransferMethod, TransferSettings
 from momo_tools.transfer.mixing_window import MixingWindow
 
@@ -80,17 +80,17 @@ FIGURES = ("leader_contact", "follower_rotation", "follower_location", "leader_t
 
 @dataclass(frozen=True)
 class MtbSettings:
-    mode: str = "inversion"             # or "gen"
-    guidance: float = 2.5               # of generated members (gen mode)
-    seed: int = 10                      # the published default
-    limit: int | None = None            # at most this many pairs
+    mode: str = "inversion"  # or "gen"
+    guidance: float = 2.5  # of generated members (gen mode)
+    seed: int = 10  # the published default
+    limit: int | None = None  # at most this many pairs
     batch: int = t2m_metrics.R_PRECISION_BATCH  # R-precision batch
     published_quirks: bool = False
-    pairs_per_pass: int = 8             # pairs denoised together (4 rows each at most: 2 members, 2 outputs)
+    pairs_per_pass: int = 8  # pairs denoised together (4 rows each at most: 2 members, 2 outputs)
 
     def __post_init__(self) -> None:
         if self.mode not in ("inversion", "gen"):
-            raise ValueError(f"mode must be inversion or gen, not {self.mode!r}")
+            raise MomoError(f"mode must be inversion or gen, not {self.mode!r}")
 
 
 @dataclass(frozen=True)
@@ -103,21 +103,29 @@ class Crop:
 
     @property
     def features(self) -> np.ndarray:
-        return self.item.features[self.start: self.start + self.length]
+        return self.item.features[self.start : self.start + self.length]
 
     @property
     def caption(self) -> Caption:
         return self.item.captions[0]
 
 
-def evaluate_mtb(runtime: Runtime, humanml3d: Path, out: Path, cache_dir: Path | None, settings: MtbSettings,
-                 window: MixingWindow | None = None, evaluator: Path | None = None, glove: Path | None = None,
-                 pairs_file: Path = MTB_PAIRS) -> dict:
+def evaluate_mtb(
+    runtime: Runtime,
+    humanml3d: Path,
+    out: Path,
+    cache_dir: Path | None,
+    settings: MtbSettings,
+    window: MixingWindow | None = None,
+    evaluator: Path | None = None,
+    glove: Path | None = None,
+    pairs_file: Path = MTB_PAIRS,
+) -> dict:
     """The benchmark's figures, written to `out/report.json` and `out/report.md`; returns the report. The transfer
     outputs go to `out/outputs/` (and `out/latent/` for the latent baseline), each with its sidecar; a second run
     keeps those whose provenance still matches."""
     if (evaluator is None) != (glove is None):
-        raise ValueError("the T2M metrics need both the evaluator and the word vectors")
+        raise MomoError("the T2M metrics need both the evaluator and the word vectors")
     pairs = _read_pairs(pairs_file)
     listing = _listing(humanml3d, pairs, settings.published_quirks)
     usable = [pair for pair in pairs if all(listing.resolve.get(name) for name in pair)]
@@ -128,37 +136,51 @@ def evaluate_mtb(runtime: Runtime, humanml3d: Path, out: Path, cache_dir: Path |
     numpy_rng, python_rng = np.random.RandomState(settings.seed), random.Random(settings.seed)
     crops = [tuple(_crop(listing.resolve[name], numpy_rng, python_rng) for name in pair) for pair in usable]
     if evaluator is not None and len(usable) < settings.batch:
-        raise SettingError("batch", settings.batch, f"R-precision needs at least one batch; {len(usable)} pairs are "
-                                                    "scored (a smaller --batch, or more pairs)")
+        raise SettingError(
+            "batch",
+            settings.batch,
+            f"R-precision needs at least one batch; {len(usable)} pairs are scored (a smaller --batch, or more pairs)",
+        )
     log.info("%d of %d pairs (%s mode)", len(usable), len(pairs), settings.mode)
     t2m = _T2M(evaluator, glove, settings) if evaluator is not None else None  # read before hours of transfers
     window = window or MixingWindow.of_model(runtime.model)
-    momo, latent, references = _transfers(runtime, _jobs(crops, settings, out), crops, settings, window, cache_dir,
-                                          out)
-    outputs = {"momo": momo,
-               "nearest neighbour": [metrics.nearest_neighbour_baseline(lead, follow) for lead, follow in references],
-               "softmax": [metrics.softmax_baseline(lead, follow) for lead, follow in references],
-               "latent nearest neighbour": latent}
+    momo, latent, references = _transfers(runtime, _jobs(crops, settings, out), crops, settings, window, cache_dir, out)
+    outputs = {
+        "momo": momo,
+        "nearest neighbour": [metrics.nearest_neighbour_baseline(lead, follow) for lead, follow in references],
+        "softmax": [metrics.softmax_baseline(lead, follow) for lead, follow in references],
+        "latent nearest neighbour": latent,
+    }
     padding = runtime.model.normaliser.mean if settings.published_quirks else None
     report = {
         "suite": "mtb",
         "toolkit_version": __version__,
         "model": runtime.model_description,
-        "data": {"humanml3d": str(humanml3d), "pairs_file": str(pairs_file), "pairs": len(pairs),
-                 "scored": len(usable), "test_motions": len(listing.test),
-                 "resolved_otherwise": sorted({name for pair in usable for name in pair
-                                               if listing.resolve[name].name != name})},
+        "data": {
+            "humanml3d": str(humanml3d),
+            "pairs_file": str(pairs_file),
+            "pairs": len(pairs),
+            "scored": len(usable),
+            "test_motions": len(listing.test),
+            "resolved_otherwise": sorted(
+                {name for pair in usable for name in pair if listing.resolve[name].name != name}
+            ),
+        },
         "settings": asdict(settings) | {"window": {"layers": sorted(window.layers), "steps": sorted(window.timesteps)}},
         "evaluation": "published (512 pairs, ids resolved by substring, caption length 22, padding in the "
-                      "similarities, FID against every listed motion containing a benchmark id)"
-                      if settings.published_quirks else "corrected (every pair, ids as named, true caption lengths, "
-                                                        "valid frames, FID against the distinct benchmark motions)",
+        "similarities, FID against every listed motion containing a benchmark id)"
+        if settings.published_quirks
+        else "corrected (every pair, ids as named, true caption lengths, "
+        "valid frames, FID against the distinct benchmark motions)",
     }
     rows = _pair_rows(outputs, references, padding, crops)
-    report["methods"] = {method: {"pairs": len(crops), **{name: float(np.mean([r[name] for r in rows
-                                                                               if r["method"] == method]))
-                                                          for name in FIGURES}}
-                         for method in outputs}
+    report["methods"] = {
+        method: {
+            "pairs": len(crops),
+            **{name: float(np.mean([r[name] for r in rows if r["method"] == method])) for name in FIGURES},
+        }
+        for method in outputs
+    }
     if t2m is not None:
         reference = _fid_reference(listing, pairs, crops, settings, numpy_rng, python_rng)
         report["data"]["fid_reference_motions"] = len(reference)
@@ -194,13 +216,22 @@ def _listing(humanml3d: Path, pairs: Sequence[tuple[str, str]], published: bool)
     if published:
         listed = read_published_items(humanml3d, split)
         return _Listing(listed, {name: containing(listed, name) for name in ids})
-    items = {name: read_item(humanml3d, name) for name in sorted(set(split) | set(ids))
-             if (humanml3d / "new_joint_vecs" / f"{name}.npy").is_file()}
+    items = {
+        name: read_item(humanml3d, name)
+        for name in sorted(set(split) | set(ids))
+        if (humanml3d / "new_joint_vecs" / f"{name}.npy").is_file()
+    }
     return _Listing([items[n] for n in split if items.get(n)], {name: items.get(name) for name in ids})
 
 
-def _fid_reference(listing: _Listing, pairs: Sequence[tuple[str, str]], crops: Sequence[tuple[Crop, Crop]],
-                   settings: MtbSettings, numpy_rng: np.random.RandomState, python_rng: random.Random) -> list[Crop]:
+def _fid_reference(
+    listing: _Listing,
+    pairs: Sequence[tuple[str, str]],
+    crops: Sequence[tuple[Crop, Crop]],
+    settings: MtbSettings,
+    numpy_rng: np.random.RandomState,
+    python_rng: random.Random,
+) -> list[Crop]:
     """The real motions FID compares with. Corrected: each distinct benchmark motion once, as first cropped (a
     follower serves 15 pairs, and would otherwise weigh 15 times). Published: every listed item whose name contains
     a benchmark id (sub-clips and mirrored copies included), each cropped at random, in whole batches (the loader
@@ -223,8 +254,9 @@ def _read_pairs(path: Path) -> list[tuple[str, str]]:
         pairs = json.loads(Path(path).read_text())
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
         raise InputError(path, f"unreadable ({error})") from None
-    if not isinstance(pairs, list) or not all(isinstance(p, list) and len(p) == 2 and all(isinstance(i, str) for i in p)
-                                              for p in pairs):
+    if not isinstance(pairs, list) or not all(
+        isinstance(p, list) and len(p) == 2 and all(isinstance(i, str) for i in p) for p in pairs
+    ):
         raise InputError(path, "not a JSON list of [leader_id, follower_id] pairs")
     return [tuple(pair) for pair in pairs]
 
@@ -241,8 +273,14 @@ def _jobs(crops: Sequence[tuple[Crop, Crop]], settings: MtbSettings, out: Path) 
     members = []
     for index, pair in enumerate(crops):
         if settings.mode == "gen":
-            members.append(tuple(MemberSpec(f"{PROMPT_PREFIX}{crop.caption.text}", seed=_gen_seed(settings, index, role),
-                                            length=crop.length) for role, crop in enumerate(pair)))
+            members.append(
+                tuple(
+                    MemberSpec(
+                        f"{PROMPT_PREFIX}{crop.caption.text}", seed=_gen_seed(settings, index, role), length=crop.length
+                    )
+                    for role, crop in enumerate(pair)
+                )
+            )
             continue
         members.append(tuple(MemberSpec(str(clip_file(out / "clips", _clip(crop)))) for crop in pair))
     return members
@@ -257,41 +295,71 @@ def _clip(crop: Crop) -> MotionFile:
     return MotionFile(Path(f"{name}.npy"), crop.features, crop.caption.text, content_hash(crop.features.tobytes()))
 
 
-def _transfers(runtime: Runtime, members: Sequence[tuple[MemberSpec, MemberSpec]], crops: Sequence[tuple[Crop, Crop]],
-               settings: MtbSettings, window: MixingWindow, cache_dir: Path | None, out: Path,
-               ) -> tuple[list[np.ndarray], list[np.ndarray], list[tuple[np.ndarray, np.ndarray]]]:
+def _transfers(
+    runtime: Runtime,
+    members: Sequence[tuple[MemberSpec, MemberSpec]],
+    crops: Sequence[tuple[Crop, Crop]],
+    settings: MtbSettings,
+    window: MixingWindow,
+    cache_dir: Path | None,
+    out: Path,
+) -> tuple[list[np.ndarray], list[np.ndarray], list[tuple[np.ndarray, np.ndarray]]]:
     """Each pair's outputs (features over the leader's length) by MoMo (`out/outputs/`) and by the latent baseline
     (`out/latent/`), through the transfer pipeline with both of a pair's outputs in one batch, and what the figures
     compare them with: the dataset's crops (inversion) or the leader and follower as generated (gen). Outputs whose
     sidecar shows this model, mode, window and members are read back, not redone."""
     gen = settings.mode == "gen"
-    paths = {nearest: [out / ("latent" if nearest else "outputs") / f"pair{index:03d}.npy"
-                       for index in range(len(crops))] for nearest in (False, True)}
-    jobs = [(TransferJob(leader, (follower,), (paths[nearest][index],), nearest_neighbour=nearest), crops[index])
-            for index, (leader, follower) in enumerate(members) for nearest in (False, True)]
-    transfer = TransferSettings(TransferMethod(guidance=settings.guidance, window=window, direction="none",
-                                               plant=False, smooth=0.0), OutputFiles(members=gen),
-                                cache_dir=cache_dir, batch_rows=4 * settings.pairs_per_pass)
-    run_missing(runtime, [(job, _descriptions(job, pair)) for job, pair in jobs], transfer,
-                f"transfer: {len(crops)} pairs, each by MoMo and the latent baseline")
+    paths = {
+        nearest: [out / ("latent" if nearest else "outputs") / f"pair{index:03d}.npy" for index in range(len(crops))]
+        for nearest in (False, True)
+    }
+    jobs = [
+        (TransferJob(leader, (follower,), (paths[nearest][index],), nearest_neighbour=nearest), crops[index])
+        for index, (leader, follower) in enumerate(members)
+        for nearest in (False, True)
+    ]
+    transfer = TransferSettings(
+        TransferMethod(guidance=settings.guidance, window=window, direction="none", plant=False, smooth=0.0),
+        OutputFiles(members=gen),
+        cache_dir=cache_dir,
+        batch_rows=4 * settings.pairs_per_pass,
+    )
+    run_missing(
+        runtime,
+        [(job, _descriptions(job, pair)) for job, pair in jobs],
+        transfer,
+        f"transfer: {len(crops)} pairs, each by MoMo and the latent baseline",
+    )
     momo, latent = ([load_npy(path) for path in paths[nearest]] for nearest in (False, True))
     if not gen:
         return momo, latent, [(lead.features, follow.features) for lead, follow in crops]
-    return momo, latent, [tuple(load_npy(path.with_suffix(suffix)) for suffix in MEMBER_SUFFIXES)
-                          for path in paths[False]]
+    return (
+        momo,
+        latent,
+        [tuple(load_npy(path.with_suffix(suffix)) for suffix in MEMBER_SUFFIXES) for path in paths[False]],
+    )
 
 
 def _descriptions(job: TransferJob, pair: tuple[Crop, Crop]) -> list[dict]:
     """What the sidecar of this pair's output must say of its leader and follower: the crop's caption, and its
     content (inverted) or its seed and length (generated)."""
-    return [{"prompt": crop.caption.text} | (
-        {"kind": "generated", "seed": spec.seed, "copy": 0, "frames": crop.length} if spec.is_prompt
-        else {"kind": "inverted", "source_hash": content_hash(crop.features.tobytes())})
-        for crop, spec in zip(pair, (job.leader, job.followers[0]))]
+    return [
+        {"prompt": crop.caption.text}
+        | (
+            {"kind": "generated", "seed": spec.seed, "copy": 0, "frames": crop.length}
+            if spec.is_prompt
+            else {"kind": "inverted", "source_hash": content_hash(crop.features.tobytes())}
+        )
+        for crop, spec in zip(pair, (job.leader, job.followers[0]))
+    ]
 
 
-def _pair_rows(outputs: dict[str, Sequence[np.ndarray]], references: Sequence[tuple[np.ndarray, np.ndarray]],
-               padding: np.ndarray | None, crops: Sequence[tuple[Crop, Crop]]) -> list[dict]:
+def _pair_rows(
+    outputs: dict[str, Sequence[np.ndarray]],
+    references: Sequence[tuple[np.ndarray, np.ndarray]],
+    padding: np.ndarray | None,
+    crops: Sequence[tuple[Crop, Crop]],
+) -> list[dict]:
     """Every pair's figures by every method: the similarities over the references' valid frames, or with them
     padded to 196 frames of `padding` (what the published code compares with: its padding is zero in normalised
     space, the mean once unnormalised)."""
@@ -299,30 +367,55 @@ def _pair_rows(outputs: dict[str, Sequence[np.ndarray]], references: Sequence[tu
     for method, motions in outputs.items():
         for index, (out, (leader, follower)) in enumerate(zip(motions, references)):
             lead, follow = (leader, follower) if padding is None else (_padded(m, padding) for m in (leader, follower))
-            values = (metrics.leader_contact_similarity(out, leader),
-                      metrics.follower_similarity(out, lead, follow, ROTATIONS),
-                      metrics.follower_similarity(out, lead, follow, POSITIONS),
-                      metrics.leader_trajectory_distance(out, leader))
-            rows.append({"pair": index, "leader": crops[index][0].item.name, "follower": crops[index][1].item.name,
-                         "method": method, **{name: float(value) for name, value in zip(FIGURES, values)}})
+            values = (
+                metrics.leader_contact_similarity(out, leader),
+                metrics.follower_similarity(out, lead, follow, ROTATIONS),
+                metrics.follower_similarity(out, lead, follow, POSITIONS),
+                metrics.leader_trajectory_distance(out, leader),
+            )
+            rows.append(
+                {
+                    "pair": index,
+                    "leader": crops[index][0].item.name,
+                    "follower": crops[index][1].item.name,
+                    "method": method,
+                    **{name: float(value) for name, value in zip(FIGURES, values)},
+                }
+            )
     return rows
 
 
-def _pictures(rows: list[dict], crops: Sequence[tuple[Crop, Crop]],
-              references: Sequence[tuple[np.ndarray, np.ndarray]], out: Path) -> dict:
+def _pictures(
+    rows: list[dict], crops: Sequence[tuple[Crop, Crop]], references: Sequence[tuple[np.ndarray, np.ndarray]], out: Path
+) -> dict:
     """Per-pair distributions of every method, and GIFs of MoMo's best and worst pairs by the mean of leader
     contact and follower rotation similarity."""
+
     def show(row: dict):
         leader, follower = crops[row["pair"]]
-        return (*references[row["pair"]], out / "outputs" / f"pair{row['pair']:03d}.npy",
-                [f"leader: {leader.caption.text}", f"follower: {follower.caption.text}", "output"])
+        return (
+            *references[row["pair"]],
+            out / "outputs" / f"pair{row['pair']:03d}.npy",
+            [f"leader: {leader.caption.text}", f"follower: {follower.caption.text}", "output"],
+        )
 
-    labels = {"leader_contact": "leader foot-contact similarity", "follower_rotation": "follower rotation similarity",
-              "follower_location": "follower location similarity", "leader_trajectory_m": "leader trajectory m"}
-    return report_pictures(out, rows, "method", list(labels.items()), "MoMo Transfer Benchmark by method",
-                           [row for row in rows if row["method"] == "momo"],
-                           lambda row: (row["leader_contact"] + row["follower_rotation"]) / 2,
-                           "the mean of leader contact and follower rotation similarity (MoMo)", show)
+    labels = {
+        "leader_contact": "leader foot-contact similarity",
+        "follower_rotation": "follower rotation similarity",
+        "follower_location": "follower location similarity",
+        "leader_trajectory_m": "leader trajectory m",
+    }
+    return report_pictures(
+        out,
+        rows,
+        "method",
+        list(labels.items()),
+        "MoMo Transfer Benchmark by method",
+        [row for row in rows if row["method"] == "momo"],
+        lambda row: (row["leader_contact"] + row["follower_rotation"]) / 2,
+        "the mean of leader contact and follower rotation similarity (MoMo)",
+        show,
+    )
 
 
 def _padded(motion: np.ndarray, padding: np.ndarray) -> np.ndarray:
@@ -358,9 +451,12 @@ class _T2M:
         batch = self.settings.batch
         matched = t2m_metrics.matching_against_ground_truth(text, motion, negatives, batch)
         times = min(300, len(motion))
-        return {"fid": t2m_metrics.fid(truth, motion), "matching_score": matched.score,
-                **{f"r_precision_top{k + 1}": value for k, value in enumerate(matched.r_precision)},
-                "diversity": t2m_metrics.diversity(motion, times, np.random.RandomState(self.settings.seed))}
+        return {
+            "fid": t2m_metrics.fid(truth, motion),
+            "matching_score": matched.score,
+            **{f"r_precision_top{k + 1}": value for k, value in enumerate(matched.r_precision)},
+            "diversity": t2m_metrics.diversity(motion, times, np.random.RandomState(self.settings.seed)),
+        }
 
 
 def _statistic(folder: Path, name: str) -> Path:
@@ -375,20 +471,31 @@ def _statistic(folder: Path, name: str) -> Path:
 def report_markdown(report: dict) -> str:
     """The figures as a table laid out like the paper's Table 1."""
     methods = report["methods"]
-    columns = [("leader_contact", "leader contact ↑"), ("follower_rotation", "follower rotation ↑"),
-               ("follower_location", "follower location ↑"), ("leader_trajectory_m", "leader trajectory m ↓"),
-               ("fid", "FID ↓"), ("r_precision_top1", "R top1 ↑"), ("r_precision_top2", "R top2 ↑"),
-               ("r_precision_top3", "R top3 ↑"), ("matching_score", "matching ↓"), ("diversity", "diversity →")]
+    columns = [
+        ("leader_contact", "leader contact ↑"),
+        ("follower_rotation", "follower rotation ↑"),
+        ("follower_location", "follower location ↑"),
+        ("leader_trajectory_m", "leader trajectory m ↓"),
+        ("fid", "FID ↓"),
+        ("r_precision_top1", "R top1 ↑"),
+        ("r_precision_top2", "R top2 ↑"),
+        ("r_precision_top3", "R top3 ↑"),
+        ("matching_score", "matching ↓"),
+        ("diversity", "diversity →"),
+    ]
     shown = [(key, title) for key, title in columns if any(key in row for row in methods.values())]
-    lines = [f"# momo eval mtb — {Path(report['model']['source']).name}, {report['settings']['mode']} mode", "",
-             f"{report['data']['scored']} of {report['data']['pairs']} pairs, {report['evaluation']} evaluation; "
-             f"model `{report['model']['hash'][:12]}`, toolkit {report['toolkit_version']}.", "",
-             "| method | " + " | ".join(title for _, title in shown) + " |",
-             "|---|" + "---:|" * len(shown)]
+    lines = [
+        f"# momo eval mtb — {Path(report['model']['source']).name}, {report['settings']['mode']} mode",
+        "",
+        f"{report['data']['scored']} of {report['data']['pairs']} pairs, {report['evaluation']} evaluation; "
+        f"model `{report['model']['hash'][:12]}`, toolkit {report['toolkit_version']}.",
+        "",
+        "| method | " + " | ".join(title for _, title in shown) + " |",
+        "|---|" + "---:|" * len(shown),
+    ]
     for method, row in methods.items():
         cells = [f"{row[key]:.3f}" if key in row else "" for key, _ in shown]
         lines.append(f"| {method} | " + " | ".join(cells) + " |")
     if "pictures" in report:
         lines += pictures_markdown(report["pictures"])
     return "\n".join(lines) + "\n"
-

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from momo_tools.errors import InputError
+from momo_tools.errors import InputError, MomoError
 from momo_tools.io.atomic import write_atomically
 from momo_tools.motion.features import FPS
 from momo_tools.motion.humanml3d import FEET_LEFT, FEET_RIGHT, frame_contacts
@@ -96,12 +96,12 @@ def render(clips: Sequence[Clip], out: str | Path, fps: float = FPS) -> int:
     out = Path(out)
     suffix = out.suffix.lower()
     if suffix not in (".gif", ".mp4"):
-        raise ValueError(f"{out}: the output is a .gif or .mp4")
+        raise MomoError(f"{out}: the output is a .gif or .mp4")
     if suffix == ".mp4":
         try:
             import imageio_ffmpeg
         except ImportError:
-            raise RuntimeError("MP4 needs an ffmpeg: pip install 'momo-tools[video]', or write a .gif") from None
+            raise MomoError("MP4 needs an ffmpeg: pip install 'momo-tools[video]', or write a .gif") from None
     chains = humanml3d_skeleton().kinematic_chains
     feet = list(FEET_LEFT + FEET_RIGHT)
     frames = max(len(c.joints) for c in clips)
@@ -109,7 +109,9 @@ def render(clips: Sequence[Clip], out: str | Path, fps: float = FPS) -> int:
     # Each panel frames its clip's whole path (every joint of every frame); one scale for all panels.
     centres = [(p.min(axis=(0, 1)) + p.max(axis=(0, 1))) / 2 for p in projected]
     half = max(float((p.max(axis=(0, 1)) - p.min(axis=(0, 1))).max()) / 2 for p in projected) + 0.15
-    figure, axes = plt.subplots(1, len(clips), figsize=(PANEL_INCHES * len(clips), PANEL_INCHES), dpi=DPI, squeeze=False)
+    figure, axes = plt.subplots(
+        1, len(clips), figsize=(PANEL_INCHES * len(clips), PANEL_INCHES), dpi=DPI, squeeze=False
+    )
     figure.subplots_adjust(left=0.01, right=0.99, bottom=0.01, top=0.93, wspace=0.02)
     bones, planted = [], []
     for axis, clip, points, centre in zip(axes[0], clips, projected, centres):
@@ -124,8 +126,14 @@ def render(clips: Sequence[Clip], out: str | Path, fps: float = FPS) -> int:
         track = _project(_floor_path(clip.joints))
         axis.plot(track[:, 0], track[:, 1], color=PATH_COLOUR, linewidth=1.2, zorder=1)
         planted.append(axis.scatter([], [], s=28, color=CONTACT_COLOUR, zorder=2, animated=True))
-        bones.append([axis.plot([], [], color=CHAIN_COLOURS[i % len(CHAIN_COLOURS)], linewidth=2.2, zorder=3,
-                                animated=True)[0] for i in range(len(chains))])
+        bones.append(
+            [
+                axis.plot([], [], color=CHAIN_COLOURS[i % len(CHAIN_COLOURS)], linewidth=2.2, zorder=3, animated=True)[
+                    0
+                ]
+                for i in range(len(chains))
+            ]
+        )
     contacts = [clip.contacts for clip in clips]
 
     def draw(frame: int) -> list:
@@ -177,8 +185,9 @@ def _write_gif(pictures, path: Path, fps: float) -> None:
 
 def _write_mp4(pictures, path: Path, fps: float, imageio_ffmpeg) -> None:
     first = next(pictures)
-    writer = imageio_ffmpeg.write_frames(str(path), (first.shape[1], first.shape[0]), fps=fps, macro_block_size=1,
-                                         quality=7)
+    writer = imageio_ffmpeg.write_frames(
+        str(path), (first.shape[1], first.shape[0]), fps=fps, macro_block_size=1, quality=7
+    )
     writer.send(None)  # start ffmpeg
     try:
         writer.send(first)

@@ -18,8 +18,9 @@ from momo_tools.pipeline.render import Clip, render
 PALETTE = ("#2ca02c", "#1f77b4", "#ff7f0e", "#9467bd", "#d62728", "#8c564b")
 
 
-def distribution_plot(rows: Sequence[dict], group: str, figures: Sequence[tuple[str, str]], out: Path,
-                      title: str) -> Path:
+def distribution_plot(
+    rows: Sequence[dict], group: str, figures: Sequence[tuple[str, str]], out: Path, title: str
+) -> Path:
     """One panel per figure (key, label): each group's per-pair values as points over a box, its mean as a bar
     tick, groups in the order they first appear."""
     import matplotlib
@@ -33,10 +34,13 @@ def distribution_plot(rows: Sequence[dict], group: str, figures: Sequence[tuple[
     figure, axes = plt.subplots(lines, columns, figsize=(4.2 * columns, 3.2 * lines), dpi=100, squeeze=False)
     spread = np.random.default_rng(0)  # horizontal jitter of the points, the same every time
     for axis, (key, label) in zip(axes.ravel(), figures):
-        values = [np.array([row[key] for row in rows if row[group] == name and row.get(key) is not None], float)
-                  for name in groups]
-        axis.boxplot([v[np.isfinite(v)] for v in values], showfliers=False, widths=0.5,
-                     medianprops={"color": "#444444"})
+        values = [
+            np.array([row[key] for row in rows if row[group] == name and row.get(key) is not None], float)
+            for name in groups
+        ]
+        axis.boxplot(
+            [v[np.isfinite(v)] for v in values], showfliers=False, widths=0.5, medianprops={"color": "#444444"}
+        )
         for i, v in enumerate(values, 1):
             colour = PALETTE[(i - 1) % len(PALETTE)]
             axis.scatter(i + spread.uniform(-0.15, 0.15, len(v)), v, s=10, color=colour, alpha=0.7, zorder=3)
@@ -45,7 +49,7 @@ def distribution_plot(rows: Sequence[dict], group: str, figures: Sequence[tuple[
         axis.set_xticks(range(1, len(groups) + 1), groups, rotation=20, fontsize=8, ha="right")
         axis.set_title(label, fontsize=9)
         axis.grid(axis="y", alpha=0.3)
-    for axis in axes.ravel()[len(figures):]:
+    for axis in axes.ravel()[len(figures) :]:
         axis.axis("off")
     figure.suptitle(f"{title} (points: pairs; box: quartiles and median; bar: mean)", fontsize=10)
     figure.tight_layout()
@@ -56,12 +60,15 @@ def distribution_plot(rows: Sequence[dict], group: str, figures: Sequence[tuple[
     return out
 
 
-def best_and_worst(rows: Sequence[dict], score: Callable[[dict], float], count: int = 3,
-                   ) -> tuple[list[dict], list[dict]]:
+def best_and_worst(
+    rows: Sequence[dict],
+    score: Callable[[dict], float],
+    count: int = 3,
+) -> tuple[list[dict], list[dict]]:
     """The `count` rows of highest and of lowest score (fewer when there are fewer rows; none in both)."""
     ranked = sorted(rows, key=score, reverse=True)
     count = min(count, len(ranked) // 2) if len(ranked) > 1 else len(ranked)
-    return ranked[:count], ranked[len(ranked) - count:][::-1] if len(ranked) > 1 else []
+    return ranked[:count], ranked[len(ranked) - count :][::-1] if len(ranked) > 1 else []
 
 
 def pair_gif(leader: np.ndarray, follower: np.ndarray, output: Path, captions: Sequence[str], out: Path) -> Path:
@@ -73,9 +80,17 @@ def pair_gif(leader: np.ndarray, follower: np.ndarray, output: Path, captions: S
     return out
 
 
-def report_pictures(out: Path, rows: Sequence[dict], group: str, figures: Sequence[tuple[str, str]], title: str,
-                    chosen_rows: Sequence[dict], score: Callable[[dict], float], score_name: str,
-                    show: Callable[[dict], tuple[np.ndarray, np.ndarray, Path, list[str]]]) -> dict:
+def report_pictures(
+    out: Path,
+    rows: Sequence[dict],
+    group: str,
+    figures: Sequence[tuple[str, str]],
+    title: str,
+    chosen_rows: Sequence[dict],
+    score: Callable[[dict], float],
+    score_name: str,
+    show: Callable[[dict], tuple[np.ndarray, np.ndarray, Path, list[str]]],
+) -> dict:
     """The plot of every row, and GIFs (out/gifs/) of the best and worst three of `chosen_rows` by `score`;
     `show(row)` gives (leader features, follower features, output file, captions). Returns the report's record."""
     plot = distribution_plot(rows, group, figures, out / "pairs.png", title)
@@ -89,8 +104,14 @@ def report_pictures(out: Path, rows: Sequence[dict], group: str, figures: Sequen
             gif = folder / f"{kind}{rank}_{output.stem}.gif"
             wanted.add(gif)
             pair_gif(leader, follower, output, captions, gif)
-            record[kind].append({"gif": str(gif.relative_to(out)), "leader": row["leader"],
-                                 "follower": row["follower"], "score": float(score(row))})
+            record[kind].append(
+                {
+                    "gif": str(gif.relative_to(out)),
+                    "leader": row["leader"],
+                    "follower": row["follower"],
+                    "score": float(score(row)),
+                }
+            )
     for stale in folder.glob("*.gif") if folder.is_dir() else ():
         if stale not in wanted:  # a pair that has left the ranking since an earlier run
             stale.unlink()
@@ -99,10 +120,19 @@ def report_pictures(out: Path, rows: Sequence[dict], group: str, figures: Sequen
 
 def pictures_markdown(record: dict) -> list[str]:
     """report.md's lines for the pictures."""
-    lines = ["", "## Pictures", "", f"![per-pair figures]({record['plot']})", "",
-             f"Best and worst pairs by {record['score']} (leader | follower | output):", ""]
+    lines = [
+        "",
+        "## Pictures",
+        "",
+        f"![per-pair figures]({record['plot']})",
+        "",
+        f"Best and worst pairs by {record['score']} (leader | follower | output):",
+        "",
+    ]
     for kind in ("best", "worst"):
         for entry in record[kind]:
-            lines.append(f"- {kind}: {entry['leader']} -> {entry['follower']}, {entry['score']:.3f}: "
-                         f"[{entry['gif']}]({entry['gif']})")
+            lines.append(
+                f"- {kind}: {entry['leader']} -> {entry['follower']}, {entry['score']:.3f}: "
+                f"[{entry['gif']}]({entry['gif']})"
+            )
     return lines

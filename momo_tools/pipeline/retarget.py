@@ -38,9 +38,16 @@ from momo_tools.motion.units import leg_length
 from momo_tools.pipeline.export import LockGuide, prepared_motion
 
 
-def export_onto_skeleton(source: str | Path, out: str | Path, skeleton_file: str | Path,
-                         joint_map: str | Path | None = None, fps: float | None = None, foot_lock: bool = False,
-                         options: LoadOptions | None = None, guide: LockGuide | None = None) -> None:
+def export_onto_skeleton(
+    source: str | Path,
+    out: str | Path,
+    skeleton_file: str | Path,
+    joint_map: str | Path | None = None,
+    fps: float | None = None,
+    foot_lock: bool = False,
+    options: LoadOptions | None = None,
+    guide: LockGuide | None = None,
+) -> None:
     """Write the motion in `source` onto `skeleton_file`'s rig, at `fps` (default: the skeleton file's rate)."""
     bvh = read_bvh(skeleton_file)
     fps = fps or bvh.fps
@@ -116,8 +123,14 @@ def export_onto_skeleton(source: str | Path, out: str | Path, skeleton_file: str
         position_channels.append(any(c.endswith("position") for c in channels))
     if not position_channels[0]:
         raise InputError(skeleton_file, "the root joint has no position channels to move the body with")
-    target = BvhSkeleton(names=bvh.names, parents=bvh.parents, offsets=bvh.offsets, end_sites=bvh.end_sites,
-                         orders=tuple(orders), position_channels=tuple(position_channels))
+    target = BvhSkeleton(
+        names=bvh.names,
+        parents=bvh.parents,
+        offsets=bvh.offsets,
+        end_sites=bvh.end_sites,
+        orders=tuple(orders),
+        position_channels=tuple(position_channels),
+    )
     write_bvh(out, target, translations, local, fps)
 
 
@@ -155,6 +168,7 @@ def _next_mapped(s: int, smpl_rest: dict) -> int | None:
 
 def _user_second(s: int, smpl_rest: dict, user_bone: np.ndarray) -> np.ndarray:
     """The source rest pose's twist direction at SMPL joint `s`, made as the SMPL skeleton's is."""
+
     def across(left: str, right: str, parent: str) -> np.ndarray:
         origin = smpl_rest[parent]
         return unit(unit(smpl_rest[left] - origin) - unit(smpl_rest[right] - origin))

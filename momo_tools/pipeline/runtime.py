@@ -42,31 +42,51 @@ class Runtime:
         used with a warning)."""
         record = read_noise_cache(path, self.provenance, self.model.denoiser.config.n_features)
         if record.provenance.numerics != NUMERICS:
-            log.warning("%s: made by momo's arithmetic version %d, this one is %d: invert the motion again for the "
-                        "exact result", path, record.provenance.numerics, NUMERICS)
+            log.warning(
+                "%s: made by momo's arithmetic version %d, this one is %d: invert the motion again for the "
+                "exact result",
+                path,
+                record.provenance.numerics,
+                NUMERICS,
+            )
         return record
 
     @property
     def provenance(self) -> Provenance:
-        return Provenance(self.model.content_hash, self.model.normaliser.content_hash, self.encoder.name,
-                          self.model.schedule.step_count, self.precision, NUMERICS)
+        return Provenance(
+            self.model.content_hash,
+            self.model.normaliser.content_hash,
+            self.encoder.name,
+            self.model.schedule.step_count,
+            self.precision,
+            NUMERICS,
+        )
 
     @property
     def model_description(self) -> dict:
         """The model as sidecars and reports name it: where it came from, its hashes, its text encoder, the steps
         and precision it ran at."""
-        return {"source": str(self.model.source), "hash": self.model.content_hash,
-                "normaliser_hash": self.model.normaliser.content_hash, "text_encoder": self.encoder.name,
-                "sampling_steps": self.model.schedule.step_count, "dtype": self.precision, "numerics": NUMERICS}
+        return {
+            "source": str(self.model.source),
+            "hash": self.model.content_hash,
+            "normaliser_hash": self.model.normaliser.content_hash,
+            "text_encoder": self.encoder.name,
+            "sampling_steps": self.model.schedule.step_count,
+            "dtype": self.precision,
+            "numerics": NUMERICS,
+        }
 
     def made(self, description: dict) -> bool:
         """Whether a sidecar's or report's model `description` is this model at these sampling steps and precision
         (outputs written before respacing existed were made with every trained step, before the precision was
         recorded in float32, before the arithmetic's version was, by version 1)."""
-        return (description.get("hash") == self.model.content_hash
-                and description.get("sampling_steps", self.model.schedule.trained_step_count) == self.model.schedule.step_count
-                and description.get("dtype", "float32") == self.precision
-                and description.get("numerics", 1) == NUMERICS)
+        return (
+            description.get("hash") == self.model.content_hash
+            and description.get("sampling_steps", self.model.schedule.trained_step_count)
+            == self.model.schedule.step_count
+            and description.get("dtype", "float32") == self.precision
+            and description.get("numerics", 1) == NUMERICS
+        )
 
 
 def pick_device(name: str) -> torch.device:
@@ -88,9 +108,15 @@ def _local_cuda() -> torch.device:
     return torch.device("cuda", int(os.environ.get("LOCAL_RANK", "0")) % torch.cuda.device_count())
 
 
-def open_runtime(model_path: Path | None = None, text_features: Path | None = None, distilbert: Path | None = None,
-                 clip: Path | None = None, device: str = "auto", dtype: str = "float32",
-                 sampling_steps: int | None = None) -> Runtime:
+def open_runtime(
+    model_path: Path | None = None,
+    text_features: Path | None = None,
+    distilbert: Path | None = None,
+    clip: Path | None = None,
+    device: str = "auto",
+    dtype: str = "float32",
+    sampling_steps: int | None = None,
+) -> Runtime:
     """Load `model_path` (default: the bundled model) with the text encoder it needs, on `device`; with
     `sampling_steps`, DDIM walks that many of its trained steps (a respaced schedule)."""
     if model_path is None:

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from momo_tools.errors import InputError
+from momo_tools.errors import InputError, MomoError
 from momo_tools.io.atomic import save_text
 from momo_tools.io.motion_in import LoadOptions
 from momo_tools.motion.features import CONTACTS, FPS, Joint
@@ -32,15 +32,20 @@ SHOWN_SETTINGS = ("prompt", "guidance", "window", "direction", "root_from", "rot
 
 @dataclass(frozen=True)
 class ViewFigure:
-    name: str       # the label drawn above the figure
-    role: str       # leader, follower, output, or motion
+    name: str  # the label drawn above the figure
+    role: str  # leader, follower, output, or motion
     caption: str
-    joints: np.ndarray    # [T, 22, 3] metres, Y up, at 20 fps
+    joints: np.ndarray  # [T, 22, 3] metres, Y up, at 20 fps
     contacts: np.ndarray  # [T, 4] booleans: left ankle, left toe, right ankle, right toe (the features' order)
 
 
-def read_figure(path: str | Path, name: str | None = None, role: str = "motion", caption: str | None = None,
-                options: LoadOptions | None = None) -> ViewFigure:
+def read_figure(
+    path: str | Path,
+    name: str | None = None,
+    role: str = "motion",
+    caption: str | None = None,
+    options: LoadOptions | None = None,
+) -> ViewFigure:
     """A figure from a features or joints `.npy`, or any file `momo convert` reads (as its features show it)."""
     from momo_tools.io.captions import first_caption
     from momo_tools.pipeline.export import read_export_input
@@ -92,8 +97,9 @@ def _member_file(source: str, output: Path) -> Path | None:
     return None
 
 
-def figures_of(paths: list[Path], captions: list[str] | None = None,
-               options: LoadOptions | None = None) -> tuple[list[ViewFigure], dict | None]:
+def figures_of(
+    paths: list[Path], captions: list[str] | None = None, options: LoadOptions | None = None
+) -> tuple[list[ViewFigure], dict | None]:
     """The figures of the files given, in order; a transfer output (a `.npy` with a sidecar that names a leader)
     brings its leader and follower, and its settings are the page's (the first such output's)."""
     captions = list(captions or [])
@@ -168,33 +174,47 @@ def page_data(figures: list[ViewFigure], title: str, settings: dict | None = Non
     entries = []
     for figure, offset in zip(figures, offsets):
         colour = ROLE_COLOURS.get(figure.role) or next(others)
-        entries.append({
-            "name": figure.name, "role": figure.role, "caption": figure.caption, "frames": len(figure.joints),
-            "colour": colour, "light": _lighter(colour),
-            "joints": np.round(figure.joints, 3).ravel().tolist(),
-            "contacts": figure.contacts.astype(int).ravel().tolist(),
-            "offset": np.round(offset, 3).tolist(),
-        })
+        entries.append(
+            {
+                "name": figure.name,
+                "role": figure.role,
+                "caption": figure.caption,
+                "frames": len(figure.joints),
+                "colour": colour,
+                "light": _lighter(colour),
+                "joints": np.round(figure.joints, 3).ravel().tolist(),
+                "contacts": figure.contacts.astype(int).ravel().tolist(),
+                "offset": np.round(offset, 3).tolist(),
+            }
+        )
     spread = float(np.ptp(offsets, axis=0).max()) if len(figures) > 1 else 0.0
     return {
-        "title": title, "fps": FPS, "figures": entries, "layout": "side" if len(figures) > 1 else "overlay",
+        "title": title,
+        "fps": FPS,
+        "figures": entries,
+        "layout": "side" if len(figures) > 1 else "overlay",
         "chains": [list(chain) for chain in humanml3d_skeleton().kinematic_chains],
-        "joints_per_frame": 22, "head": int(Joint.HEAD), "feet": [int(j) for j in FEET_LEFT + FEET_RIGHT],
-        "camera": {"yaw": round(camera_yaw(figures), 4), "pitch": 0.3,
-                   "distance": round(max(4.5, 1.4 * spread + 3.5), 3)},
+        "joints_per_frame": 22,
+        "head": int(Joint.HEAD),
+        "feet": [int(j) for j in FEET_LEFT + FEET_RIGHT],
+        "camera": {
+            "yaw": round(camera_yaw(figures), 4),
+            "pitch": 0.3,
+            "distance": round(max(4.5, 1.4 * spread + 3.5), 3),
+        },
         "settings": settings,
     }
 
 
 def _lighter(colour: str, share: float = 0.45) -> str:
-    rgb = [int(colour[i:i + 2], 16) for i in (1, 3, 5)]
+    rgb = [int(colour[i : i + 2], 16) for i in (1, 3, 5)]
     return "#" + "".join(f"{round(c + (255 - c) * share):02x}" for c in rgb)
 
 
 def write_view(figures: list[ViewFigure], out: str | Path, title: str, settings: dict | None = None) -> None:
     """Write the page: the viewer with the figures' data inside it."""
     if not figures:
-        raise ValueError("nothing to show")
+        raise MomoError("nothing to show")
     template = resources.files("momo_tools.assets").joinpath("view/viewer.html").read_text()
     data = json.dumps(page_data(figures, title, settings), separators=(",", ":")).replace("</", "<\\/")
     html = template.replace("__TITLE__", _escape(title)).replace("__DATA__", data)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+from momo_tools.errors import MomoError
 from momo_tools.io.atomic import save_text
 from momo_tools.motion.mirror import mirror_caption
 
@@ -74,7 +75,7 @@ def captions_for(name: str) -> list[str]:
         return [mirror_caption(caption) for caption in captions_for(name[1:])]
     match = NAME.fullmatch(name)
     if not match or match["content"] not in CONTENTS or match["style"] not in STYLES:
-        raise ValueError(f"{name}: not a known dataset-N_<content>_<style>_<take> name")
+        raise MomoError(f"{name}: not a known dataset-N_<content>_<style>_<take> name")
     present, gerund = CONTENTS[match["content"]]
     (subject, other_subject), adverb = STYLES[match["style"]]
     return [f"{subject} {present}", f"{other_subject} {present} {adverb}", f"a person {gerund} {adverb}"]

@@ -13,12 +13,12 @@ from pathlib import Path
 
 import numpy as np
 
+from momo_tools.errors import MomoError
 from momo_tools.io.captions import read_captions
 from momo_tools.model.motion_model import Normaliser
 from momo_tools.motion.features import FEATURE_DIM, GROUPS
 
 log = logging.getLogger(__name__)
-
 
 
 @dataclass(frozen=True)
@@ -57,7 +57,7 @@ def load_training_folder(folder: str | Path, min_frames: int = 16) -> list[Train
             continue
         clips.append(TrainingClip(path.stem, features.astype(np.float32), captions))
     if not clips:
-        raise ValueError(f"{folder}: no usable training clip")
+        raise MomoError(f"{folder}: no usable training clip")
     return clips
 
 
@@ -74,12 +74,20 @@ def normaliser_from_clips(clips: list[TrainingClip]) -> Normaliser:
 @dataclass(frozen=True)
 class Batch:
     features: np.ndarray  # [B, T, 263] normalised, zero-padded
-    lengths: np.ndarray   # [B]
+    lengths: np.ndarray  # [B]
     captions: list[str]
 
 
-def draw_batch(clips: list[TrainingClip], normaliser: Normaliser, batch: int, max_frames: int, seed: int, step: int,
-               rank: int = 0, by_frames: bool = False) -> Batch:
+def draw_batch(
+    clips: list[TrainingClip],
+    normaliser: Normaliser,
+    batch: int,
+    max_frames: int,
+    seed: int,
+    step: int,
+    rank: int = 0,
+    by_frames: bool = False,
+) -> Batch:
     """Step `step`'s batch for data-parallel rank `rank`: random clips, random captions, random crops.
 
     `by_frames` draws a clip in proportion to its length, so that a corpus of few long clips (CMU's takes of 10-30 s)

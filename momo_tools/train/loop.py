@@ -29,7 +29,7 @@ import torch.distributed as dist
 from torch import Tensor
 
 from momo_tools.diffusion.ddim import noised
-from momo_tools.errors import InputError
+from momo_tools.errors import InputError, MomoError
 from momo_tools.io.atomic import save_text, write_atomically
 from momo_tools.model.checkpoint import load_own_model, save_own_model
 from momo_tools.model.config import DenoiserConfig
@@ -78,22 +78,38 @@ class TrainSettings:
 
     def __post_init__(self) -> None:
         if self.clip_weighting not in CLIP_WEIGHTINGS:
-            raise ValueError(f"clip_weighting must be one of {', '.join(CLIP_WEIGHTINGS)}, not {self.clip_weighting!r}")
-        least = {"steps": 1, "batch": 1, "warmup": 0, "max_frames": 2, "diffusion_steps": 1, "save_every": 1,
-                 "log_every": 1, "length_groups": 1, "anneal": 0, "low_noise": 0}
+            raise MomoError(f"clip_weighting must be one of {', '.join(CLIP_WEIGHTINGS)}, not {self.clip_weighting!r}")
+        least = {
+            "steps": 1,
+            "batch": 1,
+            "warmup": 0,
+            "max_frames": 2,
+            "diffusion_steps": 1,
+            "save_every": 1,
+            "log_every": 1,
+            "length_groups": 1,
+            "anneal": 0,
+            "low_noise": 0,
+        }
         for name, minimum in least.items():
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-                raise ValueError(f"{name} must be a whole number of at least {minimum}, not {value!r}")
-        for name, (low, high) in {"lr": (0, 1), "weight_decay": (0, 1), "cond_dropout": (0, 1), "ema_decay": (0, 1),
-                                  "grad_clip": (0, 1e6), "velocity_weight": (0, 1e6)}.items():
+                raise MomoError(f"{name} must be a whole number of at least {minimum}, not {value!r}")
+        for name, (low, high) in {
+            "lr": (0, 1),
+            "weight_decay": (0, 1),
+            "cond_dropout": (0, 1),
+            "ema_decay": (0, 1),
+            "grad_clip": (0, 1e6),
+            "velocity_weight": (0, 1e6),
+        }.items():
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or not (low <= value <= high) or (name == "lr" and value == 0):
-                raise ValueError(f"{name} must be a number from {low:g} to {high:g}, not {value!r}")
+                raise MomoError(f"{name} must be a number from {low:g} to {high:g}, not {value!r}")
         if self.anneal > self.steps:
-            raise ValueError(f"anneal ({self.anneal} steps) must not exceed steps ({self.steps})")
+            raise MomoError(f"anneal ({self.anneal} steps) must not exceed steps ({self.steps})")
         if self.low_noise > self.diffusion_steps:
-            raise ValueError(f"low_noise ({self.low_noise}) must not exceed diffusion_steps ({self.diffusion_steps})")
+            raise MomoError(f"low_noise ({self.low_noise}) must not exceed diffusion_steps ({self.diffusion_steps})")
 
 
 def learning_rate(settings: TrainSettings, step: int) -> float:
@@ -121,8 +137,9 @@ def read_training_config(path: str | Path) -> dict[str, Any]:
     return config
 
 
-def training_setup(config: dict[str, Any] | None = None, model: dict[str, Any] | None = None,
-                   train: dict[str, Any] | None = None) -> tuple[DenoiserConfig, TrainSettings, TextEncoderSpec]:
+def training_setup(
+    config: dict[str, Any] | None = None, model: dict[str, Any] | None = None, train: dict[str, Any] | None = None
+) -> tuple[DenoiserConfig, TrainSettings, TextEncoderSpec]:
     """A run's model, settings and text encoder: the defaults, then `config`'s sections, then `model` and `train`
     (their None values left out). An encoder has no cross-attention memory unless asked for; the text encoder is
     MiniLM, its tokens only where the model reads tokens."""
@@ -135,7 +152,7 @@ def training_setup(config: dict[str, Any] | None = None, model: dict[str, Any] |
         denoiser = DenoiserConfig(**model_values)
         settings = TrainSettings(**train_values)
     except TypeError as error:  # an unknown setting
-        raise ValueError(str(error).replace("__init__() ", "")) from None
+        raise MomoError(str(error).replace("__init__() ", "")) from None
     spec = TextEncoderSpec("minilm" if denoiser.token_dim and denoiser.has_cross_attention else None, "minilm")
     return denoiser, settings, spec
 
@@ -150,9 +167,16 @@ class TrainSummary:
     denoiser: Denoiser
 
 
-def train(data_dir: str | Path, run_dir: str | Path, model: DenoiserConfig, settings: TrainSettings,
-          text_encoder: TextEncoderSpec, make_encoder: Callable[[], PromptEncoder], resume: bool = False,
-          device: torch.device | str = "cpu") -> TrainSummary:
+def train(
+    data_dir: str | Path,
+    run_dir: str | Path,
+    model: DenoiserConfig,
+    settings: TrainSettings,
+    text_encoder: TextEncoderSpec,
+    make_encoder: Callable[[], PromptEncoder],
+    resume: bool = False,
+    device: torch.device | str = "cpu",
+) -> TrainSummary:
     """Train on `device` (the model, the optimiser state and every batch live there; random draws are made on the
     CPU and moved, so a run gives the same weights whichever device it takes, up to the device's arithmetic)."""
     run_dir = Path(run_dir)
@@ -165,8 +189,10 @@ def train(data_dir: str | Path, run_dir: str | Path, model: DenoiserConfig, sett
             raise InputError(run_dir, "holds a run already", needs="resume")
         run_dir.mkdir(parents=True, exist_ok=True)
     if rank == 0:  # what the run trains with, a resumed run's new step count and annealed steps included
-        _write_json(run_dir / "settings.json", {"model": model.to_json(), "train": asdict(settings),
-                                                "text_encoder": asdict(text_encoder)})
+        _write_json(
+            run_dir / "settings.json",
+            {"model": model.to_json(), "train": asdict(settings), "text_encoder": asdict(text_encoder)},
+        )
     clips = load_training_folder(data_dir)
     initial = load_own_model(Path(settings.init)) if settings.init and not resume else None
     normaliser = _run_normaliser(run_dir, clips, initial, resume)
@@ -193,8 +219,15 @@ def train(data_dir: str | Path, run_dir: str | Path, model: DenoiserConfig, sett
         network = torch.nn.parallel.DistributedDataParallel(denoiser, device_ids=ids)
     encoder = make_encoder()
     if rank == 0:
-        log.info("%d clips, %.2f M parameters, steps %d -> %d, %d process(es) on %s", len(clips),
-                 sum(p.numel() for p in denoiser.parameters()) / 1e6, step, settings.steps, world, device)
+        log.info(
+            "%d clips, %.2f M parameters, steps %d -> %d, %d process(es) on %s",
+            len(clips),
+            sum(p.numel() for p in denoiser.parameters()) / 1e6,
+            step,
+            settings.steps,
+            world,
+            device,
+        )
     started, losses = time.perf_counter(), []
     denoiser.train()
     reporting = progress("training", settings.steps - step) if rank == 0 else nullcontext(lambda count=1: None)
@@ -211,28 +244,58 @@ def train(data_dir: str | Path, run_dir: str | Path, model: DenoiserConfig, sett
             advance()
             losses.append(loss)
             if rank == 0 and (step % settings.log_every == 0 or step == settings.steps):
-                _log(run_dir / "loss.csv", step, float(np.mean(losses[-settings.log_every:])), optimiser, started)
+                _log(run_dir / "loss.csv", step, float(np.mean(losses[-settings.log_every :])), optimiser, started)
             if rank == 0 and (step % settings.save_every == 0 or step == settings.steps):
                 _save(run_dir, step, denoiser, ema, optimiser, normaliser, settings, text_encoder)
     if world > 1:
         dist.barrier()
     seconds = time.perf_counter() - started
-    summary = TrainSummary(step, losses[0] if losses else math.nan, float(np.mean(losses[-20:])) if losses else math.nan,
-                           seconds, losses, denoiser)
+    summary = TrainSummary(
+        step,
+        losses[0] if losses else math.nan,
+        float(np.mean(losses[-20:])) if losses else math.nan,
+        seconds,
+        losses,
+        denoiser,
+    )
     if rank == 0 and losses:
-        log.info("%d steps in %.0f s (%.2f s/step), loss %.4f -> %.4f; model in %s", len(losses), seconds,
-                 seconds / len(losses), summary.first_loss, summary.last_loss, run_dir / "model")
+        log.info(
+            "%d steps in %.0f s (%.2f s/step), loss %.4f -> %.4f; model in %s",
+            len(losses),
+            seconds,
+            seconds / len(losses),
+            summary.first_loss,
+            summary.last_loss,
+            run_dir / "model",
+        )
     return summary
 
 
-def _train_step(network: torch.nn.Module, encoder: PromptEncoder, clips, normaliser: Normaliser, alpha_bar: Tensor,
-                settings: TrainSettings, step: int, rank: int, device: torch.device) -> float:
+def _train_step(
+    network: torch.nn.Module,
+    encoder: PromptEncoder,
+    clips,
+    normaliser: Normaliser,
+    alpha_bar: Tensor,
+    settings: TrainSettings,
+    step: int,
+    rank: int,
+    device: torch.device,
+) -> float:
     """One step's loss, with its gradients accumulated in the network; every random draw is seeded by (seed, step,
     rank) and made on the CPU. With `length_groups` > 1 the batch's rows are sorted by length and run as that many
     micro-batches, each padded only to its own longest crop: the same loss over the same draws, with fewer padding
     frames (about 0.7x the frames at 4 groups for crops of up to 196 frames drawn by length)."""
-    batch = draw_batch(clips, normaliser, settings.batch, settings.max_frames, settings.seed, step, rank,
-                       by_frames=settings.clip_weighting == "frames")
+    batch = draw_batch(
+        clips,
+        normaliser,
+        settings.batch,
+        settings.max_frames,
+        settings.seed,
+        step,
+        rank,
+        by_frames=settings.clip_weighting == "frames",
+    )
     torch.manual_seed(int(np.random.default_rng([settings.seed, step, rank, 1]).integers(2**62)))
     x0 = torch.from_numpy(batch.features)
     lengths = torch.from_numpy(batch.lengths)
@@ -243,8 +306,11 @@ def _train_step(network: torch.nn.Module, encoder: PromptEncoder, clips, normali
     if settings.length_groups == 1:
         groups = [torch.arange(x0.shape[0])]
     else:
-        groups = [rows for rows in torch.tensor_split(torch.argsort(lengths, stable=True), settings.length_groups)
-                  if len(rows)]
+        groups = [
+            rows
+            for rows in torch.tensor_split(torch.argsort(lengths, stable=True), settings.length_groups)
+            if len(rows)
+        ]
     total = 0.0
     for index, rows in enumerate(groups):
         longest = int(lengths[rows].max())
@@ -252,8 +318,18 @@ def _train_step(network: torch.nn.Module, encoder: PromptEncoder, clips, normali
         # under DistributedDataParallel the gradients are averaged across processes once, after the last group
         accumulating = network.no_sync() if hasattr(network, "no_sync") and not last else nullcontext()
         with accumulating:
-            loss = _group_loss(network, x0[rows, :longest], lengths[rows], t[rows], noise[rows, :longest],
-                               text.rows(rows), alpha_bar, settings, frames, device)
+            loss = _group_loss(
+                network,
+                x0[rows, :longest],
+                lengths[rows],
+                t[rows],
+                noise[rows, :longest],
+                text.rows(rows),
+                alpha_bar,
+                settings,
+                frames,
+                device,
+            )
             loss.backward()
         total += float(loss.detach())
     return total
@@ -267,8 +343,18 @@ class Frames:
     moving: int
 
 
-def _group_loss(network: torch.nn.Module, x0: Tensor, lengths: Tensor, t: Tensor, noise: Tensor, text: TextFeatures,
-                alpha_bar: Tensor, settings: TrainSettings, frames: Frames, device: torch.device) -> Tensor:
+def _group_loss(
+    network: torch.nn.Module,
+    x0: Tensor,
+    lengths: Tensor,
+    t: Tensor,
+    noise: Tensor,
+    text: TextFeatures,
+    alpha_bar: Tensor,
+    settings: TrainSettings,
+    frames: Frames,
+    device: torch.device,
+) -> Tensor:
     """Rows `x0` of a batch: their share of the batch's loss (sums over their frames divided by the whole batch's
     frame counts, so the groups' losses add up to the batch's)."""
     mask = torch.arange(x0.shape[1])[None] < lengths[:, None]
@@ -290,7 +376,7 @@ def _group_loss(network: torch.nn.Module, x0: Tensor, lengths: Tensor, t: Tensor
 
 
 def _prediction(network: torch.nn.Module) -> str:
-    """"x0" or "v", through a DistributedDataParallel wrapper too."""
+    """ "x0" or "v", through a DistributedDataParallel wrapper too."""
     return getattr(network, "module", network).config.prediction
 
 
@@ -308,11 +394,14 @@ def _load_initial_weights(denoiser: Denoiser, initial: MotionModel, folder: Path
     try:
         denoiser.load_state_dict(initial.denoiser.state_dict())
     except RuntimeError as error:
-        raise ValueError(f"{folder}: its weights do not fit this run's model shape ({str(error).splitlines()[0]})") from None
+        raise MomoError(
+            f"{folder}: its weights do not fit this run's model shape ({str(error).splitlines()[0]})"
+        ) from None
 
 
 def _drop_conditions(text: TextFeatures, probability: float) -> TextFeatures:
     """Zero each sample's token features and sentence feature independently with `probability` (as published)."""
+
     def drop(part: Tensor | None) -> Tensor | None:
         if part is None:
             return None
@@ -330,12 +419,27 @@ def _update_ema(ema: torch.nn.Module, model: torch.nn.Module, decay: float, step
         average.lerp_(current, 1 - rate)
 
 
-def _save(run_dir: Path, step: int, model: Denoiser, ema: Denoiser, optimiser: torch.optim.Optimizer,
-          normaliser: Normaliser, settings: TrainSettings, text_encoder: TextEncoderSpec) -> None:
+def _save(
+    run_dir: Path,
+    step: int,
+    model: Denoiser,
+    ema: Denoiser,
+    optimiser: torch.optim.Optimizer,
+    normaliser: Normaliser,
+    settings: TrainSettings,
+    text_encoder: TextEncoderSpec,
+) -> None:
     state = {"step": step, "model": model.state_dict(), "ema": ema.state_dict(), "optimiser": optimiser.state_dict()}
     write_atomically(run_dir / "state.pt", lambda tmp: torch.save(state, tmp))
-    save_own_model(run_dir / "model", ema, settings.diffusion_steps, settings.noise_schedule, normaliser, text_encoder,
-                   extra={"training": {"steps": step, "batch": settings.batch, "max_frames": settings.max_frames}})
+    save_own_model(
+        run_dir / "model",
+        ema,
+        settings.diffusion_steps,
+        settings.noise_schedule,
+        normaliser,
+        text_encoder,
+        extra={"training": {"steps": step, "batch": settings.batch, "max_frames": settings.max_frames}},
+    )
 
 
 def _log(path: Path, step: int, loss: float, optimiser: torch.optim.Optimizer, started: float) -> None:
@@ -361,7 +465,9 @@ def _read_settings(run_dir: Path, requested: TrainSettings) -> tuple[DenoiserCon
     (kept unless `requested` names some)."""
     path = run_dir / "settings.json"
     if not path.is_file() or not (run_dir / "state.pt").is_file():
-        raise FileNotFoundError(f"{run_dir}: no run to resume (settings.json and state.pt are written at the first save)")
+        raise FileNotFoundError(
+            f"{run_dir}: no run to resume (settings.json and state.pt are written at the first save)"
+        )
     saved = json.loads(path.read_text())
     changed = {"steps": requested.steps} | ({"anneal": requested.anneal} if requested.anneal else {})
     settings = TrainSettings(**(saved["train"] | changed))

@@ -9,6 +9,8 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from momo_tools.model.motion_model import MotionModel
 
+from momo_tools.errors import MomoError
+
 
 @dataclass(frozen=True)
 class MixingWindow:
@@ -28,15 +30,16 @@ class MixingWindow:
         return cls.default(len(model.denoiser.layers), model.schedule.trained_step_count)
 
     @classmethod
-    def from_ranges(cls, n_layers: int, n_steps: int, first_layer: int, last_layer: int, first_step: int,
-                    last_step: int) -> MixingWindow:
+    def from_ranges(
+        cls, n_layers: int, n_steps: int, first_layer: int, last_layer: int, first_step: int, last_step: int
+    ) -> MixingWindow:
         """Inclusive ranges; a negative end counts from the end (-1 = the last layer, -10 = steps-10)."""
         layer_end = last_layer if last_layer >= 0 else n_layers + last_layer
         step_end = last_step if last_step >= 0 else n_steps + last_step
         if not (0 <= first_layer <= layer_end < n_layers):
-            raise ValueError(f"layers {first_layer}..{last_layer} do not fit a model with {n_layers} layers")
+            raise MomoError(f"layers {first_layer}..{last_layer} do not fit a model with {n_layers} layers")
         if not (0 <= first_step <= step_end < n_steps):
-            raise ValueError(f"timesteps {first_step}..{last_step} do not fit a {n_steps}-step diffusion")
+            raise MomoError(f"timesteps {first_step}..{last_step} do not fit a {n_steps}-step diffusion")
         return cls(frozenset(range(first_layer, layer_end + 1)), frozenset(range(first_step, step_end + 1)))
 
     @property

@@ -22,8 +22,8 @@ from momo_tools.diffusion.ddim import StepCallback
 from momo_tools.diffusion.motions import frame_mask, guidance_scales, padded_batch
 from momo_tools.model.motion_model import MotionModel
 from momo_tools.model.text_encoders import PromptEncoder
-from momo_tools.transfer.sampling import Imposition, OutputRows, sample_transfer
 from momo_tools.transfer.mixing_window import MixingWindow
+from momo_tools.transfer.sampling import Imposition, OutputRows, sample_transfer
 
 
 @dataclass(frozen=True)
@@ -66,8 +66,13 @@ class TransferBatch:
         self.members.append(member)
         return len(self.members) - 1
 
-    def add_transfer(self, leader: int, groups: Sequence[Sequence[int]],
-                     prompts: Sequence[str | None] | None = None, nearest_neighbour: bool = False) -> list[int]:
+    def add_transfer(
+        self,
+        leader: int,
+        groups: Sequence[Sequence[int]],
+        prompts: Sequence[str | None] | None = None,
+        nearest_neighbour: bool = False,
+    ) -> list[int]:
         """One output per follower group of one leader (rows from `add_member`); its prompt is the given one or its
         first follower's, its guidance the rule's over this transfer's members; `nearest_neighbour` as in `OutputRows`.
         Returns the outputs' indices."""
@@ -76,8 +81,11 @@ class TransferBatch:
         prompts = prompts or [None] * len(groups)
         start = len(self.outputs)
         for group, prompt in zip(groups, prompts):
-            self.outputs.append(PlannedOutput(OutputRows(leader, tuple(group), nearest_neighbour),
-                                              prompt or self.members[group[0]].prompt, scale))
+            self.outputs.append(
+                PlannedOutput(
+                    OutputRows(leader, tuple(group), nearest_neighbour), prompt or self.members[group[0]].prompt, scale
+                )
+            )
         return list(range(start, len(self.outputs)))
 
     @property
@@ -86,9 +94,17 @@ class TransferBatch:
         return len(self.members) + len(self.outputs)
 
 
-def sample(model: MotionModel, encoder: PromptEncoder, batch: TransferBatch, window: MixingWindow | None = None,
-           keep_members: bool = False, on_step: StepCallback | None = None, dtype: torch.dtype | None = None,
-           device: torch.device | str | None = None, imposition: Imposition | None = None) -> Tensor:
+def sample(
+    model: MotionModel,
+    encoder: PromptEncoder,
+    batch: TransferBatch,
+    window: MixingWindow | None = None,
+    keep_members: bool = False,
+    on_step: StepCallback | None = None,
+    dtype: torch.dtype | None = None,
+    device: torch.device | str | None = None,
+    imposition: Imposition | None = None,
+) -> Tensor:
     """Denoise a batch: normalised [M + O, T, F] (members first) with `keep_members`, else the outputs [O, T, F].
 
     T is the longest member; output j is valid for its leader's length. Members longer than the model's training
@@ -107,17 +123,31 @@ def sample(model: MotionModel, encoder: PromptEncoder, batch: TransferBatch, win
     scales = guidance_scales(model, member_scales + [o.guidance for o in batch.outputs], batch.rows)
     window = window or MixingWindow.of_model(model)
     if imposition is not None:
-        imposition = replace(imposition, values={j: padded_batch([v], frames)[0].to(device, noise.dtype)
-                                                 for j, v in imposition.values.items()})
-    return sample_transfer(model.denoiser, model.schedule, noise, mask, text, scales, [o.rows for o in batch.outputs], window,
-                           keep_members=keep_members, on_step=on_step, dtype=dtype,
-                           window_frames=model.training_frames, imposition=imposition)
+        imposition = replace(
+            imposition,
+            values={j: padded_batch([v], frames)[0].to(device, noise.dtype) for j, v in imposition.values.items()},
+        )
+    return sample_transfer(
+        model.denoiser,
+        model.schedule,
+        noise,
+        mask,
+        text,
+        scales,
+        [o.rows for o in batch.outputs],
+        window,
+        keep_members=keep_members,
+        on_step=on_step,
+        dtype=dtype,
+        window_frames=model.training_frames,
+        imposition=imposition,
+    )
 
 
 @dataclass(frozen=True)
 class TransferResult:
-    outputs: Tensor          # [O, T, F] normalised; output j is valid for the leader's length
-    members: Tensor | None   # [M, T, F] the denoised leader and followers, when asked for
+    outputs: Tensor  # [O, T, F] normalised; output j is valid for the leader's length
+    members: Tensor | None  # [M, T, F] the denoised leader and followers, when asked for
     output_prompts: list[str]
     length: int
 

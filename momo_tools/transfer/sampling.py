@@ -82,20 +82,30 @@ class Imposition:
             return predict
         given = sorted(self.values)
         if given:
-            predict = imposing(predict, torch.tensor([members + j for j in given]), self.channels,
-                               torch.stack([self.values[j] for j in given]))
+            predict = imposing(
+                predict,
+                torch.tensor([members + j for j in given]),
+                self.channels,
+                torch.stack([self.values[j] for j in given]),
+            )
         led = [j for j in range(len(outputs)) if j not in self.values]
         if led:
-            predict = imposing(predict, torch.tensor([members + j for j in led]), self.channels,
-                               sources=torch.tensor([outputs[j].leader for j in led]))
+            predict = imposing(
+                predict,
+                torch.tensor([members + j for j in led]),
+                self.channels,
+                sources=torch.tensor([outputs[j].leader for j in led]),
+            )
         return predict
 
 
 def with_outputs(noise: Tensor, frame_mask: Tensor, outputs: Sequence[OutputRows]) -> tuple[Tensor, Tensor]:
     """The members' noise and frame mask [M, ...] with each output's leader's appended: [M + O, ...]."""
     leaders = torch.tensor([o.leader for o in outputs], dtype=torch.long)
-    return (torch.cat([noise, noise[leaders.to(noise.device)]]),
-            torch.cat([frame_mask, frame_mask[leaders.to(frame_mask.device)]]))
+    return (
+        torch.cat([noise, noise[leaders.to(noise.device)]]),
+        torch.cat([frame_mask, frame_mask[leaders.to(frame_mask.device)]]),
+    )
 
 
 def mixed_attention(outputs: Sequence[OutputRows], members: int) -> MixedAttention:
@@ -127,9 +137,10 @@ def sample_transfer(
     """Denoise members and outputs; returns [M + O, T, F] (members first) or [O, T, F] without `keep_members`.
 
     `noise` and `frame_mask` are the members'; `text` and `scales` have M + O rows (the outputs' prompts and guidance
-    scales after the members'). `dtype` (e.g. torch.bfloat16) runs the network under autocast; the DDIM updates
-    stay float32. `on_step(t, x_t, x0)` sees every step of the whole batch. Rows longer than `window_frames` (None: no limit) are denoised as overlapping windows of that many frames.
-    `imposition` sets channels of the outputs' x0 at every step.
+    scales after the members'). `dtype` (e.g. torch.bfloat16) runs the network under autocast; the DDIM updates stay
+    float32. `on_step(t, x_t, x0)` sees every step of the whole batch. Rows longer than `window_frames` (None: no limit)
+    are denoised as overlapping windows of that many frames. `imposition` sets channels of the outputs' x0 at every
+    step.
     """
     members = noise.shape[0]
     x, mask = with_outputs(noise, frame_mask, outputs)
@@ -140,8 +151,9 @@ def sample_transfer(
     else:
         processor, kept = windowed_attention(plan, outputs, members)
         text, mask, scales = text.rows(plan.owner), plan.frame_mask(x.device), scales[list(plan.owner)]
-    predict = mixing(guided(denoiser, text, mask, scales, dtype), processor, window.layers, window.timesteps,
-                     len(denoiser.layers))
+    predict = mixing(
+        guided(denoiser, text, mask, scales, dtype), processor, window.layers, window.timesteps, len(denoiser.layers)
+    )
     if keep_members or (imposition is not None and imposition.follows_leader_rows(len(outputs))):
         rows = every_row(predict)
     else:
@@ -154,8 +166,11 @@ def sample_transfer(
     return result if keep_members else result[members:]
 
 
-def windowed_attention(plan: WindowPlan, outputs: Sequence[OutputRows], members: int,
-                       ) -> tuple[MixedAttention, Tensor]:
+def windowed_attention(
+    plan: WindowPlan,
+    outputs: Sequence[OutputRows],
+    members: int,
+) -> tuple[MixedAttention, Tensor]:
     """The mixed attention of window rows (each output window led by its leader's window of the same frames and
     following every window of its followers) and the output windows' indices."""
     outs, leaders, followers, nearest = [], [], [], []

@@ -22,9 +22,9 @@ class MemberSpec:
     """Where a member comes from. `seed` and `draw` only matter for generated members: a generated follower's group
     holds its draws 0 .. followers_per_prompt-1 of the seed."""
 
-    source: str          # a path, or "prompt:TEXT"
+    source: str  # a path, or "prompt:TEXT"
     seed: int = 0
-    length: int = 120    # frames of a generated member
+    length: int = 120  # frames of a generated member
     draw: int = 0
     prompt: str | None = None  # a motion file's prompt (default: its caption sidecar, else none)
     reading: LoadOptions | None = None  # how to read a motion file (default: the settings' reading options)
@@ -54,12 +54,18 @@ def written_paths(path: Path, extras: Sequence[str] = ()) -> list[Path]:
     return [path, path.with_suffix(".json")] + [path.with_suffix(suffix) for suffix in extras]
 
 
-def check_outputs(jobs: Sequence[TransferJob], *, extras: Sequence[str] = (),
-                  extra_inputs: Sequence[Path] = (), within: Path | None = None) -> None:
+def check_outputs(
+    jobs: Sequence[TransferJob],
+    *,
+    extras: Sequence[str] = (),
+    extra_inputs: Sequence[Path] = (),
+    within: Path | None = None,
+) -> None:
     """Before any work: no output is an input (a member file, its cache, the manifest), no two outputs coincide,
     outputs stay inside `within` (a manifest's folder) when it is given, and every one can be written."""
-    inputs = list(extra_inputs) + [Path(spec.source) for job in jobs for spec in (job.leader,) + job.followers
-                                   if not spec.is_prompt]
+    inputs = list(extra_inputs) + [
+        Path(spec.source) for job in jobs for spec in (job.leader,) + job.followers if not spec.is_prompt
+    ]
     outputs = [written for job in jobs for path in job.outputs for written in written_paths(path, extras)]
     refuse_inputs_as_outputs(outputs, inputs)
     refuse_duplicates(outputs, "transfer output")
@@ -84,17 +90,28 @@ def share_of(jobs: Sequence[TransferJob], rank: int, world: int) -> list[Transfe
     return shares[rank]
 
 
-def single_job(leader: str, followers: Sequence[str], out: Path, seed: int = 0, frames: int = 120,
-               leader_prompt: str | None = None, follower_prompts: Sequence[str] | None = None,
-               prompt: str | None = None, leader_reading: LoadOptions | None = None,
-               follower_reading: LoadOptions | None = None) -> TransferJob:
+def single_job(
+    leader: str,
+    followers: Sequence[str],
+    out: Path,
+    seed: int = 0,
+    frames: int = 120,
+    leader_prompt: str | None = None,
+    follower_prompts: Sequence[str] | None = None,
+    prompt: str | None = None,
+    leader_reading: LoadOptions | None = None,
+    follower_reading: LoadOptions | None = None,
+) -> TransferJob:
     """The job of one leader and its followers: one follower writes `out` (a .npy), several write
     `out/NN_<follower>.npy`. `follower_prompts` has one prompt for all followers or one each; the readings, where
     given, say how the leader's and the followers' files are read."""
     prompts = list(follower_prompts or [])
     if len(prompts) not in (0, 1, len(followers)):
-        raise SettingError("follower_prompt", len(prompts), f"prompts for {len(followers)} followers: give one for "
-                                                            "all or one per follower")
+        raise SettingError(
+            "follower_prompt",
+            len(prompts),
+            f"prompts for {len(followers)} followers: give one for all or one per follower",
+        )
     given: list[str | None] = prompts * len(followers) if len(prompts) == 1 else prompts or [None] * len(followers)
     specs = tuple(MemberSpec(f, seed, frames, prompt=p, reading=follower_reading) for f, p in zip(followers, given))
     if len(specs) == 1:
@@ -103,8 +120,9 @@ def single_job(leader: str, followers: Sequence[str], out: Path, seed: int = 0, 
         outputs: tuple[Path, ...] = (out,)
     else:
         outputs = tuple(out / f"{i:02d}_{_member_name(f)}.npy" for i, f in enumerate(followers))
-    return TransferJob(MemberSpec(leader, seed, frames, prompt=leader_prompt, reading=leader_reading), specs, outputs,
-                       prompt)
+    return TransferJob(
+        MemberSpec(leader, seed, frames, prompt=leader_prompt, reading=leader_reading), specs, outputs, prompt
+    )
 
 
 def _member_name(text: str) -> str:

@@ -62,22 +62,35 @@ def read_manifest(path: Path, frames: int, seed: int, reading: LoadOptions = Loa
                 raise InputError(path, f"{where}: {key} must be a non-empty string, not {value!r}")
             prompts[key] = value
         roles = {role: _member_reading(entry, role, reading, path, where, resolve) for role in ("leader", "follower")}
-        jobs.append(TransferJob(
-            MemberSpec(resolve(leader[0]), seed_value, frames, prompt=prompts["leader_prompt"],
-                       reading=roles["leader"]),
-            tuple(MemberSpec(resolve(f), seed_value, frames, prompt=prompts["follower_prompt"],
-                             reading=roles["follower"]) for f in followers),
-            tuple(Path(resolve(o)) for o in outs), prompts["prompt"]))
+        jobs.append(
+            TransferJob(
+                MemberSpec(
+                    resolve(leader[0]), seed_value, frames, prompt=prompts["leader_prompt"], reading=roles["leader"]
+                ),
+                tuple(
+                    MemberSpec(
+                        resolve(f), seed_value, frames, prompt=prompts["follower_prompt"], reading=roles["follower"]
+                    )
+                    for f in followers
+                ),
+                tuple(Path(resolve(o)) for o in outs),
+                prompts["prompt"],
+            )
+        )
     if not jobs:
         raise InputError(path, "holds no job (one JSON object per line: {leader, follower, out})")
     return jobs
 
 
-def _member_reading(entry: dict, role: str, reading: LoadOptions, path: Path, where: str,
-                    resolve: Callable[[str], str]) -> LoadOptions | None:
+def _member_reading(
+    entry: dict, role: str, reading: LoadOptions, path: Path, where: str, resolve: Callable[[str], str]
+) -> LoadOptions | None:
     """A manifest job's reading options for one role's files (`leader_up`, ...), or None where it gives none."""
-    given = {name: entry[f"{role}_{name}"] for name in ("joint_map", "up", "scale", "fps", "trim")
-             if entry.get(f"{role}_{name}") is not None}
+    given = {
+        name: entry[f"{role}_{name}"]
+        for name in ("joint_map", "up", "scale", "fps", "trim")
+        if entry.get(f"{role}_{name}") is not None
+    }
     if not given:
         return None
     try:

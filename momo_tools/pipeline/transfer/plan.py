@@ -42,8 +42,12 @@ def follower_group(spec: MemberSpec, method: TransferMethod, members: Members) -
     return [(spec, -1)] + [(spec, k) for k in range(len(members[spec].bent))]
 
 
-def batches(jobs: Sequence[TransferJob], method: TransferMethod, members: Members, batch_rows: int,
-            ) -> list[list[TransferJob]]:
+def batches(
+    jobs: Sequence[TransferJob],
+    method: TransferMethod,
+    members: Members,
+    batch_rows: int,
+) -> list[list[TransferJob]]:
     """Greedy batches whose distinct member rows plus outputs fit `batch_rows`."""
     found: list[list[TransferJob]] = []
     current: list[TransferJob] = []
@@ -79,9 +83,12 @@ def plan_batch(jobs: Sequence[TransferJob], members: Members, method: TransferMe
     targets = []
     for job in jobs:
         leader = row(job.leader, -1)
-        groups = [[row(spec, bent) for spec, bent in follower_group(follower, method, members)]
-                  for follower in job.followers]
+        groups = [
+            [row(spec, bent) for spec, bent in follower_group(follower, method, members)] for follower in job.followers
+        ]
         indices = batch.add_transfer(leader, groups, [job.prompt] * len(groups), job.nearest_neighbour)
-        targets += [OutputTarget(job, follower, path, index)
-                    for follower, path, index in zip(job.followers, job.outputs, indices)]
+        targets += [
+            OutputTarget(job, follower, path, index)
+            for follower, path, index in zip(job.followers, job.outputs, indices)
+        ]
     return PlannedBatch(batch, targets)

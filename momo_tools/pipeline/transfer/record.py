@@ -27,13 +27,13 @@ class TransferRecord:
 
     toolkit_version: str
     model: dict
-    leader: dict          # the members' descriptions (source, kind, prompt, hash or seed)
+    leader: dict  # the members' descriptions (source, kind, prompt, hash or seed)
     follower: dict
     prompt: str
     guidance: float
-    window: dict          # {"layers": [...], "steps": [...]}: the mixing window's layers and timesteps
+    window: dict  # {"layers": [...], "steps": [...]}: the mixing window's layers and timesteps
     direction: str
-    planted: str | bool   # what planting did (False: not planted)
+    planted: str | bool  # what planting did (False: not planted)
     root_from: str | None
     rotations: list[float]  # the bent copies' turning rates
     smooth: float
@@ -41,7 +41,7 @@ class TransferRecord:
     attention: str
     frames: int
     fps: int
-    foot_lock: dict       # how the BVH's feet are locked (pipeline/export.py:foot_lock_record)
+    foot_lock: dict  # how the BVH's feet are locked (pipeline/export.py:foot_lock_record)
 
     def write(self, path: Path) -> None:
         """Written last, so that a sidecar says its output is complete."""
@@ -60,12 +60,14 @@ class TransferRecord:
 def method_fields(runtime: Runtime, job: TransferJob, method: TransferMethod) -> dict:
     """The sidecar fields that the method and the job alone decide: an output is only kept where they agree."""
     window = method.window or MixingWindow.of_model(runtime.model)
-    return {"window": {"layers": sorted(window.layers), "steps": sorted(window.timesteps)},
-            "direction": method.direction,
-            "planted": planting_record(method, job.leader),
-            "rotations": list(method.bend_rates),
-            "smooth": method.smooth,
-            "attention": NEAREST_NEIGHBOUR if job.nearest_neighbour else "mixed"}
+    return {
+        "window": {"layers": sorted(window.layers), "steps": sorted(window.timesteps)},
+        "direction": method.direction,
+        "planted": planting_record(method, job.leader),
+        "rotations": list(method.bend_rates),
+        "smooth": method.smooth,
+        "attention": NEAREST_NEIGHBOUR if job.nearest_neighbour else "mixed",
+    }
 
 
 def planting_record(method: TransferMethod, leader: MemberSpec) -> str | bool:
@@ -88,8 +90,7 @@ def root_source(method: TransferMethod, leader_has_file: bool) -> str | None:
     return "leader motion" if method.direction == "path" and leader_has_file else "denoised leader"
 
 
-def output_is_current(runtime: Runtime, job: TransferJob, settings: TransferSettings,
-                      members: Sequence[dict]) -> bool:
+def output_is_current(runtime: Runtime, job: TransferJob, settings: TransferSettings, members: Sequence[dict]) -> bool:
     """Whether the job's first output, its sidecar (and with member files their files) are there and the sidecar
     says this model made it with this method from a leader and follower whose descriptions hold `members` (e.g.
     `{"source_hash": ...}` each): a resumed evaluation keeps such an output instead of redoing it."""
@@ -103,19 +104,41 @@ def output_is_current(runtime: Runtime, job: TransferJob, settings: TransferSett
     except (OSError, ValueError):
         return False
     generated = job.leader.is_prompt and job.followers[0].is_prompt  # guidance only matters then
-    return (runtime.made(record.model)
-            and method_fields(runtime, job, settings.method).items() <= asdict(record).items()
-            and (not generated or record.guidance == settings.method.guidance)
-            and all(expect.items() <= description.items()
-                    for expect, description in zip(members, (record.leader, record.follower))))
+    return (
+        runtime.made(record.model)
+        and method_fields(runtime, job, settings.method).items() <= asdict(record).items()
+        and (not generated or record.guidance == settings.method.guidance)
+        and all(
+            expect.items() <= description.items()
+            for expect, description in zip(members, (record.leader, record.follower))
+        )
+    )
 
 
-def transfer_record(runtime: Runtime, job: TransferJob, leader: dict, follower: dict, method: TransferMethod,
-                    prompt: str, guidance: float, leader_has_file: bool, frames: int, foot_lock: dict,
-                    ) -> TransferRecord:
+def transfer_record(
+    runtime: Runtime,
+    job: TransferJob,
+    leader: dict,
+    follower: dict,
+    method: TransferMethod,
+    prompt: str,
+    guidance: float,
+    leader_has_file: bool,
+    frames: int,
+    foot_lock: dict,
+) -> TransferRecord:
     """The record of one output of `job`, made for the follower described by `follower`."""
     return TransferRecord(
-        toolkit_version=__version__, model=runtime.model_description, leader=leader, follower=follower,
-        prompt=prompt, guidance=guidance, **method_fields(runtime, job, method),
-        root_from=root_source(method, leader_has_file), followers_per_prompt=method.followers_per_prompt,
-        frames=frames, fps=FPS, foot_lock=foot_lock)
+        toolkit_version=__version__,
+        model=runtime.model_description,
+        leader=leader,
+        follower=follower,
+        prompt=prompt,
+        guidance=guidance,
+        **method_fields(runtime, job, method),
+        root_from=root_source(method, leader_has_file),
+        followers_per_prompt=method.followers_per_prompt,
+        frames=frames,
+        fps=FPS,
+        foot_lock=foot_lock,
+    )

@@ -38,8 +38,11 @@ class ResolvedMember:
 Members = dict[MemberSpec, ResolvedMember]
 
 
-def resolve_members(runtime: Runtime, jobs: Sequence[TransferJob], settings: TransferSettings,
-                    ) -> tuple[Members, dict[int, InputError]]:
+def resolve_members(
+    runtime: Runtime,
+    jobs: Sequence[TransferJob],
+    settings: TransferSettings,
+) -> tuple[Members, dict[int, InputError]]:
     """Every member of the jobs, and the errors of the jobs (by index) whose members cannot be used."""
     method = settings.method
     members: Members = {}
@@ -50,8 +53,11 @@ def resolve_members(runtime: Runtime, jobs: Sequence[TransferJob], settings: Tra
     for index, job in enumerate(jobs):
         for spec in (job.leader,) + job.followers:
             rates = method.bend_rates if spec in following else ()
-            group = [replace(spec, draw=k) for k in range(method.followers_per_prompt)] \
-                if spec.is_prompt and spec in job.followers else [spec]
+            group = (
+                [replace(spec, draw=k) for k in range(method.followers_per_prompt)]
+                if spec.is_prompt and spec in job.followers
+                else [spec]
+            )
             for one in group:
                 if one in members or one in motions:
                     continue
@@ -62,8 +68,9 @@ def resolve_members(runtime: Runtime, jobs: Sequence[TransferJob], settings: Tra
                         members[one] = _from_cache(runtime, one, rates)
                     else:
                         motion = read_motion(one.source, one.reading or settings.reading)
-                        motions[one] = InversionRequest(motion, prompt_of(one.source, one.prompt or motion.caption),
-                                                        rates)
+                        motions[one] = InversionRequest(
+                            motion, prompt_of(one.source, one.prompt or motion.caption), rates
+                        )
                 except InputError as error:
                     failures[index] = error
                     log.warning("skipped a job: %s", error)
@@ -74,19 +81,29 @@ def resolve_members(runtime: Runtime, jobs: Sequence[TransferJob], settings: Tra
             members[spec] = ResolvedMember(
                 Member(record.prompt, record.length, torch.from_numpy(record.noise), True),
                 {"source": spec.source, "kind": "inverted", "prompt": record.prompt, "source_hash": record.source_hash},
-                [torch.from_numpy(copy.noise) for copy in record.bent_copies], motions[spec].motion.features)
+                [torch.from_numpy(copy.noise) for copy in record.bent_copies],
+                motions[spec].motion.features,
+            )
     return members, failures
 
 
 def _generated(runtime: Runtime, spec: MemberSpec) -> ResolvedMember:
-    prompt = spec.source[len(PROMPT_PREFIX):].strip()
+    prompt = spec.source[len(PROMPT_PREFIX) :].strip()
     if not prompt:
         raise InputError(spec.source, "an empty prompt")
     generator = torch.Generator().manual_seed(spec.seed * 1000 + spec.draw)
     noise = torch.randn(spec.length, runtime.model.denoiser.config.n_features, generator=generator)
-    return ResolvedMember(Member(prompt, spec.length, noise, False),
-                          {"source": spec.source, "kind": "generated", "prompt": prompt, "seed": spec.seed,
-                           "copy": spec.draw, "frames": spec.length})
+    return ResolvedMember(
+        Member(prompt, spec.length, noise, False),
+        {
+            "source": spec.source,
+            "kind": "generated",
+            "prompt": prompt,
+            "seed": spec.seed,
+            "copy": spec.draw,
+            "frames": spec.length,
+        },
+    )
 
 
 def _from_cache(runtime: Runtime, spec: MemberSpec, bend_rates: tuple[float, ...]) -> ResolvedMember:
@@ -94,6 +111,8 @@ def _from_cache(runtime: Runtime, spec: MemberSpec, bend_rates: tuple[float, ...
     if bend_rates and not record.bent_copies:
         raise InputError(spec.source, "has no bent copies", needs="rotations")
     bent = [torch.from_numpy(c.noise) for c in record.bent_copies] if bend_rates else []
-    return ResolvedMember(Member(record.prompt, record.length, torch.from_numpy(record.noise), record.kind == "inverted"),
-                          {"source": spec.source, "kind": record.kind, "prompt": record.prompt,
-                           "source_hash": record.source_hash}, bent)
+    return ResolvedMember(
+        Member(record.prompt, record.length, torch.from_numpy(record.noise), record.kind == "inverted"),
+        {"source": spec.source, "kind": record.kind, "prompt": record.prompt, "source_hash": record.source_hash},
+        bent,
+    )

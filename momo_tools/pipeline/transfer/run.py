@@ -47,8 +47,9 @@ def run_transfer_jobs(runtime: Runtime, jobs: Sequence[TransferJob], settings: T
     return results
 
 
-def run_missing(runtime: Runtime, jobs: Sequence[tuple[TransferJob, Sequence[dict]]], settings: TransferSettings,
-                what: str) -> None:
+def run_missing(
+    runtime: Runtime, jobs: Sequence[tuple[TransferJob, Sequence[dict]]], settings: TransferSettings, what: str
+) -> None:
     """The evaluation suites' transfers: each job with what its sidecar must say of its leader and follower; only
     the jobs whose output is not current are run, and the first failure is raised."""
     todo = [job for job, expected in jobs if not output_is_current(runtime, job, settings, expected)]

@@ -26,21 +26,39 @@ def keeps_members(planned: PlannedBatch, members: Members, settings: TransferSet
     """Whether the denoised members are kept: for root copy, the GIF and the page (a cache or prompt member is shown
     as denoised), their own files, and a foot lock by the contacts of a leader without a file."""
     method, files = settings.method, settings.files
-    return method.direction != "none" or files.gif or files.html or files.members or (
-        method.lock_by == "leader" and any(members[t.job.leader].features is None for t in planned.targets))
+    return (
+        method.direction != "none"
+        or files.gif
+        or files.html
+        or files.members
+        or (method.lock_by == "leader" and any(members[t.job.leader].features is None for t in planned.targets))
+    )
 
 
-def sample_batch(runtime: Runtime, planned: PlannedBatch, members: Members, settings: TransferSettings, name: str,
-                 ) -> np.ndarray:
+def sample_batch(
+    runtime: Runtime,
+    planned: PlannedBatch,
+    members: Members,
+    settings: TransferSettings,
+    name: str,
+) -> np.ndarray:
     """Denoised features [M + O, T, 263] of the batch, members first (member rows are zeros past the window unless
     `keeps_members`)."""
     batch = planned.batch
     keep = keeps_members(planned, members, settings)
     imposition = _imposition(runtime, planned, members, settings.method)
     with progress(f"transferring {len(batch.outputs)} output(s), {name}", runtime.model.schedule.step_count) as advance:
-        result = sample(runtime.model, runtime.encoder, batch, settings.method.window, keep_members=keep,
-                        on_step=lambda t, x, x0: advance(), dtype=runtime.dtype, device=runtime.device,
-                        imposition=imposition)
+        result = sample(
+            runtime.model,
+            runtime.encoder,
+            batch,
+            settings.method.window,
+            keep_members=keep,
+            on_step=lambda t, x, x0: advance(),
+            dtype=runtime.dtype,
+            device=runtime.device,
+            imposition=imposition,
+        )
     features = runtime.model.normaliser.denormalise(result.float()).cpu().numpy()
     if not keep:
         features = np.concatenate([np.zeros((len(batch.members),) + features.shape[1:], features.dtype), features])
@@ -53,8 +71,12 @@ def stances_of(leader: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return leader[:, CONTACTS], ankle_strides(recover_from_ric(leader.astype(np.float64)))
 
 
-def _imposition(runtime: Runtime, planned: PlannedBatch, members: Members, method: TransferMethod,
-                ) -> Imposition | None:
+def _imposition(
+    runtime: Runtime,
+    planned: PlannedBatch,
+    members: Members,
+    method: TransferMethod,
+) -> Imposition | None:
     """With `plant`: the root channels `direction` copies, set in each output's x0 while it is denoised (from the
     leader's file for `path`, else the denoised leader's, as the copy afterwards takes them), and its feet planted
     on that path by the contacts of `lock_by` (the leader's: its file's, else its x0 of the same step; or the
@@ -63,11 +85,15 @@ def _imposition(runtime: Runtime, planned: PlannedBatch, members: Members, metho
         return None
     normaliser = runtime.model.normaliser
     leaders = {target.output: members[target.job.leader] for target in planned.targets}
-    values = {j: normaliser.normalise(torch.as_tensor(leader.features, dtype=torch.float32))
-              for j, leader in leaders.items() if leader.features is not None and method.direction == "path"}
+    values = {
+        j: normaliser.normalise(torch.as_tensor(leader.features, dtype=torch.float32))
+        for j, leader in leaders.items()
+        if leader.features is not None and method.direction == "path"
+    }
 
     def planting(length: int, stances: tuple[np.ndarray, np.ndarray] | None) -> Callable[[torch.Tensor], torch.Tensor]:
         """Output x0 -> planted on `stances` (None: its own contacts, at its own pace)."""
+
         def plant(x0: torch.Tensor) -> torch.Tensor:
             features = normaliser.denormalise(x0[:length]).cpu().numpy()
             contacts, pace = stances if stances is not None else (features[:, CONTACTS], None)
@@ -79,8 +105,9 @@ def _imposition(runtime: Runtime, planned: PlannedBatch, members: Members, metho
 
     def by_denoised_leader(length: int) -> Callable[[torch.Tensor, torch.Tensor], torch.Tensor]:
         """(output x0, leader x0) -> the output planted on its leader's stances as denoised at the same step."""
-        return lambda x0, leader_x0: planting(length, stances_of(
-            normaliser.denormalise(leader_x0[:length]).cpu().numpy()))(x0)
+        return lambda x0, leader_x0: planting(
+            length, stances_of(normaliser.denormalise(leader_x0[:length]).cpu().numpy())
+        )(x0)
 
     plants, leader_plants = {}, {}
     for j, leader in leaders.items():

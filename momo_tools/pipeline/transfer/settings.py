@@ -25,8 +25,12 @@ def _choice(setting: str, value: object, kind: object) -> None:
 
 
 def _number(setting: str, value: object, least: float | None = None, problem: str = "must be a number") -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or (
-            least is not None and value < least):
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, (int, float))
+        or not math.isfinite(value)
+        or (least is not None and value < least)
+    ):
         raise SettingError(setting, value, problem)
 
 
@@ -52,8 +56,11 @@ class TransferMethod:
             raise SettingError("rates", self.bend_rates, "must be a tuple of turning rates")
         for rate in self.bend_rates:
             _number("rates", rate, problem="must be turning rates in degrees per second")
-        if isinstance(self.followers_per_prompt, bool) or not isinstance(self.followers_per_prompt, int) or \
-                self.followers_per_prompt < 1:
+        if (
+            isinstance(self.followers_per_prompt, bool)
+            or not isinstance(self.followers_per_prompt, int)
+            or self.followers_per_prompt < 1
+        ):
             raise SettingError("followers_per_prompt", self.followers_per_prompt, "must be at least 1")
         if not isinstance(self.plant, bool):
             raise SettingError("plant", self.plant, "must be true or false")
@@ -65,9 +72,9 @@ class TransferMethod:
 class OutputFiles:
     """What each output writes besides its features and sidecar."""
 
-    bvh: bool = False   # <out>.bvh (momo export)
+    bvh: bool = False  # <out>.bvh (momo export)
     foot_lock: bool = True  # the BVH's feet held where planted
-    gif: bool = False   # <out>.gif: leader | follower | output (momo render)
+    gif: bool = False  # <out>.gif: leader | follower | output (momo render)
     html: bool = False  # <out>.html: leader | follower | output in 3-D (momo view)
     members: bool = False  # <out>.leader.npy, <out>.follower.npy: the members as denoised here
 
@@ -79,8 +86,9 @@ class OutputFiles:
     @property
     def extras(self) -> tuple[str, ...]:
         """The suffixes of the extra files asked for, besides the features and sidecar."""
-        return tuple(suffix for suffix, wanted in ((".bvh", self.bvh), (".gif", self.gif), (".html", self.html))
-                     if wanted)
+        return tuple(
+            suffix for suffix, wanted in ((".bvh", self.bvh), (".gif", self.gif), (".html", self.html)) if wanted
+        )
 
 
 @dataclass(frozen=True)

@@ -25,8 +25,14 @@ from momo_tools.transfer.direction import apply_direction
 Panel = tuple[np.ndarray | Path, str, str]  # what to show (features, or a motion file as it is), role, prompt
 
 
-def write_output(runtime: Runtime, planned: PlannedBatch, features: np.ndarray, target: OutputTarget,
-                 members: Members, settings: TransferSettings) -> None:
+def write_output(
+    runtime: Runtime,
+    planned: PlannedBatch,
+    features: np.ndarray,
+    target: OutputTarget,
+    members: Members,
+    settings: TransferSettings,
+) -> None:
     method, files = settings.method, settings.files
     batch = planned.batch
     rows = batch.outputs[target.output].rows
@@ -34,8 +40,11 @@ def write_output(runtime: Runtime, planned: PlannedBatch, features: np.ndarray, 
     length = batch.members[rows.leader].length
     denoised_leader = features[rows.leader, :length]
     leader = leader_motion(denoised_leader, leader_member)
-    out = apply_direction(features[len(batch.members) + target.output, :length],
-                          denoised_leader if method.direction == "copy" else leader, method.direction)
+    out = apply_direction(
+        features[len(batch.members) + target.output, :length],
+        denoised_leader if method.direction == "copy" else leader,
+        method.direction,
+    )
     out = smooth_output(out, leader[:length], method)
     path = target.path
     save_npy(path, out.astype(np.float32))
@@ -45,19 +54,36 @@ def write_output(runtime: Runtime, planned: PlannedBatch, features: np.ndarray, 
 
         export_bvh(path, path.with_suffix(".bvh"), foot_lock=files.foot_lock, guide=guide)
     prompt = batch.outputs[target.output].prompt
-    panels = [_panel(features[row, : batch.members[row].length], spec, members, label)
-              for row, spec, label in ((rows.leader, target.job.leader, "leader"),
-                                       (rows.followers[0], target.follower, "follower"))
-              ] + [(out, "output", prompt)] if files.gif or files.html else []
+    panels = (
+        [
+            _panel(features[row, : batch.members[row].length], spec, members, label)
+            for row, spec, label in (
+                (rows.leader, target.job.leader, "leader"),
+                (rows.followers[0], target.follower, "follower"),
+            )
+        ]
+        + [(out, "output", prompt)]
+        if files.gif or files.html
+        else []
+    )
     if files.gif:
         _render_panels(panels, path.with_suffix(".gif"))
     if files.members:
         for row, suffix in zip((rows.leader, rows.followers[0]), MEMBER_SUFFIXES):
             save_npy(path.with_suffix(suffix), features[row, : batch.members[row].length].astype(np.float32))
     follower = target.follower if not target.follower.is_prompt else replace(target.follower, draw=0)
-    record = transfer_record(runtime, target.job, leader_member.description, members[follower].description, method,
-                             prompt, batch.outputs[target.output].guidance, leader_member.features is not None,
-                             leader_member.member.length, foot_lock_record(files.foot_lock, guide))
+    record = transfer_record(
+        runtime,
+        target.job,
+        leader_member.description,
+        members[follower].description,
+        method,
+        prompt,
+        batch.outputs[target.output].guidance,
+        leader_member.features is not None,
+        leader_member.member.length,
+        foot_lock_record(files.foot_lock, guide),
+    )
     if files.html:
         _write_view(panels, asdict(record), path)
     record.write(path)  # last: the output is complete
@@ -92,14 +118,22 @@ def _render_panels(panels: list[Panel], out: Path) -> None:
     from momo_tools.motion.humanml3d import recover_with_next_frame
     from momo_tools.pipeline.render import Clip, read_clip, render
 
-    clips = [read_clip(shown, f"{role}: {prompt}") if isinstance(shown, Path)
-             else Clip(recover_with_next_frame(shown), f"{role}: {prompt}") for shown, role, prompt in panels]
+    clips = [
+        read_clip(shown, f"{role}: {prompt}")
+        if isinstance(shown, Path)
+        else Clip(recover_with_next_frame(shown), f"{role}: {prompt}")
+        for shown, role, prompt in panels
+    ]
     render(clips, out)
 
 
 def _write_view(panels: list[Panel], sidecar: dict, path: Path) -> None:
     from momo_tools.pipeline.view import features_figure, read_figure, transfer_settings, write_view
 
-    figures = [read_figure(shown, role, role, prompt) if isinstance(shown, Path)
-               else features_figure(shown, role, role, prompt) for shown, role, prompt in panels]
+    figures = [
+        read_figure(shown, role, role, prompt)
+        if isinstance(shown, Path)
+        else features_figure(shown, role, role, prompt)
+        for shown, role, prompt in panels
+    ]
     write_view(figures, path.with_suffix(".html"), f"{path.name}: {sidecar['prompt']}", transfer_settings(sidecar))
