@@ -22,7 +22,7 @@ from pathlib import Path
 
 from momo_tools.cli.common import reported
 from momo_tools.model.emulated_bf16 import EmulatedBf16
-from momo_tools.pipeline.evaluation import BandaiSettings, evaluate_bandai
+from momo_tools.pipeline.bandai import BandaiSettings, evaluate_bandai
 from momo_tools.pipeline.runtime import auto_dtype, open_runtime, pick_device
 
 TOLERANCE = 0.02

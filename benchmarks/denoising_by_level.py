@@ -21,7 +21,7 @@ import torch
 from momo_tools.diffusion.ddim import move_to_level
 from momo_tools.diffusion.motions import frame_mask, padded_batch
 from momo_tools.io.captions import read_captions
-from momo_tools.pipeline.evaluation import bandai_motion
+from momo_tools.pipeline.bandai import bandai_motion
 from momo_tools.pipeline.runtime import Runtime, open_runtime
 
 HERE = Path(__file__).resolve().parent

@@ -26,7 +26,7 @@ import numpy as np
 from momo_tools.eval import metrics
 from momo_tools.motion.bend import DEFAULT_RATES, bend_path
 from momo_tools.motion.features import ROTATIONS
-from momo_tools.pipeline.evaluation import PAIRS, bandai_motion
+from momo_tools.pipeline.bandai import PAIRS, bandai_motion
 from momo_tools.pipeline.runtime import open_runtime
 from momo_tools.pipeline.transfer.jobs import MemberSpec, TransferJob
 from momo_tools.pipeline.transfer.run import run_transfer_jobs

@@ -40,7 +40,7 @@ from momo_tools.motion.features import CONTACTS, Joint
 from momo_tools.motion.foot_lock import ankle_strides
 from momo_tools.motion.humanml3d import recover_from_ric
 from momo_tools.motion.planting import plant_feet
-from momo_tools.pipeline.evaluation import clip_file
+from momo_tools.pipeline.bandai import clip_file
 from momo_tools.pipeline.foreign import pair_figures
 from momo_tools.pipeline.runtime import open_runtime
 from momo_tools.pipeline.transfer.jobs import MemberSpec, TransferJob

@@ -50,8 +50,8 @@ judge:
 	momo eval bandai --dataset $(SHARED)/bandai-namco/dataset-1 -o $(JUDGE_OUT)/bandai --model $(JUDGE_MODEL)
 	momo eval foreign --foreign $(SHARED)/foreign --examples examples --bandai $(SHARED)/bandai-namco/dataset-1 \
 	  -o $(JUDGE_OUT)/foreign --no-rotations --setting path+plant --setting path+plant+smooth --model $(JUDGE_MODEL)
-	momo eval compare docs/default_model_eval_bandai.json $(JUDGE_OUT)/bandai --label v1 --label candidate
-	momo eval compare docs/default_model_eval_foreign_bandai_smooth.json $(JUDGE_OUT)/foreign --label v1 --label candidate
+	momo eval compare docs/reports/bandai.json $(JUDGE_OUT)/bandai --label v1 --label candidate
+	momo eval compare docs/reports/foreign.json $(JUDGE_OUT)/foreign --label v1 --label candidate
 
 $(WORK)/bandai/.unpacked: $(SHARED)/bandai-namco/dataset-2.tar.xz
 	mkdir -p $(WORK)/bandai && tar -xJf $< -C $(WORK)/bandai && touch $@

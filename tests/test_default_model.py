@@ -193,9 +193,9 @@ def test_momo_eval_foreign_on_a_long_leader_and_resumes(shared: Path, tmp_path: 
         "the 8.9 s leader, whole"
     )
     again = CliRunner().invoke(app, args)
-    assert again.exit_code == 0 and again.stderr.count("(1 done before)") == 5, again.output
+    assert again.exit_code == 0 and again.stderr.count("(1 of 1 outputs done before)") == 5, again.output
     default = CliRunner().invoke(app, args + ["--setting", "path+plant"])  # one setting: the outputs kept
-    assert default.exit_code == 0 and default.stderr.count("(1 done before)") == 1, default.output
+    assert default.exit_code == 0 and default.stderr.count("(1 of 1 outputs done before)") == 1, default.output
     assert list(json.loads((tmp_path / "foreign" / "report.json").read_text())["summary"]) == ["path+plant"]
 
 

@@ -44,7 +44,7 @@ def bandai(
 ) -> None:
     """Held-out Bandai-Namco clips: inversion error, generation quality beside real clips, transfer on the
     held-out pairs beside the nearest-neighbour baseline."""
-    from momo_tools.pipeline.evaluation import BandaiSettings, evaluate_bandai
+    from momo_tools.pipeline.bandai import BandaiSettings, evaluate_bandai
 
     if limit is not None:
         positive_count(limit, "--limit")

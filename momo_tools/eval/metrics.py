@@ -98,3 +98,20 @@ def nearest_neighbour_baseline(leader: np.ndarray, follower: np.ndarray) -> np.n
     out = follower[distance.argmin(axis=1)].copy()
     out[:, :4] = leader[:, :4]
     return out
+
+
+# The paper's methods in its tables' order: MoMo, the two motion-space baselines (computed here from a leader and a
+# follower), and MoMo's attention with nearest neighbours in latent space (a transfer of its own).
+METHODS = ("momo", "nearest neighbour", "softmax", "latent nearest neighbour")
+MOTION_BASELINES = {"nearest neighbour": nearest_neighbour_baseline, "softmax": softmax_baseline}
+
+
+def method_outputs(
+    momo: np.ndarray,
+    latent: np.ndarray,
+    leader: np.ndarray,
+    follower: np.ndarray,
+) -> dict[str, np.ndarray]:
+    """One pair's output by each of `METHODS`, given MoMo's and the latent baseline's."""
+    baselines = {name: baseline(leader, follower) for name, baseline in MOTION_BASELINES.items()}
+    return {"momo": momo} | baselines | {"latent nearest neighbour": latent}

@@ -31,8 +31,8 @@ from momo_tools.io.motion_in import LoadOptions
 from momo_tools.model.motion_model import ASSETS
 from momo_tools.motion.bend import DEFAULT_RATES
 from momo_tools.motion.features import ROTATIONS, Joint, frames_of
-from momo_tools.pipeline.evaluation import PAIRS as BANDAI_PAIRS
-from momo_tools.pipeline.evaluation import bandai_motion, clip_file
+from momo_tools.pipeline.bandai import PAIRS as BANDAI_PAIRS
+from momo_tools.pipeline.bandai import bandai_motion, clip_file
 from momo_tools.pipeline.export import leader_guide, prepared_motion
 from momo_tools.pipeline.report_figures import pictures_markdown, report_pictures
 from momo_tools.pipeline.runtime import Runtime

@@ -63,7 +63,7 @@ from momo_tools.io.noise_cache import content_hash
 from momo_tools.io.word_vectors import load_word_vectors
 from momo_tools.model.motion_model import ASSETS
 from momo_tools.motion.features import POSITIONS, ROTATIONS
-from momo_tools.pipeline.evaluation import clip_file
+from momo_tools.pipeline.bandai import clip_file
 from momo_tools.pipeline.report_figures import pictures_markdown, report_pictures
 from momo_tools.pipeline.runtime import Runtime
 from momo_tools.pipeline.transfer.jobs import MEMBER_SUFFIXES, PROMPT_PREFIX, MemberSpec, TransferJob
@@ -145,12 +145,8 @@ def evaluate_mtb(
     t2m = _T2M(evaluator, glove, settings) if evaluator is not None else None  # read before hours of transfers
     window = window or MixingWindow.of_model(runtime.model)
     momo, latent, references = _transfers(runtime, _jobs(crops, settings, out), crops, settings, window, cache_dir, out)
-    outputs = {
-        "momo": momo,
-        "nearest neighbour": [metrics.nearest_neighbour_baseline(lead, follow) for lead, follow in references],
-        "softmax": [metrics.softmax_baseline(lead, follow) for lead, follow in references],
-        "latent nearest neighbour": latent,
-    }
+    per_pair = [metrics.method_outputs(m, n, lead, follow) for m, n, (lead, follow) in zip(momo, latent, references)]
+    outputs = {method: [pair[method] for pair in per_pair] for method in metrics.METHODS}
     padding = runtime.model.normaliser.mean if settings.published_quirks else None
     report = {
         "suite": "mtb",

@@ -72,7 +72,6 @@ PROMPTS = (
     "a person waves the right hand",
     "an exhausted person raises both hands up",
 )
-METHODS = ("momo", "nearest neighbour", "softmax", "latent nearest neighbour")
 TRANSFER_FIGURES = ("leader_contact", "follower_rotation_nn", "follower_location_nn", "skating", "jitter_m_s3")
 FIGURE_LABELS = {
     "leader_contact": "leader foot-contact similarity",
@@ -218,12 +217,8 @@ def _transfer(
     rows = []
     for index, (leader, follower) in enumerate(pairs):
         lead, follow = motions[leader].features, motions[follower].features
-        for method, result in (
-            ("momo", np.load(outputs[False][index])),
-            ("nearest neighbour", metrics.nearest_neighbour_baseline(lead, follow)),
-            ("softmax", metrics.softmax_baseline(lead, follow)),
-            ("latent nearest neighbour", np.load(outputs[True][index])),
-        ):
+        methods = metrics.method_outputs(np.load(outputs[False][index]), np.load(outputs[True][index]), lead, follow)
+        for method, result in methods.items():
             values = (
                 metrics.leader_contact_similarity(result, lead),
                 metrics.follower_similarity(result, lead, follow, ROTATIONS),
@@ -244,7 +239,7 @@ def _transfer(
             "pairs": len(pairs),
             **{name: float(np.mean([r[name] for r in rows if r["method"] == method])) for name in TRANSFER_FIGURES},
         }
-        for method in METHODS
+        for method in metrics.METHODS
     }
     return summary, rows
 
