@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from momo_tools.errors import MomoError
 from momo_tools.io.atomic import remove_stale_parts, save_npy
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
@@ -163,7 +164,7 @@ def test_stale_parts_of_dead_processes_are_removed(tmp_path: Path) -> None:
 
 
 def test_nothing_non_finite_is_ever_written(tmp_path: Path) -> None:
-    with pytest.raises(ValueError, match="NaN or inf"):
+    with pytest.raises(MomoError, match="NaN or inf"):
         save_npy(tmp_path / "x.npy", np.array([1.0, np.nan]))
     assert not list(tmp_path.iterdir())
 

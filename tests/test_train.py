@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 import torch
 
-from momo_tools.errors import InputError
+from momo_tools.errors import InputError, MomoError
 from momo_tools.io.motion_in import convert_file
 from momo_tools.model.checkpoint import load_model
 from momo_tools.model.config import DenoiserConfig
@@ -84,7 +84,7 @@ def test_clips_weighted_by_frames_are_drawn_in_proportion_to_their_crops(data: P
 
     assert share_of_long_crops(False) == pytest.approx(1 / 41, abs=0.01)
     assert share_of_long_crops(True) == pytest.approx(400 / (400 + 40 * 20), abs=0.03)
-    with pytest.raises(ValueError, match="clip_weighting must be one of uniform, frames"):
+    with pytest.raises(MomoError, match="clip_weighting must be one of uniform, frames"):
         TrainSettings(clip_weighting="length")
 
 
@@ -96,7 +96,7 @@ def test_bandai_captions_come_from_the_name_and_mirror_with_the_clip() -> None:
         "a person walking and turning right like an elderly person",
     ]
     assert captions_for("Mdataset-2_wave-right-hand_happy_003")[0] == "a happy person waves the left hand"
-    with pytest.raises(ValueError, match="dataset-2_fly_elderly_001: not a known"):
+    with pytest.raises(MomoError, match="dataset-2_fly_elderly_001: not a known"):
         captions_for("dataset-2_fly_elderly_001")
 
 
@@ -142,7 +142,7 @@ def test_the_learning_rate_warms_up_then_anneals_over_the_last_steps(data: Path,
     assert logged[20:] == pytest.approx(
         [learning_rate(settings(steps=25, anneal=10), step) for step in range(20, 25)], rel=1e-2
     ), "given no annealed steps, a resumed run keeps its own"
-    with pytest.raises(ValueError, match=r"anneal \(30 steps\) must not exceed steps \(20\)"):
+    with pytest.raises(MomoError, match=r"anneal \(30 steps\) must not exceed steps \(20\)"):
         TrainSettings(steps=20, anneal=30)
 
 
@@ -162,7 +162,7 @@ def test_a_low_noise_fine_tune_draws_only_the_lowest_timesteps(data: Path, tmp_p
     seen.clear()
     train(data, tmp_path / "all", TINY, settings(steps=8), SPEC, make_encoder)
     assert len(set(seen) - lowest) > 20
-    with pytest.raises(ValueError, match=r"low_noise \(101\) must not exceed diffusion_steps \(100\)"):
+    with pytest.raises(MomoError, match=r"low_noise \(101\) must not exceed diffusion_steps \(100\)"):
         TrainSettings(low_noise=101)
 
 
@@ -190,7 +190,7 @@ def test_length_groups_train_as_one_padded_batch_does(data: Path, tmp_path: Path
             width = a.shape[0] // 3
             a, b = torch.cat([a[:width], a[2 * width :]]), torch.cat([b[:width], b[2 * width :]])
         assert torch.allclose(a, b, atol=1e-5), name
-    with pytest.raises(ValueError, match="length_groups must be a whole number of at least 1"):
+    with pytest.raises(MomoError, match="length_groups must be a whole number of at least 1"):
         TrainSettings(length_groups=0)
 
 
@@ -282,7 +282,7 @@ def test_a_run_started_from_a_model_continues_from_its_weights(data: Path, tmp_p
     first, fine_tuned = (load_model(tmp_path / name / "model").normaliser for name in ("first", "tuned"))
     assert np.array_equal(fine_tuned.mean, first.mean), "fine-tuning on other data keeps the units the weights know"
     assert not np.allclose(normaliser_from_clips(load_training_folder(fewer)).mean, first.mean)
-    with pytest.raises(ValueError, match="first/model: its weights do not fit"):
+    with pytest.raises(MomoError, match="first/model: its weights do not fit"):
         train(
             data,
             tmp_path / "wide",
@@ -377,7 +377,7 @@ def test_training_settings_come_from_defaults_then_the_config_then_the_options(t
     assert (spec.tokens, spec.sentence) == ("minilm", "minilm")
     encoder, _, encoder_spec = training_setup(None, {"arch": "encoder"})
     assert encoder.memory == "none" and encoder_spec.tokens is None, "an encoder reads no token memory"
-    with pytest.raises(ValueError, match="unexpected keyword argument 'stepz'"):
+    with pytest.raises(MomoError, match="unexpected keyword argument 'stepz'"):
         training_setup({"train": {"stepz": 3}})
     path.write_text("{not json")
     with pytest.raises(InputError, match="run.json: unreadable"):
