@@ -17,8 +17,9 @@ CHECKS = {
 }
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("check", list(CHECKS))
+@pytest.mark.parametrize(
+    "check", [pytest.param(name, marks=pytest.mark.slow) if name == "mypy" else name for name in CHECKS]
+)
 def test_the_code_passes(check: str) -> None:
     result = subprocess.run(CHECKS[check], cwd=REPO, capture_output=True, text=True, timeout=900)
     assert result.returncode == 0, f"{check}:\n{result.stdout[-4000:]}{result.stderr[-2000:]}"

@@ -13,7 +13,7 @@ from momo_tools.cli.main import app
 from momo_tools.errors import InputError
 from momo_tools.pipeline.compare import compare_reports
 
-DOCS = Path(__file__).resolve().parents[1] / "docs"
+DOCS = Path(__file__).resolve().parent / "data" / "reports"  # v1 and v2 at 1,250 steps, as they were in docs/
 V1, V2 = DOCS / "default_model_eval_bandai.json", DOCS / "default_model_v2_step1250_eval_bandai.json"
 V1_FOREIGN, V2_FOREIGN = (
     DOCS / "default_model_eval_foreign_bandai.json",
@@ -92,7 +92,9 @@ def test_the_command_prints_the_table_and_names_a_bad_report_in_one_line(tmp_pat
     runner = CliRunner()
     result = runner.invoke(app, ["eval", "compare", str(V1), str(V2)])
     assert result.exit_code == 0, result.output
-    assert result.stdout.startswith("| bandai figure | docs (30c67197) | docs (") and "better on 7" in result.stdout
+    assert (
+        result.stdout.startswith("| bandai figure | reports (30c67197) | reports (") and "better on 7" in result.stdout
+    )
     (tmp_path / "notes.json").write_text(json.dumps({"suite": "poetry"}))
     result = runner.invoke(app, ["eval", "compare", str(V1), str(tmp_path / "notes.json")])
     assert result.exit_code == 1 and "notes.json: not a momo eval report" in result.stderr

@@ -51,6 +51,7 @@ def _corpus(zoo, bandai1):
     return [f for f in files if "first6frames" not in f.name]
 
 
+@pytest.mark.slow
 def test_every_corpus_file_converts_to_plausible_motion(zoo_corpus, bandai1):
     files = _corpus(zoo_corpus, bandai1)
     assert len(files) >= 26 + 174
@@ -194,6 +195,7 @@ def _momo(*args, cwd=None):
     )
 
 
+@pytest.mark.slow
 def test_command_writes_a_humanml3d_folder_and_skips_fresh_outputs(zoo, tmp_path):
     inputs = tmp_path / "in"
     inputs.mkdir()
@@ -221,6 +223,7 @@ def test_command_writes_a_humanml3d_folder_and_skips_fresh_outputs(zoo, tmp_path
     assert forced.returncode == 0 and "converted 1" in forced.stderr
 
 
+@pytest.mark.slow
 def test_shards_split_the_inputs_between_processes(zoo, tmp_path):
     inputs = tmp_path / "in"
     inputs.mkdir()
@@ -246,6 +249,7 @@ def test_mirrored_features_mirror_the_motion(zoo):
     assert np.allclose(mirrored[1:, 0], -joints_to_features(joints)[1:, 0], atol=1e-4)  # turning flips
 
 
+@pytest.mark.slow
 def test_command_single_file_and_errors(zoo, tmp_path):
     out = tmp_path / "walk.npy"
     run = _momo("convert", zoo / "m21_walk.bvh", "-o", out)
@@ -265,6 +269,7 @@ def test_command_single_file_and_errors(zoo, tmp_path):
     assert shaped.returncode == 1 and "features file" in shaped.stderr
 
 
+@pytest.mark.slow
 def test_a_single_file_keeps_its_caption_where_the_model_commands_look(zoo, tmp_path):
     """`-o x.npy --text T` writes x.txt (the caption sidecar invert and transfer read); a new caption makes the
     output stale; a caption that would overwrite the input's own sidecar is refused."""
@@ -382,6 +387,7 @@ def test_every_foreign_rig_converts_without_a_map_and_stands_on_its_feet(shared)
         assert len(features) > 10 and np.isfinite(features).all(), path.name
 
 
+@pytest.mark.slow
 def test_debug_shows_the_traceback_of_a_failure(tmp_path):
     """A failure is one line; with `momo --debug` (or MOMO_DEBUG=1) it is its traceback, for a bug report."""
     plain = _momo("convert", tmp_path / "gone.bvh", "-o", tmp_path / "x.npy")

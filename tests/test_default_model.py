@@ -19,6 +19,8 @@ from momo_tools.io.motion_in import convert_file
 from momo_tools.motion.features import CONTACTS
 from momo_tools.motion.skeleton import SMPL_JOINTS
 
+pytestmark = pytest.mark.slow  # the bundled model end to end
+
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
 LEADER, FOLLOWER = EXAMPLES / "cmu" / "walk.bvh", EXAMPLES / "bandai" / "walk_giant.bvh.gz"

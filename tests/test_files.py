@@ -40,6 +40,7 @@ def one_error_line(run: subprocess.CompletedProcess, *needles: str) -> None:
     assert len(lines) == 1 and all(n in lines[0] for n in needles), run.stderr
 
 
+@pytest.mark.slow
 def test_convert_redoes_what_another_input_or_option_would_change(tmp_path: Path) -> None:
     out = tmp_path / "x.npy"
     assert momo("convert", WALK, "-o", out).returncode == 0
@@ -58,6 +59,7 @@ def test_convert_redoes_what_another_input_or_option_would_change(tmp_path: Path
     assert sidecar["options"]["fps"] == 60.0 and len(sidecar["source_sha256"]) == 64
 
 
+@pytest.mark.slow
 def test_folder_mode_redoes_an_input_edited_in_place_with_an_older_mtime(tmp_path: Path) -> None:
     inputs, out = tmp_path / "in", tmp_path / "out"
     inputs.mkdir()
@@ -73,6 +75,7 @@ def test_folder_mode_redoes_an_input_edited_in_place_with_an_older_mtime(tmp_pat
     assert "clip" in json.loads((out / "momo-convert.json").read_text())["motions"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", ["convert", "export", "transfer", "transfer --bvh", "render"])
 def test_an_output_that_is_an_input_is_refused_naming_both(tmp_path: Path, case: str) -> None:
     shutil.copy(WALK, tmp_path / "walk.bvh")
@@ -118,6 +121,7 @@ def _manifest(folder: Path, jobs: list[dict]) -> Path:
         ("out in a file", "is a file, not a folder"),
     ],
 )
+@pytest.mark.slow
 def test_manifest_outputs_are_checked_before_any_work(tmp_path: Path, case: str, problem: str) -> None:
     shutil.copy(WALK, tmp_path / "walk.bvh")
     (tmp_path / "walk.txt").write_text("a person walks\n")
@@ -180,6 +184,7 @@ def _processes_with(marker: str) -> list[int]:
     return found
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not Path("/proc").is_dir(), reason="needs /proc to find the worker processes")
 def test_convert_workers_stop_when_their_parent_is_killed(tmp_path: Path) -> None:
     inputs = tmp_path / "killed-run-inputs"
@@ -236,6 +241,7 @@ def _limited_writes(limit: int):
     return limit_file_size
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("command", ["convert", "convert folder", "export", "render", "invert", "transfer"])
 def test_a_full_disk_is_one_line_and_leaves_nothing(tmp_path: Path, small_published: Path, command: str) -> None:
     inputs = tmp_path / "in"

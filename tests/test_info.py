@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 from rigs import read_rig, without, write_rig
 
 from momo_tools.io.motion_in import convert_file
@@ -64,6 +65,7 @@ def test_features_joints_and_sidecars(tmp_path: Path) -> None:
     assert provenance["kind"] == "convert provenance" and provenance["outputs"] == ["run.npy", "run.txt"]
 
 
+@pytest.mark.slow
 def test_a_noise_cache_says_whether_it_fits_the_model(small_published: Path, tmp_path: Path) -> None:
     model = load_model(small_published / "model000000000.pt")
     fits = Provenance(model.content_hash, model.normaliser.content_hash, "distilbert+clip", model.schedule.step_count)
@@ -80,6 +82,7 @@ def test_a_noise_cache_says_whether_it_fits_the_model(small_published: Path, tmp
     assert run.returncode == 0 and json.loads(run.stdout)[0]["matches_model"] is False
 
 
+@pytest.mark.slow
 def test_a_model_and_bad_files(small_published: Path, tmp_path: Path) -> None:
     model = describe(small_published / "model000000000.pt")
     assert (model["architecture"], model["layers"], model["width"], model["diffusion_steps"]) == ("decoder", 4, 64, 100)

@@ -60,6 +60,7 @@ def momo(tiny: Path, *args: str):
     return CliRunner().invoke(app, [*args, *model])
 
 
+@pytest.mark.slow
 def test_invert_then_transfer_then_reuse_the_cache(tiny: Path, work: Path) -> None:
     inverted = momo(tiny, "invert", "walk.npy", "chicken.npy", "-o", "inv", "--no-check")
     assert inverted.exit_code == 0, inverted.output
@@ -165,6 +166,7 @@ def test_transfer_bvh_feet_stay_planted_and_export_of_the_output_locks_them_alik
     assert (work / "older.bvh").read_bytes() == (work / "stances.bvh").read_bytes() != (work / "out.bvh").read_bytes()
 
 
+@pytest.mark.slow
 def test_transfer_matches_the_library_on_the_reference_case(reference_tiny: Path, work: Path) -> None:
     """A generated leader and follower from the command line equal the reference's transfer_generated outputs when
     started from the same noise (fed through noise caches)."""
@@ -253,6 +255,7 @@ def test_an_interrupted_cache_write_leaves_nothing(tiny: Path, work: Path, monke
     assert leftovers == []
 
 
+@pytest.mark.slow
 def test_manifest_equals_one_by_one(tiny: Path, work: Path) -> None:
     jobs = [
         {"leader": f"prompt:{WALK}", "follower": f"prompt:{CHICKEN}", "out": "a.npy", "seed": 1},
@@ -293,6 +296,7 @@ def test_bad_inputs_are_one_line_and_write_nothing(tiny: Path, work: Path) -> No
     assert not any((work / name).exists() for name in ("wide.h5", "o.npy"))
 
 
+@pytest.mark.slow
 def test_manifest_shares_across_ranks(tiny: Path, work: Path, monkeypatch) -> None:
     """Under torchrun (RANK, WORLD_SIZE) each process writes its share; jobs with one leader stay on one process, and
     the shares together give what one process gives."""
@@ -379,6 +383,7 @@ def test_a_damaged_cache_entry_is_recomputed_with_a_note(tiny: Path, work: Path)
     assert np.isfinite(read_noise_cache(entry).noise).all(), "the entry was rewritten"
 
 
+@pytest.mark.slow
 def test_a_motion_without_a_caption_is_inverted_without_text(tiny: Path, work: Path) -> None:
     """No caption and no --leader-prompt: the leader is inverted with the unconditional text, said in one line; a
     prompt given is used."""
@@ -454,6 +459,7 @@ def test_long_work_reports_progress_and_quiet_silences_it(tiny: Path, work: Path
     assert refused.exit_code == 1 and "nothing.npy" in refused.stderr
 
 
+@pytest.mark.slow
 def test_plant_holds_the_feet_in_the_features_on_the_leaders_path_with_the_legs_whole(tiny: Path, work: Path) -> None:
     common = ["transfer", "--leader", "walk.npy", "--follower", "chicken.npy"]
     assert momo(tiny, *common, "-o", "plain.npy", "--no-plant").exit_code == 0
@@ -496,6 +502,7 @@ def test_plant_holds_the_feet_in_the_features_on_the_leaders_path_with_the_legs_
     )
 
 
+@pytest.mark.slow
 def test_smooth_smooths_the_outputs_body_then_plants_its_feet_again_and_says_so(tiny: Path, work: Path) -> None:
     """By default (0.75 frames, momo transfer's and TransferSettings' alike); `--smooth 0` gives the output as
     denoised."""

@@ -132,6 +132,7 @@ def test_momo_guided_generation(momo: Cases) -> None:
         assert error(predictions[t], momo.motion("generate/pred_x0")[row], lengths) < 1e-3, t
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["transfer_generated", "transfer_inverted", "transfer_two_followers"])
 def test_momo_transfer(momo: Cases, name: str) -> None:
     case, lengths = momo.meta[name], momo.lengths(name)
@@ -201,6 +202,7 @@ def test_mdm_encoder_forward(mdm: Cases, t: int, mask_frames: bool) -> None:
     assert error(uncond, mdm.motion(f"forward/outputs/uncond_{suffix}t{t}"), lengths) < 1e-5
 
 
+@pytest.mark.slow
 def test_mdm_encoder_full_guided_generation(mdm: Cases) -> None:
     case, lengths = mdm.meta["generate"], mdm.lengths("generate")
     steps = {}
@@ -219,6 +221,7 @@ def test_mdm_encoder_full_guided_generation(mdm: Cases) -> None:
         assert error(steps[t][1], mdm.motion("generate/pred_x0")[row], lengths) < 2e-4, t
 
 
+@pytest.mark.slow
 def test_mixed_attention_works_in_encoder_layers(mdm: Cases) -> None:
     """MoMo on an original MDM checkpoint: an output mixing attention from a leader and a follower."""
     lengths = [40, 40]

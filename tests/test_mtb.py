@@ -17,6 +17,8 @@ from momo_tools.io.humanml3d_folder import containing, read_item, read_published
 from momo_tools.io.motion_in import convert_file
 from momo_tools.pipeline.compare import compare_reports
 
+pytestmark = pytest.mark.slow  # the MTB suite end to end, on a small model
+
 DATA = Path(__file__).resolve().parent / "data"
 TOKENS = {
     "a person walks forward slowly": "a/DET person/NOUN walk/VERB forward/ADV slowly/ADV",

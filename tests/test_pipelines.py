@@ -15,6 +15,8 @@ import h5py
 import numpy as np
 import pytest
 
+pytestmark = pytest.mark.slow  # the Makefile chain of every command
+
 REPO = Path(__file__).resolve().parents[1]
 CAPTIONS = {"walk": "a person walks forward", "run": "a person runs forward", "jump": "a person jumps forward"}
 

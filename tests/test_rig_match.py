@@ -557,6 +557,7 @@ def test_joint_names_are_read_in_any_convention(name, side, words):
     assert (parsed.side, parsed.words) == (side, words)
 
 
+@pytest.mark.slow
 def test_the_main_job_on_a_15_joint_rig_needs_no_map_prompt_or_conversion(tmp_path):
     """Issue 34's rig (15 joints, centimetres, 30 fps, no caption): one `momo transfer` with no map and no prompt;
     its BVH exported back onto the rig comes out at the rig's 30 fps."""
@@ -596,6 +597,7 @@ def test_the_main_job_on_a_15_joint_rig_needs_no_map_prompt_or_conversion(tmp_pa
     assert abs(onmine.frame_count - ((frames - 1) * 1.5 + 1)) <= 1
 
 
+@pytest.mark.slow
 def test_transfer_reads_each_member_with_its_own_options(smpl_walk, tmp_path):
     """--leader-joint-map applies to the leader alone; a member file that is not there is refused before any model
     loads; a reversed --steps is named so."""

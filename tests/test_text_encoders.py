@@ -67,6 +67,7 @@ def tiny_distilbert(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return folder
 
 
+@pytest.mark.slow
 def test_minilm_matches_sentence_transformers() -> None:
     sentence_transformers = pytest.importorskip("sentence_transformers")
     prompt = "an elderly person walks while turning left"

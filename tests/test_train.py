@@ -71,6 +71,7 @@ def test_group_averaged_std_and_captions(data: Path) -> None:
     assert np.allclose(normaliser.mean, frames.mean(axis=0), atol=1e-5)
 
 
+@pytest.mark.slow
 def test_clips_weighted_by_frames_are_drawn_in_proportion_to_their_crops(data: Path) -> None:
     """One 400-frame clip among 40 clips of 20 frames: drawn 1 in 41 by count, 400 in 1,200 by frames."""
     real = load_training_folder(data)[0].features
@@ -229,6 +230,7 @@ def test_training_runs_on_the_device_it_is_given(data: Path, tmp_path: Path, mon
         assert seen == {"cuda:0"} and np.mean(on_gpu.losses[-10:]) < 0.7 * np.mean(on_gpu.losses[:10])
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(torch.cuda.is_available(), reason="checks the message on a machine without CUDA")
 def test_a_missing_device_is_one_line(data: Path, tmp_path: Path) -> None:
     run = subprocess.run(
@@ -332,6 +334,7 @@ def test_corrupt_and_uncaptioned_files_are_named_and_skipped(data: Path, tmp_pat
     assert "silent.npy: no caption in" in err
 
 
+@pytest.mark.slow
 def test_two_data_parallel_cpu_processes_hold_identical_weights(data: Path, tmp_path: Path) -> None:
     """With two length groups a step's gradients are averaged across the processes once, after the second."""
     script = tmp_path / "ddp_rank.py"
@@ -384,6 +387,7 @@ def test_training_settings_come_from_defaults_then_the_config_then_the_options(t
         read_training_config(path)
 
 
+@pytest.mark.slow
 def test_the_v2_pipeline_keeps_its_run_and_goes_on_from_it_when_the_run_folder_is_lost(
     data: Path, tmp_path: Path
 ) -> None:

@@ -63,6 +63,7 @@ def default_runtime():
     return open_runtime(device="cpu")
 
 
+@pytest.mark.slow
 def test_a_long_motion_inverts_and_retraces_through_windows_no_longer_than_the_training_crops(default_runtime) -> None:
     """The bundled model on the 128-row Bandai example: with 40-frame windows the network never sees more than 40
     frames, and the inverted noise retraces the clip as closely as whole-clip inversion does."""

@@ -181,7 +181,6 @@ def transfer(
                 print(f"momo transfer: rank {rank} of {world}: no job left for this process", file=sys.stderr)
                 return
         else:
-            assert leader is not None and follower and out is not None
             jobs = [
                 single_job(
                     leader,
