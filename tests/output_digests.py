@@ -1,9 +1,9 @@
 """Every command's outputs on the examples, reduced to one digest per file: the record that a refactoring changed no
 output (`tests/test_outputs_unchanged.py` compares against `tests/data/output_digests.json`).
 
-A digest is the SHA-256 of the file's bytes, with two exceptions that carry no result: the session's folder in a
-text file is written as `<work>`, and an HDF5 noise cache is digested by its datasets and attributes without its
-`created` time (HDF5's own headers hold times too).
+A digest is the SHA-256 of the file's bytes, with two exceptions that carry no result: the session's folder and the
+checkout's (a sidecar names the bundled model's folder) in a text file are written as `<work>` and `<repo>`, and an HDF5
+noise cache is digested by its datasets and attributes without its `created` time (HDF5's own headers hold times too).
 
     python -m tests.output_digests            # print the digests of this checkout
     python -m tests.output_digests --write    # record them (only when an output is meant to change; say why)
@@ -174,7 +174,7 @@ def digest(path: Path, work: Path) -> str:
         return _h5_digest(path)
     data = path.read_bytes()
     if path.suffix in (".json", ".html", ".bvh"):
-        data = data.replace(str(work).encode(), b"<work>")
+        data = data.replace(str(work).encode(), b"<work>").replace(str(REPO).encode(), b"<repo>")
     return hashlib.sha256(data).hexdigest()
 
 
@@ -212,7 +212,7 @@ def run_commands(work: Path) -> dict[str, dict[str, str]]:
                 app,
                 [*arguments, "--cache", str(work / "cache")] if arguments[0] in ("invert", "transfer") else arguments,
             )
-            stdout = result.stdout.replace(str(work), "<work>")
+            stdout = result.stdout.replace(str(work), "<work>").replace(str(REPO), "<repo>")
             results[name] = {"exit": str(result.exit_code), "stdout": hashlib.sha256(stdout.encode()).hexdigest()}
             results[name] |= {
                 file: digest(work / file, work) if (work / file).is_file() else "missing" for file in files
