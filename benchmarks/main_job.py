@@ -81,7 +81,7 @@ def run_inside(out: Path, extras: list[str], cache: Path) -> dict:
     started = time.perf_counter()
     from typer.testing import CliRunner
 
-    from momo_tools.cli import transfer as cli_transfer
+    from momo_tools.cli import options as cli_options
     from momo_tools.cli.main import app
 
     seconds: dict = defaultdict(float)
@@ -90,7 +90,7 @@ def run_inside(out: Path, extras: list[str], cache: Path) -> dict:
         _patch(seconds, phase, module, attribute)
     calls: list = []  # every forward's inputs and start, to replay them bare
     watched: dict = {}
-    opened = cli_transfer.open_runtime_from
+    opened = cli_options.open_runtime_from
 
     def open_and_watch(*args, **kwargs):
         runtime = opened(*args, **kwargs)
@@ -109,7 +109,7 @@ def run_inside(out: Path, extras: list[str], cache: Path) -> dict:
         watched["network"] = network
         return runtime
 
-    cli_transfer.open_runtime_from = open_and_watch
+    cli_options.open_runtime_from = open_and_watch
     result = CliRunner().invoke(
         app,
         [

@@ -190,6 +190,7 @@ HINTS = {
     "follower_prompt": "give --follower-prompt TEXT (follower_prompt in a manifest)",
     "rotations": "invert it with --rotations to use --rotations here",
     "outputs_anywhere": "give --outputs-anywhere to allow it",
+    "force": "give --force to replace it",
     "resume": "give --resume to continue it, or another folder",
     "up": "give --up y or --up z",
     "scale": "give --scale M (metres per file unit)",

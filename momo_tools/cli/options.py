@@ -217,6 +217,24 @@ def parse_rates(text: str) -> tuple[float, ...]:
 
 
 @dataclass(frozen=True)
+class OutputRules:
+    """Where a transfer may write, and what it may replace."""
+
+    outputs_anywhere: Annotated[
+        bool,
+        typer.Option(
+            "--outputs-anywhere", help="Let manifest outputs lie outside the manifest's folder (absolute paths, ../)."
+        ),
+    ] = False
+    force: Annotated[
+        bool,
+        typer.Option(
+            "--force", help="Replace output files that exist though no transfer wrote them (no sidecar beside them)."
+        ),
+    ] = False
+
+
+@dataclass(frozen=True)
 class ExtraFiles:
     """What each transfer output writes besides its features and sidecar."""
 

@@ -15,6 +15,7 @@ from momo_tools.cli.options import (
     Caching,
     ExtraFiles,
     MemberReadings,
+    OutputRules,
     Reading,
     RuntimeChoice,
     with_groups,
@@ -23,13 +24,20 @@ from momo_tools.motion.features import frames_of
 
 
 @with_groups(
-    reading=Reading, members=MemberReadings, bending=Bending, extras=ExtraFiles, runtime=RuntimeChoice, caching=Caching
+    reading=Reading,
+    members=MemberReadings,
+    bending=Bending,
+    extras=ExtraFiles,
+    rules=OutputRules,
+    runtime=RuntimeChoice,
+    caching=Caching,
 )
 def transfer(
     reading: Reading,
     members: MemberReadings,
     bending: Bending,
     extras: ExtraFiles,
+    rules: OutputRules,
     runtime: RuntimeChoice,
     caching: Caching,
     out: Annotated[
@@ -64,12 +72,6 @@ def transfer(
             "transfers, batched; under torchrun each rank takes its share.",
         ),
     ] = None,
-    outputs_anywhere: Annotated[
-        bool,
-        typer.Option(
-            "--outputs-anywhere", help="Let manifest outputs lie outside the manifest's folder (absolute paths, ../)."
-        ),
-    ] = False,
     prompt: Annotated[
         Optional[str], typer.Option(metavar="TEXT", help="The outputs' prompt (default: each follower's).")
     ] = None,
@@ -160,8 +162,9 @@ def transfer(
         settings = TransferSettings(method, extras.files(), shared, caching.folder(), batch)
     from dataclasses import replace
 
-    from momo_tools.pipeline.transfer.jobs import check_outputs, share_of, single_job
+    from momo_tools.pipeline.transfer.jobs import share_of, single_job
     from momo_tools.pipeline.transfer.manifest import read_manifest
+    from momo_tools.pipeline.transfer.outputs import check_outputs
     from momo_tools.pipeline.transfer.run import run_transfer_jobs
     from momo_tools.transfer.mixing_window import MixingWindow
 
@@ -173,7 +176,8 @@ def transfer(
                 jobs,
                 extras=settings.files.extras,
                 extra_inputs=[manifest],
-                within=None if outputs_anywhere else manifest.parent,
+                within=None if rules.outputs_anywhere else manifest.parent,
+                force=rules.force,
             )
             rank, world = int(os.environ.get("RANK", "0")), int(os.environ.get("WORLD_SIZE", "1"))
             jobs = share_of(jobs, rank, world)
@@ -195,7 +199,7 @@ def transfer(
                     roles["follower"],
                 )
             ]
-            check_outputs(jobs, extras=settings.files.extras)
+            check_outputs(jobs, extras=settings.files.extras, force=rules.force)
         opened = runtime.open()
         window = MixingWindow.from_ranges(
             len(opened.model.denoiser.layers), opened.model.schedule.trained_step_count, *layer_range, *step_range

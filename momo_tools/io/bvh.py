@@ -187,6 +187,7 @@ def _parse_hierarchy(path: Path, hierarchy: str):
     file."""
     import bvhio
 
+    _check_end_sites(path, hierarchy)
     header = hierarchy + "MOTION\nFrames: 0\nFrame Time: 1\n"
     try:
         with _header_file(header) as name:
@@ -196,6 +197,25 @@ def _parse_hierarchy(path: Path, hierarchy: str):
         raise InputError(path, f"malformed BVH hierarchy: {error.args[0]} (at '{line}')") from None
     except OSError as error:
         raise InputError(path, f"cannot read: no room for a copy of its header ({error.strerror or error})") from None
+
+
+def _check_end_sites(path: Path, hierarchy: str) -> None:
+    """An End Site holds one OFFSET and ends its joint: a joint after it inside the same joint, or anything but an
+    OFFSET inside it, means a `}` went missing (and another was added further on), which would read the joints that
+    follow into the wrong parent with the braces still balanced."""
+    tokens = [(match.group(), match.start()) for match in re.finditer(r"\S+", hierarchy)]
+    words = [token for token, _ in tokens]
+    for index, word in enumerate(words[:-1]):
+        if word != "End" or words[index + 1] != "Site":
+            continue
+        body = words[index + 2 : index + 9]
+        if len(body) < 7 or body[0] != "{" or body[1].upper() != "OFFSET" or body[5] != "}" or body[6] != "}":
+            line = hierarchy.count("\n", 0, tokens[index][1]) + 1
+            raise InputError(
+                path,
+                f"malformed BVH hierarchy: the End Site at line {line} is not an OFFSET that ends "
+                "its joint (a missing '}'?)",
+            )
 
 
 @contextmanager

@@ -10,7 +10,7 @@ import numpy as np
 from momo_tools.errors import InputError
 from momo_tools.io.arrays import load_npy
 from momo_tools.io.captions import first_caption
-from momo_tools.io.motion_in import MAX_METRES, MIN_ROWS, LoadOptions, convert_file
+from momo_tools.io.motion_in import MAX_METRES, MIN_ROWS, LoadOptions, convert_file, require_file
 from momo_tools.io.noise_cache import content_hash
 from momo_tools.motion.features import FEATURE_DIM
 
@@ -37,8 +37,7 @@ def read_motion(path: str | Path, options: LoadOptions | None = None) -> MotionF
     """Features of a motion: a features `.npy` (T, 263) as it is, anything else converted as `momo convert` does
     (with its reading `options`)."""
     path = Path(path)
-    if not path.is_file():
-        raise InputError(path, "no such file")
+    require_file(path)
     features = None
     if path.suffix.lower() == ".npy":
         kind, array = features_or_joints(path)

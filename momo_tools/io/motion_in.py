@@ -239,8 +239,7 @@ def load_motion(path: str | Path, options: LoadOptions | None = None) -> LoadedM
     """Read a BVH, joints .npy or AMASS .npz as SMPL-22 joints (metres, Y up, 20 fps)."""
     path = Path(path)
     options = options or LoadOptions()
-    if not path.is_file():
-        raise InputError(path, "no such file")
+    require_file(path)
     kind = motion_kind(path)
     if kind == "bvh":
         return load_bvh(path, options)

@@ -29,6 +29,7 @@ from momo_tools.io.motion_in import (
     load_motion,
     motion_kind,
     motion_name,
+    require_file,
 )
 from momo_tools.io.outputs import (
     check_writable,
@@ -301,5 +302,6 @@ def check_input_kind(path: Path) -> None:
     """Fail early, naming the file, for an input that is neither a folder nor a supported motion file."""
     if not path.exists():
         raise InputError(path, "no such file or folder")
-    if path.is_file():
+    if not path.is_dir():
+        require_file(path)  # a device or a pipe would be read forever
         motion_kind(path)

@@ -16,7 +16,7 @@ import numpy as np
 from momo_tools.errors import InputError, MomoError
 from momo_tools.io.bvh_write import BvhSkeleton, write_bvh
 from momo_tools.io.motion_files import features_or_joints
-from momo_tools.io.motion_in import MAX_METRES, MIN_ROWS, LoadOptions, convert_file
+from momo_tools.io.motion_in import MAX_METRES, MIN_ROWS, LoadOptions, convert_file, require_file
 from momo_tools.motion.body_ik import fitted_offsets, global_rotations, local_rotations
 from momo_tools.motion.features import CONTACTS, FPS, Joint
 from momo_tools.motion.foot_lock import ankle_strides, lock_feet
@@ -50,8 +50,7 @@ def read_export_input(path: str | Path, options: LoadOptions | None = None) -> E
     """Joints to export from a features `.npy` (T, 263), a joints `.npy` (T, 22, 3), or any file `momo convert`
     reads (converted with `options`, then exported as its features), checked."""
     path = Path(path)
-    if not path.is_file():
-        raise InputError(path, "no such file")
+    require_file(path)
     if path.suffix.lower() != ".npy":
         array, _ = convert_file(path, options)
         return _from_features(array.astype(np.float64))

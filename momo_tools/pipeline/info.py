@@ -20,6 +20,7 @@ from momo_tools.io.motion_in import (
     BVH_SUFFIXES,
     LoadOptions,
     load_motion,
+    require_file,
 )
 from momo_tools.motion.features import CONTACTS, FPS
 
@@ -34,8 +35,7 @@ def describe(path: str | Path, options: LoadOptions | None = None, model=None) -
         if (path / "model.json").is_file():
             return _model(path)
         raise InputError(path, "a folder that is not a momo model folder (no model.json)")
-    if not path.is_file():
-        raise InputError(path, "no such file")
+    require_file(path)
     name = path.name.lower()
     if name.endswith(BVH_SUFFIXES):
         return _bvh(path, options)

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from momo_tools.errors import InputError, MomoError
+from momo_tools.errors import MomoError
 from momo_tools.io.atomic import write_atomically
 from momo_tools.motion.features import FPS
 from momo_tools.motion.humanml3d import FEET_LEFT, FEET_RIGHT, frame_contacts
@@ -41,8 +41,6 @@ def read_clip(path: str | Path, caption: str | None = None, options=None) -> Cli
     """Joints of a features `.npy`, a joints `.npy` or any file `momo convert` reads (BVH, AMASS; with its reading
     `options`, a `LoadOptions`), at 20 fps."""
     path = Path(path)
-    if not path.is_file():
-        raise InputError(path, "no such file")
     if path.suffix.lower() == ".npy" and not (options and options.fps):
         from momo_tools.pipeline.export import read_export_input
 

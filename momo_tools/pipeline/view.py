@@ -17,7 +17,7 @@ import numpy as np
 
 from momo_tools.errors import InputError, MomoError
 from momo_tools.io.atomic import save_text
-from momo_tools.io.motion_in import LoadOptions
+from momo_tools.io.motion_in import LoadOptions, require_file
 from momo_tools.motion.features import CONTACTS, FPS, Joint
 from momo_tools.motion.humanml3d import FEET_LEFT, FEET_RIGHT, frame_contacts, recover_with_next_frame
 from momo_tools.motion.skeleton import humanml3d_skeleton
@@ -106,8 +106,7 @@ def figures_of(
     figures: list[ViewFigure] = []
     settings = None
     for i, path in enumerate(paths):
-        if not path.is_file():
-            raise InputError(path, "no such file")
+        require_file(path)
         if path.suffix.lower() == ".npy" and _is_transfer_output(path):
             shown, own = transfer_figures(path, options)
             settings = settings or own

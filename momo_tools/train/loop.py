@@ -16,7 +16,9 @@ import json
 import logging
 import math
 import os
+import pickle
 import time
+import zipfile
 from collections.abc import Callable
 from contextlib import nullcontext
 from dataclasses import asdict, dataclass
@@ -184,17 +186,17 @@ def train(
     rank, world = _distributed(device)
     if resume:
         model, settings, text_encoder = _read_settings(run_dir, settings)
-    elif rank == 0:
-        if (run_dir / "state.pt").exists():
-            raise InputError(run_dir, "holds a run already", needs="resume")
-        run_dir.mkdir(parents=True, exist_ok=True)
+        state = _read_state(run_dir / "state.pt")
+    elif rank == 0 and (run_dir / "state.pt").exists():
+        raise InputError(run_dir, "holds a run already", needs="resume")
+    clips = load_training_folder(data_dir)  # the data and the initial model read before the run folder is written
+    initial = load_own_model(Path(settings.init)) if settings.init and not resume else None
     if rank == 0:  # what the run trains with, a resumed run's new step count and annealed steps included
+        run_dir.mkdir(parents=True, exist_ok=True)
         _write_json(
             run_dir / "settings.json",
             {"model": model.to_json(), "train": asdict(settings), "text_encoder": asdict(text_encoder)},
         )
-    clips = load_training_folder(data_dir)
-    initial = load_own_model(Path(settings.init)) if settings.init and not resume else None
     normaliser = _run_normaliser(run_dir, clips, initial, resume)
     schedule = make_schedule(settings.noise_schedule, settings.diffusion_steps)
     alpha_bar = torch.tensor(schedule.alphas_cumprod, dtype=torch.float32, device=device)
@@ -207,10 +209,13 @@ def train(
     optimiser = torch.optim.AdamW(denoiser.parameters(), lr=settings.lr, weight_decay=settings.weight_decay)
     step = 0
     if resume:
-        state = torch.load(run_dir / "state.pt", map_location="cpu", weights_only=True)
-        denoiser.load_state_dict(state["model"])
-        ema.load_state_dict(state["ema"])
-        optimiser.load_state_dict(state["optimiser"])
+        try:
+            denoiser.load_state_dict(state["model"])
+            ema.load_state_dict(state["ema"])
+            optimiser.load_state_dict(state["optimiser"])
+        except (RuntimeError, ValueError, KeyError, TypeError) as error:
+            message = str(error).splitlines()[0]
+            raise InputError(run_dir / "state.pt", f"does not fit this run's model ({message})") from None
         step = int(state["step"])
         _truncate_log(run_dir / "loss.csv", step)
     network = denoiser
@@ -465,13 +470,31 @@ def _read_settings(run_dir: Path, requested: TrainSettings) -> tuple[DenoiserCon
     (kept unless `requested` names some)."""
     path = run_dir / "settings.json"
     if not path.is_file() or not (run_dir / "state.pt").is_file():
-        raise FileNotFoundError(
-            f"{run_dir}: no run to resume (settings.json and state.pt are written at the first save)"
-        )
-    saved = json.loads(path.read_text())
-    changed = {"steps": requested.steps} | ({"anneal": requested.anneal} if requested.anneal else {})
-    settings = TrainSettings(**(saved["train"] | changed))
-    return DenoiserConfig.from_json(saved["model"]), settings, TextEncoderSpec(**saved["text_encoder"])
+        raise InputError(run_dir, "no run to resume (settings.json and state.pt are written at the first save)")
+    try:
+        saved = json.loads(path.read_text())
+        changed = {"steps": requested.steps} | ({"anneal": requested.anneal} if requested.anneal else {})
+        train_values = saved["train"] | changed
+        model, encoder = DenoiserConfig.from_json(saved["model"]), TextEncoderSpec(**saved["text_encoder"])
+        settings = TrainSettings(**train_values)
+    except (ValueError, KeyError, TypeError, AttributeError) as error:
+        raise InputError(path, f"not the settings of a momo run ({type(error).__name__}: {error})") from None
+    return model, settings, encoder
+
+
+STATE_KEYS = ("model", "ema", "optimiser", "step")  # what state.pt holds
+
+
+def _read_state(path: Path) -> dict:
+    """A run's saved state, read as data (`weights_only`), refused in one line when it is not one."""
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)
+    except (pickle.UnpicklingError, RuntimeError, EOFError, OSError, ValueError, KeyError, zipfile.BadZipFile) as error:
+        raise InputError(path, f"not a readable training state ({str(error).splitlines()[0][:200]})") from None
+    missing = [key for key in STATE_KEYS if not isinstance(state, dict) or key not in state]
+    if missing:
+        raise InputError(path, f"not a momo training state (no {', '.join(missing)})")
+    return state
 
 
 def _write_json(path: Path, data: dict) -> None:

@@ -9,9 +9,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from momo_tools.errors import InputError, SettingError
+from momo_tools.errors import SettingError
 from momo_tools.io.motion_in import LoadOptions
-from momo_tools.io.outputs import check_writable, refuse_duplicates, refuse_inputs_as_outputs
 
 PROMPT_PREFIX = "prompt:"
 MEMBER_SUFFIXES = (".leader.npy", ".follower.npy")  # `OutputFiles.members`: the leader's and first follower's files
@@ -46,33 +45,6 @@ class TransferJob:
     outputs: tuple[Path, ...]  # one per follower
     prompt: str | None = None  # the outputs' prompt (default: each follower's)
     nearest_neighbour: bool = False  # the latent nearest-neighbour baseline's attention, for evaluation
-
-
-def written_paths(path: Path, extras: Sequence[str] = ()) -> list[Path]:
-    """Every file one output writes: the features, their JSON sidecar, and the extras asked for (".bvh", ".gif",
-    ".html")."""
-    return [path, path.with_suffix(".json")] + [path.with_suffix(suffix) for suffix in extras]
-
-
-def check_outputs(
-    jobs: Sequence[TransferJob],
-    *,
-    extras: Sequence[str] = (),
-    extra_inputs: Sequence[Path] = (),
-    within: Path | None = None,
-) -> None:
-    """Before any work: no output is an input (a member file, its cache, the manifest), no two outputs coincide,
-    outputs stay inside `within` (a manifest's folder) when it is given, and every one can be written."""
-    inputs = list(extra_inputs) + [
-        Path(spec.source) for job in jobs for spec in (job.leader,) + job.followers if not spec.is_prompt
-    ]
-    outputs = [written for job in jobs for path in job.outputs for written in written_paths(path, extras)]
-    refuse_inputs_as_outputs(outputs, inputs)
-    refuse_duplicates(outputs, "transfer output")
-    for path in outputs:
-        if within is not None and not path.resolve().is_relative_to(within.resolve()):
-            raise InputError(path, f"lies outside the manifest's folder {within}", needs="outputs_anywhere")
-        check_writable(path)
 
 
 def share_of(jobs: Sequence[TransferJob], rank: int, world: int) -> list[TransferJob]:
