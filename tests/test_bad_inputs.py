@@ -148,3 +148,63 @@ def test_a_resumed_run_whose_files_are_something_else_is_one_line(tmp_path: Path
     assert expected in result.output, result.output
     written = {"train": 1} if damage.startswith("settings") else settings
     assert json.loads((run / "settings.json").read_text()) == written  # left as it was
+
+
+def _flipped(path: Path, offset: int, into: Path) -> Path:
+    data = bytearray(path.read_bytes())
+    data[offset] ^= 0x10
+    into.write_bytes(bytes(data))
+    return into
+
+
+def test_a_flipped_byte_in_a_noise_cache_is_caught(tmp_path: Path) -> None:
+    """Every array byte of a cache, flipped one at a time at 64 random places, is caught on reading (the checksum of
+    the arrays is stored with them); the whole file reads back as written."""
+    import h5py
+
+    from momo_tools.errors import InputError
+    from momo_tools.io.noise_cache import BentCopy, NoiseRecord, Provenance, read_noise_cache, write_noise_cache
+
+    rng = np.random.default_rng(0)
+    record = NoiseRecord(
+        noise=rng.standard_normal((40, 263)).astype(np.float32),
+        length=40,
+        prompt="a person walks",
+        provenance=Provenance("m" * 64, "n" * 64, "minilm+minilm", 100),
+        source_hash="s" * 64,
+        bent_copies=(BentCopy(45.0, rng.standard_normal((40, 263)).astype(np.float32), 40),),
+    )
+    path = tmp_path / "entry.h5"
+    write_noise_cache(path, record, "test")
+    assert np.array_equal(read_noise_cache(path).noise, record.noise)
+    with h5py.File(path) as h5:
+        spans = [(h5[name].id.get_offset(), h5[name].id.get_storage_size()) for name in ("noise", "rotations/copy0")]
+    places = [start + int(rng.integers(size)) for start, size in spans for _ in range(32)]
+    for number, offset in enumerate(places):
+        with pytest.raises(InputError, match="damaged|NaN or inf"):
+            read_noise_cache(_flipped(path, offset, tmp_path / f"flipped{number}.h5"))
+
+
+@pytest.mark.slow
+def test_a_damaged_cache_entry_is_said_and_inverted_again(tmp_path: Path, small_published: Path) -> None:
+    import h5py
+
+    model = ["--model", small_published / "model000000000.pt", "--text-features", small_published / "features.npz"]
+    common = ["--sampling-steps", "4", "--device", "cpu", "--cache", tmp_path / "cache", *model]
+    features = np.load(REPO / "tests" / "data" / "humanml3d" / "new_joint_vecs" / "012314.npy")
+    np.save(tmp_path / "walk.npy", features[8:48])
+    (tmp_path / "walk.txt").write_text("a person walks forward slowly\n")
+    np.save(tmp_path / "jump.npy", features[118:154])
+    (tmp_path / "jump.txt").write_text("a person jumps up and down\n")
+    members = ["--leader", tmp_path / "walk.npy", "--follower", tmp_path / "jump.npy"]
+    first = _momo("transfer", *members, "-o", tmp_path / "first.npy", *common)
+    assert first.exit_code == 0, first.output
+    entry = sorted((tmp_path / "cache").glob("*.h5"))[0]
+    with h5py.File(entry) as h5:
+        offset = h5["noise"].id.get_offset() + 1001
+    _flipped(entry, offset, entry)
+    again = _momo("transfer", *members, "-o", tmp_path / "again.npy", *common)
+    assert again.exit_code == 0, again.output
+    assert "damaged: its arrays do not match the checksum" in again.output and "inverting 1 motion(s)" in again.output
+    # The same motion inverted alone rather than padded beside the other: equal up to float32 rounding.
+    np.testing.assert_allclose(np.load(tmp_path / "again.npy"), np.load(tmp_path / "first.npy"), atol=1e-5)

@@ -17,7 +17,7 @@ from typer.testing import CliRunner
 from momo_tools.cli.main import app
 from momo_tools.eval.usability import contact_foot_speed
 from momo_tools.io.bvh import read_bvh, world_positions
-from momo_tools.io.noise_cache import read_noise_cache
+from momo_tools.io.noise_cache import arrays_digest, read_noise_cache
 from momo_tools.motion.features import CONTACTS, Joint
 from momo_tools.motion.humanml3d import recover_from_ric, recover_with_next_frame
 from momo_tools.motion.skeleton import SMPL_JOINTS, humanml3d_skeleton
@@ -189,8 +189,9 @@ def test_transfer_matches_the_library_on_the_reference_case(reference_tiny: Path
             f"{name}.h5",
         )
         assert generated.exit_code == 0, generated.output
-        with h5py.File(work / f"{name}.h5", "r+") as h5:
+        with h5py.File(work / f"{name}.h5", "r+") as h5:  # the reference noise, with its checksum
             h5["noise"][...] = noise[row].numpy()
+            h5.attrs["arrays_sha256"] = arrays_digest(h5["noise"][()], [], None)
     result = momo(
         tiny,
         "transfer",

@@ -4,7 +4,9 @@ Schema (version 1, see formats/noise_cache.md): dataset `noise` [T, 263] float32
 DDIM x_{S-1}); optional `trajectory` [S, T, 263] (x_t after each inversion step, t = 0 first); optional group
 `rotations` with one dataset per bent copy (`noise` [T', 263], attributes `rate_deg_per_s` and `length`).
 Attributes: schema_version, length, model_hash, normaliser_hash, text_encoder, prompt, steps, guidance,
-source_hash, toolkit_version, created, kind ("inverted" or "generated"), dtype (the network's precision; files
+source_hash, toolkit_version, created, kind ("inverted" or "generated"), arrays_sha256 (the SHA-256 of the
+noise, the bent copies' noise and the trajectory as float32 bytes, in that order: a flipped byte is caught on
+reading; files without it were written before it was), dtype (the network's precision; files
 without it were written before it was recorded, in float32, the only default there has been), numerics (the
 version of the network's and sampler's arithmetic that made it; files without it: 1).
 Files are written under a temporary name and renamed, so an interrupted run leaves no file that looks valid.
@@ -120,6 +122,9 @@ def write_noise_cache(path: str | Path, record: NoiseRecord, toolkit_version: st
         attrs["source_hash"] = record.source_hash
         attrs["toolkit_version"] = toolkit_version
         attrs["created"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+        attrs["arrays_sha256"] = arrays_digest(
+            record.noise, [copy.noise for copy in record.bent_copies], record.trajectory
+        )
         for name in CHECKED + ("dtype", "numerics"):
             attrs[name] = getattr(record.provenance, name)
     write_atomically(path, lambda tmp: tmp.write_bytes(image.getvalue()))
@@ -127,6 +132,14 @@ def write_noise_cache(path: str | Path, record: NoiseRecord, toolkit_version: st
 
 KINDS = ("inverted", "generated")
 MIN_LENGTH = 2
+
+
+def arrays_digest(noise: np.ndarray, copies: list[np.ndarray], trajectory: np.ndarray | None) -> str:
+    """The SHA-256 of a cache's arrays as it stores them (float32, C order): noise, bent copies, trajectory."""
+    sha = hashlib.sha256()
+    for array in [noise, *copies] + ([trajectory] if trajectory is not None else []):
+        sha.update(np.ascontiguousarray(array, dtype=np.float32).tobytes())
+    return sha.hexdigest()
 
 
 def _attribute(attrs: dict, name: str, path: Path):
@@ -223,6 +236,10 @@ def read_noise_cache(path: str | Path, expected: Provenance | None = None, featu
             guidance = _attribute(attrs, "guidance", path)
     except OSError as error:
         raise InputError(path, f"not a readable HDF5 noise cache ({error})") from None
+    if "arrays_sha256" in attrs:
+        stored = _text_attribute(attrs["arrays_sha256"], "arrays_sha256", path)
+        if stored != arrays_digest(noise, [copy.noise for copy in bent_copies], trajectory):
+            raise InputError(path, "damaged: its arrays do not match the checksum stored with them")
     text = {name: _text_attribute(value, name, path) for name, value in values.items()}
     if text["kind"] not in KINDS:
         raise InputError(path, f"kind {text['kind']!r}: expected {' or '.join(KINDS)}")
