@@ -6,6 +6,7 @@ first and bvhio only ever sees a complete header. `.bvh.gz` is read transparentl
 
 from __future__ import annotations
 
+import itertools
 import os
 import re
 import tempfile
@@ -27,6 +28,8 @@ END_SITE_SUFFIX = "/end"
 ROTATION_CHANNELS = ("Xrotation", "Yrotation", "Zrotation")
 _POSITION_CHANNELS = ("Xposition", "Yposition", "Zposition")
 # Bounds that no real capture reaches, so a damaged or hostile file is refused before it costs memory or time.
+_FRAMES_LINES = re.compile(r"\s*Frames:\s*(\S+)\s*\n\s*Frame\s+Time:\s*(\S+)[ \t]*\r?\n?")
+_NON_BLANK_LINE = re.compile(r"[^\r\n]*\S[^\r\n]*")  # a frame line: the lines that are not blank
 MAX_TEXT_BYTES = 512 << 20  # decompressed text (an hour at 120 fps with 100 channels is about 350 MB)
 MAX_JOINTS = 2000
 MAX_DEPTH = 200  # nesting of the hierarchy (bvhio walks it recursively)
@@ -143,8 +146,9 @@ def _nesting_depth(hierarchy: str) -> int:
     return deepest
 
 
-def _split_header(path: Path, text: str) -> tuple[str, int, float, str]:
-    """Check the overall structure and return (hierarchy text, frame count, frame time, motion text)."""
+def _split_header(path: Path, text: str) -> tuple[str, int, float, int]:
+    """Check the overall structure and return (hierarchy text, frame count, frame time, where the frame lines start
+    in `text`): an offset rather than a copy of the motion text, which may be hundreds of MB."""
     if not text.lstrip().startswith("HIERARCHY"):
         raise InputError(path, "not a BVH file (it does not start with HIERARCHY)")
     match = re.search(r"^\s*MOTION\s*$", text, flags=re.MULTILINE)
@@ -160,8 +164,7 @@ def _split_header(path: Path, text: str) -> tuple[str, int, float, str]:
     depth = _nesting_depth(hierarchy)
     if depth > MAX_DEPTH:
         raise InputError(path, f"the hierarchy nests {depth} levels deep (at most {MAX_DEPTH})")
-    rest = text[match.end() :]
-    frames = re.match(r"\s*Frames:\s*(\S+)\s*\n\s*Frame\s+Time:\s*(\S+)[ \t]*\r?\n?", rest)
+    frames = _FRAMES_LINES.match(text, match.end())
     if frames is None:
         raise InputError(path, "malformed BVH: MOTION must be followed by 'Frames: N' and 'Frame Time: T'")
     try:
@@ -178,7 +181,7 @@ def _split_header(path: Path, text: str) -> tuple[str, int, float, str]:
         )
     if (frame_count - 1) * frame_time > MAX_DURATION_S:
         raise InputError(path, f"{frame_count} frames of {frame_time:g} s: longer than {MAX_DURATION_S / 3600:g} hours")
-    return hierarchy, frame_count, frame_time, rest[frames.end() :]
+    return hierarchy, frame_count, frame_time, frames.end()
 
 
 def _parse_hierarchy(path: Path, hierarchy: str):
@@ -237,7 +240,8 @@ def _header_file(text: str) -> Iterator[str]:
 def read_bvh(path: str | Path) -> BvhMotion:
     """Read a `.bvh` or `.bvh.gz` file; any problem raises `InputError` naming the file."""
     path = Path(path)
-    hierarchy, frame_count, frame_time, motion_text = _split_header(path, _read_text(path))
+    text = _read_text(path)
+    hierarchy, frame_count, frame_time, motion_start = _split_header(path, text)
     root = _parse_hierarchy(path, hierarchy)
 
     names, parents, offsets, channels, end_sites = [], [], [], [], {}
@@ -261,7 +265,8 @@ def read_bvh(path: str | Path) -> BvhMotion:
     if duplicates:
         raise InputError(path, f"joint names are not unique: {', '.join(duplicates[:5])}")
 
-    values = _motion_values(path, motion_text, frame_count, sum(len(c) for c in channels))
+    values = _motion_values(path, text, motion_start, frame_count, sum(len(c) for c in channels))
+    del text  # before the rest of the reading: the text may be as large as the values
     if not (np.all(np.isfinite(values)) and np.abs(values).max(initial=0) <= MAX_VALUE):
         raise InputError(path, f"BVH motion data contain NaN, inf or values beyond {MAX_VALUE:g}")
     return BvhMotion(
@@ -276,20 +281,21 @@ def read_bvh(path: str | Path) -> BvhMotion:
     )
 
 
-def _motion_values(path: Path, text: str, frame_count: int, width: int) -> np.ndarray:
+def _motion_values(path: Path, text: str, start: int, frame_count: int, width: int) -> np.ndarray:
     """The first `frame_count` frame lines as an array (F, width); every one must hold exactly `width` numbers, so a
     row that lost a value (or a joint whose channels changed) is refused instead of shifting every later channel.
-    Parsed in blocks of lines by numpy, so memory stays a small multiple of the text (no Python float per value)."""
-    lines = [line for line in text.splitlines() if line.strip()]
-    if len(lines) < frame_count:
-        raise InputError(
-            path, f"truncated BVH: the header declares {frame_count} frames but the file holds {len(lines)}"
-        )
+    Read from `start` in blocks of lines parsed by numpy, so memory stays the text and the values (no list of every
+    line, no Python float per value)."""
+    lines = (match.group() for match in _NON_BLANK_LINE.finditer(text, start))
     values = np.empty((frame_count, width))
     block = 4096
-    for start in range(0, frame_count, block):
-        rows = lines[start : min(start + block, frame_count)]
-        for number, line in enumerate(rows, start + 1):
+    for first in range(0, frame_count, block):
+        rows = list(itertools.islice(lines, min(block, frame_count - first)))
+        if len(rows) < min(block, frame_count - first):
+            raise InputError(
+                path, f"truncated BVH: the header declares {frame_count} frames but the file holds {first + len(rows)}"
+            )
+        for number, line in enumerate(rows, first + 1):
             count = len(line.split())
             if count != width:
                 raise InputError(
@@ -304,7 +310,7 @@ def _motion_values(path: Path, text: str, frame_count: int, width: int) -> np.nd
         if numbers.size != len(rows) * width:
             bad = next((token for line in rows for token in line.split() if not _is_number(token)), "?")
             raise InputError(path, f"malformed BVH motion data: {bad[:20]!r} is not a number")
-        values[start : start + len(rows)] = numbers.reshape(len(rows), width)
+        values[first : first + len(rows)] = numbers.reshape(len(rows), width)
     return values
 
 

@@ -18,6 +18,21 @@ _JUMP_SPEED = 20.0  # statures per second for the fastest joint: nothing in a bo
 _JUMP_FACTOR = 5.0
 
 
+_CHUNK = 1 << 16  # frames at a time: an hour at 120 fps keeps its temporaries small
+
+
+def _speeds(joints: np.ndarray, fps: float, stature: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per frame step, in statures per second: the pose's mean joint speed relative to the root, and the fastest
+    joint's speed. Computed over chunks of frames (each step within one), as over the whole clip, value for value."""
+    pose, jump = [], []
+    for start in range(0, len(joints) - 1, _CHUNK):
+        part = joints[start : start + _CHUNK + 1]
+        relative = part - part[:, :1]
+        pose.append(np.linalg.norm(np.diff(relative, axis=0), axis=-1).mean(axis=1) * fps / stature)
+        jump.append(np.linalg.norm(np.diff(part, axis=0), axis=-1).max(axis=1) * fps / stature)
+    return np.concatenate(pose), np.concatenate(jump)
+
+
 def leading_glitch_frames(joints: np.ndarray, fps: float) -> int:
     """How many leading frames to drop from joints (F, 22, 3) sampled at `fps`."""
     if len(joints) < 3:
@@ -25,9 +40,7 @@ def leading_glitch_frames(joints: np.ndarray, fps: float) -> int:
     stature = float(np.median(np.ptp(joints[..., 1], axis=1)))  # per frame, so glitch frames do not inflate it
     if stature <= 0:
         return 0
-    relative = joints - joints[:, :1]
-    pose_speed = np.linalg.norm(np.diff(relative, axis=0), axis=-1).mean(axis=1) * fps / stature
-    jump_speed = np.linalg.norm(np.diff(joints, axis=0), axis=-1).max(axis=1) * fps / stature
+    pose_speed, jump_speed = _speeds(joints, fps, stature)
     window = min(int(np.ceil(LEAD_WINDOW_S * fps)), max(len(pose_speed) // 2, 1))
     pose_median = float(np.median(pose_speed))
     glitch = (pose_speed[:window] > max(_POSE_SPEED_FACTOR * pose_median, _POSE_SPEED_MIN)) | (
