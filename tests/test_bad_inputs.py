@@ -208,3 +208,19 @@ def test_a_damaged_cache_entry_is_said_and_inverted_again(tmp_path: Path, small_
     assert "damaged: its arrays do not match the checksum" in again.output and "inverting 1 motion(s)" in again.output
     # The same motion inverted alone rather than padded beside the other: equal up to float32 rounding.
     np.testing.assert_allclose(np.load(tmp_path / "again.npy"), np.load(tmp_path / "first.npy"), atol=1e-5)
+
+
+@pytest.mark.slow
+def test_a_long_take_converts_in_memory_that_keeps_an_hour_under_2_gb(tmp_path: Path) -> None:
+    """A quarter of an hour at 120 fps (108,000 frames, 98 MB of text) converts under 0.6 GB peak; memory grows
+    linearly with the frames from about 0.2 GB, so an hour stays under 2 GB (`benchmarks/long_bvh_memory.py`: 1.33 GB
+    for the hour, 0.50 GB for this quarter)."""
+    sys.path.insert(0, str(REPO / "benchmarks"))
+    try:
+        from long_bvh_memory import peak_of_convert, write_long_bvh
+    finally:
+        sys.path.pop(0)
+    write_long_bvh(tmp_path / "long.bvh", 108_000)
+    peak, _ = peak_of_convert(tmp_path / "long.bvh", tmp_path / "long.npy")
+    assert peak < 0.6, f"{peak:.2f} GB"
+    assert np.load(tmp_path / "long.npy").shape == (17999, 263)
