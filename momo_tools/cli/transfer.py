@@ -135,8 +135,6 @@ def transfer(
 
     Every setting, input and output path is checked before any work starts: no output may be an input, two may not
     coincide, each must be writable."""
-    from momo_tools.io.motion_in import check_member_file
-
     if not (0 < length <= MAX_SECONDS):  # NaN fails too
         raise typer.BadParameter(f"must be between 0 and {MAX_SECONDS:g} seconds", param_hint="--length")
     if manifest is None and (leader is None or not follower or out is None):
@@ -144,6 +142,8 @@ def transfer(
     layer_range, step_range = parse_range(layers, "--layers"), parse_range(steps, "--steps")
     shared = reading.load_options()
     roles = {role: members.of(role, shared) for role in ("leader", "follower")}
+    from momo_tools.io.motion_in import check_member_file  # after the usage errors, which need none of it
+
     with reported("transfer", quiet):
         if manifest is None:  # before the heavy imports: a missing file is named at once
             for source in [leader] + list(follower or []):
