@@ -12,10 +12,11 @@ network's forwards are then replayed bare (the same inputs, nothing around them)
 ratio. The machine's 1-minute load average before and after each run is printed beside it (a quiet machine: under
 0.5 on 2 cores before a run).
 
-Measured (2 cores, the bundled model, 2026-12-19, load about 1 from the runs before): `--help` 0.22 s, a usage
-error 0.63 s; cold with `--bvh --gif` 11.1 s (inversion 2.5, sampling 3.7, GIF 1.8; bare network 5.8 s: ratio 1.9);
-cached with `--bvh --gif` 7.9 s (ratio 3.0); cached 6.0 s (sampling 3.5 of which network 3.0 and planting 0.2; bare
-network 2.8 s: ratio 2.2). Issue 40's targets (cached 4 s, ratio 1.5) are not met yet.
+Measured (2 cores, the bundled model, 2026-12-20, load about 0.6-1 from the runs before): `--help` 0.18 s, a usage
+error 0.30 s (0.63 s before the readers' imports moved after the usage checks); cold with `--bvh --gif` 10.3 s (bare
+network 4.4 s: ratio 2.3); cached with `--bvh --gif` 7.3 s (ratio 3.0; the GIF 1.7 s); cached 5.8-5.9 s (sampling 3.3 s
+of which network 2.9 and planting 0.2; bare network 2.7 s: ratio 2.2; torch and the pipeline's imports 1.5 s).
+Issue 40's targets for the runs (cached 4 s, ratio 1.5) are not met yet.
 """
 
 from __future__ import annotations
