@@ -6,6 +6,7 @@
       -> sample (sample.py): the batch denoised, outputs mixing attention           -> features [M + O, T, 263]
       -> write (write.py): outputs finished and written, each with its TransferRecord (record.py) last
 
-The settings (settings.py) are validated when made: the method, the files, reading, caching, batch size.
+The settings (settings.py) are validated when made: the method, the files, reading, caching, batch size. Before
+any work, outputs.py checks where the outputs go (no input overwritten, no file replaced that no transfer wrote).
 `run.py` chains the stages. This file imports nothing, so that settings and jobs load without torch.
 """
