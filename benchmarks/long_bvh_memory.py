@@ -37,7 +37,7 @@ def write_long_bvh(path: Path, frames: int) -> None:
 
 
 _MEASURED = """
-import resource, sys
+import sys
 from momo_tools.cli.main import app
 sys.argv = ["momo", "convert", sys.argv[1], "-o", sys.argv[2], "-q", "--force"]
 try:
@@ -45,13 +45,13 @@ try:
 except SystemExit as exit:
     if exit.code:
         raise
-print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+print(next(line.split()[1] for line in open("/proc/self/status") if line.startswith("VmHWM:")))
 """
 
 
 def peak_of_convert(source: Path, out: Path) -> tuple[float, float]:
     """(peak resident GB, seconds) of `momo convert source -o out`, in a process of its own that reports its own
-    peak (a parent's view of its children would take the largest child it ever had)."""
+    peak: the high-water mark of its memory (`VmHWM`, reset by exec; `ru_maxrss` keeps the forking parent's)."""
     start = time.perf_counter()
     done = subprocess.run(
         [sys.executable, "-c", _MEASURED, str(source), str(out)], check=True, capture_output=True, text=True
