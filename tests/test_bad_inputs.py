@@ -215,11 +215,8 @@ def test_a_long_take_converts_in_memory_that_keeps_an_hour_under_2_gb(tmp_path: 
     """A quarter of an hour at 120 fps (108,000 frames, 98 MB of text) converts under 0.6 GB peak; memory grows
     linearly with the frames from about 0.2 GB, so an hour stays under 2 GB (`benchmarks/long_bvh_memory.py`: 1.33 GB
     for the hour, 0.50 GB for this quarter)."""
-    sys.path.insert(0, str(REPO / "benchmarks"))
-    try:
-        from long_bvh_memory import peak_of_convert, write_long_bvh
-    finally:
-        sys.path.pop(0)
+    from benchmarks.long_bvh_memory import peak_of_convert, write_long_bvh
+
     write_long_bvh(tmp_path / "long.bvh", 108_000)
     peak, _ = peak_of_convert(tmp_path / "long.bvh", tmp_path / "long.npy")
     assert peak < 0.6, f"{peak:.2f} GB"
