@@ -450,7 +450,7 @@ def test_long_work_reports_progress_and_quiet_silences_it(tiny: Path, work: Path
     for state in states:
         by_task.setdefault(state.task, []).append(state)
     works = {runs[0].what: runs for runs in by_task.values()}
-    assert set(works) == {"inverting 2 motion(s)", "transferring 1 output(s), batch 1/1"}
+    assert set(works) == {"inverting 2 motion(s)", "transferring 1 output(s), job 1/1"}
     for runs in works.values():
         assert [s.done for s in runs[:-1]] == list(range(101)) and runs[-1].finished and runs[-1].total == 100
 

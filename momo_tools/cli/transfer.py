@@ -69,7 +69,7 @@ def transfer(
             metavar="FILE",
             help="JSON lines {leader, follower, out[, "
             "prompt, seed, leader_prompt, follower_prompt, leader_joint_map, follower_up, ...]}: many "
-            "transfers, batched; under torchrun each rank takes its share.",
+            "transfers; current outputs are kept, a killed run resumes, and under torchrun each rank takes its share.",
         ),
     ] = None,
     prompt: Annotated[
@@ -127,8 +127,14 @@ def transfer(
     seed: Annotated[int, typer.Option(metavar="N", help="Seed of generated members.")] = 0,
     length: Annotated[float, typer.Option(metavar="SECONDS", help="Seconds of generated members.")] = 6.0,
     batch: Annotated[
-        int, typer.Option(metavar="N", help="Most motions per network pass (members + outputs, at least 2).")
-    ] = 64,
+        Optional[int],
+        typer.Option(
+            metavar="N",
+            help="Pack jobs into network passes of at most N motions (members + outputs): faster on a GPU, but an "
+            "output's float rounding then depends on the jobs beside it (default: each job alone, so its bytes "
+            "never do).",
+        ),
+    ] = None,
     quiet: QuietOption = False,
 ) -> None:
     """Transfer the leader's outline onto each follower's style (Monkey See, Monkey Do).
@@ -209,6 +215,9 @@ def transfer(
         for result in results:
             for path in result.written:
                 print(path)
+        kept = sum(len(r.written) for r in results if r.kept)
+        if kept and not quiet:
+            print(f"momo transfer: kept {kept} current output(s) (same model, settings and members)", file=sys.stderr)
         failed = [r for r in results if r.error]
         if failed:
             print(f"momo transfer: {len(failed)} of {len(results)} job(s) failed", file=sys.stderr)

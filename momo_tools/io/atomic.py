@@ -1,8 +1,9 @@
 """Writing files so that an interrupted run never leaves one that looks valid: write a temporary name, rename.
 
-Temporary files are named `.<name>.<pid>.<random>.part<suffix>` beside the target, so a later run can tell the parts
-a killed process left behind (its pid is gone) from those of a process still writing, and remove them. The renamed
-file gets the mode a plain `open()` would give it (0666 less the umask), not mkstemp's 0600.
+Temporary files are named `.<name>.<pid>.<random>.part<suffix>` beside the target (temporary folders
+`.<name>.<pid>.<random>.part`, a replaced folder moved aside `.<name>.<pid>.<random>.old`), so a later run can tell
+the parts a killed process left behind (its pid is gone) from those of a process still writing, and remove them. The
+renamed file gets the mode a plain `open()` would give it (0666 less the umask), not mkstemp's 0600.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import numpy as np
 from momo_tools.errors import MomoError
 
 _PART = re.compile(r"^\..+\.(\d+)\.[^.]+\.part(\.[A-Za-z0-9]+)?$")
+_FOLDER_PART = re.compile(r"^\..+\.(\d+)\.[^.]+\.(part|old)$")
 _umask_lock = threading.Lock()
 
 
@@ -46,20 +48,23 @@ def _pid_alive(pid: int) -> bool:
 
 
 def remove_stale_parts(folder: str | Path) -> list[Path]:
-    """Delete the temporary files in `folder` whose writing process no longer exists; returns what was removed."""
+    """Delete the temporary files and folders in `folder` whose writing process no longer exists; returns what was
+    removed."""
     removed: list[Path] = []
     try:
         entries = list(os.scandir(folder))
     except OSError:
         return removed
     for entry in entries:
-        match = _PART.match(entry.name)
-        if match and entry.is_file(follow_symlinks=False) and not _pid_alive(int(match.group(1))):
-            try:
-                os.unlink(entry.path)
-                removed.append(Path(entry.path))
-            except OSError:
-                pass
+        is_folder = entry.is_dir(follow_symlinks=False)
+        match = (_FOLDER_PART if is_folder else _PART).match(entry.name)
+        if not match or not (is_folder or entry.is_file(follow_symlinks=False)) or _pid_alive(int(match.group(1))):
+            continue
+        try:
+            shutil.rmtree(entry.path) if is_folder else os.unlink(entry.path)
+            removed.append(Path(entry.path))
+        except OSError:
+            pass
     return removed
 
 
@@ -106,6 +111,7 @@ def write_folder_atomically(folder: str | Path, write: Callable[[Path], None]) -
     the old folder or the new one, never a half-written one (an old folder is moved aside, then removed)."""
     folder = Path(folder)
     folder.parent.mkdir(parents=True, exist_ok=True)
+    remove_stale_parts(folder.parent)  # a killed write's temporary folder
     tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.{os.getpid()}.", suffix=".part", dir=folder.parent))
     try:
         write(tmp)

@@ -52,60 +52,56 @@ def _normalised_batch(runtime: Runtime, motions: Sequence[np.ndarray]) -> tuple[
     return (normalised * mask).to(runtime.device), lengths
 
 
-def invert_requests(
+def invert_request(
     runtime: Runtime,
-    requests: Sequence[InversionRequest],
+    request: InversionRequest,
     keep_trajectory: bool = False,
-) -> list[NoiseRecord]:
-    """Invert every motion (and its bent copies) in one batch, each with its own prompt, guidance 1."""
-    rows, prompts, owners = [], [], []
-    for index, request in enumerate(requests):
-        rows.append(request.motion.features)
-        prompts.append(request.prompt)
-        owners.append((index, None))
-        for rate in request.bend_rates:
-            if rate != 0:
-                rows.append(bend_path(request.motion.features, rate))
-                prompts.append(request.prompt)
-                owners.append((index, rate))
+    on_step: Callable[[], None] | None = None,
+) -> NoiseRecord:
+    """Invert one motion (with its bent copies, in one batch), guidance 1.
+
+    A motion is inverted alone, never beside other motions: the float rounding of a batched pass depends on what else
+    is in the batch, so alone its noise is a function of the motion, its prompt and the model only, the same whichever
+    run, process or rank computes it (a cache entry is then the same bytes whoever wrote it)."""
+    rows, rates = [request.motion.features], [None]
+    for rate in request.bend_rates:
+        if rate != 0:
+            rows.append(bend_path(request.motion.features, rate))
+            rates.append(rate)
     x0, lengths = _normalised_batch(runtime, rows)
     trajectory: list[torch.Tensor] = []
-    with progress(f"inverting {len(requests)} motion(s)", runtime.model.schedule.step_count) as advance:
 
-        def on_step(t: int, x: torch.Tensor, prediction: torch.Tensor) -> None:
-            advance()
-            if keep_trajectory:
-                trajectory.append(x.detach().cpu())
+    def step(t: int, x: torch.Tensor, prediction: torch.Tensor) -> None:
+        if on_step is not None:
+            on_step()
+        if keep_trajectory:
+            trajectory.append(x.detach().cpu())
 
-        noise = invert(runtime.model, runtime.encoder, prompts, x0, lengths, on_step=on_step, dtype=runtime.dtype).cpu()
+    prompts = [request.prompt] * len(rows)
+    noise = invert(runtime.model, runtime.encoder, prompts, x0, lengths, on_step=step, dtype=runtime.dtype).cpu()
     if keep_trajectory:
         trajectory = trajectory[1:] + [noise]  # x_t after each step t = 0 .. S-1
-    records = []
-    for index, request in enumerate(requests):
-        mine = [row for row, owner in enumerate(owners) if owner[0] == index]
-        main, copies = mine[0], mine[1:]
-        length = lengths[main]
-        records.append(
-            NoiseRecord(
-                noise=noise[main, :length].numpy(),
-                length=length,
-                prompt=request.prompt,
-                provenance=runtime.provenance,
-                source_hash=request.motion.content_hash,
-                trajectory=torch.stack([step[main, :length] for step in trajectory]).numpy()
-                if keep_trajectory
-                else None,
-                bent_copies=tuple(BentCopy(owners[r][1], noise[r, : lengths[r]].numpy(), lengths[r]) for r in copies),
-            )
-        )
-    return records
+    length = lengths[0]
+    return NoiseRecord(
+        noise=noise[0, :length].numpy(),
+        length=length,
+        prompt=request.prompt,
+        provenance=runtime.provenance,
+        source_hash=request.motion.content_hash,
+        trajectory=torch.stack([step[0, :length] for step in trajectory]).numpy() if keep_trajectory else None,
+        bent_copies=tuple(
+            BentCopy(rate, noise[row, : lengths[row]].numpy(), lengths[row])
+            for row, rate in enumerate(rates)
+            if rate is not None
+        ),
+    )
 
 
 def cached_inversions(
     runtime: Runtime, requests: Sequence[InversionRequest], cache_dir: Path | None, keep_trajectory: bool = False
 ) -> list[NoiseRecord]:
-    """Inversions read from `cache_dir` when present (keyed by model, prompt, source and rotations), else computed
-    in one batch and stored there."""
+    """Inversions read from `cache_dir` when present (keyed by model, prompt, source and rotations), else computed,
+    one motion at a time, each stored there as soon as it is done (a killed run loses one inversion at most)."""
     results: list[NoiseRecord | None] = [None] * len(requests)
     missing = []
     for index, request in enumerate(requests):
@@ -127,10 +123,13 @@ def cached_inversions(
         missing.append(index)
     if cache_dir is not None:
         remove_stale_parts(cache_dir)
-    if missing:
-        log.info("inverting %d motion(s), %d steps", len(missing), runtime.model.schedule.step_count)
-        computed = invert_requests(runtime, [requests[i] for i in missing], keep_trajectory)
-        for index, record in zip(missing, computed):
+    if not missing:
+        return results  # type: ignore[return-value]
+    steps = runtime.model.schedule.step_count
+    log.info("inverting %d motion(s), %d steps", len(missing), steps)
+    with progress(f"inverting {len(missing)} motion(s)", len(missing) * steps) as advance:
+        for index in missing:
+            record = invert_request(runtime, requests[index], keep_trajectory, advance)
             results[index] = record
             path = _cache_path(runtime, requests[index], cache_dir)
             if path is not None:

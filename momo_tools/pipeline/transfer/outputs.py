@@ -1,8 +1,11 @@
 """Where a transfer's outputs go: the files each output writes, checked before any work, and the marker that says an
-output is being written."""
+output is being written, locked by the process writing it (so two runs over one folder never both write one
+output)."""
 
 from __future__ import annotations
 
+import fcntl
+import os
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
@@ -20,25 +23,58 @@ def written_paths(path: Path, extras: Sequence[str] = ()) -> list[Path]:
 
 
 def writing_marker(path: Path) -> Path:
-    """The file that says momo is writing output `path` (from its first file until its sidecar): a run killed in
-    between left an output momo may replace."""
+    """The file that says momo is writing output `path` (from before its first file until after its sidecar), and
+    whose lock says which process: a run killed in between left an output momo may replace."""
     return path.with_name(f".{path.name}.momo-writing")
 
 
 @contextmanager
-def marked_while_writing(path: Path, extras: Sequence[str]) -> Iterator[None]:
-    """Output `path`'s files are written inside: the marker stands until they are all written, or, where writing
-    failed before any of them was, is taken away again (nothing is left behind)."""
-    marker = writing_marker(path)
-    marker.parent.mkdir(parents=True, exist_ok=True)
-    marker.touch()
+def claimed(job: TransferJob, extras: Sequence[str], wait: bool = False) -> Iterator[bool]:
+    """Hold the job's outputs for this process while inside: an exclusive lock on each output's marker (which stands
+    while the output is written). Yields False, holding nothing, where another live process holds one of them (with
+    `wait`, waits for it instead). Leaving, a marker goes where its output is complete (its sidecar is there) or was
+    never begun; one whose files are there without their sidecar stays: a write was cut off, and momo may replace
+    those files."""
+    held: list[tuple[Path, int]] = []
     try:
-        yield
-    except BaseException:
-        if not any(written.exists() for written in written_paths(path, extras)):
-            marker.unlink(missing_ok=True)
-        raise
-    marker.unlink(missing_ok=True)
+        for path in sorted(job.outputs):  # one order for every process, so that waiting processes never deadlock
+            handle = _lock(writing_marker(path), wait)
+            if handle is None:
+                break
+            held.append((path, handle))
+        mine = len(held) == len(job.outputs)
+        if not mine:
+            _release(held, extras)
+            held = []
+        yield mine
+    finally:
+        _release(held, extras)
+
+
+def _lock(marker: Path, wait: bool) -> int | None:
+    """An open handle on `marker` holding its exclusive lock, or None where another process holds it."""
+    marker.parent.mkdir(parents=True, exist_ok=True)
+    while True:
+        handle = os.open(marker, os.O_CREAT | os.O_RDWR, 0o666)
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
+        except BlockingIOError:
+            os.close(handle)
+            return None
+        try:
+            if os.fstat(handle).st_ino == os.stat(marker).st_ino:
+                return handle
+        except FileNotFoundError:
+            pass
+        os.close(handle)  # its holder finished and removed it while this process waited: lock a new one
+
+
+def _release(held: Sequence[tuple[Path, int]], extras: Sequence[str]) -> None:
+    for path, handle in held:
+        complete = path.with_suffix(".json").exists()
+        if complete or not any(written.exists() for written in written_paths(path, extras)):
+            writing_marker(path).unlink(missing_ok=True)
+        os.close(handle)
 
 
 def _made_by_momo(path: Path) -> bool:

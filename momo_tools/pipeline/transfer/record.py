@@ -90,29 +90,43 @@ def root_source(method: TransferMethod, leader_has_file: bool) -> str | None:
     return "leader motion" if method.direction == "path" and leader_has_file else "denoised leader"
 
 
-def output_is_current(runtime: Runtime, job: TransferJob, settings: TransferSettings, members: Sequence[dict]) -> bool:
-    """Whether the job's first output, its sidecar (and with member files their files) are there and the sidecar
-    says this model made it with this method from a leader and follower whose descriptions hold `members` (e.g.
-    `{"source_hash": ...}` each): a resumed evaluation keeps such an output instead of redoing it."""
-    path = job.outputs[0]
-    record = TransferRecord.read(path)
-    if record is None:
-        return False
+def output_is_current(
+    runtime: Runtime, job: TransferJob, settings: TransferSettings, leader: dict, followers: Sequence[dict]
+) -> bool:
+    """Whether every output of the job is there with the files asked for, and its sidecar says this model made it
+    with this method and prompt from a leader and follower whose descriptions hold `leader` and `followers[i]`
+    (full descriptions, or a suite's `{"source_hash": ...}`): such an output is kept instead of redone. A sidecar is
+    removed before an output is written again and written last, so one that is there speaks for complete files."""
+    generated = job.leader.is_prompt and job.followers[0].is_prompt  # guidance only matters then
+    method = settings.method
+    expected = method_fields(runtime, job, method) | {"followers_per_prompt": method.followers_per_prompt}
+    lock = {"on": settings.files.foot_lock, "by": method.lock_by}
+    for path, follower in zip(job.outputs, followers, strict=True):
+        record = TransferRecord.read(path)
+        if record is None or not _files_complete(path, settings):
+            return False
+        if not (
+            runtime.made(record.model)
+            and expected.items() <= asdict(record).items()
+            and record.prompt == (job.prompt or record.follower.get("prompt"))
+            and lock.items() <= record.foot_lock.items()
+            and (not generated or record.guidance == method.guidance)
+            and leader.items() <= record.leader.items()
+            and follower.items() <= record.follower.items()
+        ):
+            return False
+    return True
+
+
+def _files_complete(path: Path, settings: TransferSettings) -> bool:
+    """The output's features (and member files) whole and readable, and the extra files asked for there."""
+    arrays = [path] + ([path.with_suffix(s) for s in MEMBER_SUFFIXES] if settings.files.members else [])
     try:
-        for written in [path] + ([path.with_suffix(s) for s in MEMBER_SUFFIXES] if settings.files.members else []):
+        for written in arrays:
             np.load(written, mmap_mode="r")  # whole and readable, without reading it
     except (OSError, ValueError):
         return False
-    generated = job.leader.is_prompt and job.followers[0].is_prompt  # guidance only matters then
-    return (
-        runtime.made(record.model)
-        and method_fields(runtime, job, settings.method).items() <= asdict(record).items()
-        and (not generated or record.guidance == settings.method.guidance)
-        and all(
-            expect.items() <= description.items()
-            for expect, description in zip(members, (record.leader, record.follower))
-        )
-    )
+    return all(path.with_suffix(suffix).is_file() for suffix in settings.files.extras)
 
 
 def transfer_record(

@@ -1,13 +1,16 @@
 """Stage 1, resolve: every distinct member of the jobs read, drawn or inverted once.
 
-A noise cache is read; a prompt's noise is drawn from its seed; motion files are inverted together, through the
-cache directory. A job whose member cannot be used fails alone, with its error."""
+`read_members` reads them all and describes each as its outputs' sidecars will (so a kept output can be recognised
+before any network pass): a noise cache is read, a prompt's noise drawn from its seed, a motion file read and
+converted. `invert_members` then inverts the motion files that the jobs left to do need, through the cache
+directory. A job whose member cannot be used fails alone, with its error."""
 
 from __future__ import annotations
 
 import logging
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
+from typing import cast
 
 import numpy as np
 import torch
@@ -17,7 +20,7 @@ from momo_tools.io.motion_files import read_motion
 from momo_tools.pipeline.inversion import InversionRequest, cached_inversions, prompt_of
 from momo_tools.pipeline.runtime import Runtime
 from momo_tools.pipeline.transfer.jobs import PROMPT_PREFIX, MemberSpec, TransferJob
-from momo_tools.pipeline.transfer.settings import TransferSettings
+from momo_tools.pipeline.transfer.settings import TransferMethod, TransferSettings
 from momo_tools.transfer.momo import Member
 
 log = logging.getLogger(__name__)
@@ -38,53 +41,90 @@ class ResolvedMember:
 Members = dict[MemberSpec, ResolvedMember]
 
 
-def resolve_members(
+@dataclass(frozen=True)
+class PendingInversion:
+    """A motion file read and described, its inversion not yet looked up or computed."""
+
+    request: InversionRequest
+    description: dict
+
+
+ReadMembers = dict[MemberSpec, ResolvedMember | PendingInversion]
+
+
+def read_members(
     runtime: Runtime,
     jobs: Sequence[TransferJob],
     settings: TransferSettings,
-) -> tuple[Members, dict[int, InputError]]:
-    """Every member of the jobs, and the errors of the jobs (by index) whose members cannot be used."""
-    method = settings.method
-    members: Members = {}
+) -> tuple[ReadMembers, dict[int, InputError]]:
+    """Every member of the jobs read and described, and the errors of the jobs (by index) whose members cannot be
+    used."""
+    members: ReadMembers = {}
     failures: dict[int, InputError] = {}
-    motions: dict[MemberSpec, InversionRequest] = {}
     # A motion that follows in any job gets its bent copies, even where another job has it lead.
     following = {spec for job in jobs for spec in job.followers}
     for index, job in enumerate(jobs):
-        for spec in (job.leader,) + job.followers:
-            rates = method.bend_rates if spec in following else ()
-            group = (
-                [replace(spec, draw=k) for k in range(method.followers_per_prompt)]
-                if spec.is_prompt and spec in job.followers
-                else [spec]
-            )
-            for one in group:
-                if one in members or one in motions:
-                    continue
-                try:
-                    if one.is_prompt:
-                        members[one] = _generated(runtime, one)
-                    elif not one.is_motion_file:
-                        members[one] = _from_cache(runtime, one, rates)
-                    else:
-                        motion = read_motion(one.source, one.reading or settings.reading)
-                        motions[one] = InversionRequest(
-                            motion, prompt_of(one.source, one.prompt or motion.caption), rates
-                        )
-                except InputError as error:
-                    failures[index] = error
-                    log.warning("skipped a job: %s", error)
-    if motions:
-        specs = list(motions)
-        records = cached_inversions(runtime, [motions[s] for s in specs], settings.cache_dir)
-        for spec, record in zip(specs, records):
-            members[spec] = ResolvedMember(
-                Member(record.prompt, record.length, torch.from_numpy(record.noise), True),
-                {"source": spec.source, "kind": "inverted", "prompt": record.prompt, "source_hash": record.source_hash},
-                [torch.from_numpy(copy.noise) for copy in record.bent_copies],
-                motions[spec].motion.features,
-            )
+        for one in specs_of(job, settings.method):
+            if one in members:
+                continue
+            rates = settings.method.bend_rates if replace(one, draw=0) in following else ()
+            try:
+                if one.is_prompt:
+                    members[one] = _generated(runtime, one)
+                elif not one.is_motion_file:
+                    members[one] = _from_cache(runtime, one, rates)
+                else:
+                    motion = read_motion(one.source, one.reading or settings.reading)
+                    prompt = prompt_of(one.source, one.prompt or motion.caption)
+                    members[one] = PendingInversion(
+                        InversionRequest(motion, prompt, rates),
+                        {
+                            "source": one.source,
+                            "kind": "inverted",
+                            "prompt": prompt,
+                            "source_hash": motion.content_hash,
+                        },
+                    )
+            except InputError as error:
+                failures[index] = error
+                log.warning("skipped a job: %s", error)
     return members, failures
+
+
+def specs_of(job: TransferJob, method: TransferMethod) -> list[MemberSpec]:
+    """The members a job denoises: its leader and followers, a generated follower as its `followers_per_prompt`
+    draws."""
+    specs = [job.leader]
+    for spec in job.followers:
+        specs += [replace(spec, draw=k) for k in range(method.followers_per_prompt)] if spec.is_prompt else [spec]
+    return specs
+
+
+def description_of(members: ReadMembers, spec: MemberSpec) -> dict:
+    """What an output's sidecar says of member `spec` (a generated follower: its first draw)."""
+    return members[spec if spec in members else replace(spec, draw=0)].description
+
+
+def invert_members(
+    runtime: Runtime, members: ReadMembers, jobs: Sequence[TransferJob], settings: TransferSettings
+) -> Members:
+    """The members of `jobs` ready to denoise: their motion files inverted (or their inversions read from the
+    cache)."""
+    needed = list(dict.fromkeys(spec for job in jobs for spec in specs_of(job, settings.method)))
+    pending = [spec for spec in needed if isinstance(members[spec], PendingInversion)]
+    records = cached_inversions(
+        runtime, [cast(PendingInversion, members[spec]).request for spec in pending], settings.cache_dir
+    )
+    ready: Members = {spec: members[spec] for spec in needed if not isinstance(members[spec], PendingInversion)}  # type: ignore[misc]
+    for spec, record in zip(pending, records):
+        read = cast(PendingInversion, members[spec])
+        ready[spec] = ResolvedMember(
+            Member(record.prompt, record.length, torch.from_numpy(record.noise), True),
+            read.description,
+            [torch.from_numpy(copy.noise) for copy in record.bent_copies],
+            read.request.motion.features,
+        )
+    return ready
 
 
 def _generated(runtime: Runtime, spec: MemberSpec) -> ResolvedMember:

@@ -93,15 +93,17 @@ class OutputFiles:
 
 @dataclass(frozen=True)
 class TransferSettings:
-    """A run of transfers: the method, the files, how motion files are read, where inversions are cached, and how
-    many rows share one network pass."""
+    """A run of transfers: the method, the files, how motion files are read, where inversions are cached, and
+    whether jobs share network passes (packed, faster on a GPU, but an output's float rounding then depends on the
+    jobs beside it)."""
 
     method: TransferMethod = field(default_factory=TransferMethod)
     files: OutputFiles = field(default_factory=OutputFiles)
     reading: LoadOptions = field(default_factory=LoadOptions)  # how motion files are read (momo convert's options)
     cache_dir: Path | None = None  # None: inversions are neither read from nor written to a cache
-    batch_rows: int = 64
+    batch_rows: int | None = None  # None: each job alone; else jobs packed into passes of at most this many rows
 
     def __post_init__(self) -> None:
-        if isinstance(self.batch_rows, bool) or not isinstance(self.batch_rows, int) or self.batch_rows < 2:
-            raise SettingError("batch", self.batch_rows, "must be at least 2 (a member and an output)")
+        rows = self.batch_rows
+        if rows is not None and (isinstance(rows, bool) or not isinstance(rows, int) or rows < 2):
+            raise SettingError("batch", rows, "must be at least 2 (a member and an output)")

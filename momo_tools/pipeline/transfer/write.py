@@ -15,7 +15,6 @@ from momo_tools.motion.smoothing import smooth_body
 from momo_tools.pipeline.export import foot_lock_record, leader_guide
 from momo_tools.pipeline.runtime import Runtime
 from momo_tools.pipeline.transfer.jobs import MEMBER_SUFFIXES, MemberSpec
-from momo_tools.pipeline.transfer.outputs import marked_while_writing
 from momo_tools.pipeline.transfer.plan import OutputTarget, PlannedBatch
 from momo_tools.pipeline.transfer.record import transfer_record
 from momo_tools.pipeline.transfer.resolve import Members, ResolvedMember
@@ -34,6 +33,7 @@ def write_output(
     members: Members,
     settings: TransferSettings,
 ) -> None:
+    """Write one output's files, its sidecar last; the caller holds its claim (`outputs.claimed`)."""
     method, files = settings.method, settings.files
     batch = planned.batch
     rows = batch.outputs[target.output].rows
@@ -48,47 +48,47 @@ def write_output(
     )
     out = smooth_output(out, leader[:length], method)
     path = target.path
-    with marked_while_writing(path, files.extras):  # a run killed inside leaves files a transfer may replace
-        save_npy(path, out.astype(np.float32))
-        guide = leader_guide(leader[:length]) if method.lock_by == "leader" else None
-        if files.bvh:
-            from momo_tools.pipeline.export import export_bvh
+    path.with_suffix(".json").unlink(missing_ok=True)  # first: a sidecar that is there speaks for complete files
+    save_npy(path, out.astype(np.float32))
+    guide = leader_guide(leader[:length]) if method.lock_by == "leader" else None
+    if files.bvh:
+        from momo_tools.pipeline.export import export_bvh
 
-            export_bvh(path, path.with_suffix(".bvh"), foot_lock=files.foot_lock, guide=guide)
-        prompt = batch.outputs[target.output].prompt
-        panels = (
-            [
-                _panel(features[row, : batch.members[row].length], spec, members, label)
-                for row, spec, label in (
-                    (rows.leader, target.job.leader, "leader"),
-                    (rows.followers[0], target.follower, "follower"),
-                )
-            ]
-            + [(out, "output", prompt)]
-            if files.gif or files.html
-            else []
-        )
-        if files.gif:
-            _render_panels(panels, path.with_suffix(".gif"))
-        if files.members:
-            for row, suffix in zip((rows.leader, rows.followers[0]), MEMBER_SUFFIXES):
-                save_npy(path.with_suffix(suffix), features[row, : batch.members[row].length].astype(np.float32))
-        follower = target.follower if not target.follower.is_prompt else replace(target.follower, draw=0)
-        record = transfer_record(
-            runtime,
-            target.job,
-            leader_member.description,
-            members[follower].description,
-            method,
-            prompt,
-            batch.outputs[target.output].guidance,
-            leader_member.features is not None,
-            leader_member.member.length,
-            foot_lock_record(files.foot_lock, guide),
-        )
-        if files.html:
-            _write_view(panels, asdict(record), path)
-        record.write(path)  # last: the output is complete
+        export_bvh(path, path.with_suffix(".bvh"), foot_lock=files.foot_lock, guide=guide)
+    prompt = batch.outputs[target.output].prompt
+    panels = (
+        [
+            _panel(features[row, : batch.members[row].length], spec, members, label)
+            for row, spec, label in (
+                (rows.leader, target.job.leader, "leader"),
+                (rows.followers[0], target.follower, "follower"),
+            )
+        ]
+        + [(out, "output", prompt)]
+        if files.gif or files.html
+        else []
+    )
+    if files.gif:
+        _render_panels(panels, path.with_suffix(".gif"))
+    if files.members:
+        for row, suffix in zip((rows.leader, rows.followers[0]), MEMBER_SUFFIXES):
+            save_npy(path.with_suffix(suffix), features[row, : batch.members[row].length].astype(np.float32))
+    follower = target.follower if not target.follower.is_prompt else replace(target.follower, draw=0)
+    record = transfer_record(
+        runtime,
+        target.job,
+        leader_member.description,
+        members[follower].description,
+        method,
+        prompt,
+        batch.outputs[target.output].guidance,
+        leader_member.features is not None,
+        leader_member.member.length,
+        foot_lock_record(files.foot_lock, guide),
+    )
+    if files.html:
+        _write_view(panels, asdict(record), path)
+    record.write(path)  # last: the output is complete
 
 
 def smooth_output(out: np.ndarray, leader: np.ndarray, method: TransferMethod) -> np.ndarray:
