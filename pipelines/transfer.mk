@@ -29,7 +29,7 @@ outputs := $(foreach pair,$(pairs),$(addprefix $(OUT)/transfers/$(pair),.npy .bv
 all: $(names:%=$(OUT)/features/%.npy) $(names:%=$(OUT)/noise/%.h5) $(outputs)
 .DELETE_ON_ERROR:
 
-# convert skips work whose provenance matches; the touch then marks the features current for make too.
+# convert (and transfer) skip work whose provenance matches; the touch then marks the target current for make too.
 $(OUT)/features/%.npy: $(SRC)/%.bvh
 	$(MOMO) convert $< -o $@ -q && touch $@
 $(OUT)/features/%.npy: $(SRC)/%.bvh.gz
@@ -45,7 +45,8 @@ define pair_rules
 $(OUT)/transfers/$(1).npy: $(OUT)/features/$(call leader,$(1)).npy $(OUT)/features/$(call follower,$(1)).npy \
                            $(OUT)/noise/$(call leader,$(1)).h5 $(OUT)/noise/$(call follower,$(1)).h5
 	$(MOMO) transfer --leader $(OUT)/features/$(call leader,$(1)).npy \
-	    --follower $(OUT)/features/$(call follower,$(1)).npy -o $$@ --cache $(CACHE) -q $(TRANSFER_FLAGS) $(MODEL_FLAGS)
+	    --follower $(OUT)/features/$(call follower,$(1)).npy -o $$@ --cache $(CACHE) -q $(TRANSFER_FLAGS) $(MODEL_FLAGS) \
+	    && touch $$@
 $(OUT)/transfers/$(1).gif: $(OUT)/transfers/$(1).npy
 	$(MOMO) render $(OUT)/features/$(call leader,$(1)).npy $(OUT)/features/$(call follower,$(1)).npy $$< -o $$@ \
 	    --caption "leader: $$$$(cat $(OUT)/features/$(call leader,$(1)).txt)" \

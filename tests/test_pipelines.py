@@ -1,6 +1,6 @@
 """pipelines/transfer.mk on a small model in the published layout: the whole chain from motion files and a pairs file
-to BVH, GIF and HTML; make -j2 writes what make -j1 writes, a second make has nothing to do, and touching one input
-redoes only what depends on it."""
+to BVH, GIF and HTML; make -j4 writes what make -j1 writes (the shared noise cache too), a second make has nothing to
+do, and touching one input redoes only what depends on it."""
 
 from __future__ import annotations
 
@@ -73,15 +73,16 @@ def chain(work: Path) -> Path:
     source.mkdir(parents=True)
     for name in ("walk.bvh", "walk.txt", "run.bvh", "run.txt", "jump.bvh.gz", "jump.txt"):
         shutil.copy(REPO / "examples" / "cmu" / name, source / name)
-    (work / "pairs.txt").write_text("# leader follower\nwalk run\njump run\n")
+    (work / "pairs.txt").write_text("# leader follower\nwalk run\njump run\nrun walk\nwalk jump\nrun jump\n")
     return work
 
 
 def made_files(out: Path) -> dict[str, bytes]:
-    """Every file the chain made, by path (noise caches by their noise: HDF5 files carry a creation time)."""
+    """Every file the chain made, the shared noise cache's included, by path (noise caches by their noise: HDF5 files
+    carry a creation time)."""
     files = {}
     for path in sorted(out.rglob("*")):
-        if path.is_file() and "cache" not in path.parts:
+        if path.is_file():
             if path.suffix == ".h5":
                 with h5py.File(path) as h5:
                     files[str(path.relative_to(out))] = h5["noise"][()].tobytes()
@@ -94,14 +95,14 @@ def test_the_chain_in_parallel_equals_the_chain_in_order_and_is_incremental(mode
     serial, parallel = chain(tmp_path / "serial"), chain(tmp_path / "parallel")
     first = make(serial, model, "-j1")
     assert first.returncode == 0, first.stderr
-    second = make(parallel, model, "-j2")
+    second = make(parallel, model, "-j4")
     assert second.returncode == 0, second.stderr
     made = made_files(serial / "out")
     for pair in ("walk__run", "jump__run"):
         for suffix in (".npy", ".json", ".bvh", ".gif", ".html"):
             assert f"transfers/{pair}{suffix}" in made
     assert {f"noise/{name}.h5" for name in CAPTIONS} <= set(made)
-    assert made == made_files(parallel / "out"), "make -j2 writes what make -j1 writes"
+    assert made == made_files(parallel / "out"), "make -j4 writes what make -j1 writes"
     assert make(parallel, model, "-q").returncode == 0, "after a run, everything is up to date"
 
     before = {path: path.stat().st_mtime_ns for path in (parallel / "out").rglob("*") if path.is_file()}
@@ -115,10 +116,13 @@ def test_the_chain_in_parallel_equals_the_chain_in_order_and_is_incremental(mode
         for path, stamp in before.items()
         if path.stat().st_mtime_ns != stamp and "cache" not in path.parts
     }
+    # The touched clip reads as before, so each transfer it is in is current: kept (its sidecar untouched), its
+    # features touched for make, and what make derives from them redone.
     expected = {"features/walk.npy", "noise/walk.h5"} | {
-        f"transfers/walk__run{s}" for s in (".npy", ".json", ".bvh", ".gif", ".html")
+        f"transfers/{pair}{s}"
+        for pair in ("walk__run", "walk__jump", "run__walk")
+        for s in (".npy", ".bvh", ".gif", ".html")
     }
-    assert expected <= redone and not any("jump" in name or name.startswith("features/run") for name in redone), sorted(
-        redone
-    )
+    untouched = ("jump__run", "run__jump", "features/run", "features/jump", "noise/run", "noise/jump", ".json")
+    assert expected <= redone and not any(part in name for name in redone for part in untouched), sorted(redone)
     assert make(parallel, model, "-q").returncode == 0
