@@ -183,7 +183,8 @@ def scaled(rig: EditableRig, factor: float) -> EditableRig:
     )
 
 
-def write_rig(rig: EditableRig, path: Path) -> Path:
+def write_rig(rig: EditableRig, path: Path, orders: tuple[str, ...] | None = None) -> Path:
+    """`rig` as a BVH, each joint's rotation channels in `orders` (by joint, default ZYX everywhere)."""
     order = _parents_first(rig)
     new = {old: new for new, old in enumerate(order)}
     skeleton = BvhSkeleton(
@@ -191,7 +192,7 @@ def write_rig(rig: EditableRig, path: Path) -> Path:
         parents=np.array([new[rig.parents[j]] if rig.parents[j] >= 0 else -1 for j in order]),
         offsets=rig.offsets[order],
         end_sites={new[j]: e for j, e in rig.end_sites.items()},
-        orders=("ZYX",) * len(order),
+        orders=tuple(orders[j] for j in order) if orders else ("ZYX",) * len(order),
         position_channels=tuple(rig.moving[j] for j in order),
     )
     write_bvh(path, skeleton, rig.translations[:, order], rig.rotations[:, order], rig.fps)
