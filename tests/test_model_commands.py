@@ -451,8 +451,10 @@ def test_long_work_reports_progress_and_quiet_silences_it(tiny: Path, work: Path
         by_task.setdefault(state.task, []).append(state)
     works = {runs[0].what: runs for runs in by_task.values()}
     assert set(works) == {"inverting 2 motion(s)", "transferring 1 output(s), job 1/1"}
-    for runs in works.values():
-        assert [s.done for s in runs[:-1]] == list(range(101)) and runs[-1].finished and runs[-1].total == 100
+    totals = {"inverting 2 motion(s)": 200, "transferring 1 output(s), job 1/1": 100}  # one motion at a time
+    for what, runs in works.items():
+        steps = totals[what]
+        assert [s.done for s in runs[:-1]] == list(range(steps + 1)) and runs[-1].finished and runs[-1].total == steps
 
     quiet = momo(tiny, "transfer", "--leader", "walk.npy", "--follower", "chicken.npy", "-o", "again.npy", "--quiet")
     assert quiet.exit_code == 0 and quiet.stderr == "" and quiet.stdout.split() == ["again.npy"]
