@@ -206,8 +206,8 @@ def test_a_damaged_cache_entry_is_said_and_inverted_again(tmp_path: Path, small_
     again = _momo("transfer", *members, "-o", tmp_path / "again.npy", *common)
     assert again.exit_code == 0, again.output
     assert "damaged: its arrays do not match the checksum" in again.output and "inverting 1 motion(s)" in again.output
-    # The same motion inverted alone rather than padded beside the other: equal up to float32 rounding.
-    np.testing.assert_allclose(np.load(tmp_path / "again.npy"), np.load(tmp_path / "first.npy"), atol=1e-5)
+    # A motion is inverted alone, so inverted again it is the same noise, and the output the same bytes.
+    assert np.load(tmp_path / "again.npy").tobytes() == np.load(tmp_path / "first.npy").tobytes()
 
 
 @pytest.mark.slow
