@@ -158,8 +158,16 @@ def test_two_runs_over_overlapping_manifests_write_what_a_serial_run_writes(
 
 
 def _children(pid: int) -> list[int]:
-    found = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True).stdout.split()
-    return [int(child) for child in found]
+    """The processes whose parent is `pid` (from /proc: each stat's fourth field)."""
+    found = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except (OSError, IndexError):
+            continue  # ended meanwhile
+        if int(fields[1]) == pid:
+            found.append(int(stat.parent.name))
+    return found
 
 
 def test_two_torchrun_ranks_write_what_one_process_writes_and_a_killed_rank_is_completed(
