@@ -58,20 +58,16 @@ def run_transfer_jobs(runtime: Runtime, jobs: Sequence[TransferJob], settings: T
         if settings.batch_rows is None
         else batches(todo, settings.method, members, settings.batch_rows)
     )
-    waiting: list[TransferJob] = []
+    kind = "job" if settings.batch_rows is None else "batch"
+    held_elsewhere: list[TransferJob] = []
     for number, unit in enumerate(units, 1):
-        results += _run_claimed(
-            runtime,
-            unit,
-            read,
-            members,
-            settings,
-            f"job {number}/{len(units)}" if settings.batch_rows is None else f"batch {number}/{len(units)}",
-            waiting,
-        )
-    for job in waiting:
+        done, busy = _run_claimed(runtime, unit, read, members, settings, f"{kind} {number}/{len(units)}", wait=False)
+        results += done
+        held_elsewhere += busy
+    for job in held_elsewhere:
         log.info("%s: another momo process is writing it; waiting for it", job.outputs[0])
-        results += _run_claimed(runtime, [job], read, members, settings, "a job another process held", None)
+        done, _ = _run_claimed(runtime, [job], read, members, settings, "a job another process held", wait=True)
+        results += done
     return results
 
 
@@ -82,22 +78,22 @@ def _run_claimed(
     members: Members,
     settings: TransferSettings,
     label: str,
-    waiting: list[TransferJob] | None,
-) -> list[JobResult]:
-    """Run the jobs of `unit` that this process can claim (all of them, waiting, when `waiting` is None; the others
-    go to `waiting`) and that are still not current once claimed."""
-    mine, results = [], []
+    wait: bool,
+) -> tuple[list[JobResult], list[TransferJob]]:
+    """Run the jobs of `unit` that this process claims and that are still not current once claimed; returns their
+    results and the jobs another process holds (none with `wait`, which waits for each claim)."""
+    mine, results, busy = [], [], []
     with ExitStack() as claims:
         for job in unit:
-            if not claims.enter_context(claimed(job, settings.files.extras, wait=waiting is None)):
-                waiting.append(job)  # type: ignore[union-attr]  # a claim that waits always gets it
+            if not claims.enter_context(claimed(job, settings.files.extras, wait=wait)):
+                busy.append(job)
             elif _current(runtime, job, settings, read):  # another process finished it meanwhile
                 results.append(JobResult(job, job.outputs, kept=True))
             else:
                 mine.append(job)
         if mine:
             results += _run(runtime, mine, members, settings, label)
-    return results
+    return results, busy
 
 
 def _run(
