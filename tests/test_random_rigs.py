@@ -20,7 +20,7 @@ from typer.testing import CliRunner
 from momo_tools.cli.main import app
 from momo_tools.eval.metrics import reconstruction_error_cm
 from momo_tools.io.bvh import local_transforms, read_bvh, world_positions
-from momo_tools.io.bvh_write import BvhSkeleton, write_bvh
+from momo_tools.io.bvh_write import skeleton_of, write_bvh
 from momo_tools.io.motion_in import convert_file
 from momo_tools.motion.units import UNITS
 from tests.rigs import EditableRig, read_rig, renamed, scaled, with_joint_between, with_leaf, write_rig
@@ -156,15 +156,7 @@ def _reads_back_as_written(path: Path, folder: Path) -> None:
     """Read, written again from what was read, read again: the same hierarchy and world positions."""
     bvh = read_bvh(path)
     rotations, translations = local_transforms(bvh)
-    skeleton = BvhSkeleton(
-        bvh.names,
-        bvh.parents,
-        bvh.offsets,
-        bvh.end_sites,
-        tuple("".join(c[0] for c in channels if c.endswith("rotation")) for channels in bvh.channels),
-        tuple(any(c.endswith("position") for c in channels) for channels in bvh.channels),
-    )
-    write_bvh(folder / "again.bvh", skeleton, translations, rotations, 1 / bvh.frame_time)
+    write_bvh(folder / "again.bvh", skeleton_of(bvh), translations, rotations, 1 / bvh.frame_time)
     again = read_bvh(folder / "again.bvh")
     assert (
         again.names == bvh.names and again.channels == bvh.channels and again.end_sites.keys() == bvh.end_sites.keys()

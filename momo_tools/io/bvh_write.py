@@ -9,6 +9,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from momo_tools.io.atomic import write_atomically
+from momo_tools.io.bvh import ROTATION_CHANNELS, BvhMotion
 
 AXES = {"X": "Xrotation", "Y": "Yrotation", "Z": "Zrotation"}
 
@@ -21,6 +22,19 @@ class BvhSkeleton:
     end_sites: dict[int, np.ndarray]  # leaf joint -> End Site offset
     orders: tuple[str, ...]  # per joint, e.g. "ZYX": the channel order, R = R_Z R_Y R_X
     position_channels: tuple[bool, ...] = ()  # joints that also carry X/Y/Z position channels (default: the root)
+
+
+def skeleton_of(bvh: BvhMotion) -> BvhSkeleton:
+    """A read BVH's hierarchy as the writer takes it: its names, offsets and end sites, each joint's rotation order
+    (ZYX where it has no rotation channels) and which joints carry position channels."""
+    return BvhSkeleton(
+        names=bvh.names,
+        parents=bvh.parents,
+        offsets=bvh.offsets,
+        end_sites=bvh.end_sites,
+        orders=tuple("".join(c[0] for c in channels if c in ROTATION_CHANNELS) or "ZYX" for channels in bvh.channels),
+        position_channels=tuple(any(c.endswith("position") for c in channels) for channels in bvh.channels),
+    )
 
 
 def euler_channels(local: np.ndarray, order: str) -> np.ndarray:

@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 
 from momo_tools.errors import InputError
-from momo_tools.io.bvh import ROTATION_CHANNELS, read_bvh, rest_positions, world_positions
-from momo_tools.io.bvh_write import BvhSkeleton, write_bvh
+from momo_tools.io.bvh import read_bvh, rest_positions, world_positions
+from momo_tools.io.bvh_write import skeleton_of, write_bvh
 from momo_tools.io.motion_in import LoadOptions, bvh_joint_map, detect_up_axis
 from momo_tools.motion.body_ik import (
     BONE_CHILD,
@@ -116,21 +116,9 @@ def export_onto_skeleton(
     ends = [relative[:, j, 1] + (world[:, j] @ offset)[:, 1] for j, offset in bvh.end_sites.items() if j in feet]
     lowest = translations[:, 0, 1] + np.min(np.stack([relative[:, j, 1] for j in feet] + ends, axis=1), axis=1)
     translations[:, 0, 1] -= floor_offsets(lowest, contacts.max(axis=1) > 0.5)
-    orders, position_channels = [], []
-    for channels in bvh.channels:
-        order = "".join(c[0] for c in channels if c in ROTATION_CHANNELS)
-        orders.append(order or "ZYX")
-        position_channels.append(any(c.endswith("position") for c in channels))
-    if not position_channels[0]:
+    target = skeleton_of(bvh)
+    if not target.position_channels[0]:
         raise InputError(skeleton_file, "the root joint has no position channels to move the body with")
-    target = BvhSkeleton(
-        names=bvh.names,
-        parents=bvh.parents,
-        offsets=bvh.offsets,
-        end_sites=bvh.end_sites,
-        orders=tuple(orders),
-        position_channels=tuple(position_channels),
-    )
     write_bvh(out, target, translations, local, fps)
 
 
