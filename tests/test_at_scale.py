@@ -36,13 +36,18 @@ def _folder(path: Path, jobs: range = range(JOBS)) -> Path:
     for index in range(MOTIONS):
         np.save(path / f"m{index:02d}.npy", clip[7 * index : 7 * index + 24 + 4 * (index % 5)])
         (path / f"m{index:02d}.txt").write_text(PROMPTS[index % 3] + "\n")
+    _manifest(path / "jobs.jsonl", jobs)
+    return path
+
+
+def _manifest(path: Path, jobs: range) -> None:
+    """Jobs `jobs` of the pairs of distinct motions, as a manifest at `path`."""
     pairs = [(a, b) for a in range(MOTIONS) for b in range(MOTIONS) if a != b][:JOBS]
     lines = [
         json.dumps({"leader": f"m{a:02d}.npy", "follower": f"m{b:02d}.npy", "out": f"out/m{a:02d}__m{b:02d}.npy"})
         for a, b in (pairs[index] for index in jobs)
     ]
-    (path / "jobs.jsonl").write_text("\n".join(lines) + "\n")
-    return path
+    path.write_text("\n".join(lines) + "\n")
 
 
 def _command(small_published: Path, folder: Path, manifest: str = "jobs.jsonl") -> list[str]:
@@ -144,7 +149,7 @@ def test_two_runs_over_overlapping_manifests_write_what_a_serial_run_writes(
     """Jobs 0-119 and 80-199 of the manifest at once into one folder and cache: the 40 shared outputs are each
     written by one process, the other keeps or waits for them."""
     folder = _folder(tmp_path / "raced", range(0, 120))
-    (folder / "b.jsonl").write_text(_folder(tmp_path / "b", range(80, JOBS)).joinpath("jobs.jsonl").read_text())
+    _manifest(folder / "b.jsonl", range(80, JOBS))
     runs = [
         _start(MOMO + _command(small_published, folder, name), folder, ONE_THREAD) for name in ("jobs.jsonl", "b.jsonl")
     ]

@@ -61,7 +61,10 @@ def remove_stale_parts(folder: str | Path) -> list[Path]:
         if not match or not (is_folder or entry.is_file(follow_symlinks=False)) or _pid_alive(int(match.group(1))):
             continue
         try:
-            shutil.rmtree(entry.path) if is_folder else os.unlink(entry.path)
+            if is_folder:
+                shutil.rmtree(entry.path)
+            else:
+                os.unlink(entry.path)
             removed.append(Path(entry.path))
         except OSError:
             pass

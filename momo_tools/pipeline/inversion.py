@@ -103,9 +103,9 @@ def cached_inversions(
     """Inversions read from `cache_dir` when present (keyed by model, prompt, source and rotations), else computed,
     one motion at a time, each stored there as soon as it is done (a killed run loses one inversion at most)."""
     results: list[NoiseRecord | None] = [None] * len(requests)
+    paths = [_cache_path(runtime, request, cache_dir) for request in requests]
     missing = []
-    for index, request in enumerate(requests):
-        path = _cache_path(runtime, request, cache_dir)
+    for index, (request, path) in enumerate(zip(requests, paths)):
         if path is not None and path.is_file():
             try:
                 record = runtime.read_cache(path)
@@ -131,9 +131,8 @@ def cached_inversions(
         for index in missing:
             record = invert_request(runtime, requests[index], keep_trajectory, advance)
             results[index] = record
-            path = _cache_path(runtime, requests[index], cache_dir)
-            if path is not None:
-                write_noise_cache(path, record, __version__)
+            if paths[index] is not None:
+                write_noise_cache(paths[index], record, __version__)
     return results  # type: ignore[return-value]
 
 

@@ -10,7 +10,6 @@ from __future__ import annotations
 import logging
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
-from typing import cast
 
 import numpy as np
 import torch
@@ -100,24 +99,21 @@ def specs_of(job: TransferJob, method: TransferMethod) -> list[MemberSpec]:
     return specs
 
 
-def description_of(members: ReadMembers, spec: MemberSpec) -> dict:
-    """What an output's sidecar says of member `spec` (a generated follower: its first draw)."""
-    return members[spec if spec in members else replace(spec, draw=0)].description
-
-
 def invert_members(
     runtime: Runtime, members: ReadMembers, jobs: Sequence[TransferJob], settings: TransferSettings
 ) -> Members:
     """The members of `jobs` ready to denoise: their motion files inverted (or their inversions read from the
     cache)."""
-    needed = list(dict.fromkeys(spec for job in jobs for spec in specs_of(job, settings.method)))
-    pending = [spec for spec in needed if isinstance(members[spec], PendingInversion)]
-    records = cached_inversions(
-        runtime, [cast(PendingInversion, members[spec]).request for spec in pending], settings.cache_dir
-    )
-    ready: Members = {spec: members[spec] for spec in needed if not isinstance(members[spec], PendingInversion)}  # type: ignore[misc]
-    for spec, record in zip(pending, records):
-        read = cast(PendingInversion, members[spec])
+    ready: Members = {}
+    pending: list[tuple[MemberSpec, PendingInversion]] = []
+    for spec in dict.fromkeys(spec for job in jobs for spec in specs_of(job, settings.method)):
+        member = members[spec]
+        if isinstance(member, PendingInversion):
+            pending.append((spec, member))
+        else:
+            ready[spec] = member
+    records = cached_inversions(runtime, [read.request for _, read in pending], settings.cache_dir)
+    for (spec, read), record in zip(pending, records):
         ready[spec] = ResolvedMember(
             Member(record.prompt, record.length, torch.from_numpy(record.noise), True),
             read.description,

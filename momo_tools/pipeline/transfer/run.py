@@ -20,7 +20,7 @@ from momo_tools.pipeline.transfer.jobs import TransferJob
 from momo_tools.pipeline.transfer.outputs import claimed, writing_marker
 from momo_tools.pipeline.transfer.plan import batches, plan_batch
 from momo_tools.pipeline.transfer.record import output_is_current
-from momo_tools.pipeline.transfer.resolve import Members, ReadMembers, description_of, invert_members, read_members
+from momo_tools.pipeline.transfer.resolve import Members, ReadMembers, invert_members, read_members
 from momo_tools.pipeline.transfer.sample import sample_batch
 from momo_tools.pipeline.transfer.settings import TransferSettings
 from momo_tools.pipeline.transfer.write import write_output
@@ -111,8 +111,8 @@ def _run(
 
 
 def _current(runtime: Runtime, job: TransferJob, settings: TransferSettings, read: ReadMembers) -> bool:
-    leader = description_of(read, job.leader)
-    return output_is_current(runtime, job, settings, leader, [description_of(read, f) for f in job.followers])
+    followers = [read[spec].description for spec in job.followers]
+    return output_is_current(runtime, job, settings, read[job.leader].description, followers)
 
 
 def _tidy(job: TransferJob, settings: TransferSettings) -> None:
