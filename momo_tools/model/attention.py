@@ -56,15 +56,13 @@ class Attention(nn.Module):
         return self.out_proj(heads.transpose(1, 2).reshape(batch, length, self.width))
 
     def weigh(self, q: Tensor, k: Tensor, v: Tensor, allowed: Tensor | None) -> Tensor:
-        """softmax(q k^T / sqrt(d)) v per head over the keys `allowed` (broadcast to [B, H, S_q, S_k]; None: all).
+        """softmax(q k^T / sqrt(d) + bias) v per head: `allowed` (broadcast to [B, H, S_q, S_k]; None: all keys)
+        is True for the keys attended, or a float bias added to the scores (-inf for a key not attended).
         Training with dropout computes the maps explicitly (as the fused kernels then do) to drop them with the
         faster `dropped`."""
         if not (self.training and self.dropout > 0):
             return F.scaled_dot_product_attention(q, k, v, attn_mask=allowed)
-        scores = q @ k.transpose(-1, -2) / math.sqrt(q.shape[-1])
-        if allowed is not None:
-            scores = scores.masked_fill(~allowed, float("-inf"))
-        return dropped(scores.softmax(dim=-1), self.dropout) @ v
+        return dropped(attention_maps(q, k, allowed), self.dropout) @ v
 
     def attend(self, query_in: Tensor, key_in: Tensor, value_in: Tensor, key_padding: Tensor | None) -> Tensor:
         """Scaled dot-product attention; `key_padding` [B, S_k] is True where a key must be ignored."""
@@ -103,6 +101,16 @@ class Attention(nn.Module):
         return (processor or PLAIN)(self, x, key_padding)
 
 
+def attention_maps(q: Tensor, k: Tensor, allowed: Tensor | None) -> Tensor:
+    """softmax(q k^T / sqrt(d)) over the keys `allowed` (a bool mask, or a float bias as `Attention.weigh` takes)."""
+    scores = q @ k.transpose(-1, -2) / math.sqrt(q.shape[-1])
+    if allowed is None:
+        return scores.softmax(dim=-1)
+    if allowed.dtype == torch.bool:
+        return scores.masked_fill(~allowed, float("-inf")).softmax(dim=-1)
+    return (scores + allowed).softmax(dim=-1)
+
+
 class AttentionProcessor(Protocol):
     def __call__(self, attn: Attention, x: Tensor, key_padding: Tensor | None) -> Tensor: ...
 
@@ -126,12 +134,15 @@ class MixedAttention:
     included). Every other row, the leaders and followers themselves included, attends to itself as usual. An output
     whose `nearest_neighbour[j]` is set gives each of its queries the value of its best-matching follower key alone
     (the paper's nearest neighbour in latent space) instead of the softmax mixture; no flags: every output mixes.
+    An output with `weights[j]` (one per follower row) blends its followers: the scores of follower n's keys get
+    log weights[j][n], so the attention mass each follower draws scales with its weight; no weights: all weigh 1.
     """
 
     outs: tuple[int, ...]
     leaders: tuple[int, ...]
     followers: tuple[tuple[int, ...], ...]
     nearest_neighbour: tuple[bool, ...] = ()
+    weights: tuple[tuple[float, ...], ...] = ()
 
     def __call__(self, attn: Attention, x: Tensor, key_padding: Tensor | None) -> Tensor:
         batch, length, _ = x.shape
@@ -149,6 +160,8 @@ class MixedAttention:
         leaders = torch.tensor([position[row] for row in self.leaders], device=x.device)
         keys, values, key_padding_rows = _concatenate_followers(k, v, padding, self.followers, position)
         allowed = ~key_padding_rows[:, None, None, :]
+        if any(self.weights):
+            allowed = _blend_bias(allowed, self.weights, k.shape[2]).to(q.dtype)
         queries = q[leaders]
         if not any(self.nearest_neighbour):
             mixed = attn.weigh(queries, keys, values, allowed)
@@ -164,9 +177,20 @@ class MixedAttention:
 
 def _nearest_value(q: Tensor, k: Tensor, v: Tensor, allowed: Tensor) -> Tensor:
     """Per query, the value of the allowed key with the highest score q . k."""
-    scores = (q @ k.transpose(-1, -2)).masked_fill(~allowed, float("-inf"))
+    scores = q @ k.transpose(-1, -2)
+    scores = scores.masked_fill(~allowed, float("-inf")) if allowed.dtype == torch.bool else scores + allowed
     best = scores.argmax(dim=-1, keepdim=True)  # [B, H, S_q, 1]
     return torch.gather(v, 2, best.expand(-1, -1, -1, v.shape[-1]))
+
+
+def _blend_bias(allowed: Tensor, weights: Sequence[Sequence[float]], length: int) -> Tensor:
+    """The attention bias of outputs that blend their followers: log w over each follower row's keys (0 where an
+    output gives no weights), -inf over the keys not `allowed` ([O, 1, 1, S_k] either)."""
+    bias = torch.zeros(allowed.shape, dtype=torch.float32, device=allowed.device)
+    for j, row_weights in enumerate(weights):
+        for n, weight in enumerate(row_weights):
+            bias[j, ..., n * length : (n + 1) * length] = math.log(weight)
+    return bias.masked_fill(~allowed, float("-inf"))
 
 
 def _concatenate_followers(
@@ -216,10 +240,7 @@ class _Recording:
     attend = Attention.attend  # the module's attend, weighing through this object's `weigh`
 
     def weigh(self, q: Tensor, k: Tensor, v: Tensor, allowed: Tensor | None) -> Tensor:
-        scores = q @ k.transpose(-1, -2) / math.sqrt(q.shape[-1])
-        if allowed is not None:
-            scores = scores.masked_fill(~allowed, float("-inf"))
-        maps = scores.softmax(dim=-1)
+        maps = attention_maps(q, k, allowed)
         self._calls.append(
             {"q": q.detach().cpu(), "k": k.detach().cpu(), "v": v.detach().cpu(), "maps": maps.detach().cpu()}
         )

@@ -12,6 +12,9 @@ if TYPE_CHECKING:
 from momo_tools.errors import MomoError
 
 
+PUBLISHED_STRENGTH = 0.75  # the strength whose window is the published one
+
+
 @dataclass(frozen=True)
 class MixingWindow:
     """0-based layer indices and timesteps (t counts down from steps-1 to 0) at which outputs mix attention."""
@@ -41,6 +44,29 @@ class MixingWindow:
         if not (0 <= first_step <= step_end < n_steps):
             raise MomoError(f"timesteps {first_step}..{last_step} do not fit a {n_steps}-step diffusion")
         return cls(frozenset(range(first_layer, layer_end + 1)), frozenset(range(first_step, step_end + 1)))
+
+    @classmethod
+    def of_strength(cls, n_layers: int, n_steps: int, strength: float) -> MixingWindow:
+        """One dial over the window (`momo transfer --strength`): 0 mixes nothing (the leader re-denoised), 0.75 is
+        the published window, 1 mixes every layer at every timestep.
+
+        Up to 0.75 the mixed timesteps grow from the published upper end (n_steps-10) down to the published lower
+        end (10): the last, refining steps mix last, as they weigh most on the follower's poses and on the feet
+        (measured on tuning pairs, README "Steering"). Beyond 0.75 the window widens to the first layer and to
+        the first and last timesteps, for the most style the model can give at some cost in foot contact."""
+        if not (0 <= strength <= 1):  # NaN fails too
+            raise MomoError(f"strength {strength} must be between 0 and 1")
+        if strength == 0:
+            return cls(frozenset(), frozenset())
+        margin = round(0.1 * n_steps)  # the published 10 of 100 at either end
+        top, bottom = n_steps - margin, margin
+        if strength <= PUBLISHED_STRENGTH:
+            low = top - round((top - bottom) * strength / PUBLISHED_STRENGTH)
+            return cls.from_ranges(n_layers, n_steps, min(1, n_layers - 1), -1, low, top)
+        beyond = (strength - PUBLISHED_STRENGTH) / (1 - PUBLISHED_STRENGTH)
+        first_layer = 0 if beyond >= 0.5 else min(1, n_layers - 1)
+        low, high = bottom - round(bottom * beyond), top + round((n_steps - 1 - top) * beyond)
+        return cls.from_ranges(n_layers, n_steps, first_layer, -1, low, high)
 
     @property
     def last_mixing_timestep(self) -> int | None:

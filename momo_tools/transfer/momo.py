@@ -23,7 +23,7 @@ from momo_tools.diffusion.motions import frame_mask, guidance_scales, padded_bat
 from momo_tools.model.motion_model import MotionModel
 from momo_tools.model.text_encoders import PromptEncoder
 from momo_tools.transfer.mixing_window import MixingWindow
-from momo_tools.transfer.sampling import Imposition, OutputRows, sample_transfer
+from momo_tools.transfer.sampling import Imposition, OutputRows, OutputVariation, sample_transfer
 
 
 @dataclass(frozen=True)
@@ -72,20 +72,19 @@ class TransferBatch:
         groups: Sequence[Sequence[int]],
         prompts: Sequence[str | None] | None = None,
         nearest_neighbour: bool = False,
+        weights: Sequence[Sequence[float]] | None = None,
     ) -> list[int]:
         """One output per follower group of one leader (rows from `add_member`); its prompt is the given one or its
-        first follower's, its guidance the rule's over this transfer's members; `nearest_neighbour` as in `OutputRows`.
-        Returns the outputs' indices."""
+        first follower's, its guidance the rule's over this transfer's members; `nearest_neighbour` and `weights`
+        (per group, one per row; None: unweighted) as in `OutputRows`. Returns the outputs' indices."""
         inverted = [self.members[row].inverted for row in [leader, *(row for group in groups for row in group)]]
         _, scale = guidance_rule(inverted, self.guidance)
         prompts = prompts or [None] * len(groups)
+        weighing = weights or [()] * len(groups)
         start = len(self.outputs)
-        for group, prompt in zip(groups, prompts):
-            self.outputs.append(
-                PlannedOutput(
-                    OutputRows(leader, tuple(group), nearest_neighbour), prompt or self.members[group[0]].prompt, scale
-                )
-            )
+        for group, prompt, group_weights in zip(groups, prompts, weighing, strict=True):
+            rows = OutputRows(leader, tuple(group), nearest_neighbour, tuple(group_weights))
+            self.outputs.append(PlannedOutput(rows, prompt or self.members[group[0]].prompt, scale))
         return list(range(start, len(self.outputs)))
 
     @property
@@ -104,6 +103,7 @@ def sample(
     dtype: torch.dtype | None = None,
     device: torch.device | str | None = None,
     imposition: Imposition | None = None,
+    variation: OutputVariation | None = None,
 ) -> Tensor:
     """Denoise a batch: normalised [M + O, T, F] (members first) with `keep_members`, else the outputs [O, T, F].
 
@@ -111,7 +111,8 @@ def sample(
     crops are denoised as overlapping windows (`diffusion/windows.py`). `on_step(t, x_t, x0)` sees each step of the
     whole [M + O] batch (without `keep_members`, member rows below the window are placeholders). `dtype` (e.g.
     torch.bfloat16) runs the network under autocast; `device` defaults to the noise's. `imposition` sets
-    channels of the outputs' x0 at every step (each output's values over its leader's frames, padded here).
+    channels of the outputs' x0 at every step (each output's values over its leader's frames, padded here);
+    `variation` samples the outputs stochastically.
     """
     members = batch.members
     device = device or members[0].noise.device
@@ -141,6 +142,7 @@ def sample(
         dtype=dtype,
         window_frames=model.training_frames,
         imposition=imposition,
+        variation=variation,
     )
 
 

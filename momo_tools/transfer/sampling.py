@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import torch
 from torch import Tensor
 
-from momo_tools.diffusion.ddim import Predictor, StepCallback, ddim_sample
+from momo_tools.diffusion.ddim import Predictor, StepCallback, Variation, ddim_sample
 from momo_tools.diffusion.predictors import every_row, guided, imposing, mixing, rows_from
 from momo_tools.diffusion.windows import WindowPlan
 from momo_tools.model.attention import MixedAttention
@@ -40,6 +40,7 @@ class OutputRows:
     leader: int
     followers: tuple[int, ...]
     nearest_neighbour: bool = False
+    weights: tuple[float, ...] = ()  # a blend: one weight per follower row (`MixedAttention.weights`); (): all 1
 
 
 @dataclass(frozen=True)
@@ -99,6 +100,20 @@ class Imposition:
         return predict
 
 
+@dataclass(frozen=True)
+class OutputVariation:
+    """The outputs sampled with noise share `eta` (stochastic DDIM), output j's fresh noise drawn from a generator
+    seeded with `seeds[j]`: a take is reproducible from its seed, whatever else the batch holds."""
+
+    eta: float
+    seeds: tuple[int, ...]
+
+    def of_rows(self, members: int) -> Variation:
+        """The DDIM variation of the batch rows of these outputs, after `members` member rows."""
+        generators = [torch.Generator().manual_seed(seed) for seed in self.seeds]
+        return Variation(tuple(members + j for j in range(len(self.seeds))), self.eta, generators)
+
+
 def with_outputs(noise: Tensor, frame_mask: Tensor, outputs: Sequence[OutputRows]) -> tuple[Tensor, Tensor]:
     """The members' noise and frame mask [M, ...] with each output's leader's appended: [M + O, ...]."""
     leaders = torch.tensor([o.leader for o in outputs], dtype=torch.long)
@@ -115,6 +130,7 @@ def mixed_attention(outputs: Sequence[OutputRows], members: int) -> MixedAttenti
         leaders=tuple(o.leader for o in outputs),
         followers=tuple(tuple(o.followers) for o in outputs),
         nearest_neighbour=tuple(o.nearest_neighbour for o in outputs),
+        weights=tuple(o.weights for o in outputs),
     )
 
 
@@ -133,6 +149,7 @@ def sample_transfer(
     dtype: torch.dtype | None = None,
     window_frames: int | None = None,
     imposition: Imposition | None = None,
+    variation: OutputVariation | None = None,
 ) -> Tensor:
     """Denoise members and outputs; returns [M + O, T, F] (members first) or [O, T, F] without `keep_members`.
 
@@ -140,7 +157,8 @@ def sample_transfer(
     scales after the members'). `dtype` (e.g. torch.bfloat16) runs the network under autocast; the DDIM updates stay
     float32. `on_step(t, x_t, x0)` sees every step of the whole batch. Rows longer than `window_frames` (None: no limit)
     are denoised as overlapping windows of that many frames. `imposition` sets channels of the outputs' x0 at every
-    step.
+    step; `variation` makes the outputs' sampling stochastic (the members stay deterministic, retracing their
+    inversions).
     """
     members = noise.shape[0]
     x, mask = with_outputs(noise, frame_mask, outputs)
@@ -162,7 +180,8 @@ def sample_transfer(
     whole = rows if plan.is_identity else plan.around(rows)
     if imposition is not None:
         whole = imposition.predictor(whole, outputs, members)
-    result = ddim_sample(whole, x, schedule, on_step)
+    stirred = None if variation is None else variation.of_rows(members)
+    result = ddim_sample(whole, x, schedule, on_step, stirred)
     return result if keep_members else result[members:]
 
 
@@ -173,12 +192,17 @@ def windowed_attention(
 ) -> tuple[MixedAttention, Tensor]:
     """The mixed attention of window rows (each output window led by its leader's window of the same frames and
     following every window of its followers) and the output windows' indices."""
-    outs, leaders, followers, nearest = [], [], [], []
+    outs, leaders, followers, nearest, weights = [], [], [], [], []
     for j, output in enumerate(outputs):
         following = tuple(w for row in output.followers for w in plan.windows_of(row))
+        weighing = tuple(
+            weight for row, weight in zip(output.followers, output.weights) for _ in plan.windows_of(row)
+        )
         for out_window, leader_window in zip(plan.windows_of(members + j), plan.windows_of(output.leader)):
             outs.append(out_window)
             leaders.append(leader_window)
             followers.append(following)
             nearest.append(output.nearest_neighbour)
-    return MixedAttention(tuple(outs), tuple(leaders), tuple(followers), tuple(nearest)), torch.tensor(outs)
+            weights.append(weighing)
+    attention = MixedAttention(tuple(outs), tuple(leaders), tuple(followers), tuple(nearest), tuple(weights))
+    return attention, torch.tensor(outs)

@@ -48,22 +48,29 @@ def batches(
     members: Members,
     batch_rows: int,
 ) -> list[list[TransferJob]]:
-    """Greedy batches whose distinct member rows plus outputs fit `batch_rows`."""
+    """Greedy batches whose distinct member rows plus outputs fit `batch_rows`, each of jobs steered alike (a
+    batch has one mixing window and one variation; the takes' seeds may differ)."""
     found: list[list[TransferJob]] = []
     current: list[TransferJob] = []
     rows: set[Row] = set()
     outputs = 0
     for job in jobs:
         needed = {(job.leader, -1)} | {row for f in job.followers for row in follower_group(f, method, members)}
-        if current and len(rows | needed) + outputs + len(job.followers) > batch_rows:
+        if current and (
+            len(rows | needed) + outputs + len(job.outputs) > batch_rows or not _steered_alike(job, current[0])
+        ):
             found.append(current)
             current, rows, outputs = [], set(), 0
         current.append(job)
         rows |= needed
-        outputs += len(job.followers)
+        outputs += len(job.outputs)
     if current:
         found.append(current)
     return found
+
+
+def _steered_alike(job: TransferJob, other: TransferJob) -> bool:
+    return replace(job.steering, take_seed=0, weights=()) == replace(other.steering, take_seed=0, weights=())
 
 
 def plan_batch(jobs: Sequence[TransferJob], members: Members, method: TransferMethod) -> PlannedBatch:
@@ -83,12 +90,15 @@ def plan_batch(jobs: Sequence[TransferJob], members: Members, method: TransferMe
     targets = []
     for job in jobs:
         leader = row(job.leader, -1)
-        groups = [
-            [row(spec, bent) for spec, bent in follower_group(follower, method, members)] for follower in job.followers
-        ]
-        indices = batch.add_transfer(leader, groups, [job.prompt] * len(groups), job.nearest_neighbour)
+        groups, weights = [], []
+        for _, followers in job.written_for:
+            shares = job.steering.shares() if job.steering.blends else (1.0,)
+            grouped = [(row(spec, bent), share) for f, share in zip(followers, shares) for spec, bent in follower_group(f, method, members)]
+            groups.append([r for r, _ in grouped])
+            weights.append(tuple(w for _, w in grouped) if job.steering.blends else ())
+        indices = batch.add_transfer(leader, groups, [job.prompt] * len(groups), job.nearest_neighbour, weights)
         targets += [
-            OutputTarget(job, follower, path, index)
-            for follower, path, index in zip(job.followers, job.outputs, indices)
+            OutputTarget(job, followers[0], path, index)
+            for (path, followers), index in zip(job.written_for, indices)
         ]
     return PlannedBatch(batch, targets)

@@ -16,7 +16,6 @@ from momo_tools.motion.features import FPS
 from momo_tools.pipeline.runtime import Runtime
 from momo_tools.pipeline.transfer.jobs import MEMBER_SUFFIXES, MemberSpec, TransferJob
 from momo_tools.pipeline.transfer.settings import TransferMethod, TransferSettings
-from momo_tools.transfer.mixing_window import MixingWindow
 
 NEAREST_NEIGHBOUR = "hard (latent nearest neighbour)"  # the sidecar's `attention` of the latent baseline's outputs
 
@@ -39,6 +38,8 @@ class TransferRecord:
     smooth: float
     followers_per_prompt: int
     attention: str
+    steering: dict  # Steering.record(): strength, variation, the take's seed
+    blend: list[dict] | None  # a blend's followers: their descriptions and weights (None: no blend)
     frames: int
     fps: int
     foot_lock: dict  # how the BVH's feet are locked (pipeline/export.py:foot_lock_record)
@@ -59,7 +60,7 @@ class TransferRecord:
 
 def method_fields(runtime: Runtime, job: TransferJob, method: TransferMethod) -> dict:
     """The sidecar fields that the method and the job alone decide: an output is only kept where they agree."""
-    window = method.window or MixingWindow.of_model(runtime.model)
+    window = job.steering.window_of(runtime.model, method.window)
     return {
         "window": {"layers": sorted(window.layers), "steps": sorted(window.timesteps)},
         "direction": method.direction,
@@ -67,6 +68,7 @@ def method_fields(runtime: Runtime, job: TransferJob, method: TransferMethod) ->
         "rotations": list(method.bend_rates),
         "smooth": method.smooth,
         "attention": NEAREST_NEIGHBOUR if job.nearest_neighbour else "mixed",
+        "steering": job.steering.record(),
     }
 
 
@@ -101,7 +103,8 @@ def output_is_current(
     method = settings.method
     expected = method_fields(runtime, job, method) | {"followers_per_prompt": method.followers_per_prompt}
     lock = {"on": settings.files.foot_lock, "by": method.lock_by}
-    for path, follower in zip(job.outputs, followers, strict=True):
+    blend = _blend(job, followers)
+    for path, follower in zip(job.outputs, followers[:1] if blend else followers, strict=True):
         record = TransferRecord.read(path)
         if record is None or not _files_complete(path, settings):
             return False
@@ -113,9 +116,24 @@ def output_is_current(
             and (not generated or record.guidance == method.guidance)
             and leader.items() <= record.leader.items()
             and follower.items() <= record.follower.items()
+            and _blend_holds(blend, record.blend)
         ):
             return False
     return True
+
+
+def _blend(job: TransferJob, followers: Sequence[dict]) -> list[dict] | None:
+    """A blend's record: each follower's description (as given) and weight; None for a job that blends nothing."""
+    if not job.steering.blends:
+        return None
+    return [{"weight": share} | follower for follower, share in zip(followers, job.steering.shares(), strict=True)]
+
+
+def _blend_holds(expected: list[dict] | None, recorded: list[dict] | None) -> bool:
+    """Whether a sidecar's blend holds the expected one's followers (each description at least) and weights."""
+    if expected is None or recorded is None:
+        return expected is recorded
+    return len(expected) == len(recorded) and all(e.items() <= r.items() for e, r in zip(expected, recorded))
 
 
 def _files_complete(path: Path, settings: TransferSettings) -> bool:
@@ -133,7 +151,7 @@ def transfer_record(
     runtime: Runtime,
     job: TransferJob,
     leader: dict,
-    follower: dict,
+    followers: Sequence[dict],
     method: TransferMethod,
     prompt: str,
     guidance: float,
@@ -141,15 +159,16 @@ def transfer_record(
     frames: int,
     foot_lock: dict,
 ) -> TransferRecord:
-    """The record of one output of `job`, made for the follower described by `follower`."""
+    """The record of one output of `job`, made for the followers described by `followers` (one, or a blend's)."""
     return TransferRecord(
         toolkit_version=__version__,
         model=runtime.model_description,
         leader=leader,
-        follower=follower,
+        follower=followers[0],
         prompt=prompt,
         guidance=guidance,
         **method_fields(runtime, job, method),
+        blend=_blend(job, followers),
         root_from=root_source(method, leader_has_file),
         followers_per_prompt=method.followers_per_prompt,
         frames=frames,

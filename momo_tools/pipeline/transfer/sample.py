@@ -19,7 +19,7 @@ from momo_tools.pipeline.transfer.settings import TransferMethod, TransferSettin
 from momo_tools.progress import progress
 from momo_tools.transfer.direction import direction_channels
 from momo_tools.transfer.momo import sample
-from momo_tools.transfer.sampling import Imposition
+from momo_tools.transfer.sampling import Imposition, OutputVariation
 
 
 def keeps_members(planned: PlannedBatch, members: Members, settings: TransferSettings) -> bool:
@@ -47,17 +47,24 @@ def sample_batch(
     batch = planned.batch
     keep = keeps_members(planned, members, settings)
     imposition = _imposition(runtime, planned, members, settings.method)
+    steering = planned.targets[0].job.steering  # a batch's jobs are steered alike (`plan.batches`)
+    variation = (
+        OutputVariation(steering.variation, tuple(target.job.steering.take_seed for target in planned.targets))
+        if steering.variation
+        else None
+    )
     with progress(f"transferring {len(batch.outputs)} output(s), {name}", runtime.model.schedule.step_count) as advance:
         result = sample(
             runtime.model,
             runtime.encoder,
             batch,
-            settings.method.window,
+            steering.window_of(runtime.model, settings.method.window),
             keep_members=keep,
             on_step=lambda t, x, x0: advance(),
             dtype=runtime.dtype,
             device=runtime.device,
             imposition=imposition,
+            variation=variation,
         )
     features = runtime.model.normaliser.denormalise(result.float()).cpu().numpy()
     if not keep:

@@ -1,0 +1,67 @@
+"""How one job's outputs are steered: how much of the followers' style (`strength`), one take of several
+(`variation` and `take_seed`), and how the followers of a blend are weighed (`weights`).
+
+Steering belongs to a job, not to a run: a manifest line may give its own, and a job's sidecar records it, so a kept
+output is one made with the same steering. The defaults steer nothing: the published window, deterministic DDIM,
+one output per follower."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from momo_tools.errors import SettingError
+from momo_tools.model.motion_model import MotionModel
+from momo_tools.transfer.mixing_window import MixingWindow
+
+
+def _fraction(setting: str, value: object) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value <= 1:  # NaN fails too
+        raise SettingError(setting, value, "must be a number from 0 to 1")
+
+
+@dataclass(frozen=True)
+class Steering:
+    strength: float | None = None  # 0..1 over the mixing window (`MixingWindow.of_strength`); None: the run's window
+    variation: float = 0.0  # eta of the outputs' stochastic DDIM (0: deterministic, one answer per pair)
+    take_seed: int = 0  # the seed of a take's fresh noise (only used with variation)
+    weights: tuple[float, ...] = ()  # a blend: one weight per follower, all followers mixed into one output
+
+    def __post_init__(self) -> None:
+        if self.strength is not None:
+            _fraction("strength", self.strength)
+        _fraction("variation", self.variation)
+        if isinstance(self.take_seed, bool) or not isinstance(self.take_seed, int) or self.take_seed < 0:
+            raise SettingError("seed", self.take_seed, "must be a whole number, 0 or more")
+        if not isinstance(self.weights, tuple):
+            raise SettingError("follower_weight", self.weights, "must be a tuple of weights")
+        for weight in self.weights:
+            if isinstance(weight, bool) or not isinstance(weight, (int, float)) or not math.isfinite(weight) or weight <= 0:
+                raise SettingError("follower_weight", weight, "must be a positive number")
+        if len(self.weights) == 1:
+            raise SettingError("follower_weight", self.weights[0], "a blend weighs two followers or more")
+
+    @property
+    def blends(self) -> bool:
+        """Whether the job's followers make one output together."""
+        return bool(self.weights)
+
+    def shares(self) -> tuple[float, ...]:
+        """The blend's weights normalised to sum to 1."""
+        total = sum(self.weights)
+        return tuple(weight / total for weight in self.weights)
+
+    def window_of(self, model: MotionModel, run_window: MixingWindow | None) -> MixingWindow:
+        """The mixing window of this job's outputs: its strength's, else the run's (None: the published one)."""
+        if self.strength is None:
+            return run_window or MixingWindow.of_model(model)
+        return MixingWindow.of_strength(len(model.denoiser.layers), model.schedule.trained_step_count, self.strength)
+
+    def record(self) -> dict:
+        """The sidecar's `steering`: what a kept output must have been made with."""
+        return {
+            "strength": self.strength,
+            "variation": self.variation,
+            "take_seed": self.take_seed if self.variation else None,
+            "follower_weights": list(self.shares()) if self.blends else None,
+        }
