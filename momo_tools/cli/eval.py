@@ -178,6 +178,71 @@ def foreign(
     print(out / "report.md")
 
 
+def _values(text: str, option: str) -> tuple[float, ...]:
+    """A comma-separated list of numbers ("" for none)."""
+    try:
+        return tuple(float(part) for part in text.split(",") if part.strip())
+    except ValueError:
+        raise typer.BadParameter(f"comma-separated numbers, got {text!r}", param_hint=option) from None
+
+
+@eval_app.command("steering", cls=PlainHelpCommand)
+@with_groups(runtime=RuntimeChoice, caching=Caching)
+def steering(
+    out: Annotated[
+        Path, typer.Option("-o", "--out", metavar="DIR", help="Report folder (report.json, report.md, PNGs, outputs/).")
+    ],
+    dataset_2: Annotated[
+        Optional[Path],
+        typer.Option("--dataset-2", metavar="DIR", help="Bandai-Namco's dataset-2 clips: the tuning pairs."),
+    ] = None,
+    cmu_extra: Annotated[
+        Optional[Path], typer.Option(metavar="DIR", help="The cmu-extra clips: more tuning pairs (with --dataset-2).")
+    ] = None,
+    foreign: Annotated[
+        Optional[Path],
+        typer.Option(metavar="DIR", help="The foreign clips: the held-out pairs of momo eval foreign instead."),
+    ] = None,
+    examples: Annotated[
+        Optional[Path], typer.Option(metavar="DIR", help="The repository's examples/ (their held-out pairs too).")
+    ] = None,
+    strength: Annotated[
+        str, typer.Option(metavar="S,...", help="--strength values swept (empty: none).")
+    ] = "0,0.25,0.5,0.75,1",
+    variation: Annotated[str, typer.Option(metavar="V,...", help="--variation values swept (empty: none).")] = (
+        "0.25,0.5,0.9"
+    ),
+    takes: Annotated[int, typer.Option(metavar="K", help="Takes per pair and variation.")] = 3,
+    weight: Annotated[
+        str, typer.Option(metavar="W,...", help="The first follower's --follower-weight swept (empty: none).")
+    ] = "0,0.25,0.5,0.75,1",
+    limit: Annotated[Optional[int], typer.Option(metavar="N", help="At most N pairs (a quick look).")] = None,
+    quiet: QuietOption = False,
+    *,
+    runtime: RuntimeChoice,
+    caching: Caching,
+) -> None:
+    """What each of momo transfer's dials does: --strength, --takes/--variation and --follower-weight swept over
+    tuning pairs (dataset-2, cmu-extra) or the held-out pairs (foreign), figures and one PNG of curves per dial."""
+    from momo_tools.pipeline.steering_eval import SteeringSweep, evaluate_steering, heldout_trios, tuning_trios
+
+    if (dataset_2 is None) == (foreign is None):
+        raise typer.BadParameter("give --dataset-2 (tuning pairs) or --foreign (held-out pairs)")
+    if limit is not None:
+        positive_count(limit, "--limit")
+    sweep_values = (_values(strength, "--strength"), _values(variation, "--variation"), _values(weight, "--weight"))
+    with reported("eval", quiet):
+        sweep = SteeringSweep(*sweep_values[:2], takes, sweep_values[2], limit)  # type: ignore[arg-type]
+        if dataset_2 is not None:
+            trios, motions = tuning_trios(dataset_2, cmu_extra)
+        else:
+            assert foreign is not None
+            trios, motions = heldout_trios(foreign, examples)
+        which = "tuning" if dataset_2 is not None else "held-out"
+        evaluate_steering(runtime.open(), trios, motions, which, out, caching.folder(), sweep)
+    print(out / "report.md")
+
+
 @eval_app.command("compare", cls=PlainHelpCommand)
 def compare(
     reports: Annotated[

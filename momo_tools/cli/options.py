@@ -255,3 +255,51 @@ class ExtraFiles:
         from momo_tools.pipeline.transfer.settings import OutputFiles
 
         return OutputFiles(bvh=self.bvh, foot_lock=self.foot_lock, gif=self.gif, html=self.html)
+
+
+@dataclass(frozen=True)
+class Steer:
+    """How far and how a transfer follows its followers (`pipeline/transfer/steering.py`)."""
+
+    strength: Annotated[
+        Optional[float],
+        typer.Option(
+            metavar="S",
+            help="How much of the followers' style, 0 (the leader re-denoised) to 1 (every layer and step mixed); "
+            "0.75 is the published window, the default (instead of --layers/--steps).",
+        ),
+    ] = None
+    takes: Annotated[
+        int,
+        typer.Option(
+            metavar="K",
+            help="K different outputs of each pair, OUT_take1.npy ..., take k reproducible alone with "
+            "--takes 1 --seed N+k-1 (and the same --variation).",
+        ),
+    ] = 1
+    variation: Annotated[
+        Optional[float],
+        typer.Option(
+            metavar="ETA",
+            help="How far takes differ: the share of the follower's frames (in half-second blocks) each take "
+            "leaves out, 0 to 0.9 (default: 0 for one take, 0.5 for several).",
+        ),
+    ] = None
+    follower_weight: Annotated[
+        Optional[list[float]],
+        typer.Option(
+            metavar="W",
+            help="Blend the followers into ONE output: once per --follower, the share of its style "
+            "(weights are normalised).",
+        ),
+    ] = None
+
+    def steering(self, seed: int, layers_or_steps_given: bool):  # -> Steering, imported late (it loads torch)
+        from momo_tools.pipeline.transfer.steering import TAKE_VARIATION, Steering
+
+        if self.strength is not None and layers_or_steps_given:
+            raise typer.BadParameter("give --strength or --layers/--steps, not both", param_hint="--strength")
+        if self.takes < 1:
+            raise typer.BadParameter("must be at least 1", param_hint="--takes")
+        variation = self.variation if self.variation is not None else (TAKE_VARIATION if self.takes > 1 else 0.0)
+        return Steering(self.strength, variation, seed, tuple(self.follower_weight or ()))

@@ -18,6 +18,7 @@ from momo_tools.cli.options import (
     OutputRules,
     Reading,
     RuntimeChoice,
+    Steer,
     with_groups,
 )
 from momo_tools.motion.features import frames_of
@@ -31,6 +32,7 @@ from momo_tools.motion.features import frames_of
     rules=OutputRules,
     runtime=RuntimeChoice,
     caching=Caching,
+    steer=Steer,
 )
 def transfer(
     reading: Reading,
@@ -40,6 +42,7 @@ def transfer(
     rules: OutputRules,
     runtime: RuntimeChoice,
     caching: Caching,
+    steer: Steer,
     out: Annotated[
         Optional[Path], typer.Option("-o", "--out", metavar="PATH", help="Output .npy (one follower) or folder.")
     ] = None,
@@ -124,7 +127,9 @@ def transfer(
             "none, the paper's).",
         ),
     ] = 0.75,
-    seed: Annotated[int, typer.Option(metavar="N", help="Seed of generated members.")] = 0,
+    seed: Annotated[
+        int, typer.Option(metavar="N", help="Seed of generated members and of the first take (--takes).")
+    ] = 0,
     length: Annotated[float, typer.Option(metavar="SECONDS", help="Seconds of generated members.")] = 6.0,
     batch: Annotated[
         Optional[int],
@@ -146,6 +151,8 @@ def transfer(
     if manifest is None and (leader is None or not follower or out is None):
         raise typer.BadParameter("give --leader, --follower and -o (or --manifest)")
     layer_range, step_range = parse_range(layers, "--layers"), parse_range(steps, "--steps")
+    if manifest is not None and steer.follower_weight:
+        raise typer.BadParameter("a manifest line gives its own follower_weight", param_hint="--follower-weight")
     shared = reading.load_options()
     roles = {role: members.of(role, shared) for role in ("leader", "follower")}
     from momo_tools.io.motion_in import check_member_file  # after the usage errors, which need none of it
@@ -166,9 +173,10 @@ def transfer(
             smooth=smooth,
         )
         settings = TransferSettings(method, extras.files(), shared, caching.folder(), batch)
+        steering = steer.steering(seed, (layers, steps) != ("1:-1", "10:-10"))
     from dataclasses import replace
 
-    from momo_tools.pipeline.transfer.jobs import share_of, single_job
+    from momo_tools.pipeline.transfer.jobs import share_of, single_job, with_takes
     from momo_tools.pipeline.transfer.manifest import read_manifest
     from momo_tools.pipeline.transfer.outputs import check_outputs
     from momo_tools.pipeline.transfer.run import run_transfer_jobs
@@ -177,7 +185,7 @@ def transfer(
     frames = frames_of(length)
     with reported("transfer", quiet):
         if manifest is not None:
-            jobs = read_manifest(manifest, frames, seed, shared)
+            jobs = read_manifest(manifest, frames, seed, shared, steering, steer.takes)
             check_outputs(
                 jobs,
                 extras=settings.files.extras,
@@ -191,20 +199,20 @@ def transfer(
                 print(f"momo transfer: rank {rank} of {world}: no job left for this process", file=sys.stderr)
                 return
         else:
-            jobs = [
-                single_job(
-                    leader,
-                    follower,
-                    out,
-                    seed,
-                    frames,
-                    leader_prompt,
-                    follower_prompt,
-                    prompt,
-                    roles["leader"],
-                    roles["follower"],
-                )
-            ]
+            job = single_job(
+                leader,
+                follower,
+                out,
+                seed,
+                frames,
+                leader_prompt,
+                follower_prompt,
+                prompt,
+                roles["leader"],
+                roles["follower"],
+                steering,
+            )
+            jobs = with_takes(job, steer.takes, seed)
             check_outputs(jobs, extras=settings.files.extras, force=rules.force)
         opened = runtime.open()
         window = MixingWindow.from_ranges(

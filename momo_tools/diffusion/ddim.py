@@ -1,5 +1,4 @@
-"""DDIM: sampling from noise to motion and inversion from motion to noise, deterministic (eta = 0) unless a
-`Variation` makes some rows stochastic (eta > 0, Song et al. 2021, eq. 12).
+"""Deterministic DDIM (eta = 0): sampling from noise to motion and inversion from motion to noise.
 
 A predictor maps (x_t, t) to the model's x0 estimate, t being the network's timestep (on a respaced schedule, the
 trained timestep of the step: `NoiseSchedule.timestep`); everything else is the closed-form DDIM update. The numbers
@@ -9,8 +8,7 @@ alpha_bar_S = 0, so its last step returns the implied noise, which sampling then
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from collections.abc import Callable
 
 import torch
 from torch import Tensor
@@ -50,55 +48,18 @@ def ddim_reverse_step(schedule: NoiseSchedule, x_t: Tensor, x0: Tensor, t: int) 
     return move_to_level(schedule, x0, implied_noise(schedule, x_t, x0, t), t + 1)
 
 
-def stochastic_step(schedule: NoiseSchedule, x_t: Tensor, x0: Tensor, t: int, eta: float, fresh: Tensor) -> Tensor:
-    """x_t -> x_{t-1} with the share of noise eta: sigma = eta sqrt((1 - a_{t-1}) / (1 - a_t)) sqrt(1 - a_t / a_{t-1}),
-    x_{t-1} = sqrt(a_{t-1}) x0 + sqrt(1 - a_{t-1} - sigma^2) eps + sigma `fresh` (eta = 0: `ddim_step`; eta = 1:
-    DDPM's posterior variance)."""
-    alpha_bar, previous = schedule.alpha_bar(t), schedule.alpha_bar(t - 1)
-    sigma = eta * ((1 - previous) / (1 - alpha_bar) * (1 - alpha_bar / previous)) ** 0.5
-    eps = implied_noise(schedule, x_t, x0, t)
-    return (
-        schedule.coefficient(previous**0.5, x0) * x0
-        + schedule.coefficient(max(1 - previous - sigma**2, 0.0) ** 0.5, x0) * eps
-        + schedule.coefficient(sigma, x0) * fresh
-    )
-
-
-@dataclass(frozen=True)
-class Variation:
-    """Rows `rows` of a batch sampled with noise share `eta`, each drawing its fresh noise from its own generator
-    (seeded by the caller), so that a row's take depends on its seed alone, not on the rows beside it."""
-
-    rows: tuple[int, ...]
-    eta: float
-    generators: Sequence[torch.Generator]
-
-    def step(self, schedule: NoiseSchedule, x_t: Tensor, x0: Tensor, step: int) -> Tensor:
-        """The batch's next x: these rows stochastic, the others deterministic."""
-        x = ddim_step(schedule, x_t, x0, step)
-        for row, generator in zip(self.rows, self.generators):
-            fresh = torch.randn(x_t.shape[1:], generator=generator, dtype=torch.float32).to(x_t)
-            x[row] = stochastic_step(schedule, x_t[row], x0[row], step, self.eta, fresh)
-        return x
-
-
 @torch.no_grad()
 def ddim_sample(
-    predict: Predictor,
-    noise: Tensor,
-    schedule: NoiseSchedule,
-    on_step: StepCallback | None = None,
-    variation: Variation | None = None,
+    predict: Predictor, noise: Tensor, schedule: NoiseSchedule, on_step: StepCallback | None = None
 ) -> Tensor:
-    """Denoise from x_{S-1} = `noise` down to x0; `on_step(t, x_t, x0_prediction)` sees every step; `variation`
-    makes some rows stochastic."""
+    """Denoise from x_{S-1} = `noise` down to x0; `on_step(t, x_t, x0_prediction)` sees every step."""
     x = noise
     for step in reversed(range(schedule.step_count)):
         t = schedule.timestep(step)
         x0 = predict(x, t)
         if on_step is not None:
             on_step(t, x, x0)
-        x = ddim_step(schedule, x, x0, step) if variation is None else variation.step(schedule, x, x0, step)
+        x = ddim_step(schedule, x, x0, step)
     return x
 
 

@@ -126,6 +126,33 @@ PLAIN = PlainAttention()
 
 
 @dataclass(frozen=True)
+class KeyDropout:
+    """Output j (of a `MixedAttention`) ignores a random `share` of its followers' frames, drawn in blocks of `block`
+    frames from a generator seeded with `seeds[j]` (the leading tokens always stay): a take draws on its own part
+    of the follower's motion. The draw depends on the seed and the frame numbers alone, so it is the same at every
+    step and layer and whatever else the batch holds."""
+
+    share: float
+    seeds: tuple[int, ...]
+    block: int = 10
+    most_blocks: int = 1024  # blocks drawn per follower row, whatever its length, so draws do not shift with it
+
+    def mask(self, followers: Sequence[Sequence[int]], length: int) -> Tensor:
+        """[O, longest group x `length`] True where a key is dropped (token 0 of each follower row is its leading
+        token, when the model has one: frames count from 1 then, as the keys' positions do)."""
+        longest = max(len(group) for group in followers) * length
+        mask = torch.zeros(len(followers), longest, dtype=torch.bool)
+        blocks = (torch.arange(length) - 1).clamp_min(0) // self.block
+        for j, group in enumerate(followers):
+            drawn = torch.rand(len(group), self.most_blocks, generator=torch.Generator().manual_seed(self.seeds[j]))
+            for n in range(len(group)):
+                dropped = drawn[n, blocks] < self.share
+                dropped[0] = False  # the leading token (or the first frame) always stays
+                mask[j, n * length : (n + 1) * length] = dropped
+        return mask
+
+
+@dataclass(frozen=True)
 class MixedAttention:
     """MoMo's mixed self-attention for the rows `outs` of a batch.
 
@@ -136,6 +163,7 @@ class MixedAttention:
     (the paper's nearest neighbour in latent space) instead of the softmax mixture; no flags: every output mixes.
     An output with `weights[j]` (one per follower row) blends its followers: the scores of follower n's keys get
     log weights[j][n], so the attention mass each follower draws scales with its weight; no weights: all weigh 1.
+    `dropout` makes each output ignore its own random part of its followers' frames (one take of several).
     """
 
     outs: tuple[int, ...]
@@ -143,6 +171,7 @@ class MixedAttention:
     followers: tuple[tuple[int, ...], ...]
     nearest_neighbour: tuple[bool, ...] = ()
     weights: tuple[tuple[float, ...], ...] = ()
+    dropout: KeyDropout | None = None
 
     def __call__(self, attn: Attention, x: Tensor, key_padding: Tensor | None) -> Tensor:
         batch, length, _ = x.shape
@@ -159,6 +188,8 @@ class MixedAttention:
         # The outputs reuse the projections of their leaders' and followers' rows: W_q x_leader, W_k x_f, W_v x_f.
         leaders = torch.tensor([position[row] for row in self.leaders], device=x.device)
         keys, values, key_padding_rows = _concatenate_followers(k, v, padding, self.followers, position)
+        if self.dropout is not None:
+            key_padding_rows = key_padding_rows | self.dropout.mask(self.followers, length).to(x.device)
         allowed = ~key_padding_rows[:, None, None, :]
         if any(self.weights):
             allowed = _blend_bias(allowed, self.weights, k.shape[2]).to(q.dtype)

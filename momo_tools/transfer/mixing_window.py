@@ -11,7 +11,6 @@ if TYPE_CHECKING:
 
 from momo_tools.errors import MomoError
 
-
 PUBLISHED_STRENGTH = 0.75  # the strength whose window is the published one
 
 

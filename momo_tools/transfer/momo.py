@@ -20,10 +20,11 @@ from torch import Tensor
 
 from momo_tools.diffusion.ddim import StepCallback
 from momo_tools.diffusion.motions import frame_mask, guidance_scales, padded_batch
+from momo_tools.model.attention import KeyDropout
 from momo_tools.model.motion_model import MotionModel
 from momo_tools.model.text_encoders import PromptEncoder
 from momo_tools.transfer.mixing_window import MixingWindow
-from momo_tools.transfer.sampling import Imposition, OutputRows, OutputVariation, sample_transfer
+from momo_tools.transfer.sampling import Imposition, OutputRows, sample_transfer
 
 
 @dataclass(frozen=True)
@@ -103,7 +104,7 @@ def sample(
     dtype: torch.dtype | None = None,
     device: torch.device | str | None = None,
     imposition: Imposition | None = None,
-    variation: OutputVariation | None = None,
+    dropout: KeyDropout | None = None,
 ) -> Tensor:
     """Denoise a batch: normalised [M + O, T, F] (members first) with `keep_members`, else the outputs [O, T, F].
 
@@ -112,7 +113,7 @@ def sample(
     whole [M + O] batch (without `keep_members`, member rows below the window are placeholders). `dtype` (e.g.
     torch.bfloat16) runs the network under autocast; `device` defaults to the noise's. `imposition` sets
     channels of the outputs' x0 at every step (each output's values over its leader's frames, padded here);
-    `variation` samples the outputs stochastically.
+    `dropout` (one seed per output) makes each output one take of several.
     """
     members = batch.members
     device = device or members[0].noise.device
@@ -142,7 +143,7 @@ def sample(
         dtype=dtype,
         window_frames=model.training_frames,
         imposition=imposition,
-        variation=variation,
+        dropout=dropout,
     )
 
 

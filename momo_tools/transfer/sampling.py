@@ -16,15 +16,15 @@ rewrite more of it (feet planted on that path), so that the network generates th
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import torch
 from torch import Tensor
 
-from momo_tools.diffusion.ddim import Predictor, StepCallback, Variation, ddim_sample
+from momo_tools.diffusion.ddim import Predictor, StepCallback, ddim_sample
 from momo_tools.diffusion.predictors import every_row, guided, imposing, mixing, rows_from
 from momo_tools.diffusion.windows import WindowPlan
-from momo_tools.model.attention import MixedAttention
+from momo_tools.model.attention import KeyDropout, MixedAttention
 from momo_tools.model.denoiser import Denoiser
 from momo_tools.model.schedule import NoiseSchedule
 from momo_tools.model.text_features import TextFeatures
@@ -100,20 +100,6 @@ class Imposition:
         return predict
 
 
-@dataclass(frozen=True)
-class OutputVariation:
-    """The outputs sampled with noise share `eta` (stochastic DDIM), output j's fresh noise drawn from a generator
-    seeded with `seeds[j]`: a take is reproducible from its seed, whatever else the batch holds."""
-
-    eta: float
-    seeds: tuple[int, ...]
-
-    def of_rows(self, members: int) -> Variation:
-        """The DDIM variation of the batch rows of these outputs, after `members` member rows."""
-        generators = [torch.Generator().manual_seed(seed) for seed in self.seeds]
-        return Variation(tuple(members + j for j in range(len(self.seeds))), self.eta, generators)
-
-
 def with_outputs(noise: Tensor, frame_mask: Tensor, outputs: Sequence[OutputRows]) -> tuple[Tensor, Tensor]:
     """The members' noise and frame mask [M, ...] with each output's leader's appended: [M + O, ...]."""
     leaders = torch.tensor([o.leader for o in outputs], dtype=torch.long)
@@ -123,14 +109,15 @@ def with_outputs(noise: Tensor, frame_mask: Tensor, outputs: Sequence[OutputRows
     )
 
 
-def mixed_attention(outputs: Sequence[OutputRows], members: int) -> MixedAttention:
-    """The attention processor of outputs appended after `members` member rows."""
+def mixed_attention(outputs: Sequence[OutputRows], members: int, dropout: KeyDropout | None = None) -> MixedAttention:
+    """The attention processor of outputs appended after `members` member rows (`dropout`: one seed per output)."""
     return MixedAttention(
         outs=tuple(members + j for j in range(len(outputs))),
         leaders=tuple(o.leader for o in outputs),
         followers=tuple(tuple(o.followers) for o in outputs),
         nearest_neighbour=tuple(o.nearest_neighbour for o in outputs),
         weights=tuple(o.weights for o in outputs),
+        dropout=dropout,
     )
 
 
@@ -149,7 +136,7 @@ def sample_transfer(
     dtype: torch.dtype | None = None,
     window_frames: int | None = None,
     imposition: Imposition | None = None,
-    variation: OutputVariation | None = None,
+    dropout: KeyDropout | None = None,
 ) -> Tensor:
     """Denoise members and outputs; returns [M + O, T, F] (members first) or [O, T, F] without `keep_members`.
 
@@ -157,17 +144,16 @@ def sample_transfer(
     scales after the members'). `dtype` (e.g. torch.bfloat16) runs the network under autocast; the DDIM updates stay
     float32. `on_step(t, x_t, x0)` sees every step of the whole batch. Rows longer than `window_frames` (None: no limit)
     are denoised as overlapping windows of that many frames. `imposition` sets channels of the outputs' x0 at every
-    step; `variation` makes the outputs' sampling stochastic (the members stay deterministic, retracing their
-    inversions).
+    step; `dropout` (one seed per output) has each output ignore its own random part of its followers' frames.
     """
     members = noise.shape[0]
     x, mask = with_outputs(noise, frame_mask, outputs)
     lengths = [int(n) for n in mask.sum(dim=1)]
     plan = WindowPlan.of(lengths, x.shape[1], window_frames or x.shape[1])
     if plan.is_identity:
-        processor, kept = mixed_attention(outputs, members), torch.arange(members, len(x))
+        processor, kept = mixed_attention(outputs, members, dropout), torch.arange(members, len(x))
     else:
-        processor, kept = windowed_attention(plan, outputs, members)
+        processor, kept = windowed_attention(plan, outputs, members, dropout)
         text, mask, scales = text.rows(plan.owner), plan.frame_mask(x.device), scales[list(plan.owner)]
     predict = mixing(
         guided(denoiser, text, mask, scales, dtype), processor, window.layers, window.timesteps, len(denoiser.layers)
@@ -180,8 +166,7 @@ def sample_transfer(
     whole = rows if plan.is_identity else plan.around(rows)
     if imposition is not None:
         whole = imposition.predictor(whole, outputs, members)
-    stirred = None if variation is None else variation.of_rows(members)
-    result = ddim_sample(whole, x, schedule, on_step, stirred)
+    result = ddim_sample(whole, x, schedule, on_step)
     return result if keep_members else result[members:]
 
 
@@ -189,20 +174,22 @@ def windowed_attention(
     plan: WindowPlan,
     outputs: Sequence[OutputRows],
     members: int,
+    dropout: KeyDropout | None = None,
 ) -> tuple[MixedAttention, Tensor]:
     """The mixed attention of window rows (each output window led by its leader's window of the same frames and
-    following every window of its followers) and the output windows' indices."""
-    outs, leaders, followers, nearest, weights = [], [], [], [], []
+    following every window of its followers; with `dropout`, under its output's seed) and the output windows'
+    indices."""
+    outs, leaders, followers, nearest, weights, seeds = [], [], [], [], [], []
     for j, output in enumerate(outputs):
         following = tuple(w for row in output.followers for w in plan.windows_of(row))
-        weighing = tuple(
-            weight for row, weight in zip(output.followers, output.weights) for _ in plan.windows_of(row)
-        )
+        weighing = tuple(weight for row, weight in zip(output.followers, output.weights) for _ in plan.windows_of(row))
         for out_window, leader_window in zip(plan.windows_of(members + j), plan.windows_of(output.leader)):
             outs.append(out_window)
             leaders.append(leader_window)
             followers.append(following)
             nearest.append(output.nearest_neighbour)
             weights.append(weighing)
-    attention = MixedAttention(tuple(outs), tuple(leaders), tuple(followers), tuple(nearest), tuple(weights))
+            seeds.append(dropout.seeds[j] if dropout is not None else 0)
+    windowed = None if dropout is None else replace(dropout, seeds=tuple(seeds))
+    attention = MixedAttention(tuple(outs), tuple(leaders), tuple(followers), tuple(nearest), tuple(weights), windowed)
     return attention, torch.tensor(outs)

@@ -52,13 +52,17 @@ class TransferJob:
     def __post_init__(self) -> None:
         expected = 1 if self.steering.blends else len(self.followers)
         if len(self.outputs) != expected:
-            raise SettingError("out", len(self.outputs), f"a job of {len(self.followers)} follower(s) writes {expected}")
+            raise SettingError(
+                "out", len(self.outputs), f"a job of {len(self.followers)} follower(s) writes {expected}"
+            )
         if self.steering.blends and len(self.steering.weights) != len(self.followers):
             raise SettingError(
                 "follower_weight",
                 len(self.steering.weights),
                 f"weights for {len(self.followers)} followers: give one per follower",
             )
+        if self.steering.blends and len(self.followers) < 2:
+            raise SettingError("follower_weight", self.steering.weights[0], "a blend weighs two followers or more")
 
     @property
     def written_for(self) -> tuple[tuple[Path, tuple[MemberSpec, ...]], ...]:

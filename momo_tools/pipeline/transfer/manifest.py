@@ -12,13 +12,22 @@ from pathlib import Path
 
 from momo_tools.errors import InputError, SettingError
 from momo_tools.io.motion_in import LoadOptions, parse_trim
-from momo_tools.pipeline.transfer.jobs import PROMPT_PREFIX, MemberSpec, TransferJob
+from momo_tools.pipeline.transfer.jobs import PROMPT_PREFIX, MemberSpec, TransferJob, with_takes
+from momo_tools.pipeline.transfer.steering import Steering
 
 
-def read_manifest(path: Path, frames: int, seed: int, reading: LoadOptions = LoadOptions()) -> list[TransferJob]:
+def read_manifest(
+    path: Path,
+    frames: int,
+    seed: int,
+    reading: LoadOptions = LoadOptions(),
+    steering: Steering = Steering(),
+    takes: int = 1,
+) -> list[TransferJob]:
     """The jobs of a manifest (JSON lines); member and output paths are relative to the manifest's folder. A job may
     read its leader's or followers' files its own way (`leader_joint_map`, `follower_up`, ... as the command line's
-    options), over `reading`."""
+    options), over `reading`, and be steered its own way (`strength`, `variation`, `takes`, `follower_weight`), over
+    `steering` and `takes`."""
     jobs = []
     base = path.parent
     try:
@@ -47,7 +56,7 @@ def read_manifest(path: Path, frames: int, seed: int, reading: LoadOptions = Loa
         leader = _strings(entry["leader"], path, where, "leader")
         if len(leader) != 1:
             raise InputError(path, f"{where}: one leader per job")
-        if len(outs) != len(followers):
+        if len(outs) != len(followers) and "follower_weight" not in entry:
             raise InputError(path, f"{where}: {len(followers)} follower(s) but {len(outs)} out path(s)")
         for out in outs:
             if not out.endswith(".npy"):
@@ -62,8 +71,13 @@ def read_manifest(path: Path, frames: int, seed: int, reading: LoadOptions = Loa
                 raise InputError(path, f"{where}: {key} must be a non-empty string, not {value!r}")
             prompts[key] = value
         roles = {role: _member_reading(entry, role, reading, path, where, resolve) for role in ("leader", "follower")}
-        jobs.append(
-            TransferJob(
+        try:
+            job_steering = replace(
+                steering,
+                **{key: entry[key] for key in ("strength", "variation") if key in entry},
+                weights=_weights(entry["follower_weight"]) if "follower_weight" in entry else steering.weights,
+            )
+            job = TransferJob(
                 MemberSpec(
                     resolve(leader[0]), seed_value, frames, prompt=prompts["leader_prompt"], reading=roles["leader"]
                 ),
@@ -75,8 +89,11 @@ def read_manifest(path: Path, frames: int, seed: int, reading: LoadOptions = Loa
                 ),
                 tuple(Path(resolve(o)) for o in outs),
                 prompts["prompt"],
+                steering=job_steering,
             )
-        )
+            jobs += with_takes(job, entry.get("takes", takes), seed_value)
+        except SettingError as error:
+            raise InputError(path, f"{where}: {error.setting} {error.value!r}: {error.problem}") from None
     if not jobs:
         raise InputError(path, "holds no job (one JSON object per line: {leader, follower, out})")
     return jobs
@@ -113,3 +130,8 @@ def _strings(value: object, path: Path, where: str, key: str) -> list[str]:
     if not values or not all(isinstance(v, str) and v.strip() for v in values):
         raise InputError(path, f"{where}: {key} must be a path or prompt:TEXT (or a list of them), not {value!r}")
     return values
+
+
+def _weights(value: object) -> tuple:
+    """A manifest's `follower_weight`: one number per follower of the blend (checked by `Steering`)."""
+    return tuple(value) if isinstance(value, list) else (value,)

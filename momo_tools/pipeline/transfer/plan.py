@@ -93,12 +93,15 @@ def plan_batch(jobs: Sequence[TransferJob], members: Members, method: TransferMe
         groups, weights = [], []
         for _, followers in job.written_for:
             shares = job.steering.shares() if job.steering.blends else (1.0,)
-            grouped = [(row(spec, bent), share) for f, share in zip(followers, shares) for spec, bent in follower_group(f, method, members)]
+            grouped = [
+                (row(spec, bent), share)
+                for follower, share in zip(followers, shares)
+                for spec, bent in follower_group(follower, method, members)
+            ]
             groups.append([r for r, _ in grouped])
             weights.append(tuple(w for _, w in grouped) if job.steering.blends else ())
         indices = batch.add_transfer(leader, groups, [job.prompt] * len(groups), job.nearest_neighbour, weights)
         targets += [
-            OutputTarget(job, followers[0], path, index)
-            for (path, followers), index in zip(job.written_for, indices)
+            OutputTarget(job, followers[0], path, index) for (path, followers), index in zip(job.written_for, indices)
         ]
     return PlannedBatch(batch, targets)

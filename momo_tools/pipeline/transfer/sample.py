@@ -8,6 +8,7 @@ from collections.abc import Callable
 import numpy as np
 import torch
 
+from momo_tools.model.attention import KeyDropout
 from momo_tools.motion.features import CONTACTS
 from momo_tools.motion.foot_lock import ankle_strides
 from momo_tools.motion.humanml3d import recover_from_ric
@@ -19,7 +20,7 @@ from momo_tools.pipeline.transfer.settings import TransferMethod, TransferSettin
 from momo_tools.progress import progress
 from momo_tools.transfer.direction import direction_channels
 from momo_tools.transfer.momo import sample
-from momo_tools.transfer.sampling import Imposition, OutputVariation
+from momo_tools.transfer.sampling import Imposition
 
 
 def keeps_members(planned: PlannedBatch, members: Members, settings: TransferSettings) -> bool:
@@ -48,8 +49,8 @@ def sample_batch(
     keep = keeps_members(planned, members, settings)
     imposition = _imposition(runtime, planned, members, settings.method)
     steering = planned.targets[0].job.steering  # a batch's jobs are steered alike (`plan.batches`)
-    variation = (
-        OutputVariation(steering.variation, tuple(target.job.steering.take_seed for target in planned.targets))
+    dropout = (
+        KeyDropout(steering.variation, tuple(target.job.steering.take_seed for target in planned.targets))
         if steering.variation
         else None
     )
@@ -64,7 +65,7 @@ def sample_batch(
             dtype=runtime.dtype,
             device=runtime.device,
             imposition=imposition,
-            variation=variation,
+            dropout=dropout,
         )
     features = runtime.model.normaliser.denormalise(result.float()).cpu().numpy()
     if not keep:

@@ -1,5 +1,6 @@
 """How one job's outputs are steered: how much of the followers' style (`strength`), one take of several
-(`variation` and `take_seed`), and how the followers of a blend are weighed (`weights`).
+(`variation` and `take_seed`: each take leaves out its own random share of the followers' frames,
+`model/attention.py:KeyDropout`), and how the followers of a blend are weighed (`weights`).
 
 Steering belongs to a job, not to a run: a manifest line may give its own, and a job's sidecar records it, so a kept
 output is one made with the same steering. The defaults steer nothing: the published window, deterministic DDIM,
@@ -14,6 +15,9 @@ from momo_tools.errors import SettingError
 from momo_tools.model.motion_model import MotionModel
 from momo_tools.transfer.mixing_window import MixingWindow
 
+MOST_VARIATION = 0.9
+TAKE_VARIATION = 0.5  # the variation of several takes when none is given (measured: README "Steering")
+
 
 def _fraction(setting: str, value: object) -> None:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value <= 1:  # NaN fails too
@@ -23,7 +27,7 @@ def _fraction(setting: str, value: object) -> None:
 @dataclass(frozen=True)
 class Steering:
     strength: float | None = None  # 0..1 over the mixing window (`MixingWindow.of_strength`); None: the run's window
-    variation: float = 0.0  # eta of the outputs' stochastic DDIM (0: deterministic, one answer per pair)
+    variation: float = 0.0  # the share of follower frames a take leaves out (0: none, one answer per pair)
     take_seed: int = 0  # the seed of a take's fresh noise (only used with variation)
     weights: tuple[float, ...] = ()  # a blend: one weight per follower, all followers mixed into one output
 
@@ -31,15 +35,20 @@ class Steering:
         if self.strength is not None:
             _fraction("strength", self.strength)
         _fraction("variation", self.variation)
+        if self.variation > MOST_VARIATION:
+            raise SettingError("variation", self.variation, f"must be at most {MOST_VARIATION} (a take needs keys)")
         if isinstance(self.take_seed, bool) or not isinstance(self.take_seed, int) or self.take_seed < 0:
             raise SettingError("seed", self.take_seed, "must be a whole number, 0 or more")
         if not isinstance(self.weights, tuple):
             raise SettingError("follower_weight", self.weights, "must be a tuple of weights")
         for weight in self.weights:
-            if isinstance(weight, bool) or not isinstance(weight, (int, float)) or not math.isfinite(weight) or weight <= 0:
+            if (
+                isinstance(weight, bool)
+                or not isinstance(weight, (int, float))
+                or not math.isfinite(weight)
+                or weight <= 0
+            ):
                 raise SettingError("follower_weight", weight, "must be a positive number")
-        if len(self.weights) == 1:
-            raise SettingError("follower_weight", self.weights[0], "a blend weighs two followers or more")
 
     @property
     def blends(self) -> bool:

@@ -1,0 +1,377 @@
+"""`momo eval steering`: what each of `momo transfer`'s dials does, in figures over a sweep of its values.
+
+The pairs are [leader, follower, second follower]: the tuning pairs (`assets/eval/steering_tuning_pairs.json`,
+Bandai-Namco dataset-2 and cmu-extra clips, which the dials were chosen on) or the held-out ones (`momo eval
+foreign`'s pairs, the next pair's follower as the second; never tuned on). Every transfer runs through `momo
+transfer`'s code with its defaults (path, feet planted, smoothed) and one dial set:
+
+- `--strength S`: leader foot-contact similarity (of the labels, and of the feet's motion), follower rotation and
+  location nearest-neighbour similarity, skating, jitter; the curve should show contact falling and follower
+  similarity rising with S.
+- `--takes K --variation V`: how far the K takes lie apart (mean joint distance of every two, cm) and from the
+  deterministic output, against the same fidelity figures averaged over the takes.
+- `--follower-weight`: the first follower blended with the second at weight w (and 1 - w): the share of output frames
+  nearer the first follower's than the second's (rotations), which should rise with w.
+
+The report (`report.json`, `report.md`) and one PNG of curves per dial (`<dial>.png`) go into one folder, the outputs
+under `outputs/`; a second run keeps the outputs whose sidecars still match.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from momo_tools import __version__
+from momo_tools.errors import InputError, SettingError
+from momo_tools.eval import metrics, usability
+from momo_tools.io.atomic import save_text, write_atomically
+from momo_tools.io.motion_files import MotionFile, read_motion
+from momo_tools.io.motion_in import LoadOptions
+from momo_tools.model.motion_model import ASSETS
+from momo_tools.motion.features import POSITIONS, ROTATIONS
+from momo_tools.motion.humanml3d import recover_from_ric
+from momo_tools.pipeline.bandai import bandai_motion, clip_file
+from momo_tools.pipeline.foreign import PAIRS as FOREIGN_PAIRS
+from momo_tools.pipeline.runtime import Runtime
+from momo_tools.pipeline.transfer.jobs import MemberSpec, TransferJob, with_takes
+from momo_tools.pipeline.transfer.run import run_missing
+from momo_tools.pipeline.transfer.settings import TransferSettings
+from momo_tools.pipeline.transfer.steering import Steering
+
+log = logging.getLogger(__name__)
+
+TUNING_PAIRS = ASSETS / "eval" / "steering_tuning_pairs.json"
+FIDELITY = (
+    ("leader_contact", "leader foot-contact similarity"),
+    ("leader_contact_motion", "leader contact (the feet's motion)"),
+    ("follower_rotation_nn", "follower rotation NN"),
+    ("follower_location_nn", "follower location NN"),
+    ("skating", "foot skating ratio"),
+    ("jitter_m_s3", "jitter m/s³"),
+)
+TAKES = (("takes_apart_cm", "takes apart cm"), ("from_deterministic_cm", "from the deterministic output cm"))
+BLEND = (("first_follower_share", "frames nearer the first follower"),)
+
+
+@dataclass(frozen=True)
+class SteeringSweep:
+    """The dial values swept (an empty tuple leaves a dial out)."""
+
+    strengths: tuple[float, ...] = (0.0, 0.25, 0.5, 0.75, 1.0)
+    variations: tuple[float, ...] = (0.25, 0.5, 0.9)
+    takes: int = 3
+    weights: tuple[float, ...] = (0.0, 0.25, 0.5, 0.75, 1.0)  # the first follower's; the second gets 1 - w
+    limit: int | None = None  # at most this many pairs (a quick look)
+
+    def __post_init__(self) -> None:
+        for value in self.strengths:
+            Steering(strength=value)
+        for value in self.variations:
+            Steering(variation=value)
+        if self.takes < 2:
+            raise SettingError("takes", self.takes, "a sweep of variations needs at least 2 takes")
+        for value in self.weights:
+            if not 0 <= value <= 1:
+                raise SettingError("weight", value, "must be from 0 to 1 (the first follower's share)")
+
+
+@dataclass(frozen=True)
+class Trio:
+    """A leader, its follower and the second follower a blend mixes in, by their names in the suite."""
+
+    leader: str
+    follower: str
+    second: str
+
+
+def tuning_trios(dataset_2: Path, cmu_extra: Path | None) -> tuple[list[Trio], dict[str, MotionFile]]:
+    """The tuning pairs and their clips (the cmu-extra ones left out without `cmu_extra`)."""
+    suite = json.loads(TUNING_PAIRS.read_text())
+    roots = {"dataset-2": Path(dataset_2), "cmu-extra": cmu_extra}
+    trios = [Trio(*names) for names in suite["pairs"] if all(roots[n.split("/")[0]] is not None for n in names)]
+    return trios, _clips(trios, roots, suite["clips"])
+
+
+def heldout_trios(foreign: Path, examples: Path | None) -> tuple[list[Trio], dict[str, MotionFile]]:
+    """`momo eval foreign`'s pairs (without `examples`, those of the foreign clips alone), each blended with the next
+    pair's follower (the next different one)."""
+    suite = json.loads(FOREIGN_PAIRS.read_text())
+    roots = {"foreign": Path(foreign), "examples": examples}
+    pairs = [pair for pair in suite["pairs"] if all(roots[n.split("/")[0]] is not None for n in pair)]
+    trios = []
+    for index, (leader, follower) in enumerate(pairs):
+        others = [p[1] for p in pairs[index + 1 :] + pairs[:index] if p[1] != follower]
+        trios.append(Trio(leader, follower, others[0]))
+    return trios, _clips(trios, roots, suite["clips"])
+
+
+def _clips(trios: Sequence[Trio], roots: dict[str, Path | None], captions: dict[str, str]) -> dict[str, MotionFile]:
+    motions = {}
+    for name in sorted({n for trio in trios for n in (trio.leader, trio.follower, trio.second)}):
+        folder, _, rest = name.partition("/")
+        root = roots[folder]
+        assert root is not None  # trios only hold clips of the folders given
+        path = root / rest
+        if not path.is_file():
+            raise InputError(root, f"lacks {rest}, a clip of the suite's pairs")
+        if folder == "dataset-2":
+            motions[name] = bandai_motion(path)
+        else:
+            motion = read_motion(str(path), LoadOptions())
+            motions[name] = MotionFile(motion.path, motion.features, captions.get(name), motion.content_hash)
+    return motions
+
+
+def evaluate_steering(
+    runtime: Runtime,
+    trios: Sequence[Trio],
+    motions: dict[str, MotionFile],
+    which: str,
+    out: Path,
+    cache_dir: Path | None,
+    sweep: SteeringSweep = SteeringSweep(),
+) -> dict:
+    """Every dial's figures over its sweep, written to `out/report.json`, `out/report.md` and a PNG per dial."""
+    trios = list(trios)[: sweep.limit]
+    if not trios:
+        raise InputError(out, "no pair of the suite has its clips here")
+    clips = {name: clip_file(out / "clips", motion) for name, motion in motions.items()}
+    features = {name: motion.features for name, motion in motions.items()}
+    settings = TransferSettings(cache_dir=cache_dir)
+    deterministic = _outputs(runtime, trios, clips, out / "outputs" / "default", Steering(), settings)
+    rows = []
+    for strength in sweep.strengths:
+        paths = _outputs(
+            runtime, trios, clips, out / "outputs" / f"strength-{strength:g}", Steering(strength), settings
+        )
+        for trio, path in zip(trios, paths):
+            rows.append(
+                {"dial": "strength", "value": strength, **_pair(trio), **fidelity(np.load(path), trio, features)}
+            )
+    for variation in sweep.variations:
+        folder = out / "outputs" / f"variation-{variation:g}"
+        steering = Steering(variation=variation)
+        takes = _takes(runtime, trios, clips, folder, steering, sweep.takes, settings)
+        for trio, paths, alone in zip(trios, takes, deterministic):
+            outputs = [np.load(path) for path in paths]
+            figures = np.mean([list(fidelity(o, trio, features).values()) for o in outputs], axis=0)
+            rows.append(
+                {
+                    "dial": "variation",
+                    "value": variation,
+                    **_pair(trio),
+                    **dict(zip([key for key, _ in FIDELITY], map(float, figures))),
+                    **take_spread(outputs, np.load(alone)),
+                }
+            )
+    for weight in sweep.weights:
+        folder = out / "outputs" / f"blend-{weight:g}"
+        paths = _blends(runtime, trios, clips, folder, weight, settings)
+        for trio, path in zip(trios, paths):
+            output = np.load(path)
+            share = metrics.follower_similarity(output, features[trio.second], features[trio.follower], ROTATIONS)
+            rows.append({"dial": "blend", "value": weight, **_pair(trio), "first_follower_share": share})
+    report = {
+        "suite": "steering",
+        "pairs_from": which,
+        "toolkit_version": __version__,
+        "model": runtime.model_description,
+        "clips": {
+            name: {"caption": m.caption, "frames": len(m.features), "hash": m.content_hash}
+            for name, m in motions.items()
+        },
+        "sweep": asdict(sweep),
+        "summary": summary_of(rows),
+        "pairs": rows,
+    }
+    out.mkdir(parents=True, exist_ok=True)
+    report["plots"] = {
+        dial: curve_plot(report["summary"][dial], figures, out / f"{dial}.png", _TITLES[dial]).name
+        for dial, figures in (("strength", FIDELITY), ("variation", TAKES + FIDELITY), ("blend", BLEND))
+        if report["summary"].get(dial)
+    }
+    save_text(out / "report.json", json.dumps(report, indent=2) + "\n")
+    save_text(out / "report.md", report_markdown(report))
+    return report
+
+
+_TITLES = {
+    "strength": "--strength S: the follower's style against the leader's contacts",
+    "variation": "--takes 3 --variation V: how far takes differ, and what it costs",
+    "blend": "--follower-weight w (first) and 1 - w (second)",
+}
+
+
+def _pair(trio: Trio) -> dict:
+    return {"leader": trio.leader, "follower": trio.follower, "second": trio.second}
+
+
+def fidelity(output: np.ndarray, trio: Trio, features: dict[str, np.ndarray]) -> dict:
+    """An output's figures against its leader and (first) follower."""
+    leader, follower = features[trio.leader], features[trio.follower]
+    feet, leader_feet = usability.motion_contacts(output), usability.motion_contacts(leader[: len(output)])
+    return {
+        "leader_contact": metrics.leader_contact_similarity(output, leader),
+        "leader_contact_motion": float(np.mean((feet > 0.5) == (leader_feet > 0.5))),
+        "follower_rotation_nn": metrics.follower_similarity(output, leader, follower, ROTATIONS),
+        "follower_location_nn": metrics.follower_similarity(output, leader, follower, POSITIONS),
+        "skating": metrics.foot_skating_ratio(output),
+        "jitter_m_s3": metrics.jitter(output),
+    }
+
+
+def take_spread(takes: Sequence[np.ndarray], deterministic: np.ndarray) -> dict:
+    """Mean joint distance (cm) between every two takes, and between each take and the deterministic output."""
+    joints = [recover_from_ric(take.astype(np.float64)) for take in takes]
+    alone = recover_from_ric(deterministic.astype(np.float64))
+
+    def apart(a: np.ndarray, b: np.ndarray) -> float:
+        return float(np.linalg.norm(a - b, axis=-1).mean() * 100)
+
+    pairs = [apart(joints[i], joints[k]) for i in range(len(joints)) for k in range(i + 1, len(joints))]
+    return {
+        "takes_apart_cm": float(np.mean(pairs)),
+        "from_deterministic_cm": float(np.mean([apart(j, alone) for j in joints])),
+    }
+
+
+def _job(clips: dict[str, Path], leader: str, followers: Sequence[str], path: Path, steering: Steering) -> TransferJob:
+    specs = tuple(MemberSpec(str(clips[name])) for name in followers)
+    return TransferJob(MemberSpec(str(clips[leader])), specs, (path,), steering=steering)
+
+
+def _run(runtime: Runtime, jobs: Sequence[TransferJob], settings: TransferSettings, what: str) -> None:
+    expected = [(job, [{"source": spec.source} for spec in (job.leader, *job.followers)]) for job in jobs]
+    run_missing(runtime, expected, settings, what)
+
+
+def _outputs(
+    runtime: Runtime,
+    trios: Sequence[Trio],
+    clips: dict[str, Path],
+    folder: Path,
+    steering: Steering,
+    settings: TransferSettings,
+) -> list[Path]:
+    paths = [folder / f"pair{index:02d}.npy" for index in range(len(trios))]
+    jobs = [_job(clips, trio.leader, [trio.follower], path, steering) for trio, path in zip(trios, paths)]
+    _run(runtime, jobs, settings, f"{folder.name}: {len(jobs)} pairs")
+    return paths
+
+
+def _takes(
+    runtime: Runtime,
+    trios: Sequence[Trio],
+    clips: dict[str, Path],
+    folder: Path,
+    steering: Steering,
+    takes: int,
+    settings: TransferSettings,
+) -> list[list[Path]]:
+    jobs = [
+        with_takes(_job(clips, trio.leader, [trio.follower], folder / f"pair{index:02d}.npy", steering), takes, 0)
+        for index, trio in enumerate(trios)
+    ]
+    _run(
+        runtime, [job for pair in jobs for job in pair], settings, f"{folder.name}: {len(trios)} pairs x {takes} takes"
+    )
+    return [[job.outputs[0] for job in pair] for pair in jobs]
+
+
+def _blends(
+    runtime: Runtime,
+    trios: Sequence[Trio],
+    clips: dict[str, Path],
+    folder: Path,
+    weight: float,
+    settings: TransferSettings,
+) -> list[Path]:
+    """A blend at weight w of the first follower; w = 0 or 1 is the plain transfer from the other or the first."""
+    paths = [folder / f"pair{index:02d}.npy" for index in range(len(trios))]
+    jobs = []
+    for trio, path in zip(trios, paths):
+        if weight in (0, 1):
+            jobs.append(_job(clips, trio.leader, [trio.follower if weight else trio.second], path, Steering()))
+        else:
+            steering = Steering(weights=(weight, 1 - weight))
+            jobs.append(_job(clips, trio.leader, [trio.follower, trio.second], path, steering))
+    _run(runtime, jobs, settings, f"{folder.name}: {len(jobs)} pairs")
+    return paths
+
+
+def summary_of(rows: Sequence[dict]) -> dict:
+    """Per dial and value, the means over the pairs of every figure its rows hold."""
+    summary: dict = {}
+    for row in rows:
+        summary.setdefault(row["dial"], {}).setdefault(f"{row['value']:g}", []).append(row)
+    return {
+        dial: {
+            value: {"pairs": len(group)}
+            | {
+                key: float(np.mean([r[key] for r in group]))
+                for key in group[0]
+                if key not in ("dial", "value", "leader", "follower", "second")
+            }
+            for value, group in values.items()
+        }
+        for dial, values in summary.items()
+    }
+
+
+def curve_plot(summary: dict, figures: Sequence[tuple[str, str]], out: Path, title: str) -> Path:
+    """One panel per figure: its mean over the pairs against the dial's value."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    values = [float(v) for v in summary]
+    columns = min(3, len(figures))
+    lines = -(-len(figures) // columns)
+    figure, axes = plt.subplots(lines, columns, figsize=(4.0 * columns, 3.0 * lines), dpi=100, squeeze=False)
+    for axis, (key, label) in zip(axes.ravel(), figures):
+        axis.plot(values, [summary[v][key] for v in summary], marker="o", color="#1f77b4")
+        axis.set_title(label, fontsize=9)
+        axis.grid(alpha=0.3)
+    for axis in axes.ravel()[len(figures) :]:
+        axis.axis("off")
+    figure.suptitle(f"{title} (means over the pairs)", fontsize=10)
+    figure.tight_layout()
+    try:
+        write_atomically(out, lambda tmp: figure.savefig(tmp, format="png"), ".png")
+    finally:
+        plt.close(figure)
+    return out
+
+
+def report_markdown(report: dict) -> str:
+    """The report's tables, as a person reads them."""
+    model = report["model"]
+    summary = report["summary"]
+    lines = [
+        f"# momo eval steering — {Path(model['source']).name}, {report['pairs_from']} pairs",
+        "",
+        f"Model `{model['hash'][:12]}` ({model['text_encoder']}), {len(report['clips'])} clips, toolkit "
+        f"{report['toolkit_version']}. Means over the pairs; each output made with `momo transfer`'s defaults"
+        " and one dial.",
+    ]
+    for dial, figures in (("strength", FIDELITY), ("variation", TAKES + FIDELITY), ("blend", BLEND)):
+        if not summary.get(dial):
+            continue
+        lines += [
+            "",
+            f"## {_TITLES[dial]}",
+            "",
+            "| value | pairs | " + " | ".join(label for _, label in figures) + " |",
+            "|---:|---:|" + "---:|" * len(figures),
+        ]
+        for value, row in summary[dial].items():
+            lines.append(f"| {value} | {row['pairs']} | " + " | ".join(f"{row[key]:.3f}" for key, _ in figures) + " |")
+        lines += ["", f"![{dial}]({report['plots'][dial]})"]
+    return "\n".join(lines) + "\n"
