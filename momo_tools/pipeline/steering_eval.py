@@ -5,9 +5,9 @@ Bandai-Namco dataset-2 and cmu-extra clips, which the dials were chosen on) or t
 foreign`'s pairs, the next pair's follower as the second; never tuned on). Every transfer runs through `momo
 transfer`'s code with its defaults (path, feet planted, smoothed) and one dial set:
 
-- `--strength S`: leader foot-contact similarity (of the labels, and of the feet's motion), follower rotation and
-  location nearest-neighbour similarity, skating, jitter; the curve should show contact falling and follower
-  similarity rising with S.
+- `--strength S`: how far the output's root-relative joints lie from the leader's (cm), leader foot-contact
+  similarity (of the labels, and of the feet's motion), follower rotation and location nearest-neighbour similarity,
+  skating, jitter; the curves should show the output leaving the leader and nearing the follower as S grows.
 - `--takes K --variation V`: how far the K takes lie apart (mean joint distance of every two, cm) and from the
   deterministic output, against the same fidelity figures averaged over the takes.
 - `--follower-weight`: the first follower blended with the second at weight w (and 1 - w): the share of output frames
@@ -48,6 +48,7 @@ log = logging.getLogger(__name__)
 
 TUNING_PAIRS = ASSETS / "eval" / "steering_tuning_pairs.json"
 FIDELITY = (
+    ("from_leader_cm", "root-relative joints from the leader's cm"),
     ("leader_contact", "leader foot-contact similarity"),
     ("leader_contact_motion", "leader contact (the feet's motion)"),
     ("follower_rotation_nn", "follower rotation NN"),
@@ -217,6 +218,7 @@ def fidelity(output: np.ndarray, trio: Trio, features: dict[str, np.ndarray]) ->
     leader, follower = features[trio.leader], features[trio.follower]
     feet, leader_feet = usability.motion_contacts(output), usability.motion_contacts(leader[: len(output)])
     return {
+        "from_leader_cm": metrics.reconstruction_error_cm(output, leader[: len(output)])[0],
         "leader_contact": metrics.leader_contact_similarity(output, leader),
         "leader_contact_motion": float(np.mean((feet > 0.5) == (leader_feet > 0.5))),
         "follower_rotation_nn": metrics.follower_similarity(output, leader, follower, ROTATIONS),

@@ -27,7 +27,18 @@ log = logging.getLogger(__name__)
 ROLE_COLOURS = {"leader": "#1f77b4", "follower": "#ff7f0e", "output": "#2ca02c"}
 OTHER_COLOURS = ("#9467bd", "#d62728", "#8c564b", "#e377c2", "#17becf", "#7f7f7f")
 SIDE_GAP = 1.2  # metres between neighbouring figures' paths, side by side
-SHOWN_SETTINGS = ("prompt", "guidance", "window", "direction", "root_from", "rotations", "attention", "frames")
+SHOWN_SETTINGS = (
+    "prompt",
+    "guidance",
+    "window",
+    "direction",
+    "root_from",
+    "rotations",
+    "attention",
+    "steering",
+    "blend",
+    "frames",
+)
 
 
 @dataclass(frozen=True)
