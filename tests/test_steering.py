@@ -110,8 +110,13 @@ def clips(tmp_path: Path, humanml3d_ref: Path, monkeypatch: pytest.MonkeyPatch) 
     return tmp_path
 
 
+def _led_by_walk(tiny: Path, *args: str):
+    """`momo transfer --leader walk.npy ARGS` on the small model."""
+    return momo(tiny, "transfer", "--leader", "walk.npy", *args)
+
+
 def _transfer(tiny: Path, *args: str) -> None:
-    result = momo(tiny, "transfer", "--leader", "walk.npy", *args)
+    result = _led_by_walk(tiny, *args)
     assert result.exit_code == 0, result.output
 
 
@@ -128,11 +133,8 @@ def test_strength_075_is_the_default_transfer_and_0_leaves_the_follower_out(tiny
     )
     assert np.array_equal(np.load("s0.npy"), np.load("s0_jump.npy")), "nothing mixed: the follower plays no part"
     assert not np.array_equal(np.load("s0.npy"), np.load("default.npy"))
-    refused = momo(
+    refused = _led_by_walk(
         tiny,
-        "transfer",
-        "--leader",
-        "walk.npy",
         "--follower",
         "chicken.npy",
         "-o",
@@ -154,11 +156,8 @@ def test_takes_differ_and_each_is_made_again_from_its_seed_alone(tiny: Path, cli
     assert [r["take_seed"] for r in records] == [5, 6, 7] and {r["variation"] for r in records} == {0.5}
     _transfer(tiny, "--follower", "chicken.npy", "-o", "again.npy", "--seed", "6", "--variation", "0.5")
     assert np.array_equal(np.load("again.npy"), takes[1])
-    rerun = momo(
+    rerun = _led_by_walk(
         tiny,
-        "transfer",
-        "--leader",
-        "walk.npy",
         "--follower",
         "chicken.npy",
         "-o",
@@ -182,7 +181,7 @@ def test_a_blend_is_one_output_between_its_followers(tiny: Path, clips: Path) ->
     _transfer(tiny, "--follower", "jump.npy", "-o", "jump_only.npy")
     blend, chicken, jump = (np.load(f"{name}.npy") for name in ("blend", "chicken_only", "jump_only"))
     assert np.linalg.norm(blend - chicken) < np.linalg.norm(blend - jump)
-    wrong = momo(tiny, "transfer", "--leader", "walk.npy", *args, "--follower-weight", "1", "-o", "w.npy")
+    wrong = _led_by_walk(tiny, *args, "--follower-weight", "1", "-o", "w.npy")
     assert (
         wrong.exit_code != 0 and "--follower-weight 1: weights for 2 followers: give one per follower" in wrong.output
     )

@@ -52,6 +52,35 @@ def distribution_plot(
     for axis in axes.ravel()[len(figures) :]:
         axis.axis("off")
     figure.suptitle(f"{title} (points: pairs; box: quartiles and median; bar: mean)", fontsize=10)
+    return _saved(figure, out)
+
+
+def curve_plot(summary: dict, figures: Sequence[tuple[str, str]], out: Path, title: str) -> Path:
+    """One panel per figure (key, label): its mean over the pairs against a dial's values (`summary`'s keys, as
+    numbers written out, each holding the figures)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    values = [float(v) for v in summary]
+    columns = min(3, len(figures))
+    lines = -(-len(figures) // columns)
+    figure, axes = plt.subplots(lines, columns, figsize=(4.0 * columns, 3.0 * lines), dpi=100, squeeze=False)
+    for axis, (key, label) in zip(axes.ravel(), figures):
+        axis.plot(values, [summary[v][key] for v in summary], marker="o", color=PALETTE[1])
+        axis.set_title(label, fontsize=9)
+        axis.grid(alpha=0.3)
+    for axis in axes.ravel()[len(figures) :]:
+        axis.axis("off")
+    figure.suptitle(f"{title} (means over the pairs)", fontsize=10)
+    return _saved(figure, out)
+
+
+def _saved(figure, out: Path) -> Path:
+    """The figure laid out and written to `out` as a PNG (atomically), then closed."""
+    import matplotlib.pyplot as plt
+
     figure.tight_layout()
     try:
         write_atomically(out, lambda tmp: figure.savefig(tmp, format="png"), ".png")

@@ -30,7 +30,7 @@ import numpy as np
 from momo_tools import __version__
 from momo_tools.errors import InputError, SettingError
 from momo_tools.eval import metrics, usability
-from momo_tools.io.atomic import save_text, write_atomically
+from momo_tools.io.atomic import save_text
 from momo_tools.io.motion_files import MotionFile, read_motion
 from momo_tools.io.motion_in import LoadOptions
 from momo_tools.model.motion_model import ASSETS
@@ -38,6 +38,7 @@ from momo_tools.motion.features import POSITIONS, ROTATIONS
 from momo_tools.motion.humanml3d import recover_from_ric
 from momo_tools.pipeline.bandai import bandai_motion, clip_file
 from momo_tools.pipeline.foreign import PAIRS as FOREIGN_PAIRS
+from momo_tools.pipeline.report_figures import curve_plot
 from momo_tools.pipeline.runtime import Runtime
 from momo_tools.pipeline.transfer.jobs import MemberSpec, TransferJob, with_takes
 from momo_tools.pipeline.transfer.run import run_missing
@@ -324,32 +325,6 @@ def summary_of(rows: Sequence[dict]) -> dict:
         }
         for dial, values in summary.items()
     }
-
-
-def curve_plot(summary: dict, figures: Sequence[tuple[str, str]], out: Path, title: str) -> Path:
-    """One panel per figure: its mean over the pairs against the dial's value."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    values = [float(v) for v in summary]
-    columns = min(3, len(figures))
-    lines = -(-len(figures) // columns)
-    figure, axes = plt.subplots(lines, columns, figsize=(4.0 * columns, 3.0 * lines), dpi=100, squeeze=False)
-    for axis, (key, label) in zip(axes.ravel(), figures):
-        axis.plot(values, [summary[v][key] for v in summary], marker="o", color="#1f77b4")
-        axis.set_title(label, fontsize=9)
-        axis.grid(alpha=0.3)
-    for axis in axes.ravel()[len(figures) :]:
-        axis.axis("off")
-    figure.suptitle(f"{title} (means over the pairs)", fontsize=10)
-    figure.tight_layout()
-    try:
-        write_atomically(out, lambda tmp: figure.savefig(tmp, format="png"), ".png")
-    finally:
-        plt.close(figure)
-    return out
 
 
 def report_markdown(report: dict) -> str:
