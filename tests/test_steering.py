@@ -147,6 +147,7 @@ def test_strength_075_is_the_default_transfer_and_0_leaves_the_follower_out(tiny
     assert refused.exit_code != 0 and "--strength" in refused.output and not Path("x.npy").exists()
 
 
+@pytest.mark.slow
 def test_takes_differ_and_each_is_made_again_from_its_seed_alone(tiny: Path, clips: Path) -> None:
     _transfer(tiny, "--follower", "chicken.npy", "-o", "t.npy", "--takes", "3", "--seed", "5")
     takes = [np.load(f"t_take{k}.npy") for k in (1, 2, 3)]
@@ -170,6 +171,7 @@ def test_takes_differ_and_each_is_made_again_from_its_seed_alone(tiny: Path, cli
     assert rerun.exit_code == 0 and "kept 3 current output(s)" in rerun.output
 
 
+@pytest.mark.slow
 def test_a_blend_is_one_output_between_its_followers(tiny: Path, clips: Path) -> None:
     args = ["--follower", "chicken.npy", "--follower", "jump.npy"]
     _transfer(tiny, *args, "--follower-weight", "3", "--follower-weight", "1", "-o", "blend.npy")
@@ -187,6 +189,7 @@ def test_a_blend_is_one_output_between_its_followers(tiny: Path, clips: Path) ->
     )
 
 
+@pytest.mark.slow
 def test_manifest_lines_steer_their_own_jobs_and_are_kept_when_current(tiny: Path, clips: Path) -> None:
     lines = [
         {"leader": "walk.npy", "follower": "chicken.npy", "out": "m/s.npy", "strength": 0.25},
@@ -208,6 +211,7 @@ def test_manifest_lines_steer_their_own_jobs_and_are_kept_when_current(tiny: Pat
     assert bad.exit_code != 0 and "line 1: strength 2" in bad.output
 
 
+@pytest.mark.slow
 def test_eval_steering_sweeps_each_dial_into_figures_and_curves(tiny: Path, clips: Path, tmp_path: Path) -> None:
     """The suite's outputs are `momo transfer`'s (strength 0.75 and a blend at weight 1 are the default transfer),
     its summary the means of its rows; a second run keeps every output."""
