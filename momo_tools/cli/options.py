@@ -299,7 +299,5 @@ class Steer:
 
         if self.strength is not None and layers_or_steps_given:
             raise typer.BadParameter("give --strength or --layers/--steps, not both", param_hint="--strength")
-        if self.takes < 1:
-            raise typer.BadParameter("must be at least 1", param_hint="--takes")
         variation = self.variation if self.variation is not None else (TAKE_VARIATION if self.takes > 1 else 0.0)
         return Steering(self.strength, variation, seed, tuple(self.follower_weight or ()))

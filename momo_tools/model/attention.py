@@ -104,11 +104,12 @@ class Attention(nn.Module):
 def attention_maps(q: Tensor, k: Tensor, allowed: Tensor | None) -> Tensor:
     """softmax(q k^T / sqrt(d)) over the keys `allowed` (a bool mask, or a float bias as `Attention.weigh` takes)."""
     scores = q @ k.transpose(-1, -2) / math.sqrt(q.shape[-1])
-    if allowed is None:
-        return scores.softmax(dim=-1)
-    if allowed.dtype == torch.bool:
-        return scores.masked_fill(~allowed, float("-inf")).softmax(dim=-1)
-    return (scores + allowed).softmax(dim=-1)
+    return (scores if allowed is None else _restricted(scores, allowed)).softmax(dim=-1)
+
+
+def _restricted(scores: Tensor, allowed: Tensor) -> Tensor:
+    """Scores with the keys not `allowed` at -inf (a bool mask), or with the float bias `allowed` added."""
+    return scores.masked_fill(~allowed, float("-inf")) if allowed.dtype == torch.bool else scores + allowed
 
 
 class AttentionProcessor(Protocol):
@@ -208,8 +209,7 @@ class MixedAttention:
 
 def _nearest_value(q: Tensor, k: Tensor, v: Tensor, allowed: Tensor) -> Tensor:
     """Per query, the value of the allowed key with the highest score q . k."""
-    scores = q @ k.transpose(-1, -2)
-    scores = scores.masked_fill(~allowed, float("-inf")) if allowed.dtype == torch.bool else scores + allowed
+    scores = _restricted(q @ k.transpose(-1, -2), allowed)
     best = scores.argmax(dim=-1, keepdim=True)  # [B, H, S_q, 1]
     return torch.gather(v, 2, best.expand(-1, -1, -1, v.shape[-1]))
 

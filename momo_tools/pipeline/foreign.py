@@ -112,7 +112,9 @@ def evaluate_foreign(
     ]
     pairs = [pair for pair in pairs if all(roots[name.split("/")[0]] is not None for name in pair)]
     pairs = pairs[: settings.limit]
-    motions = {name: _motion(roots, name, suite["clips"].get(name)) for name in sorted({n for p in pairs for n in p})}
+    motions = {
+        name: suite_motion(roots, name, suite["clips"].get(name)) for name in sorted({n for p in pairs for n in p})
+    }
     clips = {name: clip_file(out / "clips", motion) for name, motion in motions.items()}
     rows = []
     for bent in (False, True) if settings.rotations else (False,):
@@ -175,13 +177,19 @@ def evaluate_foreign(
     return report
 
 
-def _motion(roots: dict[str, Path | None], name: str, caption: str | None) -> MotionFile:
-    """A clip of the suite, captioned by the suite (a Bandai clip: from its name, as `momo eval bandai` does)."""
+BANDAI_FOLDERS = ("bandai", "dataset-2")  # a suite's folders of Bandai-Namco clips, captioned from their names
+
+
+def suite_motion(roots: dict[str, Path | None], name: str, caption: str | None) -> MotionFile:
+    """A clip of a suite (`folder/file`, the folder one of `roots`), captioned by the suite (a Bandai clip: from its
+    name, as `momo eval bandai` does)."""
     folder, _, rest = name.partition("/")
-    path = roots[folder] / rest
+    root = roots[folder]
+    assert root is not None  # a suite only names clips of the folders it was given
+    path = root / rest
     if not path.is_file():
-        raise InputError(roots[folder], f"lacks {rest}, a clip of the suite's pairs")
-    if folder == "bandai":
+        raise InputError(root, f"lacks {rest}, a clip of the suite's pairs")
+    if folder in BANDAI_FOLDERS:
         return bandai_motion(path)
     motion = read_motion(str(path), LoadOptions())
     return MotionFile(motion.path, motion.features, caption, motion.content_hash)

@@ -31,13 +31,13 @@ from momo_tools import __version__
 from momo_tools.errors import InputError, SettingError
 from momo_tools.eval import metrics, usability
 from momo_tools.io.atomic import save_text
-from momo_tools.io.motion_files import MotionFile, read_motion
-from momo_tools.io.motion_in import LoadOptions
+from momo_tools.io.motion_files import MotionFile
 from momo_tools.model.motion_model import ASSETS
 from momo_tools.motion.features import POSITIONS, ROTATIONS
 from momo_tools.motion.humanml3d import recover_from_ric
-from momo_tools.pipeline.bandai import bandai_motion, clip_file
+from momo_tools.pipeline.bandai import clip_file
 from momo_tools.pipeline.foreign import PAIRS as FOREIGN_PAIRS
+from momo_tools.pipeline.foreign import suite_motion
 from momo_tools.pipeline.report_figures import curve_plot
 from momo_tools.pipeline.runtime import Runtime
 from momo_tools.pipeline.transfer.jobs import MemberSpec, TransferJob, with_takes
@@ -114,20 +114,8 @@ def heldout_trios(foreign: Path, examples: Path | None) -> tuple[list[Trio], dic
 
 
 def _clips(trios: Sequence[Trio], roots: dict[str, Path | None], captions: dict[str, str]) -> dict[str, MotionFile]:
-    motions = {}
-    for name in sorted({n for trio in trios for n in (trio.leader, trio.follower, trio.second)}):
-        folder, _, rest = name.partition("/")
-        root = roots[folder]
-        assert root is not None  # trios only hold clips of the folders given
-        path = root / rest
-        if not path.is_file():
-            raise InputError(root, f"lacks {rest}, a clip of the suite's pairs")
-        if folder == "dataset-2":
-            motions[name] = bandai_motion(path)
-        else:
-            motion = read_motion(str(path), LoadOptions())
-            motions[name] = MotionFile(motion.path, motion.features, captions.get(name), motion.content_hash)
-    return motions
+    names = sorted({name for trio in trios for name in (trio.leader, trio.follower, trio.second)})
+    return {name: suite_motion(roots, name, captions.get(name)) for name in names}
 
 
 def evaluate_steering(
@@ -146,7 +134,6 @@ def evaluate_steering(
     clips = {name: clip_file(out / "clips", motion) for name, motion in motions.items()}
     features = {name: motion.features for name, motion in motions.items()}
     settings = TransferSettings(cache_dir=cache_dir)
-    deterministic = _outputs(runtime, trios, clips, out / "outputs" / "default", Steering(), settings)
     rows = []
     for strength in sweep.strengths:
         paths = _outputs(
@@ -156,19 +143,23 @@ def evaluate_steering(
             rows.append(
                 {"dial": "strength", "value": strength, **_pair(trio), **fidelity(np.load(path), trio, features)}
             )
+    # the takes' reference: the deterministic output of each pair (only made when variations are swept)
+    deterministic = (
+        _outputs(runtime, trios, clips, out / "outputs" / "default", Steering(), settings) if sweep.variations else []
+    )
     for variation in sweep.variations:
         folder = out / "outputs" / f"variation-{variation:g}"
         steering = Steering(variation=variation)
         takes = _takes(runtime, trios, clips, folder, steering, sweep.takes, settings)
         for trio, paths, alone in zip(trios, takes, deterministic):
             outputs = [np.load(path) for path in paths]
-            figures = np.mean([list(fidelity(o, trio, features).values()) for o in outputs], axis=0)
+            each = [fidelity(output, trio, features) for output in outputs]
             rows.append(
                 {
                     "dial": "variation",
                     "value": variation,
                     **_pair(trio),
-                    **dict(zip([key for key, _ in FIDELITY], map(float, figures))),
+                    **{key: float(np.mean([figures[key] for figures in each])) for key, _ in FIDELITY},
                     **take_spread(outputs, np.load(alone)),
                 }
             )

@@ -21,12 +21,17 @@ Row = tuple[MemberSpec, int]  # a member, and which of its bent copies (-1: the 
 
 @dataclass(frozen=True)
 class OutputTarget:
-    """Where output `output` of a batch goes: its job, the follower it was made for, the file."""
+    """Where output `output` of a batch goes: its job, the followers it was made of (one, or a blend's), the file."""
 
     job: TransferJob
-    follower: MemberSpec
+    followers: tuple[MemberSpec, ...]
     path: Path
     output: int
+
+    @property
+    def follower(self) -> MemberSpec:
+        """The (first) follower: the one an output shows and whose file lends the member files."""
+        return self.followers[0]
 
 
 @dataclass(frozen=True)
@@ -102,6 +107,6 @@ def plan_batch(jobs: Sequence[TransferJob], members: Members, method: TransferMe
             weights.append(tuple(w for _, w in grouped) if job.steering.blends else ())
         indices = batch.add_transfer(leader, groups, [job.prompt] * len(groups), job.nearest_neighbour, weights)
         targets += [
-            OutputTarget(job, followers[0], path, index) for (path, followers), index in zip(job.written_for, indices)
+            OutputTarget(job, followers, path, index) for (path, followers), index in zip(job.written_for, indices)
         ]
     return PlannedBatch(batch, targets)

@@ -67,10 +67,10 @@ class Steering:
         return MixingWindow.of_strength(len(model.denoiser.layers), model.schedule.trained_step_count, self.strength)
 
     def record(self) -> dict:
-        """The sidecar's `steering`: what a kept output must have been made with."""
+        """The sidecar's `steering`: what a kept output must have been made with (a blend's weights go with its
+        followers' descriptions, in the sidecar's `blend`)."""
         return {
             "strength": self.strength,
             "variation": self.variation,
             "take_seed": self.take_seed if self.variation else None,
-            "follower_weights": list(self.shares()) if self.blends else None,
         }

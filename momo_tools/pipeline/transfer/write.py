@@ -73,12 +73,11 @@ def write_output(
     if files.members:
         for row, suffix in zip((rows.leader, rows.followers[0]), MEMBER_SUFFIXES):
             save_npy(path.with_suffix(suffix), features[row, : batch.members[row].length].astype(np.float32))
-    followers = next(made_of for written, made_of in target.job.written_for if written == target.path)
     record = transfer_record(
         runtime,
         target.job,
         leader_member.description,
-        [members[spec if not spec.is_prompt else replace(spec, draw=0)].description for spec in followers],
+        [members[spec if not spec.is_prompt else replace(spec, draw=0)].description for spec in target.followers],
         method,
         prompt,
         batch.outputs[target.output].guidance,
