@@ -7,6 +7,7 @@ from __future__ import annotations
 import gzip
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
@@ -141,3 +142,22 @@ def small_published(tmp_path_factory: pytest.TempPathFactory) -> Path:
         },
     )
     return folder
+
+
+@pytest.fixture()
+def steering_clips(tmp_path: Path, humanml3d_ref: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    """Three captioned motions cut from HumanML3D 012314 (a walk, a chicken walk, a jump), a private noise cache,
+    and the folder to work in."""
+    from tests.test_model_commands import CHICKEN, JUMP, WALK
+
+    features = np.load(humanml3d_ref / "new_joint_vecs" / "012314.npy")
+    for name, frames, caption in (
+        ("walk", slice(8, 48), WALK),
+        ("chicken", slice(118, 154), CHICKEN),
+        ("jump", slice(60, 100), JUMP),
+    ):
+        np.save(tmp_path / f"{name}.npy", features[frames])
+        (tmp_path / f"{name}.txt").write_text(caption + "\n")
+    monkeypatch.setenv("MOMO_CACHE", str(tmp_path / "cache"))
+    monkeypatch.chdir(tmp_path)
+    return tmp_path

@@ -17,7 +17,7 @@ from momo_tools.model.attention import Attention, KeyDropout, MixedAttention
 from momo_tools.pipeline.transfer.jobs import MemberSpec, TransferJob, take_path, with_takes
 from momo_tools.pipeline.transfer.steering import Steering
 from momo_tools.transfer.mixing_window import MixingWindow
-from tests.test_model_commands import CHICKEN, JUMP, WALK, features_of, momo
+from tests.test_model_commands import WALK, features_of, momo
 
 
 def test_strength_grows_the_window_from_nothing_through_the_published_one_to_everything() -> None:
@@ -94,20 +94,8 @@ def tiny(small_published: Path) -> Path:
 
 
 @pytest.fixture()
-def clips(tmp_path: Path, humanml3d_ref: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
-    """Three captioned motions cut from HumanML3D 012314 (a walk, a chicken walk, a jump), a private noise cache,
-    and the folder to work in."""
-    features = np.load(humanml3d_ref / "new_joint_vecs" / "012314.npy")
-    for name, frames, caption in (
-        ("walk", slice(8, 48), WALK),
-        ("chicken", slice(118, 154), CHICKEN),
-        ("jump", slice(60, 100), JUMP),
-    ):
-        np.save(tmp_path / f"{name}.npy", features[frames])
-        (tmp_path / f"{name}.txt").write_text(caption + "\n")
-    monkeypatch.setenv("MOMO_CACHE", str(tmp_path / "cache"))
-    monkeypatch.chdir(tmp_path)
-    return tmp_path
+def clips(steering_clips: Path) -> Path:
+    return steering_clips
 
 
 def _led_by_walk(tiny: Path, *args: str):
@@ -226,7 +214,7 @@ def test_eval_steering_sweeps_each_dial_into_figures_and_curves(tiny: Path, clip
     features = {name: m.features for name, m in motions.items()}
     trio = Trio("walk", "chicken", "jump")
     runtime = open_runtime(tiny / "model000000000.pt", features_of(tiny), device="cpu")
-    sweep = SteeringSweep(strengths=(0.0, 0.75), variations=(0.5,), takes=2, weights=(0.5, 1.0))
+    sweep = SteeringSweep(strengths=(0.0, 0.75), variations=(0.5,), takes=2, weights=(0.5, 1.0), parts=("arms",))
     out = tmp_path / "r"
     report = evaluate_steering(runtime, [trio], motions, "test", out, tmp_path / "cache", sweep)
     outputs = out / "outputs"
@@ -241,7 +229,14 @@ def test_eval_steering_sweeps_each_dial_into_figures_and_curves(tiny: Path, clip
     assert summary["blend"]["0.5"]["first_follower_share"] == share
     takes = [np.load(outputs / "variation-0.5" / f"pair00_take{k}.npy") for k in (1, 2)]
     assert summary["variation"]["0.5"]["takes_apart_cm"] > 0 and not np.array_equal(*takes)
-    assert sorted(p.name for p in out.glob("*.png")) == ["blend.png", "strength.png", "variation.png"]
+    arms = summary["parts"]["arms"]
+    assert arms["outside_from_leader_cm"] < fidelity(default, trio, features)["from_leader_cm"]
+    assert arms["composed_seam_bone_cm"] > 0 and arms["leader_seam_jitter_m_s3"] > 0
+    seen = summary["attention"]["default"]
+    assert np.array_equal(np.load(outputs / "attention" / "pair00.npy"), default), "recording changes no output"
+    assert seen["nearest_pose_cm"] <= seen["attended_pose_cm"] and 0 < seen["attended_weight"] <= 1
+    pictures = ["attention.png", "blend.png", "parts.png", "strength.png", "variation.png"]
+    assert sorted(p.name for p in out.glob("*.png")) == pictures
     assert "## --strength S" in (out / "report.md").read_text()
     made = {p: p.stat().st_mtime_ns for p in outputs.rglob("*.npy")}
     evaluate_steering(runtime, [trio], motions, "test", out, tmp_path / "cache", sweep)

@@ -216,14 +216,24 @@ def steering(
     weight: Annotated[
         str, typer.Option(metavar="W,...", help="The first follower's --follower-weight swept (empty: none).")
     ] = "0,0.25,0.5,0.75,1",
+    parts: Annotated[
+        str, typer.Option(metavar="P;...", help="--parts values swept, ';' between them (e.g. 'arms;left_arm,head').")
+    ] = "arms;legs;upper;left_arm",
+    attention: Annotated[
+        bool,
+        typer.Option(
+            "--attention/--no-attention", help="Also the default transfers with --attention, and what they explain."
+        ),
+    ] = True,
     limit: Annotated[Optional[int], typer.Option(metavar="N", help="At most N pairs (a quick look).")] = None,
     quiet: QuietOption = False,
     *,
     runtime: RuntimeChoice,
     caching: Caching,
 ) -> None:
-    """What each of momo transfer's dials does: --strength, --takes/--variation and --follower-weight swept over
-    tuning pairs (dataset-2, cmu-extra) or the held-out pairs (foreign), figures and one PNG of curves per dial."""
+    """What each of momo transfer's dials does: --strength, --takes/--variation, --follower-weight and --parts swept
+    over tuning pairs (dataset-2, cmu-extra) or the held-out pairs (foreign), and what --attention records explain;
+    figures and one PNG of curves per dial."""
     from momo_tools.pipeline.steering_eval import SteeringSweep, evaluate_steering, heldout_trios, tuning_trios
 
     if (dataset_2 is None) == (foreign is None):
@@ -232,7 +242,15 @@ def steering(
         positive_count(limit, "--limit")
     sweep_values = (_values(strength, "--strength"), _values(variation, "--variation"), _values(weight, "--weight"))
     with reported("eval", quiet):
-        sweep = SteeringSweep(*sweep_values[:2], takes, sweep_values[2], limit)  # type: ignore[arg-type]
+        part_sets = tuple(value.strip() for value in parts.split(";") if value.strip())
+        sweep = SteeringSweep(
+            *sweep_values[:2],
+            takes,
+            sweep_values[2],
+            part_sets,
+            attention,
+            limit,  # type: ignore[arg-type]
+        )
         if dataset_2 is not None:
             trios, motions = tuning_trios(dataset_2, cmu_extra)
         else:

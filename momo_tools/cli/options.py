@@ -250,11 +250,21 @@ class ExtraFiles:
     html: Annotated[
         bool, typer.Option("--html", help="Also write <out>.html: leader | follower | output in 3-D (see momo view).")
     ] = False
+    attention: Annotated[
+        bool,
+        typer.Option(
+            "--attention",
+            help="Also write <out>.attention.npz: per mixed layer and step, the follower frames each output frame "
+            "attends (momo view shows the most attended one under the output).",
+        ),
+    ] = False
 
     def files(self):  # -> OutputFiles
         from momo_tools.pipeline.transfer.settings import OutputFiles
 
-        return OutputFiles(bvh=self.bvh, foot_lock=self.foot_lock, gif=self.gif, html=self.html)
+        return OutputFiles(
+            bvh=self.bvh, foot_lock=self.foot_lock, gif=self.gif, html=self.html, attention=self.attention
+        )
 
 
 @dataclass(frozen=True)
@@ -293,11 +303,20 @@ class Steer:
             "(weights are normalised).",
         ),
     ] = None
+    parts: Annotated[
+        Optional[list[str]],
+        typer.Option(
+            metavar="PART",
+            help="The followers' style on these body parts only, the leader's motion elsewhere (repeatable or "
+            "comma-separated): arms, legs, upper, lower, spine, head, left_arm, right_arm, left_leg, right_leg.",
+        ),
+    ] = None
 
     def steering(self, seed: int, layers_or_steps_given: bool):  # -> Steering, imported late (it loads torch)
+        from momo_tools.pipeline.transfer.manifest import parts_of
         from momo_tools.pipeline.transfer.steering import TAKE_VARIATION, Steering
 
         if self.strength is not None and layers_or_steps_given:
             raise typer.BadParameter("give --strength or --layers/--steps, not both", param_hint="--strength")
         variation = self.variation if self.variation is not None else (TAKE_VARIATION if self.takes > 1 else 0.0)
-        return Steering(self.strength, variation, seed, tuple(self.follower_weight or ()))
+        return Steering(self.strength, variation, seed, tuple(self.follower_weight or ()), parts_of(self.parts or []))

@@ -12,7 +12,7 @@ during a transfer.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Protocol, cast
 
@@ -249,21 +249,27 @@ class CapturingAttention:
     `calls` receives one dict per weighing, in order, with the tensors [B', H, S, D/H] (q, k, v) and
     [B', H, S_q, S_k] (maps) on the CPU, B' being the rows that computation covered (all rows for plain attention;
     the other rows, then the outputs, for mixed attention). The caller keys it (e.g. by step and layer).
+    `keep` may turn each dict into what is kept instead (e.g. the maps alone, reduced), so long runs need not hold
+    every tensor.
     """
 
     inner: AttentionProcessor = PLAIN
-    calls: list[dict[str, Tensor]] = field(default_factory=list)
+    calls: list = field(default_factory=list)
+    keep: Callable[[dict[str, Tensor]], object] | None = None
+    exact: bool = False  # weigh with the module's own kernel (the result byte for byte), the maps computed beside it
 
     def __call__(self, attn: Attention, x: Tensor, key_padding: Tensor | None) -> Tensor:
-        recording = cast(Attention, _Recording(attn, self.calls))  # Attention's interface, its calls recorded
+        keep = self.keep
+        record = self.calls.append if keep is None else lambda call: self.calls.append(keep(call))
+        recording = cast(Attention, _Recording(attn, record, self.exact))  # Attention's interface, calls recorded
         return self.inner(recording, x, key_padding)
 
 
 class _Recording:
     """An `Attention` whose `weigh` computes the maps explicitly and records them; everything else is the module's."""
 
-    def __init__(self, attn: Attention, calls: list[dict[str, Tensor]]) -> None:
-        self._attn, self._calls = attn, calls
+    def __init__(self, attn: Attention, record: Callable[[dict[str, Tensor]], None], exact: bool) -> None:
+        self._attn, self._record, self._exact = attn, record, exact
 
     def __getattr__(self, name: str):
         return getattr(self._attn, name)
@@ -272,7 +278,5 @@ class _Recording:
 
     def weigh(self, q: Tensor, k: Tensor, v: Tensor, allowed: Tensor | None) -> Tensor:
         maps = attention_maps(q, k, allowed)
-        self._calls.append(
-            {"q": q.detach().cpu(), "k": k.detach().cpu(), "v": v.detach().cpu(), "maps": maps.detach().cpu()}
-        )
-        return maps @ v
+        self._record({"q": q.detach().cpu(), "k": k.detach().cpu(), "v": v.detach().cpu(), "maps": maps.detach().cpu()})
+        return self._attn.weigh(q, k, v, allowed) if self._exact else maps @ v

@@ -57,13 +57,15 @@ def distribution_plot(
 
 def curve_plot(summary: dict, figures: Sequence[tuple[str, str]], out: Path, title: str) -> Path:
     """One panel per figure (key, label): its mean over the pairs against a dial's values (`summary`'s keys, as
-    numbers written out, each holding the figures)."""
+    numbers written out, or names, each holding the figures)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    values = [float(v) for v in summary]
+    labels = list(summary)
+    numeric = all(_is_number(label) for label in labels)
+    values = [float(v) for v in labels] if numeric else list(range(len(labels)))  # names (body parts) in order
     columns = min(3, len(figures))
     lines = -(-len(figures) // columns)
     figure, axes = plt.subplots(lines, columns, figsize=(4.0 * columns, 3.0 * lines), dpi=100, squeeze=False)
@@ -71,10 +73,20 @@ def curve_plot(summary: dict, figures: Sequence[tuple[str, str]], out: Path, tit
         axis.plot(values, [summary[v][key] for v in summary], marker="o", color=PALETTE[1])
         axis.set_title(label, fontsize=9)
         axis.grid(alpha=0.3)
+        if not numeric:
+            axis.set_xticks(values, labels, fontsize=8)
     for axis in axes.ravel()[len(figures) :]:
         axis.axis("off")
     figure.suptitle(f"{title} (means over the pairs)", fontsize=10)
     return _saved(figure, out)
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
 
 
 def _saved(figure, out: Path) -> Path:

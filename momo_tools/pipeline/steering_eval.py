@@ -12,6 +12,13 @@ transfer`'s code with its defaults (path, feet planted, smoothed) and one dial s
   deterministic output, against the same fidelity figures averaged over the takes.
 - `--follower-weight`: the first follower blended with the second at weight w (and 1 - w): the share of output frames
   nearer the first follower's than the second's (rotations), which should rise with w.
+- `--parts P`: how far the joints outside the parts lie from the leader's (cm), the follower similarity of the parts'
+  channels against the whole-body output's, and the jitter at the seam joints against the leader's own; beside them
+  the same whole-body output with the leader's channels outside the parts put in afterwards (the alternative to
+  holding them at every step), whose seam shows in its jitter and in its seam bones' lengths.
+- `--attention`: how near each output frame's pose lies to the follower frame it attends most (root-relative
+  joints, cm), against its nearest follower frame and the mean over all follower frames (chance), and how often their
+  foot contacts agree: whether the record says where a pose came from.
 
 The report (`report.json`, `report.md`) and one PNG of curves per dial (`<dial>.png`) go into one folder, the outputs
 under `outputs/`; a second run keeps the outputs whose sidecars still match.
@@ -22,7 +29,7 @@ from __future__ import annotations
 import json
 import logging
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -33,8 +40,10 @@ from momo_tools.eval import metrics, usability
 from momo_tools.io.atomic import save_text
 from momo_tools.io.motion_files import MotionFile
 from momo_tools.model.motion_model import ASSETS
-from momo_tools.motion.features import POSITIONS, ROTATIONS
+from momo_tools.motion import body_parts
+from momo_tools.motion.features import CONTACTS, POSITIONS, ROTATIONS
 from momo_tools.motion.humanml3d import recover_from_ric
+from momo_tools.motion.skeleton import humanml3d_skeleton
 from momo_tools.pipeline.bandai import clip_file
 from momo_tools.pipeline.foreign import PAIRS as FOREIGN_PAIRS
 from momo_tools.pipeline.foreign import suite_motion
@@ -42,8 +51,9 @@ from momo_tools.pipeline.report_figures import curve_plot
 from momo_tools.pipeline.runtime import Runtime
 from momo_tools.pipeline.transfer.jobs import MemberSpec, TransferJob, with_takes
 from momo_tools.pipeline.transfer.run import run_missing
-from momo_tools.pipeline.transfer.settings import TransferSettings
+from momo_tools.pipeline.transfer.settings import ATTENTION_SUFFIX, OutputFiles, TransferSettings
 from momo_tools.pipeline.transfer.steering import Steering
+from momo_tools.transfer.attention_record import AttentionRecord, read_attention
 
 log = logging.getLogger(__name__)
 
@@ -59,6 +69,26 @@ FIDELITY = (
 )
 TAKES = (("takes_apart_cm", "takes apart cm"), ("from_deterministic_cm", "from the deterministic output cm"))
 BLEND = (("first_follower_share", "frames nearer the first follower"),)
+ATTENTION = (
+    ("attended_pose_cm", "output pose to its most attended follower frame cm"),
+    ("nearest_pose_cm", "to its nearest follower frame cm"),
+    ("chance_pose_cm", "to any follower frame (mean) cm"),
+    ("attended_contact_agreement", "foot contacts agree with the attended frame"),
+    ("chance_contact_agreement", "with any follower frame (mean)"),
+    ("attended_weight", "attention share of the most attended frame"),
+)
+PARTS = (
+    ("outside_from_leader_cm", "joints outside the parts from the leader's cm"),
+    ("part_rotation_nn", "parts' follower rotation NN"),
+    ("whole_part_rotation_nn", "the same, whole-body transfer"),
+    ("part_location_nn", "parts' follower location NN"),
+    ("whole_part_location_nn", "the same, whole-body transfer"),
+    ("seam_jitter_m_s3", "seam joints' jitter m/s³"),
+    ("leader_seam_jitter_m_s3", "the same, the leader's"),
+    ("composed_seam_jitter_m_s3", "the same, composed afterwards"),
+    ("seam_bone_cm", "seam bones' length error cm"),
+    ("composed_seam_bone_cm", "the same, composed afterwards"),
+)
 
 
 @dataclass(frozen=True)
@@ -69,6 +99,8 @@ class SteeringSweep:
     variations: tuple[float, ...] = (0.25, 0.5, 0.9)
     takes: int = 3
     weights: tuple[float, ...] = (0.0, 0.25, 0.5, 0.75, 1.0)  # the first follower's; the second gets 1 - w
+    parts: tuple[str, ...] = ("arms", "legs", "upper", "left_arm")  # each a --parts value (names, comma-separated)
+    attention: bool = True  # the default outputs again with --attention, and how well the records explain them
     limit: int | None = None  # at most this many pairs (a quick look)
 
     def __post_init__(self) -> None:
@@ -81,6 +113,8 @@ class SteeringSweep:
         for value in self.weights:
             if not 0 <= value <= 1:
                 raise SettingError("weight", value, "must be from 0 to 1 (the first follower's share)")
+        for value in self.parts:
+            Steering(parts=tuple(value.split(",")))
 
 
 @dataclass(frozen=True)
@@ -145,7 +179,9 @@ def evaluate_steering(
             )
     # the takes' reference: the deterministic output of each pair (only made when variations are swept)
     deterministic = (
-        _outputs(runtime, trios, clips, out / "outputs" / "default", Steering(), settings) if sweep.variations else []
+        _outputs(runtime, trios, clips, out / "outputs" / "default", Steering(), settings)
+        if sweep.variations or sweep.parts
+        else []
     )
     for variation in sweep.variations:
         folder = out / "outputs" / f"variation-{variation:g}"
@@ -170,6 +206,22 @@ def evaluate_steering(
             output = np.load(path)
             share = metrics.follower_similarity(output, features[trio.second], features[trio.follower], ROTATIONS)
             rows.append({"dial": "blend", "value": weight, **_pair(trio), "first_follower_share": share})
+    for parts in sweep.parts:
+        steering = Steering(parts=tuple(parts.split(",")))
+        folder = out / "outputs" / f"parts-{parts.replace(',', '+')}"
+        paths = _outputs(runtime, trios, clips, folder, steering, settings)
+        for trio, path, whole in zip(trios, paths, deterministic):
+            figures = part_figures(np.load(path), np.load(whole), trio, features, steering.parts)
+            rows.append({"dial": "parts", "value": parts, **_pair(trio), **figures})
+    if sweep.attention:
+        folder = out / "outputs" / "attention"
+        recording = replace(settings, files=OutputFiles(attention=True))
+        paths = _outputs(runtime, trios, clips, folder, Steering(), recording)
+        for trio, path in zip(trios, paths):
+            record = read_attention(path.with_suffix(ATTENTION_SUFFIX), np.load(path))
+            assert record is not None  # just written with the output
+            figures = attention_figures(np.load(path), record, features[trio.follower])
+            rows.append({"dial": "attention", "value": "default", **_pair(trio), **figures})
     report = {
         "suite": "steering",
         "pairs_from": which,
@@ -186,7 +238,7 @@ def evaluate_steering(
     out.mkdir(parents=True, exist_ok=True)
     report["plots"] = {
         dial: curve_plot(report["summary"][dial], figures, out / f"{dial}.png", _TITLES[dial]).name
-        for dial, figures in (("strength", FIDELITY), ("variation", TAKES + FIDELITY), ("blend", BLEND))
+        for dial, figures in _DIALS
         if report["summary"].get(dial)
     }
     save_text(out / "report.json", json.dumps(report, indent=2) + "\n")
@@ -198,7 +250,16 @@ _TITLES = {
     "strength": "--strength S: the follower's style against the leader's contacts",
     "variation": "--takes 3 --variation V: how far takes differ, and what it costs",
     "blend": "--follower-weight w (first) and 1 - w (second)",
+    "parts": "--parts P: the follower's style on P, the leader's motion elsewhere",
+    "attention": "--attention: does the most attended follower frame explain the output's pose",
 }
+_DIALS = (
+    ("strength", FIDELITY),
+    ("variation", TAKES + FIDELITY),
+    ("blend", BLEND),
+    ("parts", PARTS),
+    ("attention", ATTENTION),
+)
 
 
 def _pair(trio: Trio) -> dict:
@@ -218,6 +279,67 @@ def fidelity(output: np.ndarray, trio: Trio, features: dict[str, np.ndarray]) ->
         "skating": metrics.foot_skating_ratio(output),
         "jitter_m_s3": metrics.jitter(output),
     }
+
+
+def part_figures(
+    output: np.ndarray, whole: np.ndarray, trio: Trio, features: dict[str, np.ndarray], parts: tuple[str, ...]
+) -> dict:
+    """An output of `parts` against its leader and follower, beside the whole-body output of the same pair (and that
+    output with the leader's channels outside the parts put in after sampling: the composition the parts avoid)."""
+    leader, follower = features[trio.leader][: len(output)], features[trio.follower]
+    outside = [j for j in range(22) if j not in body_parts.part_joints(parts)]
+    seam = list(body_parts.boundary_joints(parts))
+    kept = body_parts.leader_channels(parts).numpy()
+    composed = np.where(kept, leader[: len(whole)], whole)
+    rotations = body_parts.part_channels(parts, ROTATIONS)
+    locations = body_parts.part_channels(parts, POSITIONS)
+    joints = {name: recover_from_ric(f.astype(np.float64)) for name, f in (("out", output), ("leader", leader))}
+    joints["composed"] = recover_from_ric(composed.astype(np.float64))
+    relative = {name: j - j[:, :1] for name, j in joints.items()}
+    return {
+        "outside_from_leader_cm": float(
+            np.linalg.norm(relative["out"][:, outside] - relative["leader"][:, outside], axis=-1).mean() * 100
+        ),
+        "part_rotation_nn": metrics.follower_similarity(output, leader, follower, rotations),
+        "whole_part_rotation_nn": metrics.follower_similarity(whole, leader, follower, rotations),
+        "part_location_nn": metrics.follower_similarity(output, leader, follower, locations),
+        "whole_part_location_nn": metrics.follower_similarity(whole, leader, follower, locations),
+        "seam_jitter_m_s3": metrics.joints_jitter(joints["out"][:, seam]),
+        "leader_seam_jitter_m_s3": metrics.joints_jitter(joints["leader"][:, seam]),
+        "composed_seam_jitter_m_s3": metrics.joints_jitter(joints["composed"][:, seam]),
+        "seam_bone_cm": seam_bone_error_cm(joints["out"], parts),
+        "composed_seam_bone_cm": seam_bone_error_cm(joints["composed"], parts),
+    }
+
+
+def attention_figures(output: np.ndarray, record: AttentionRecord, follower: np.ndarray) -> dict:
+    """How near each output frame's pose (root-relative joints) and foot contacts are to the follower frame it
+    attends most, beside its nearest follower frame and every follower frame on average (chance)."""
+    joints = [recover_from_ric(f.astype(np.float64)) for f in (output, follower)]
+    out, theirs = (j - j[:, :1] for j in joints)
+    distance = np.linalg.norm(out[:, None] - theirs[None], axis=-1).mean(axis=-1) * 100  # [T, F] cm
+    attended = record.most_attended
+    frames = np.arange(len(output))
+    contacts = [f[:, CONTACTS] > 0.5 for f in (output, follower)]
+    agree = (contacts[0][:, None] == contacts[1][None]).all(axis=-1)  # [T, F]
+    return {
+        "attended_pose_cm": float(distance[frames, attended].mean()),
+        "nearest_pose_cm": float(distance.min(axis=1).mean()),
+        "chance_pose_cm": float(distance.mean()),
+        "attended_contact_agreement": float(agree[frames, attended].mean()),
+        "chance_contact_agreement": float(agree.mean()),
+        "attended_weight": float(record.weight.mean()),
+    }
+
+
+def seam_bone_error_cm(joints: np.ndarray, parts: tuple[str, ...]) -> float:
+    """Mean difference (cm) between each seam bone's length in `joints` [T, 22, 3] and the skeleton's: a part joined
+    on badly stretches or shrinks the bones that cross into it."""
+    skeleton = humanml3d_skeleton()
+    inside = set(body_parts.part_joints(parts))
+    bones = [j for j in range(1, 22) if (j in inside) != (int(skeleton.parents[j]) in inside)]
+    lengths = np.linalg.norm(joints[:, bones] - joints[:, skeleton.parents[bones]], axis=-1)
+    return float(np.abs(lengths - skeleton.bone_lengths[bones]).mean() * 100)
 
 
 def take_spread(takes: Sequence[np.ndarray], deterministic: np.ndarray) -> dict:
@@ -303,7 +425,8 @@ def summary_of(rows: Sequence[dict]) -> dict:
     """Per dial and value, the means over the pairs of every figure its rows hold."""
     summary: dict = {}
     for row in rows:
-        summary.setdefault(row["dial"], {}).setdefault(f"{row['value']:g}", []).append(row)
+        value = row["value"] if isinstance(row["value"], str) else f"{row['value']:g}"
+        summary.setdefault(row["dial"], {}).setdefault(value, []).append(row)
     return {
         dial: {
             value: {"pairs": len(group)}
@@ -329,7 +452,7 @@ def report_markdown(report: dict) -> str:
         f"{report['toolkit_version']}. Means over the pairs; each output made with `momo transfer`'s defaults"
         " and one dial.",
     ]
-    for dial, figures in (("strength", FIDELITY), ("variation", TAKES + FIDELITY), ("blend", BLEND)):
+    for dial, figures in _DIALS:
         if not summary.get(dial):
             continue
         lines += [

@@ -2,14 +2,16 @@
 
 The page holds the motions as JSON (joints in metres at 20 fps, millimetre precision, foot contacts) and draws them
 with its own small perspective camera on a 2-D canvas: no third-party script, nothing fetched. A transfer output
-with its JSON sidecar is shown with its leader and follower (where they are motion files) and its settings.
+with its JSON sidecar is shown with its leader and follower (where they are motion files) and its settings; with
+its `<out>.attention.npz` (`momo transfer --attention`), the follower's pose each output frame attends most is drawn
+faintly under the output, and a strip below plots that follower frame against the output frame.
 """
 
 from __future__ import annotations
 
 import json
 import logging
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from importlib import resources
 from pathlib import Path
 
@@ -48,6 +50,7 @@ class ViewFigure:
     caption: str
     joints: np.ndarray  # [T, 22, 3] metres, Y up, at 20 fps
     contacts: np.ndarray  # [T, 4] booleans: left ankle, left toe, right ankle, right toe (the features' order)
+    attended: np.ndarray | None = None  # an output's: per frame, the follower frame it attends most (-1: another's)
 
 
 def read_figure(
@@ -86,8 +89,22 @@ def transfer_figures(output: Path, options: LoadOptions | None = None) -> tuple[
             log.info("%s: the %s (%s) is not a motion file here; not shown", output, role, member.get("source"))
             continue
         figures.append(read_figure(source, role, role, member.get("prompt"), options))
-    figures.append(read_figure(output, "output", "output", sidecar.get("prompt")))
+    figure = read_figure(output, "output", "output", sidecar.get("prompt"))
+    figures.append(replace(figure, attended=attended_frames(output)))
     return figures, transfer_settings(sidecar)
+
+
+def attended_frames(output: Path) -> np.ndarray | None:
+    """Per output frame, the frame of its (first) follower it attends most, from `<out>.attention.npz` when that
+    file explains this output (-1 where a blend's other follower draws most); None without one."""
+    from momo_tools.pipeline.transfer.settings import ATTENTION_SUFFIX
+    from momo_tools.transfer.attention_record import read_attention
+
+    record = read_attention(output.with_suffix(ATTENTION_SUFFIX), np.load(output))
+    if record is None:
+        return None
+    most = record.most_attended
+    return np.where(most < record.follower_lengths[0], most, -1)
 
 
 def transfer_settings(sidecar: dict) -> dict:
@@ -147,7 +164,7 @@ def _unique_names(figures: list[ViewFigure]) -> list[ViewFigure]:
     for figure in figures:
         seen[figure.name] = seen.get(figure.name, 0) + 1
         name = figure.name if seen[figure.name] == 1 else f"{figure.name} {seen[figure.name]}"
-        named.append(ViewFigure(name, figure.role, figure.caption, figure.joints, figure.contacts))
+        named.append(replace(figure, name=name))
     return named
 
 
@@ -182,8 +199,15 @@ def page_data(figures: list[ViewFigure], title: str, settings: dict | None = Non
     offsets = side_offsets(figures)
     others = iter(OTHER_COLOURS * (1 + len(figures) // len(OTHER_COLOURS)))
     entries = []
-    for figure, offset in zip(figures, offsets):
+    follower = None  # the follower shown last: the one an output after it attends
+    for index, (figure, offset) in enumerate(zip(figures, offsets)):
         colour = ROLE_COLOURS.get(figure.role) or next(others)
+        follower = index if figure.role == "follower" else follower
+        attended = (
+            {"attended": figure.attended.tolist(), "attended_of": follower}
+            if figure.attended is not None and follower is not None
+            else {}
+        )
         entries.append(
             {
                 "name": figure.name,
@@ -196,6 +220,7 @@ def page_data(figures: list[ViewFigure], title: str, settings: dict | None = Non
                 "contacts": figure.contacts.astype(int).ravel().tolist(),
                 "offset": np.round(offset, 3).tolist(),
             }
+            | attended
         )
     spread = float(np.ptp(offsets, axis=0).max()) if len(figures) > 1 else 0.0
     return {

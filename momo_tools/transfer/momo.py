@@ -23,6 +23,7 @@ from momo_tools.diffusion.motions import frame_mask, guidance_scales, padded_bat
 from momo_tools.model.attention import KeyDropout
 from momo_tools.model.motion_model import MotionModel
 from momo_tools.model.text_encoders import PromptEncoder
+from momo_tools.transfer.attention_record import AttentionRecord
 from momo_tools.transfer.mixing_window import MixingWindow
 from momo_tools.transfer.sampling import Imposition, OutputRows, sample_transfer
 
@@ -105,6 +106,7 @@ def sample(
     device: torch.device | str | None = None,
     imposition: Imposition | None = None,
     dropout: KeyDropout | None = None,
+    attention: list[AttentionRecord] | None = None,
 ) -> Tensor:
     """Denoise a batch: normalised [M + O, T, F] (members first) with `keep_members`, else the outputs [O, T, F].
 
@@ -113,7 +115,8 @@ def sample(
     whole [M + O] batch (without `keep_members`, member rows below the window are placeholders). `dtype` (e.g.
     torch.bfloat16) runs the network under autocast; `device` defaults to the noise's. `imposition` sets
     channels of the outputs' x0 at every step (each output's values over its leader's frames, padded here);
-    `dropout` (one seed per output) makes each output one take of several.
+    `dropout` (one seed per output) makes each output one take of several; a list given as `attention` receives
+    one `AttentionRecord` per output (the follower frames it attended, `transfer/attention_record.py`).
     """
     members = batch.members
     device = device or members[0].noise.device
@@ -144,6 +147,7 @@ def sample(
         window_frames=model.training_frames,
         imposition=imposition,
         dropout=dropout,
+        attention=attention,
     )
 
 

@@ -28,6 +28,7 @@ from momo_tools.model.attention import KeyDropout, MixedAttention
 from momo_tools.model.denoiser import Denoiser
 from momo_tools.model.schedule import NoiseSchedule
 from momo_tools.model.text_features import TextFeatures
+from momo_tools.transfer.attention_record import AttentionRecord, AttentionRecorder
 from momo_tools.transfer.mixing_window import MixingWindow
 
 
@@ -137,6 +138,7 @@ def sample_transfer(
     window_frames: int | None = None,
     imposition: Imposition | None = None,
     dropout: KeyDropout | None = None,
+    attention: list[AttentionRecord] | None = None,
 ) -> Tensor:
     """Denoise members and outputs; returns [M + O, T, F] (members first) or [O, T, F] without `keep_members`.
 
@@ -145,6 +147,7 @@ def sample_transfer(
     float32. `on_step(t, x_t, x0)` sees every step of the whole batch. Rows longer than `window_frames` (None: no limit)
     are denoised as overlapping windows of that many frames. `imposition` sets channels of the outputs' x0 at every
     step; `dropout` (one seed per output) has each output ignore its own random part of its followers' frames.
+    A list given as `attention` receives one `AttentionRecord` per output: which follower frames it attended.
     """
     members = noise.shape[0]
     x, mask = with_outputs(noise, frame_mask, outputs)
@@ -155,8 +158,16 @@ def sample_transfer(
     else:
         processor, kept = windowed_attention(plan, outputs, members, dropout)
         text, mask, scales = text.rows(plan.owner), plan.frame_mask(x.device), scales[list(plan.owner)]
+    recorder = None
+    if attention is not None:
+        followers = [o.followers for o in outputs]
+        recorder = AttentionRecorder(processor, plan, members, followers, lengths, sorted(window.layers))
     predict = mixing(
-        guided(denoiser, text, mask, scales, dtype), processor, window.layers, window.timesteps, len(denoiser.layers)
+        guided(denoiser, text, mask, scales, dtype),
+        recorder or processor,
+        window.layers,
+        window.timesteps,
+        len(denoiser.layers),
     )
     if keep_members or (imposition is not None and imposition.follows_leader_rows(len(outputs))):
         rows = every_row(predict)
@@ -167,6 +178,9 @@ def sample_transfer(
     if imposition is not None:
         whole = imposition.predictor(whole, outputs, members)
     result = ddim_sample(whole, x, schedule, on_step)
+    if attention is not None and recorder is not None:
+        steps = [schedule.timestep(step) for step in reversed(range(schedule.step_count))]
+        attention += recorder.records([t for t in steps if t in window.timesteps])
     return result if keep_members else result[members:]
 
 

@@ -76,6 +76,7 @@ def read_manifest(
                 steering,
                 **{key: entry[key] for key in ("strength", "variation") if key in entry},
                 weights=_weights(entry["follower_weight"]) if "follower_weight" in entry else steering.weights,
+                parts=parts_of(entry["parts"]) if "parts" in entry else steering.parts,
             )
             job = TransferJob(
                 MemberSpec(
@@ -130,6 +131,15 @@ def _strings(value: object, path: Path, where: str, key: str) -> list[str]:
     if not values or not all(isinstance(v, str) and v.strip() for v in values):
         raise InputError(path, f"{where}: {key} must be a path or prompt:TEXT (or a list of them), not {value!r}")
     return values
+
+
+def parts_of(value: object) -> tuple:
+    """`--parts` or a manifest's `parts`: names (a list, or one string, either maybe comma-separated), checked by
+    `Steering`."""
+    names = value if isinstance(value, (list, tuple)) else [value]
+    if not all(isinstance(name, str) for name in names):
+        return tuple(names)  # Steering names the odd one
+    return tuple(part.strip() for name in names for part in name.split(",") if part.strip())
 
 
 def _weights(value: object) -> tuple:

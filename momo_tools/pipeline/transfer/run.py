@@ -100,10 +100,11 @@ def _run(
     runtime: Runtime, jobs: Sequence[TransferJob], members: Members, settings: TransferSettings, label: str
 ) -> list[JobResult]:
     planned = plan_batch(jobs, members, settings.method)
-    features = sample_batch(runtime, planned, members, settings, label)
+    features, attention = sample_batch(runtime, planned, members, settings, label)
     written: dict[TransferJob, list[Path]] = {job: [] for job in jobs}
     for target in planned.targets:
-        write_output(runtime, planned, features, target, members, settings)
+        attended = attention[target.output] if attention is not None else None
+        write_output(runtime, planned, features, target, members, settings, attended)
         written[target.job].append(target.path)
     for job in jobs:
         log.info("wrote %s", ", ".join(map(str, written[job])))

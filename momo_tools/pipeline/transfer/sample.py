@@ -1,5 +1,6 @@
 """Stage 3, sample: a planned batch denoised, its outputs mixing attention inside the window; with `plant`, each
-output's x0 takes its leader's path and has its feet planted at every step."""
+output's x0 takes its leader's path and has its feet planted at every step; with `parts`, its x0 takes the
+leader's channels outside those parts at every step (motion inpainting)."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ import numpy as np
 import torch
 
 from momo_tools.model.attention import KeyDropout
+from momo_tools.motion.body_parts import leader_channels
 from momo_tools.motion.features import CONTACTS
 from momo_tools.motion.foot_lock import ankle_strides
 from momo_tools.motion.humanml3d import recover_from_ric
@@ -18,6 +20,7 @@ from momo_tools.pipeline.transfer.plan import PlannedBatch
 from momo_tools.pipeline.transfer.resolve import Members
 from momo_tools.pipeline.transfer.settings import TransferMethod, TransferSettings
 from momo_tools.progress import progress
+from momo_tools.transfer.attention_record import AttentionRecord
 from momo_tools.transfer.direction import direction_channels
 from momo_tools.transfer.momo import sample
 from momo_tools.transfer.sampling import Imposition
@@ -42,18 +45,19 @@ def sample_batch(
     members: Members,
     settings: TransferSettings,
     name: str,
-) -> np.ndarray:
+) -> tuple[np.ndarray, list[AttentionRecord] | None]:
     """Denoised features [M + O, T, 263] of the batch, members first (member rows are zeros past the window unless
-    `keeps_members`)."""
+    `keeps_members`), and with `files.attention` each output's attention record."""
     batch = planned.batch
     keep = keeps_members(planned, members, settings)
-    imposition = _imposition(runtime, planned, members, settings.method)
     steering = planned.targets[0].job.steering  # a batch's jobs are steered alike (`plan.batches`)
+    imposition = _imposition(runtime, planned, members, settings.method, steering.parts)
     dropout = (
         KeyDropout(steering.variation, tuple(target.job.steering.take_seed for target in planned.targets))
         if steering.variation
         else None
     )
+    attention: list[AttentionRecord] | None = [] if settings.files.attention else None
     with progress(f"transferring {len(batch.outputs)} output(s), {name}", runtime.model.schedule.step_count) as advance:
         result = sample(
             runtime.model,
@@ -66,11 +70,12 @@ def sample_batch(
             device=runtime.device,
             imposition=imposition,
             dropout=dropout,
+            attention=attention,
         )
     features = runtime.model.normaliser.denormalise(result.float()).cpu().numpy()
     if not keep:
         features = np.concatenate([np.zeros((len(batch.members),) + features.shape[1:], features.dtype), features])
-    return features
+    return features, attention
 
 
 def stances_of(leader: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -84,20 +89,27 @@ def _imposition(
     planned: PlannedBatch,
     members: Members,
     method: TransferMethod,
+    parts: tuple[str, ...],
 ) -> Imposition | None:
     """With `plant`: the root channels `direction` copies, set in each output's x0 while it is denoised (from the
     leader's file for `path`, else the denoised leader's, as the copy afterwards takes them), and its feet planted
     on that path by the contacts of `lock_by` (the leader's: its file's, else its x0 of the same step; or the
-    output's own), the leader's swings setting the pace of the output's."""
-    if not method.plant:
+    output's own), the leader's swings setting the pace of the output's. With `parts`, the leader's channels
+    outside them are set too (from its file, else from its x0 of the same step)."""
+    if not method.plant and not parts:
         return None
     normaliser = runtime.model.normaliser
     leaders = {target.output: members[target.job.leader] for target in planned.targets}
+    channels = direction_channels(method.direction) if method.plant else direction_channels("none")
+    if parts:
+        channels = channels | leader_channels(parts)
     values = {
         j: normaliser.normalise(torch.as_tensor(leader.features, dtype=torch.float32))
         for j, leader in leaders.items()
-        if leader.features is not None and method.direction == "path"
+        if leader.features is not None and (method.direction == "path" or parts)
     }
+    if not method.plant:
+        return Imposition(channels, values)
 
     def planting(length: int, stances: tuple[np.ndarray, np.ndarray] | None) -> Callable[[torch.Tensor], torch.Tensor]:
         """Output x0 -> planted on `stances` (None: its own contacts, at its own pace)."""
@@ -126,4 +138,4 @@ def _imposition(
             plants[j] = planting(length, stances_of(leader.features))
         else:
             leader_plants[j] = by_denoised_leader(length)
-    return Imposition(direction_channels(method.direction), values, plants, leader_plants)
+    return Imposition(channels, values, plants, leader_plants)

@@ -68,6 +68,9 @@ class TransferMethod:
         _number("smooth", self.smooth, 0, "must be 0 (none) or more frames")
 
 
+ATTENTION_SUFFIX = ".attention.npz"
+
+
 @dataclass(frozen=True)
 class OutputFiles:
     """What each output writes besides its features and sidecar."""
@@ -77,9 +80,10 @@ class OutputFiles:
     gif: bool = False  # <out>.gif: leader | follower | output (momo render)
     html: bool = False  # <out>.html: leader | follower | output in 3-D (momo view)
     members: bool = False  # <out>.leader.npy, <out>.follower.npy: the members as denoised here
+    attention: bool = False  # <out>.attention.npz: the follower frames each output frame attended (momo view shows it)
 
     def __post_init__(self) -> None:
-        for name in ("bvh", "foot_lock", "gif", "html", "members"):
+        for name in ("bvh", "foot_lock", "gif", "html", "members", "attention"):
             if not isinstance(getattr(self, name), bool):
                 raise SettingError(name, getattr(self, name), "must be true or false")
 
@@ -87,7 +91,14 @@ class OutputFiles:
     def extras(self) -> tuple[str, ...]:
         """The suffixes of the extra files asked for, besides the features and sidecar."""
         return tuple(
-            suffix for suffix, wanted in ((".bvh", self.bvh), (".gif", self.gif), (".html", self.html)) if wanted
+            suffix
+            for suffix, wanted in (
+                (".bvh", self.bvh),
+                (".gif", self.gif),
+                (".html", self.html),
+                (ATTENTION_SUFFIX, self.attention),
+            )
+            if wanted
         )
 
 

@@ -1,6 +1,7 @@
 """How one job's outputs are steered: how much of the followers' style (`strength`), one take of several
 (`variation` and `take_seed`: each take leaves out its own random share of the followers' frames,
-`model/attention.py:KeyDropout`), and how the followers of a blend are weighed (`weights`).
+`model/attention.py:KeyDropout`), how the followers of a blend are weighed (`weights`), and which body parts take
+the followers' style (`parts`: the rest, the root included, stays the leader's, `motion/body_parts.py`).
 
 Steering belongs to a job, not to a run: a manifest line may give its own, and a job's sidecar records it, so a kept
 output is one made with the same steering. The defaults steer nothing: the published window, deterministic DDIM,
@@ -13,6 +14,7 @@ from dataclasses import dataclass
 
 from momo_tools.errors import SettingError
 from momo_tools.model.motion_model import MotionModel
+from momo_tools.motion.body_parts import part_joints
 from momo_tools.transfer.mixing_window import MixingWindow
 
 MOST_VARIATION = 0.9
@@ -30,6 +32,7 @@ class Steering:
     variation: float = 0.0  # the share of follower frames a take leaves out (0: none, one answer per pair)
     take_seed: int = 0  # the seed of a take's fresh noise (only used with variation)
     weights: tuple[float, ...] = ()  # a blend: one weight per follower, all followers mixed into one output
+    parts: tuple[str, ...] = ()  # the body parts that take the followers' style (): the whole body
 
     def __post_init__(self) -> None:
         if self.strength is not None:
@@ -49,6 +52,9 @@ class Steering:
                 or weight <= 0
             ):
                 raise SettingError("follower_weight", weight, "must be a positive number")
+        if not isinstance(self.parts, tuple):
+            raise SettingError("parts", self.parts, "must be a tuple of body part names")
+        part_joints(self.parts)  # names checked
 
     @property
     def blends(self) -> bool:
@@ -68,9 +74,11 @@ class Steering:
 
     def record(self) -> dict:
         """The sidecar's `steering`: what a kept output must have been made with (a blend's weights go with its
-        followers' descriptions, in the sidecar's `blend`)."""
-        return {
+        followers' descriptions, in the sidecar's `blend`; `parts` only where given, so a whole-body output's record
+        is what it was before parts existed)."""
+        record = {
             "strength": self.strength,
             "variation": self.variation,
             "take_seed": self.take_seed if self.variation else None,
         }
+        return record | ({"parts": list(self.parts)} if self.parts else {})

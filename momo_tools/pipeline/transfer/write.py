@@ -19,7 +19,8 @@ from momo_tools.pipeline.transfer.plan import OutputTarget, PlannedBatch
 from momo_tools.pipeline.transfer.record import transfer_record
 from momo_tools.pipeline.transfer.resolve import Members, ResolvedMember
 from momo_tools.pipeline.transfer.sample import stances_of
-from momo_tools.pipeline.transfer.settings import TransferMethod, TransferSettings
+from momo_tools.pipeline.transfer.settings import ATTENTION_SUFFIX, TransferMethod, TransferSettings
+from momo_tools.transfer.attention_record import AttentionRecord, save_attention
 from momo_tools.transfer.direction import apply_direction
 
 Panel = tuple[np.ndarray | Path, str, str]  # what to show (features, or a motion file as it is), role, prompt
@@ -32,8 +33,10 @@ def write_output(
     target: OutputTarget,
     members: Members,
     settings: TransferSettings,
+    attention: AttentionRecord | None = None,
 ) -> None:
-    """Write one output's files, its sidecar last; the caller holds its claim (`outputs.claimed`)."""
+    """Write one output's files, its sidecar last; the caller holds its claim (`outputs.claimed`). `attention` (with
+    `files.attention`) goes to `<out>.attention.npz`, with the hash of the features it explains."""
     method, files = settings.method, settings.files
     batch = planned.batch
     rows = batch.outputs[target.output].rows
@@ -70,6 +73,8 @@ def write_output(
     )
     if files.gif:
         _render_panels(panels, path.with_suffix(".gif"))
+    if files.attention and attention is not None:
+        save_attention(path.with_suffix(ATTENTION_SUFFIX), attention, out.astype(np.float32))
     if files.members:
         for row, suffix in zip((rows.leader, rows.followers[0]), MEMBER_SUFFIXES):
             save_npy(path.with_suffix(suffix), features[row, : batch.members[row].length].astype(np.float32))
