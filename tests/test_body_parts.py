@@ -20,7 +20,7 @@ from tests.test_steering import _led_by_walk, _transfer
 
 
 def test_the_leaders_channels_are_everything_outside_the_parts() -> None:
-    arms = leader_channels(("arms",)).numpy()
+    arms = leader_channels(("arms",))
     assert arms[:4].all() and arms[VELOCITIES][:3].all(), "the root is always the leader's"
     assert arms[CONTACTS].all(), "the legs are outside the arms: their contacts are the leader's"
     for joint in range(1, 22):
@@ -30,9 +30,9 @@ def test_the_leaders_channels_are_everything_outside_the_parts() -> None:
         leaders = joint not in PARTS["arms"]
         for channels in (position, rotation, velocity):
             assert (arms[channels] == leaders).all(), f"joint {Joint(joint).name}"
-    left_leg = leader_channels(("left_leg",)).numpy()
+    left_leg = leader_channels(("left_leg",))
     assert list(left_leg[CONTACTS]) == [False, False, True, True], "a foot's contacts go with its leg"
-    assert leader_channels(("upper", "legs")).numpy().sum() == 4 + 3  # the root's channels alone stay the leader's
+    assert leader_channels(("upper", "legs")).sum() == 4 + 3  # the root's channels alone stay the leader's
     assert len(part_channels(("left_arm",), ROTATIONS)) == 4 * 6
     assert part_joints(("arms", "left_arm")) == tuple(sorted(int(j) for j in PARTS["arms"]))
     assert boundary_joints(("arms",)) == (Joint.SPINE3, Joint.LEFT_COLLAR, Joint.RIGHT_COLLAR)

@@ -8,7 +8,6 @@ foot contacts of a leg outside them are held to the leader's while the output is
 from __future__ import annotations
 
 import numpy as np
-import torch
 
 from momo_tools.errors import SettingError
 from momo_tools.motion.features import CONTACTS, FEATURE_DIM, NUM_JOINTS, POSITIONS, ROTATIONS, VELOCITIES, Joint
@@ -41,11 +40,11 @@ def part_joints(parts: tuple[str, ...]) -> tuple[int, ...]:
     return tuple(sorted({int(joint) for name in parts for joint in PARTS[name]}))
 
 
-def leader_channels(parts: tuple[str, ...]) -> torch.Tensor:
+def leader_channels(parts: tuple[str, ...]) -> np.ndarray:
     """The [263] bool mask of the channels an output of `parts` takes from its leader: the root's, and every joint's
     outside the parts (position, rotation, velocity; a foot's contacts with its leg)."""
     inside = set(part_joints(parts))
-    mask = torch.ones(FEATURE_DIM, dtype=torch.bool)
+    mask = np.ones(FEATURE_DIM, dtype=bool)
     for joint in inside:
         mask[_channels(joint)] = False
         for contact in _CONTACTS_OF.get(Joint(joint), ()):

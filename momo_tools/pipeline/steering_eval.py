@@ -289,7 +289,7 @@ def part_figures(
     leader, follower = features[trio.leader][: len(output)], features[trio.follower]
     outside = [j for j in range(22) if j not in body_parts.part_joints(parts)]
     seam = list(body_parts.boundary_joints(parts))
-    kept = body_parts.leader_channels(parts).numpy()
+    kept = body_parts.leader_channels(parts)
     composed = np.where(kept, leader[: len(whole)], whole)
     rotations = body_parts.part_channels(parts, ROTATIONS)
     locations = body_parts.part_channels(parts, POSITIONS)

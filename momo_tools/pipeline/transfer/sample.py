@@ -102,7 +102,7 @@ def _imposition(
     leaders = {target.output: members[target.job.leader] for target in planned.targets}
     channels = direction_channels(method.direction) if method.plant else direction_channels("none")
     if parts:
-        channels = channels | leader_channels(parts)
+        channels = channels | torch.as_tensor(leader_channels(parts))
     values = {
         j: normaliser.normalise(torch.as_tensor(leader.features, dtype=torch.float32))
         for j, leader in leaders.items()
