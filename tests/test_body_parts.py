@@ -11,7 +11,15 @@ import numpy as np
 import pytest
 
 from momo_tools.errors import SettingError
-from momo_tools.motion.body_parts import PARTS, boundary_joints, leader_channels, part_channels, part_joints
+from momo_tools.motion.body_parts import (
+    PARTS,
+    boundary_joints,
+    leader_channels,
+    outside_joints,
+    part_channels,
+    part_joints,
+    seam_bones,
+)
 from momo_tools.motion.features import CONTACTS, POSITIONS, ROTATIONS, VELOCITIES, Joint
 from momo_tools.motion.humanml3d import recover_from_ric
 from momo_tools.pipeline.transfer.steering import Steering
@@ -36,6 +44,7 @@ def test_the_leaders_channels_are_everything_outside_the_parts() -> None:
     assert len(part_channels(("left_arm",), ROTATIONS)) == 4 * 6
     assert part_joints(("arms", "left_arm")) == tuple(sorted(int(j) for j in PARTS["arms"]))
     assert boundary_joints(("arms",)) == (Joint.SPINE3, Joint.LEFT_COLLAR, Joint.RIGHT_COLLAR)
+    assert seam_bones(("arms",)) == (Joint.LEFT_COLLAR, Joint.RIGHT_COLLAR)
     assert part_joints(("lower",)) == part_joints(("legs",))
     with pytest.raises(SettingError, match="tail"):
         Steering(parts=("arms", "tail"))
@@ -45,7 +54,7 @@ def _outside(path: str, leader: np.ndarray, parts: tuple[str, ...]) -> float:
     """Mean distance (cm) of the root-relative joints outside `parts` from the leader's."""
     out = recover_from_ric(np.load(path).astype(np.float64))
     ref = recover_from_ric(leader[: len(out)].astype(np.float64))
-    outside = [j for j in range(22) if j not in part_joints(parts)]
+    outside = list(outside_joints(parts))
     return float(np.linalg.norm((out - out[:, :1])[:, outside] - (ref - ref[:, :1])[:, outside], axis=-1).mean() * 100)
 
 

@@ -67,13 +67,21 @@ def part_channels(parts: tuple[str, ...], group: slice) -> np.ndarray:
     return np.array([group.start + width * (joint - 1) + k for joint in part_joints(parts) for k in range(width)])
 
 
-def boundary_joints(parts: tuple[str, ...]) -> tuple[int, ...]:
-    """The joints on either side of a seam between the parts and the rest (a part's joint whose parent is outside,
-    and that parent), where a badly joined transfer jerks."""
+def outside_joints(parts: tuple[str, ...]) -> tuple[int, ...]:
+    """The joints the parts leave to the leader (the root among them)."""
+    inside = set(part_joints(parts))
+    return tuple(joint for joint in range(NUM_JOINTS) if joint not in inside)
+
+
+def seam_bones(parts: tuple[str, ...]) -> tuple[int, ...]:
+    """The bones (named by their child joint) that cross between the parts and the rest."""
     inside = set(part_joints(parts))
     parents = humanml3d_skeleton().parents
-    seams = set()
-    for joint in range(1, NUM_JOINTS):
-        if (joint in inside) != (int(parents[joint]) in inside):
-            seams |= {joint, int(parents[joint])}
-    return tuple(sorted(seams))
+    return tuple(joint for joint in range(1, NUM_JOINTS) if (joint in inside) != (int(parents[joint]) in inside))
+
+
+def boundary_joints(parts: tuple[str, ...]) -> tuple[int, ...]:
+    """The joints on either side of a seam between the parts and the rest (both ends of each `seam_bones` bone),
+    where a badly joined transfer jerks."""
+    parents = humanml3d_skeleton().parents
+    return tuple(sorted({end for joint in seam_bones(parts) for end in (joint, int(parents[joint]))}))

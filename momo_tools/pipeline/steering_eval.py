@@ -218,9 +218,10 @@ def evaluate_steering(
         recording = replace(settings, files=OutputFiles(attention=True))
         paths = _outputs(runtime, trios, clips, folder, Steering(), recording)
         for trio, path in zip(trios, paths):
-            record = read_attention(path.with_suffix(ATTENTION_SUFFIX), np.load(path))
+            output = np.load(path)
+            record = read_attention(path.with_suffix(ATTENTION_SUFFIX), output)
             assert record is not None  # just written with the output
-            figures = attention_figures(np.load(path), record, features[trio.follower])
+            figures = attention_figures(output, record, features[trio.follower])
             rows.append({"dial": "attention", "value": "default", **_pair(trio), **figures})
     report = {
         "suite": "steering",
@@ -287,7 +288,7 @@ def part_figures(
     """An output of `parts` against its leader and follower, beside the whole-body output of the same pair (and that
     output with the leader's channels outside the parts put in after sampling: the composition the parts avoid)."""
     leader, follower = features[trio.leader][: len(output)], features[trio.follower]
-    outside = [j for j in range(22) if j not in body_parts.part_joints(parts)]
+    outside = list(body_parts.outside_joints(parts))
     seam = list(body_parts.boundary_joints(parts))
     kept = body_parts.leader_channels(parts)
     composed = np.where(kept, leader[: len(whole)], whole)
@@ -336,8 +337,7 @@ def seam_bone_error_cm(joints: np.ndarray, parts: tuple[str, ...]) -> float:
     """Mean difference (cm) between each seam bone's length in `joints` [T, 22, 3] and the skeleton's: a part joined
     on badly stretches or shrinks the bones that cross into it."""
     skeleton = humanml3d_skeleton()
-    inside = set(body_parts.part_joints(parts))
-    bones = [j for j in range(1, 22) if (j in inside) != (int(skeleton.parents[j]) in inside)]
+    bones = list(body_parts.seam_bones(parts))
     lengths = np.linalg.norm(joints[:, bones] - joints[:, skeleton.parents[bones]], axis=-1)
     return float(np.abs(lengths - skeleton.bone_lengths[bones]).mean() * 100)
 

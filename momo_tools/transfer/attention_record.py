@@ -12,7 +12,6 @@ its weight, and per layer the weights averaged over the steps, so a long transfe
 
 from __future__ import annotations
 
-import hashlib
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,6 +22,7 @@ from torch import Tensor
 
 from momo_tools.diffusion.windows import WindowPlan
 from momo_tools.io.atomic import write_atomically
+from momo_tools.io.noise_cache import content_hash
 from momo_tools.model.attention import Attention, CapturingAttention, MixedAttention
 
 
@@ -142,7 +142,7 @@ class AttentionRecorder:
 def features_hash(features: np.ndarray) -> str:
     """The hash an attention file holds of the float32 features it explains (a file left beside an output that was
     made again without it no longer matches)."""
-    return hashlib.sha256(np.ascontiguousarray(features, dtype=np.float32).tobytes()).hexdigest()
+    return content_hash(np.ascontiguousarray(features, dtype=np.float32).tobytes())
 
 
 def save_attention(path: Path, record: AttentionRecord, features: np.ndarray) -> None:
