@@ -214,7 +214,9 @@ def test_eval_steering_sweeps_each_dial_into_figures_and_curves(tiny: Path, clip
     features = {name: m.features for name, m in motions.items()}
     trio = Trio("walk", "chicken", "jump")
     runtime = open_runtime(tiny / "model000000000.pt", features_of(tiny), device="cpu")
-    sweep = SteeringSweep(strengths=(0.0, 0.75), variations=(0.5,), takes=2, weights=(0.5, 1.0), parts=("arms",))
+    sweep = SteeringSweep(
+        strengths=(0.0, 0.75), variations=(0.5,), takes=2, weights=(0.5, 1.0), parts=("arms",), mixes=("feed-forward",)
+    )
     out = tmp_path / "r"
     report = evaluate_steering(runtime, [trio], motions, "test", out, tmp_path / "cache", sweep)
     outputs = out / "outputs"
@@ -232,10 +234,13 @@ def test_eval_steering_sweeps_each_dial_into_figures_and_curves(tiny: Path, clip
     arms = summary["parts"]["arms"]
     assert arms["outside_from_leader_cm"] < fidelity(default, trio, features)["from_leader_cm"]
     assert arms["composed_seam_bone_cm"] > 0 and arms["leader_seam_jitter_m_s3"] > 0
+    assert summary["mix"]["self-attention"] == {"pairs": 1} | fidelity(default, trio, features)
+    mixed = np.load(outputs / "mix-feed-forward" / "pair00.npy")
+    assert summary["mix"]["feed-forward"] == {"pairs": 1} | fidelity(mixed, trio, features)
     seen = summary["attention"]["default"]
     assert np.array_equal(np.load(outputs / "attention" / "pair00.npy"), default), "recording changes no output"
     assert seen["nearest_pose_cm"] <= seen["attended_pose_cm"] and 0 < seen["attended_weight"] <= 1
-    pictures = ["attention.png", "blend.png", "parts.png", "strength.png", "variation.png"]
+    pictures = ["attention.png", "blend.png", "mix.png", "parts.png", "strength.png", "variation.png"]
     assert sorted(p.name for p in out.glob("*.png")) == pictures
     assert "## --strength S" in (out / "report.md").read_text()
     made = {p: p.stat().st_mtime_ns for p in outputs.rglob("*.npy")}

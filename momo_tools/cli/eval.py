@@ -219,6 +219,12 @@ def steering(
     parts: Annotated[
         str, typer.Option(metavar="P;...", help="--parts values swept, ';' between them (e.g. 'arms;left_arm,head').")
     ] = "arms;legs;upper;left_arm",
+    mix: Annotated[
+        str,
+        typer.Option(
+            metavar="B;...", help="--mix values swept, ';' between them (empty: none), beside self-attention."
+        ),
+    ] = "cross-attention;feed-forward;cross-attention,feed-forward",
     attention: Annotated[
         bool,
         typer.Option(
@@ -231,9 +237,9 @@ def steering(
     runtime: RuntimeChoice,
     caching: Caching,
 ) -> None:
-    """What each of momo transfer's dials does: --strength, --takes/--variation, --follower-weight and --parts swept
-    over tuning pairs (dataset-2, cmu-extra) or the held-out pairs (foreign), and what --attention records explain;
-    figures and one PNG of curves per dial."""
+    """What each of momo transfer's dials does: --strength, --takes/--variation, --follower-weight, --parts and --mix
+    swept over tuning pairs (dataset-2, cmu-extra) or the held-out pairs (foreign), and what --attention records
+    explain; figures and one PNG of curves per dial."""
     from momo_tools.pipeline.steering_eval import SteeringSweep, evaluate_steering, heldout_trios, tuning_trios
 
     if (dataset_2 is None) == (foreign is None):
@@ -243,11 +249,13 @@ def steering(
     sweep_values = (_values(strength, "--strength"), _values(variation, "--variation"), _values(weight, "--weight"))
     with reported("eval", quiet):
         part_sets = tuple(value.strip() for value in parts.split(";") if value.strip())
+        mixes = tuple(value.strip() for value in mix.split(";") if value.strip())
         sweep = SteeringSweep(
             *sweep_values[:2],
             takes,
             sweep_values[2],
             part_sets,
+            mixes,
             attention,
             limit,  # type: ignore[arg-type]
         )

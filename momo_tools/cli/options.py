@@ -311,12 +311,21 @@ class Steer:
             "comma-separated): arms, legs, upper, lower, spine, head, left_arm, right_arm, left_leg, right_leg.",
         ),
     ] = None
+    mix: Annotated[
+        Optional[list[str]],
+        typer.Option(
+            metavar="BLOCK",
+            help="Mix these blocks too, beyond self-attention (repeatable or comma-separated): cross-attention, "
+            "feed-forward; each output takes its followers' results of the block where its attention draws on them.",
+        ),
+    ] = None
 
     def steering(self, seed: int, layers_or_steps_given: bool):  # -> Steering, imported late (it loads torch)
-        from momo_tools.pipeline.transfer.manifest import parts_of
+        from momo_tools.pipeline.transfer.manifest import mix_of, parts_of
         from momo_tools.pipeline.transfer.steering import TAKE_VARIATION, Steering
 
         if self.strength is not None and layers_or_steps_given:
             raise typer.BadParameter("give --strength or --layers/--steps, not both", param_hint="--strength")
         variation = self.variation if self.variation is not None else (TAKE_VARIATION if self.takes > 1 else 0.0)
-        return Steering(self.strength, variation, seed, tuple(self.follower_weight or ()), parts_of(self.parts or []))
+        weights = tuple(self.follower_weight or ())
+        return Steering(self.strength, variation, seed, weights, parts_of(self.parts or []), mix_of(self.mix or []))

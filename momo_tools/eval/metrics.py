@@ -19,14 +19,26 @@ def leader_contact_similarity(output: np.ndarray, leader: np.ndarray) -> float:
     return float(np.mean((output[:n, CONTACTS] > 0.5) == (leader[:n, CONTACTS] > 0.5)))
 
 
-def follower_similarity(output: np.ndarray, leader: np.ndarray, follower: np.ndarray, channels: slice) -> float:
+Channels = slice | np.ndarray  # feature channels: a slice of the layout, or a boolean or index array
+
+
+def follower_similarity(output: np.ndarray, leader: np.ndarray, follower: np.ndarray, channels: Channels) -> float:
     """Fraction of output frames whose nearest frame (L2 over `channels`) is one of the follower's, not the leader's."""
+    return float(np.mean(_nearest(output, follower, channels) < _nearest(output, leader, channels)))
 
-    def nearest(frames: np.ndarray) -> np.ndarray:
-        distance = np.linalg.norm(output[:, None, channels] - frames[None, :, channels], axis=-1)
-        return distance.min(axis=1)
 
-    return float(np.mean(nearest(follower) < nearest(leader)))
+def follower_pull(output: np.ndarray, leader: np.ndarray, follower: np.ndarray, channels: Channels) -> float:
+    """Mean over output frames of d_leader / (d_leader + d_follower), the distances (L2 over `channels`) to the
+    nearest leader and follower frames: 0.5 is halfway, 1 the follower's own frames. Where `follower_similarity`
+    has every frame nearer the follower (1.0), this still says how much nearer."""
+    to_leader, to_follower = _nearest(output, leader, channels), _nearest(output, follower, channels)
+    total = to_leader + to_follower
+    return float(np.mean(np.where(total > 0, to_leader / np.where(total > 0, total, 1), 0.5)))
+
+
+def _nearest(output: np.ndarray, frames: np.ndarray, channels: Channels) -> np.ndarray:
+    """Per output frame, the L2 distance over `channels` to the nearest of `frames`."""
+    return np.linalg.norm(output[:, None, channels] - frames[None, :, channels], axis=-1).min(axis=1)
 
 
 def leader_trajectory_distance(output: np.ndarray, leader: np.ndarray) -> float:

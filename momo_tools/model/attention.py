@@ -6,7 +6,8 @@ The module holds only the weights (packed `[W_q; W_k; W_v]` as the published che
 its keys and values from its followers) and `CapturingAttention` (runs any other processor and records the Q, K, V
 and attention maps it computes). Every processor weighs values through `Attention.weigh`, the one place attention
 weights are computed. The caller passes a processor per call, so nothing is patched and no module state changes
-during a transfer.
+during a transfer. `BlockMixing` carries the mixing beyond self-attention: a layer given one routes its followers'
+cross-attention or feed-forward results to the outputs along the mixed self-attention's maps (`Routing`).
 """
 
 from __future__ import annotations
@@ -189,11 +190,9 @@ class MixedAttention:
         # The outputs reuse the projections of their leaders' and followers' rows: W_q x_leader, W_k x_f, W_v x_f.
         leaders = torch.tensor([position[row] for row in self.leaders], device=x.device)
         keys, values, key_padding_rows = _concatenate_followers(k, v, padding, self.followers, position)
-        if self.dropout is not None:
-            key_padding_rows = key_padding_rows | self.dropout.mask(self.followers, length).to(x.device)
-        allowed = ~key_padding_rows[:, None, None, :]
-        if any(self.weights):
-            allowed = _blend_bias(allowed, self.weights, k.shape[2]).to(q.dtype)
+        allowed = self._allowed(key_padding_rows, length, k.shape[2])
+        if allowed.is_floating_point():
+            allowed = allowed.to(q.dtype)
         queries = q[leaders]
         if not any(self.nearest_neighbour):
             mixed = attn.weigh(queries, keys, values, allowed)
@@ -205,6 +204,87 @@ class MixedAttention:
             mixed[nearest] = _nearest_value(queries[nearest], keys[nearest], values[nearest], allowed[nearest])
         result[torch.tensor(self.outs, device=x.device)] = attn.merge(mixed).to(result.dtype)
         return result
+
+    def routing(self, attn: Attention, x: Tensor, key_padding: Tensor | None, blocks: frozenset[str]) -> Routing:
+        """How each output's frames draw on its followers' frames in this call (the maps of `__call__`, averaged
+        over heads; one-hot for a nearest-neighbour output), for `blocks` to route the followers' rows of other
+        blocks' results to the outputs."""
+        batch, length, _ = x.shape
+        padding = key_padding if key_padding is not None else x.new_zeros(batch, length, dtype=torch.bool)
+        every = {row: row for row in range(batch)}
+        queries = attn.project(x[torch.tensor(self.leaders, device=x.device)], 0)
+        k = attn.project(x, 1)
+        keys, _, key_padding_rows = _concatenate_followers(k, k, padding, self.followers, every)
+        allowed = self._allowed(key_padding_rows, length, length)
+        maps = attention_maps(queries.float(), keys.float(), allowed).mean(dim=1)  # [O, S_q, S_k]
+        nearest = torch.tensor(self.nearest_neighbour or [False] * len(self.outs), device=x.device)
+        if bool(nearest.any()):
+            best = _restricted(queries[nearest].float() @ keys[nearest].float().transpose(-1, -2), allowed[nearest])
+            votes = F.one_hot(best.argmax(dim=-1), keys.shape[2]).float().mean(dim=1)  # each head's pick, averaged
+            maps[nearest] = votes
+        sources, tokens = _follower_tokens(self.followers, length, x.device)
+        return Routing(torch.tensor(self.outs, device=x.device), sources, tokens, maps, blocks)
+
+    def _allowed(self, key_padding_rows: Tensor, length: int, row_length: int) -> Tensor:
+        """The outputs' key mask [O, 1, 1, S_k] (a float bias where followers are weighed): their followers'
+        padding, each take's dropped frames, each blend's log weights."""
+        if self.dropout is not None:
+            key_padding_rows = key_padding_rows | self.dropout.mask(self.followers, length).to(key_padding_rows.device)
+        allowed = ~key_padding_rows[:, None, None, :]
+        return _blend_bias(allowed, self.weights, row_length) if any(self.weights) else allowed
+
+
+@dataclass(frozen=True)
+class Routing:
+    """Which follower tokens each output token draws on in one mixed layer call: `maps` [O, S_q, S_k] over the
+    tokens (`sources`[j, s] the batch row of key s, `tokens`[j, s] its position). `route(block, result)` gives the
+    outputs' rows (`outs`) of a block's result the weighted followers' rows of the same result, for the `blocks`
+    mixed beyond self-attention ("cross-attention", "feed-forward"), and leaves other blocks as they are."""
+
+    outs: Tensor
+    sources: Tensor
+    tokens: Tensor
+    maps: Tensor
+    blocks: frozenset[str]
+
+    def route(self, block: str, result: Tensor) -> Tensor:
+        if block not in self.blocks:
+            return result
+        drawn = self.maps.to(result.dtype) @ result[self.sources, self.tokens]  # [O, S_q, D]
+        routed = result.clone()
+        routed[self.outs] = drawn
+        return routed
+
+
+@dataclass(frozen=True)
+class BlockMixing:
+    """A mixing layer's processor when blocks beyond self-attention mix too: the self-attention is `attention`'s
+    (the `mixed` one, or a processor wrapping it, e.g. a recorder), and each of `blocks` ("cross-attention",
+    "feed-forward") gives an output, in place of its own result, its followers' results of the same block weighed
+    as the mixed self-attention weighs their frames (the layer asks `routing`)."""
+
+    attention: AttentionProcessor
+    mixed: MixedAttention
+    blocks: frozenset[str]
+
+    def __call__(self, attn: Attention, x: Tensor, key_padding: Tensor | None) -> Tensor:
+        return self.attention(attn, x, key_padding)
+
+    def routing(self, attn: Attention, x: Tensor, key_padding: Tensor | None) -> Routing:
+        return self.mixed.routing(attn, x, key_padding, self.blocks)
+
+
+def _follower_tokens(followers: Sequence[Sequence[int]], length: int, device: torch.device) -> tuple[Tensor, Tensor]:
+    """Per output, the batch row and position of each of its followers' tokens, in `_concatenate_followers`' order
+    ([O, S_k] each; the padding of shorter groups points at row 0, token 0, whose weight is 0)."""
+    longest = max(len(group) for group in followers) * length
+    sources = torch.zeros(len(followers), longest, dtype=torch.long)
+    tokens = torch.zeros(len(followers), longest, dtype=torch.long)
+    for j, group in enumerate(followers):
+        for n, row in enumerate(group):
+            sources[j, n * length : (n + 1) * length] = row
+            tokens[j, n * length : (n + 1) * length] = torch.arange(length)
+    return sources.to(device), tokens.to(device)
 
 
 def _nearest_value(q: Tensor, k: Tensor, v: Tensor, allowed: Tensor) -> Tensor:

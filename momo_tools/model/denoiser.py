@@ -15,7 +15,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from momo_tools.model.attention import Attention, AttentionProcessor
+from momo_tools.model.attention import Attention, AttentionProcessor, BlockMixing, Routing
 from momo_tools.model.config import DenoiserConfig
 from momo_tools.model.dropout import Dropout
 from momo_tools.model.text_features import TextFeatures
@@ -61,8 +61,9 @@ class EncoderLayer(nn.Module):
         memory_padding: Tensor | None,
         processor: AttentionProcessor | None,
     ) -> Tensor:
+        routing = _routing(self.self_attn, x, padding, processor)
         x = self.norm1(x + self.dropout1(self.self_attn(x, padding, processor)))
-        return self.norm2(x + self.dropout2(self.feed_forward(x)))
+        return self.norm2(x + self.dropout2(_routed(routing, "feed-forward", self.feed_forward(x))))
 
 
 class DecoderLayer(nn.Module):
@@ -85,10 +86,24 @@ class DecoderLayer(nn.Module):
         memory_padding: Tensor | None,
         processor: AttentionProcessor | None,
     ) -> Tensor:
+        routing = _routing(self.self_attn, x, padding, processor)
         x = self.norm1(x + self.dropout1(self.self_attn(x, padding, processor)))
         if memory is not None:
-            x = self.norm2(x + self.dropout2(self.cross_attn.attend_memory(x, memory, memory_padding)))
-        return self.norm3(x + self.dropout3(self.feed_forward(x)))
+            attended = self.cross_attn.attend_memory(x, memory, memory_padding)
+            x = self.norm2(x + self.dropout2(_routed(routing, "cross-attention", attended)))
+        return self.norm3(x + self.dropout3(_routed(routing, "feed-forward", self.feed_forward(x))))
+
+
+def _routing(
+    attn: Attention, x: Tensor, padding: Tensor | None, processor: AttentionProcessor | None
+) -> Routing | None:
+    """Where a layer mixes blocks beyond self-attention (`BlockMixing`), how its outputs draw on their followers'
+    frames, from the layer's input as its self-attention sees it."""
+    return processor.routing(attn, x, padding) if isinstance(processor, BlockMixing) else None
+
+
+def _routed(routing: Routing | None, block: str, result: Tensor) -> Tensor:
+    return result if routing is None else routing.route(block, result)
 
 
 class Denoiser(nn.Module):

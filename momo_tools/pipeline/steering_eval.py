@@ -6,7 +6,8 @@ foreign`'s pairs, the next pair's follower as the second; never tuned on). Every
 transfer`'s code with its defaults (path, feet planted, smoothed) and one dial set:
 
 - `--strength S`: how far the output's root-relative joints lie from the leader's (cm), leader foot-contact
-  similarity (of the labels, and of the feet's motion), follower rotation and location nearest-neighbour similarity,
+  similarity (of the labels, and of the feet's motion), follower rotation and location nearest-neighbour similarity
+  and the rotations' pull (how much nearer the follower than the leader, where every frame is nearer),
   skating, jitter; the curves should show the output leaving the leader and nearing the follower as S grows.
 - `--takes K --variation V`: how far the K takes lie apart (mean joint distance of every two, cm) and from the
   deterministic output, against the same fidelity figures averaged over the takes.
@@ -16,6 +17,9 @@ transfer`'s code with its defaults (path, feet planted, smoothed) and one dial s
   channels against the whole-body output's, and the jitter at the seam joints against the leader's own; beside them
   the same whole-body output with the leader's channels outside the parts put in afterwards (the alternative to
   holding them at every step), whose seam shows in its jitter and in its seam bones' lengths.
+- `--mix B`: the fidelity figures of outputs that mix blocks beyond self-attention (their followers' cross-attention
+  or feed-forward results routed to them), beside the default outputs' (self-attention alone): the paper's open
+  question, whether other layers carry style.
 - `--attention`: how near each output frame's pose lies to the follower frame it attends most (root-relative
   joints, cm), against its nearest follower frame and the mean over all follower frames (chance), and how often their
   foot contacts agree: whether the record says where a pose came from.
@@ -50,6 +54,7 @@ from momo_tools.pipeline.foreign import suite_motion
 from momo_tools.pipeline.report_figures import curve_plot
 from momo_tools.pipeline.runtime import Runtime
 from momo_tools.pipeline.transfer.jobs import MemberSpec, TransferJob, with_takes
+from momo_tools.pipeline.transfer.manifest import mix_of
 from momo_tools.pipeline.transfer.run import run_missing
 from momo_tools.pipeline.transfer.settings import ATTENTION_SUFFIX, OutputFiles, TransferSettings
 from momo_tools.pipeline.transfer.steering import Steering
@@ -64,6 +69,7 @@ FIDELITY = (
     ("leader_contact_motion", "leader contact (the feet's motion)"),
     ("follower_rotation_nn", "follower rotation NN"),
     ("follower_location_nn", "follower location NN"),
+    ("follower_rotation_pull", "follower rotation pull (1: the follower's)"),
     ("skating", "foot skating ratio"),
     ("jitter_m_s3", "jitter m/s³"),
 )
@@ -83,6 +89,8 @@ PARTS = (
     ("whole_part_rotation_nn", "the same, whole-body transfer"),
     ("part_location_nn", "parts' follower location NN"),
     ("whole_part_location_nn", "the same, whole-body transfer"),
+    ("part_rotation_pull", "parts' follower rotation pull"),
+    ("whole_part_rotation_pull", "the same, whole-body transfer"),
     ("seam_jitter_m_s3", "seam joints' jitter m/s³"),
     ("leader_seam_jitter_m_s3", "the same, the leader's"),
     ("composed_seam_jitter_m_s3", "the same, composed afterwards"),
@@ -100,6 +108,7 @@ class SteeringSweep:
     takes: int = 3
     weights: tuple[float, ...] = (0.0, 0.25, 0.5, 0.75, 1.0)  # the first follower's; the second gets 1 - w
     parts: tuple[str, ...] = ("arms", "legs", "upper", "left_arm")  # each a --parts value (names, comma-separated)
+    mixes: tuple[str, ...] = ("cross-attention", "feed-forward", "cross-attention,feed-forward")  # --mix values
     attention: bool = True  # the default outputs again with --attention, and how well the records explain them
     limit: int | None = None  # at most this many pairs (a quick look)
 
@@ -115,6 +124,8 @@ class SteeringSweep:
                 raise SettingError("weight", value, "must be from 0 to 1 (the first follower's share)")
         for value in self.parts:
             Steering(parts=tuple(value.split(",")))
+        for value in self.mixes:
+            Steering(mix=mix_of(value))
 
 
 @dataclass(frozen=True)
@@ -180,7 +191,7 @@ def evaluate_steering(
     # the takes' reference: the deterministic output of each pair (only made when variations are swept)
     deterministic = (
         _outputs(runtime, trios, clips, out / "outputs" / "default", Steering(), settings)
-        if sweep.variations or sweep.parts
+        if sweep.variations or sweep.parts or sweep.mixes
         else []
     )
     for variation in sweep.variations:
@@ -213,6 +224,16 @@ def evaluate_steering(
         for trio, path, whole in zip(trios, paths, deterministic):
             figures = part_figures(np.load(path), np.load(whole), trio, features, steering.parts)
             rows.append({"dial": "parts", "value": parts, **_pair(trio), **figures})
+    if sweep.mixes:
+        for trio, path in zip(trios, deterministic):
+            rows.append(
+                {"dial": "mix", "value": "self-attention", **_pair(trio), **fidelity(np.load(path), trio, features)}
+            )
+    for mix in sweep.mixes:
+        steering = Steering(mix=mix_of(mix))
+        paths = _outputs(runtime, trios, clips, out / "outputs" / f"mix-{'+'.join(steering.mix)}", steering, settings)
+        for trio, path in zip(trios, paths):
+            rows.append({"dial": "mix", "value": mix, **_pair(trio), **fidelity(np.load(path), trio, features)})
     if sweep.attention:
         folder = out / "outputs" / "attention"
         recording = replace(settings, files=OutputFiles(attention=True))
@@ -252,6 +273,7 @@ _TITLES = {
     "variation": "--takes 3 --variation V: how far takes differ, and what it costs",
     "blend": "--follower-weight w (first) and 1 - w (second)",
     "parts": "--parts P: the follower's style on P, the leader's motion elsewhere",
+    "mix": "--mix B: mixing blocks beyond self-attention",
     "attention": "--attention: does the most attended follower frame explain the output's pose",
 }
 _DIALS = (
@@ -259,6 +281,7 @@ _DIALS = (
     ("variation", TAKES + FIDELITY),
     ("blend", BLEND),
     ("parts", PARTS),
+    ("mix", FIDELITY),
     ("attention", ATTENTION),
 )
 
@@ -277,6 +300,7 @@ def fidelity(output: np.ndarray, trio: Trio, features: dict[str, np.ndarray]) ->
         "leader_contact_motion": float(np.mean((feet > 0.5) == (leader_feet > 0.5))),
         "follower_rotation_nn": metrics.follower_similarity(output, leader, follower, ROTATIONS),
         "follower_location_nn": metrics.follower_similarity(output, leader, follower, POSITIONS),
+        "follower_rotation_pull": metrics.follower_pull(output, leader, follower, ROTATIONS),
         "skating": metrics.foot_skating_ratio(output),
         "jitter_m_s3": metrics.jitter(output),
     }
@@ -305,6 +329,8 @@ def part_figures(
         "whole_part_rotation_nn": metrics.follower_similarity(whole, leader, follower, rotations),
         "part_location_nn": metrics.follower_similarity(output, leader, follower, locations),
         "whole_part_location_nn": metrics.follower_similarity(whole, leader, follower, locations),
+        "part_rotation_pull": metrics.follower_pull(output, leader, follower, rotations),
+        "whole_part_rotation_pull": metrics.follower_pull(whole, leader, follower, rotations),
         "seam_jitter_m_s3": metrics.joints_jitter(joints["out"][:, seam]),
         "leader_seam_jitter_m_s3": metrics.joints_jitter(joints["leader"][:, seam]),
         "composed_seam_jitter_m_s3": metrics.joints_jitter(joints["composed"][:, seam]),

@@ -12,14 +12,24 @@ if TYPE_CHECKING:
 from momo_tools.errors import MomoError
 
 PUBLISHED_STRENGTH = 0.75  # the strength whose window is the published one
+BLOCKS = ("cross-attention", "feed-forward")  # the blocks a window may mix beyond self-attention
 
 
 @dataclass(frozen=True)
 class MixingWindow:
-    """0-based layer indices and timesteps (t counts down from steps-1 to 0) at which outputs mix attention."""
+    """0-based layer indices and timesteps (t counts down from steps-1 to 0) at which outputs mix attention, and the
+    blocks of those layers that mix beyond self-attention (`model/attention.py:BlockMixing`; none: MoMo's own)."""
 
     layers: frozenset[int]
     timesteps: frozenset[int]
+    blocks: frozenset[str] = frozenset()
+
+    def __post_init__(self) -> None:
+        unknown = sorted(set(self.blocks) - set(BLOCKS))
+        if unknown:
+            raise MomoError(
+                f"cannot mix {', '.join(unknown)}: the blocks beyond self-attention are {', '.join(BLOCKS)}"
+            )
 
     @classmethod
     def default(cls, n_layers: int, n_steps: int) -> MixingWindow:

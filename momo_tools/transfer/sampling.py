@@ -24,7 +24,7 @@ from torch import Tensor
 from momo_tools.diffusion.ddim import Predictor, StepCallback, ddim_sample
 from momo_tools.diffusion.predictors import every_row, guided, imposing, mixing, rows_from
 from momo_tools.diffusion.windows import WindowPlan
-from momo_tools.model.attention import KeyDropout, MixedAttention
+from momo_tools.model.attention import AttentionProcessor, BlockMixing, KeyDropout, MixedAttention
 from momo_tools.model.denoiser import Denoiser
 from momo_tools.model.schedule import NoiseSchedule
 from momo_tools.model.text_features import TextFeatures
@@ -162,9 +162,12 @@ def sample_transfer(
     if attention is not None:
         followers = [o.followers for o in outputs]
         recorder = AttentionRecorder(processor, plan, members, followers, lengths, sorted(window.layers))
+    layer_processor: AttentionProcessor = recorder or processor
+    if window.blocks:
+        layer_processor = BlockMixing(layer_processor, processor, window.blocks)
     predict = mixing(
         guided(denoiser, text, mask, scales, dtype),
-        recorder or processor,
+        layer_processor,
         window.layers,
         window.timesteps,
         len(denoiser.layers),

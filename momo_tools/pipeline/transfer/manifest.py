@@ -14,6 +14,7 @@ from momo_tools.errors import InputError, SettingError
 from momo_tools.io.motion_in import LoadOptions, parse_trim
 from momo_tools.pipeline.transfer.jobs import PROMPT_PREFIX, MemberSpec, TransferJob, with_takes
 from momo_tools.pipeline.transfer.steering import Steering
+from momo_tools.transfer.mixing_window import BLOCKS
 
 
 def read_manifest(
@@ -77,6 +78,7 @@ def read_manifest(
                 **{key: entry[key] for key in ("strength", "variation") if key in entry},
                 weights=_weights(entry["follower_weight"]) if "follower_weight" in entry else steering.weights,
                 parts=parts_of(entry["parts"]) if "parts" in entry else steering.parts,
+                mix=mix_of(entry["mix"]) if "mix" in entry else steering.mix,
             )
             job = TransferJob(
                 MemberSpec(
@@ -140,6 +142,15 @@ def parts_of(value: object) -> tuple:
     if not all(isinstance(name, str) for name in names):
         return tuple(names)  # Steering names the odd one
     return tuple(part.strip() for name in names for part in name.split(",") if part.strip())
+
+
+def mix_of(value: object) -> tuple:
+    """`--mix` or a manifest's `mix`: block names read as `parts_of` reads parts, each once in `BLOCKS` order (an
+    unknown or odd one kept for `Steering` to name)."""
+    names = parts_of(value)
+    if not all(isinstance(name, str) for name in names):
+        return names
+    return tuple(sorted(set(names), key=lambda name: (BLOCKS.index(name) if name in BLOCKS else len(BLOCKS), name)))
 
 
 def _weights(value: object) -> tuple:

@@ -1,7 +1,9 @@
 """How one job's outputs are steered: how much of the followers' style (`strength`), one take of several
 (`variation` and `take_seed`: each take leaves out its own random share of the followers' frames,
 `model/attention.py:KeyDropout`), how the followers of a blend are weighed (`weights`), and which body parts take
-the followers' style (`parts`: the rest, the root included, stays the leader's, `motion/body_parts.py`).
+the followers' style (`parts`: the rest, the root included, stays the leader's, `motion/body_parts.py`), and which
+blocks mix beyond self-attention (`mix`: the followers' cross-attention or feed-forward results routed to the outputs
+along the mixed attention, `model/attention.py:BlockMixing`).
 
 Steering belongs to a job, not to a run: a manifest line may give its own, and a job's sidecar records it, so a kept
 output is one made with the same steering. The defaults steer nothing: the published window, deterministic DDIM,
@@ -10,12 +12,12 @@ one output per follower."""
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from momo_tools.errors import SettingError
 from momo_tools.model.motion_model import MotionModel
 from momo_tools.motion.body_parts import part_joints
-from momo_tools.transfer.mixing_window import MixingWindow
+from momo_tools.transfer.mixing_window import BLOCKS, MixingWindow
 
 MOST_VARIATION = 0.9
 TAKE_VARIATION = 0.5  # the variation of several takes when none is given (measured: README "Steering")
@@ -33,6 +35,7 @@ class Steering:
     take_seed: int = 0  # the seed of a take's fresh noise (only used with variation)
     weights: tuple[float, ...] = ()  # a blend: one weight per follower, all followers mixed into one output
     parts: tuple[str, ...] = ()  # the body parts that take the followers' style (): the whole body
+    mix: tuple[str, ...] = ()  # blocks mixed beyond self-attention, in `BLOCKS` order (): self-attention alone
 
     def __post_init__(self) -> None:
         if self.strength is not None:
@@ -55,6 +58,10 @@ class Steering:
         if not isinstance(self.parts, tuple):
             raise SettingError("parts", self.parts, "must be a tuple of body part names")
         part_joints(self.parts)  # names checked
+        if not isinstance(self.mix, tuple) or any(block not in BLOCKS for block in self.mix):
+            raise SettingError("mix", self.mix, f"must name blocks among {', '.join(BLOCKS)}")
+        if list(self.mix) != sorted(set(self.mix), key=BLOCKS.index):
+            raise SettingError("mix", self.mix, f"must name each block once, in the order {', '.join(BLOCKS)}")
 
     @property
     def blends(self) -> bool:
@@ -67,18 +74,24 @@ class Steering:
         return tuple(weight / total for weight in self.weights)
 
     def window_of(self, model: MotionModel, run_window: MixingWindow | None) -> MixingWindow:
-        """The mixing window of this job's outputs: its strength's, else the run's (None: the published one)."""
+        """The mixing window of this job's outputs: its strength's, else the run's (None: the published one), mixing
+        the blocks of `mix` too."""
         if self.strength is None:
-            return run_window or MixingWindow.of_model(model)
-        return MixingWindow.of_strength(len(model.denoiser.layers), model.schedule.trained_step_count, self.strength)
+            window = run_window or MixingWindow.of_model(model)
+        else:
+            layers, steps = len(model.denoiser.layers), model.schedule.trained_step_count
+            window = MixingWindow.of_strength(layers, steps, self.strength)
+        return replace(window, blocks=frozenset(self.mix)) if self.mix else window
 
     def record(self) -> dict:
         """The sidecar's `steering`: what a kept output must have been made with (a blend's weights go with its
-        followers' descriptions, in the sidecar's `blend`; `parts` only where given, so a whole-body output's record
-        is what it was before parts existed)."""
+        followers' descriptions, in the sidecar's `blend`; `parts` and `mix` only where given, so a default output's
+        record is what it was before they existed)."""
         record = {
             "strength": self.strength,
             "variation": self.variation,
             "take_seed": self.take_seed if self.variation else None,
         }
-        return record | ({"parts": list(self.parts)} if self.parts else {})
+        return (
+            record | ({"parts": list(self.parts)} if self.parts else {}) | ({"mix": list(self.mix)} if self.mix else {})
+        )
