@@ -22,7 +22,7 @@ from momo_tools.motion.body_parts import (
 )
 from momo_tools.motion.features import CONTACTS, POSITIONS, ROTATIONS, VELOCITIES, Joint
 from momo_tools.motion.humanml3d import recover_from_ric
-from momo_tools.pipeline.transfer.steering import Steering
+from momo_tools.pipeline.transfer.steering import PARTS_HELD_SHARE, Steering
 from tests.test_model_commands import momo
 from tests.test_steering import _led_by_walk, _transfer
 
@@ -68,7 +68,10 @@ def test_parts_keep_the_leader_outside_them_by_option_and_manifest(small_publish
     assert arms < 0.5 * whole, f"outside the arms: {arms:.2f} cm from the leader, the whole-body output {whole:.2f}"
     assert _outside("upper.npy", leader, ("upper",)) < 0.5 * _outside("whole.npy", leader, ("upper",))
     assert not np.array_equal(np.load("arms.npy"), np.load("whole.npy"))
-    assert json.loads(Path("arms.json").read_text())["steering"]["parts"] == ["arms"]
+    record, whole_record = (json.loads(Path(name).read_text()) for name in ("arms.json", "whole.json"))
+    assert record["steering"]["parts"] == ["arms"] and record["steering"]["parts_held_share"] == PARTS_HELD_SHARE
+    steps = record["window"]["steps"]
+    assert steps == list(range(len(steps))) and len(steps) > len(whole_record["window"]["steps"]), "strength 1"
     assert "parts" not in json.loads(Path("whole.json").read_text())["steering"], "a whole-body record as before"
     Path("jobs.jsonl").write_text(
         json.dumps({"leader": "walk.npy", "follower": "chicken.npy", "out": "m.npy", "parts": ["arms"]}) + "\n"

@@ -31,6 +31,22 @@ def test_imposing_sets_only_the_chosen_channels_of_the_chosen_rows() -> None:
     assert torch.equal(x0[3][:, channels], x[1][:, channels] * 2) and torch.equal(x0[:3], x[:3] * 2)
 
 
+def test_late_channels_are_imposed_only_below_their_timestep() -> None:
+    """Body parts: the leader's channels outside them are held at the last timesteps only, the path at every one."""
+    x = torch.randn(4, 10, 263)
+    path = direction_channels("path")
+    late = torch.zeros(263, dtype=torch.bool)
+    late[POSITIONS] = True
+    imposition = Imposition(path, {}, late_channels=late, late_below=10)
+    predict = imposition.predictor(lambda x, t: x * 2, [OutputRows(leader=1, followers=(2,))], members=3)
+    assert imposition.follows_leader_rows(1)
+    early, last = predict(x, 10), predict(x, 9)
+    assert torch.equal(early[3][:, path], x[1][:, path] * 2) and torch.equal(last[3][:, path], x[1][:, path] * 2)
+    assert torch.equal(early[3][:, late], x[3][:, late] * 2), "above the timestep the output's own"
+    assert torch.equal(last[3][:, late], x[1][:, late] * 2), "below it the leader's"
+    assert torch.equal(last[:3], x[:3] * 2)
+
+
 def test_planting_holds_a_real_walks_feet_and_moves_nothing_but_the_legs() -> None:
     """HumanML3D 012314 (a walk whose feet slip a little while labelled planted): planted by its own labels, its
     ankles and toes hold still, the bones below the hips keep their lengths, and no channel outside the legs'

@@ -173,7 +173,8 @@ def transfer(
             smooth=smooth,
         )
         settings = TransferSettings(method, extras.files(), shared, caching.folder(), batch)
-        steering = steer.steering(seed, (layers, steps) != ("1:-1", "10:-10"))
+        window_given = (layers, steps) != ("1:-1", "10:-10")
+        steering = steer.steering(seed, window_given)
     from dataclasses import replace
 
     from momo_tools.pipeline.transfer.jobs import share_of, single_job, with_takes
@@ -215,10 +216,11 @@ def transfer(
             jobs = with_takes(job, steer.takes, seed)
             check_outputs(jobs, extras=settings.files.extras, force=rules.force)
         opened = runtime.open()
-        window = MixingWindow.from_ranges(
-            len(opened.model.denoiser.layers), opened.model.schedule.trained_step_count, *layer_range, *step_range
-        )
-        settings = replace(settings, method=replace(method, window=window))
+        if window_given:  # else each job's steering picks its window (the published one, or the parts')
+            window = MixingWindow.from_ranges(
+                len(opened.model.denoiser.layers), opened.model.schedule.trained_step_count, *layer_range, *step_range
+            )
+            settings = replace(settings, method=replace(method, window=window))
         results = run_transfer_jobs(opened, jobs, settings)
         for result in results:
             for path in result.written:

@@ -73,8 +73,9 @@ def curve_plot(summary: dict, figures: Sequence[tuple[str, str]], out: Path, tit
         axis.plot(values, [summary[v][key] for v in summary], marker="o", color=PALETTE[1])
         axis.set_title(label, fontsize=9)
         axis.grid(alpha=0.3)
-        if not numeric:
-            axis.set_xticks(values, labels, fontsize=8)
+        if not numeric:  # long names (several blocks) slanted, so that they do not run into each other
+            slant = {"rotation": 20, "ha": "right"} if max(len(label) for label in labels) > 12 else {}
+            axis.set_xticks(values, [label.replace(",", " + ") for label in labels], fontsize=8, **slant)
     for axis in axes.ravel()[len(figures) :]:
         axis.axis("off")
     figure.suptitle(f"{title} (means over the pairs)", fontsize=10)

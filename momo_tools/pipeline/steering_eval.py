@@ -14,9 +14,10 @@ transfer`'s code with its defaults (path, feet planted, smoothed) and one dial s
 - `--follower-weight`: the first follower blended with the second at weight w (and 1 - w): the share of output frames
   nearer the first follower's than the second's (rotations), which should rise with w.
 - `--parts P`: how far the joints outside the parts lie from the leader's (cm), the follower similarity of the parts'
-  channels against the whole-body output's, and the jitter at the seam joints against the leader's own; beside them
-  the same whole-body output with the leader's channels outside the parts put in afterwards (the alternative to
-  holding them at every step), whose seam shows in its jitter and in its seam bones' lengths.
+  channels against the whole-body output's at the same strength (the parts' default, `PARTS_STRENGTH`), and the
+  jitter at the seam joints against the leader's own; beside them the same whole-body output with the leader's
+  channels outside the parts put in afterwards (the alternative to holding them while denoising), whose seam shows
+  in its jitter and in its seam bones' lengths.
 - `--mix B`: the fidelity figures of outputs that mix blocks beyond self-attention (their followers' cross-attention
   or feed-forward results routed to them), beside the default outputs' (self-attention alone): the paper's open
   question, whether other layers carry style.
@@ -57,7 +58,7 @@ from momo_tools.pipeline.transfer.jobs import MemberSpec, TransferJob, with_take
 from momo_tools.pipeline.transfer.manifest import mix_of
 from momo_tools.pipeline.transfer.run import run_missing
 from momo_tools.pipeline.transfer.settings import ATTENTION_SUFFIX, OutputFiles, TransferSettings
-from momo_tools.pipeline.transfer.steering import Steering
+from momo_tools.pipeline.transfer.steering import PARTS_STRENGTH, Steering
 from momo_tools.transfer.attention_record import AttentionRecord, read_attention
 
 log = logging.getLogger(__name__)
@@ -191,7 +192,7 @@ def evaluate_steering(
     # the takes' reference: the deterministic output of each pair (only made when variations are swept)
     deterministic = (
         _outputs(runtime, trios, clips, out / "outputs" / "default", Steering(), settings)
-        if sweep.variations or sweep.parts or sweep.mixes
+        if sweep.variations or sweep.mixes
         else []
     )
     for variation in sweep.variations:
@@ -217,11 +218,18 @@ def evaluate_steering(
             output = np.load(path)
             share = metrics.follower_similarity(output, features[trio.second], features[trio.follower], ROTATIONS)
             rows.append({"dial": "blend", "value": weight, **_pair(trio), "first_follower_share": share})
+    # the parts' reference: the whole-body output at the parts' strength
+    same_strength = Steering(strength=PARTS_STRENGTH)
+    wholes = (
+        _outputs(runtime, trios, clips, out / "outputs" / f"strength-{PARTS_STRENGTH:g}", same_strength, settings)
+        if sweep.parts
+        else []
+    )
     for parts in sweep.parts:
         steering = Steering(parts=tuple(parts.split(",")))
         folder = out / "outputs" / f"parts-{parts.replace(',', '+')}"
         paths = _outputs(runtime, trios, clips, folder, steering, settings)
-        for trio, path, whole in zip(trios, paths, deterministic):
+        for trio, path, whole in zip(trios, paths, wholes):
             figures = part_figures(np.load(path), np.load(whole), trio, features, steering.parts)
             rows.append({"dial": "parts", "value": parts, **_pair(trio), **figures})
     if sweep.mixes:

@@ -51,15 +51,21 @@ class Imposition:
     throughout). Then output j's x0 is rewritten (its feet planted) at every step, the last included (left to
     themselves, the network's last few steps slide the feet again): by `plants[j](x0)` where its stances are known
     beforehand, or by `leader_plants[j](x0, its leader's x0)` where they are its leader's as denoised (a leader
-    without a file, which is then denoised throughout too)."""
+    without a file, which is then denoised throughout too). `late_channels` are set as `channels` are, but only at
+    the timesteps below `late_below` (body parts: the network shapes the whole body freely first)."""
 
     channels: Tensor
     values: dict[int, Tensor]
     plants: dict[int, Callable[[Tensor], Tensor]] = field(default_factory=dict)
     leader_plants: dict[int, Callable[[Tensor, Tensor], Tensor]] = field(default_factory=dict)
+    late_channels: Tensor | None = None  # further channels set only at the timesteps below `late_below`
+    late_below: int = 0
 
     def predictor(self, predict: Predictor, outputs: Sequence[OutputRows], members: int) -> Predictor:
-        predict = self._imposing(predict, outputs, members)
+        predict = self._imposing(predict, outputs, members, self.channels)
+        if self.late_channels is not None:
+            late = self._imposing(predict, outputs, members, self.late_channels)
+            predict = _below(self.late_below, late, predict)
         if not self.plants and not self.leader_plants:
             return predict
 
@@ -77,17 +83,18 @@ class Imposition:
     def follows_leader_rows(self, outputs: int) -> bool:
         """Whether some output takes its channels or its planting from its leader's row (which must then be
         denoised throughout)."""
-        return (bool(self.channels.any()) and len(self.values) < outputs) or bool(self.leader_plants)
+        channels = self.channels if self.late_channels is None else self.channels | self.late_channels
+        return (bool(channels.any()) and len(self.values) < outputs) or bool(self.leader_plants)
 
-    def _imposing(self, predict: Predictor, outputs: Sequence[OutputRows], members: int) -> Predictor:
-        if not self.channels.any():
+    def _imposing(self, predict: Predictor, outputs: Sequence[OutputRows], members: int, channels: Tensor) -> Predictor:
+        if not channels.any():
             return predict
         given = sorted(self.values)
         if given:
             predict = imposing(
                 predict,
                 torch.tensor([members + j for j in given]),
-                self.channels,
+                channels,
                 torch.stack([self.values[j] for j in given]),
             )
         led = [j for j in range(len(outputs)) if j not in self.values]
@@ -95,10 +102,15 @@ class Imposition:
             predict = imposing(
                 predict,
                 torch.tensor([members + j for j in led]),
-                self.channels,
+                channels,
                 sources=torch.tensor([outputs[j].leader for j in led]),
             )
         return predict
+
+
+def _below(timestep: int, late: Predictor, early: Predictor) -> Predictor:
+    """`late` at the timesteps below `timestep`, `early` at the others."""
+    return lambda x, t: late(x, t) if t < timestep else early(x, t)
 
 
 def with_outputs(noise: Tensor, frame_mask: Tensor, outputs: Sequence[OutputRows]) -> tuple[Tensor, Tensor]:

@@ -1,6 +1,6 @@
 """Stage 3, sample: a planned batch denoised, its outputs mixing attention inside the window; with `plant`, each
 output's x0 takes its leader's path and has its feet planted at every step; with `parts`, its x0 takes the
-leader's channels outside those parts at every step (motion inpainting)."""
+leader's channels outside those parts at the last steps (motion inpainting)."""
 
 from __future__ import annotations
 
@@ -19,6 +19,7 @@ from momo_tools.pipeline.runtime import Runtime
 from momo_tools.pipeline.transfer.plan import PlannedBatch
 from momo_tools.pipeline.transfer.resolve import Members
 from momo_tools.pipeline.transfer.settings import TransferMethod, TransferSettings
+from momo_tools.pipeline.transfer.steering import Steering
 from momo_tools.progress import progress
 from momo_tools.transfer.attention_record import AttentionRecord
 from momo_tools.transfer.direction import direction_channels
@@ -51,7 +52,7 @@ def sample_batch(
     batch = planned.batch
     keep = keeps_members(planned, members, settings)
     steering = planned.targets[0].job.steering  # a batch's jobs are steered alike (`plan.batches`)
-    imposition = _imposition(runtime, planned, members, settings.method, steering.parts)
+    imposition = _imposition(runtime, planned, members, settings.method, steering)
     dropout = (
         KeyDropout(steering.variation, tuple(target.job.steering.take_seed for target in planned.targets))
         if steering.variation
@@ -89,27 +90,28 @@ def _imposition(
     planned: PlannedBatch,
     members: Members,
     method: TransferMethod,
-    parts: tuple[str, ...],
+    steering: Steering,
 ) -> Imposition | None:
     """With `plant`: the root channels `direction` copies, set in each output's x0 while it is denoised (from the
     leader's file for `path`, else the denoised leader's, as the copy afterwards takes them), and its feet planted
     on that path by the contacts of `lock_by` (the leader's: its file's, else its x0 of the same step; or the
-    output's own), the leader's swings setting the pace of the output's. With `parts`, the leader's channels
-    outside them are set too (from its file, else from its x0 of the same step)."""
-    if not method.plant and not parts:
+    output's own), the leader's swings setting the pace of the output's. With parts, the leader's channels
+    outside them are set too at the last timesteps (`Steering.parts_held_below`; from its file, else from its x0 of
+    the same step)."""
+    if not method.plant and not steering.parts:
         return None
     normaliser = runtime.model.normaliser
     leaders = {target.output: members[target.job.leader] for target in planned.targets}
     channels = direction_channels(method.direction) if method.plant else direction_channels("none")
-    if parts:
-        channels = channels | torch.as_tensor(leader_channels(parts))
+    late = torch.as_tensor(leader_channels(steering.parts)) & ~channels if steering.parts else None
+    below = steering.parts_held_below(runtime.model)
     values = {
         j: normaliser.normalise(torch.as_tensor(leader.features, dtype=torch.float32))
         for j, leader in leaders.items()
-        if leader.features is not None and (method.direction == "path" or parts)
+        if leader.features is not None and (method.direction == "path" or steering.parts)
     }
     if not method.plant:
-        return Imposition(channels, values)
+        return Imposition(channels, values, late_channels=late, late_below=below)
 
     def planting(length: int, stances: tuple[np.ndarray, np.ndarray] | None) -> Callable[[torch.Tensor], torch.Tensor]:
         """Output x0 -> planted on `stances` (None: its own contacts, at its own pace)."""
@@ -138,4 +140,4 @@ def _imposition(
             plants[j] = planting(length, stances_of(leader.features))
         else:
             leader_plants[j] = by_denoised_leader(length)
-    return Imposition(channels, values, plants, leader_plants)
+    return Imposition(channels, values, plants, leader_plants, late, below)

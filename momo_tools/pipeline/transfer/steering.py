@@ -20,6 +20,12 @@ from momo_tools.motion.body_parts import part_joints
 from momo_tools.transfer.mixing_window import BLOCKS, MixingWindow
 
 MOST_VARIATION = 0.9
+# With --parts, the leader's channels outside the parts are held at the last tenth of the timesteps only, and the
+# window is strength 1's unless one is given: measured on tuning pairs (README "Steer the transfer"), holding them at
+# every step cost the parts a third of their follower pull, and the feet and root the leader holds make strength 1's
+# cost in contact moot.
+PARTS_HELD_SHARE = 0.1
+PARTS_STRENGTH = 1.0
 TAKE_VARIATION = 0.5  # the variation of several takes when none is given (measured: README "Steering")
 
 
@@ -68,19 +74,26 @@ class Steering:
         """Whether the job's followers make one output together."""
         return bool(self.weights)
 
+    def parts_held_below(self, model: MotionModel) -> int:
+        """The timestep below which the leader's channels outside the parts are held."""
+        return round(PARTS_HELD_SHARE * model.schedule.trained_step_count)
+
     def shares(self) -> tuple[float, ...]:
         """The blend's weights normalised to sum to 1."""
         total = sum(self.weights)
         return tuple(weight / total for weight in self.weights)
 
     def window_of(self, model: MotionModel, run_window: MixingWindow | None) -> MixingWindow:
-        """The mixing window of this job's outputs: its strength's, else the run's (None: the published one), mixing
-        the blocks of `mix` too."""
-        if self.strength is None:
+        """The mixing window of this job's outputs: its strength's, else the run's, else `PARTS_STRENGTH`'s for parts
+        (else the published one), mixing the blocks of `mix` too."""
+        strength = self.strength
+        if strength is None and run_window is None and self.parts:
+            strength = PARTS_STRENGTH
+        if strength is None:
             window = run_window or MixingWindow.of_model(model)
         else:
             layers, steps = len(model.denoiser.layers), model.schedule.trained_step_count
-            window = MixingWindow.of_strength(layers, steps, self.strength)
+            window = MixingWindow.of_strength(layers, steps, strength)
         return replace(window, blocks=frozenset(self.mix)) if self.mix else window
 
     def record(self) -> dict:
@@ -92,6 +105,5 @@ class Steering:
             "variation": self.variation,
             "take_seed": self.take_seed if self.variation else None,
         }
-        return (
-            record | ({"parts": list(self.parts)} if self.parts else {}) | ({"mix": list(self.mix)} if self.mix else {})
-        )
+        parts = {"parts": list(self.parts), "parts_held_share": PARTS_HELD_SHARE} if self.parts else {}
+        return record | parts | ({"mix": list(self.mix)} if self.mix else {})
