@@ -12,11 +12,13 @@ network's forwards are then replayed bare (the same inputs, nothing around them)
 ratio. The machine's 1-minute load average before and after each run is printed beside it (a quiet machine: under
 0.5 on 2 cores before a run).
 
-Measured (2 cores, the bundled model, 2026-12-20, load about 0.6-1 from the runs before): `--help` 0.18 s, a usage
-error 0.30 s (0.63 s before the readers' imports moved after the usage checks); cold with `--bvh --gif` 10.3 s (bare
-network 4.4 s: ratio 2.3); cached with `--bvh --gif` 7.3 s (ratio 3.0; the GIF 1.7 s); cached 5.8-5.9 s (sampling 3.3 s
-of which network 2.9 and planting 0.2; bare network 2.7 s: ratio 2.2; torch and the pipeline's imports 1.5 s).
-Issue 40's targets for the runs (cached 4 s, ratio 1.5) are not met yet.
+Measured (2 cores, the bundled model, 2026-12-20, load 0.3-0.9 from the runs before): `--help` 0.18 s, a usage
+error 0.27 s; cold with `--bvh --gif` 8.8 s (bare network 4.4 s: ratio 2.0); cached with `--bvh --gif` 6.6 s (ratio
+2.6; the GIF 1.4 s: matplotlib's import 0.35 s, drawing, and Pillow's palette mapping); cached 4.8 s (sampling 3.1 s
+of which network 2.7 and planting 0.2; bare network 2.4 s: ratio 2.0; torch's import alone 1.0 s). Before this
+version the exit after torch took 0.4 s more (the entry point now ends the process once its output is flushed) and
+the GIF 0.3 s more. Issue 40's targets for the runs (cached 4 s, ratio 1.5) are not met: torch's import and the
+100 steps' network (2.4 s: 4 rows of 120 frames, the follower's 129 in two windows) leave 0.6 s for everything else.
 """
 
 from __future__ import annotations
@@ -156,8 +158,8 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     if args.inside:
         out, cache, extras = args.inside
-        print(json.dumps(run_inside(Path(out), json.loads(extras), Path(cache))))
-        return
+        print(json.dumps(run_inside(Path(out), json.loads(extras), Path(cache))), flush=True)
+        os._exit(0)  # as the momo command ends (cli/main.py:run), without the interpreter's teardown
     folder = args.out or Path(tempfile.mkdtemp(prefix="momo-main-job-"))
     folder.mkdir(parents=True, exist_ok=True)
     cache = folder / "cache"

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import logging
 import os
+import sys
 from typing import Annotated
 
 import typer
@@ -65,5 +67,28 @@ app.command(no_args_is_help=True, cls=PlainHelpCommand)(view)
 app.add_typer(cache_app, name="cache")
 app.add_typer(eval_app, name="eval")
 
+
+def run() -> None:
+    """The console entry point: the app, then an immediate exit once its output is flushed. An ordinary interpreter
+    exit after torch is imported spends about 0.4 s tearing modules down (measured: `python -c "import torch"` 1.43 s,
+    1.05 s with os._exit); by then nothing is left to do: every file is written and closed and every temporary folder
+    removed in its own `with`. An exception that is a bug propagates as usual, traceback and all."""
+    try:
+        app()
+        code: object = 0
+    except SystemExit as done:
+        code = done.code
+    logging.shutdown()
+    if isinstance(code, str):  # sys.exit("message"), as click may end
+        print(code, file=sys.stderr)
+        code = 1
+    try:
+        sys.stdout.flush()
+        sys.stderr.flush()
+    except OSError:  # a reader that went away (momo ... | head): nothing more to say to it
+        pass
+    os._exit(code if isinstance(code, int) else 0 if code is None else 1)
+
+
 if __name__ == "__main__":
-    app()
+    run()

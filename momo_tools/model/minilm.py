@@ -27,9 +27,13 @@ _SAFETENSORS_DTYPES = {"F32": np.float32, "F16": np.float16, "I64": np.int64}
 
 def read_safetensors(path: str | Path) -> dict[str, Tensor]:
     """Tensors of a `.safetensors` file: an 8-byte header length, a JSON header of names, dtypes, shapes and byte
-    ranges, then the raw little-endian data."""
+    ranges, then the raw little-endian data. The tensors share one writable buffer read in one go (copying each out
+    of read-only bytes took most of the encoder's loading time)."""
     path = Path(path)
-    data = path.read_bytes()
+    data = bytearray(path.stat().st_size)
+    with path.open("rb") as file:
+        if file.readinto(data) != len(data):
+            raise InputError(path, "changed while it was read")
     try:
         size = int.from_bytes(data[:8], "little")
         header = json.loads(data[8 : 8 + size])
@@ -44,7 +48,7 @@ def read_safetensors(path: str | Path) -> dict[str, Tensor]:
             )
             if array.nbytes != last - first:
                 raise ValueError(f"{name}: {last - first} bytes for shape {entry['shape']}")
-            tensors[name] = torch.from_numpy(array.reshape(entry["shape"]).copy())
+            tensors[name] = torch.from_numpy(array.reshape(entry["shape"]))
     except (ValueError, KeyError, TypeError) as error:
         raise InputError(path, f"not a readable safetensors file ({error})") from None
     return tensors

@@ -134,29 +134,33 @@ def render(clips: Sequence[Clip], out: str | Path, fps: float = FPS) -> int:
         )
     contacts = [clip.contacts for clip in clips]
 
-    def draw(frame: int) -> list:
-        changed = []
-        for lines, marks, points, planted_feet in zip(bones, planted, projected, contacts):
-            index = min(frame, len(points) - 1)
-            ended = frame >= len(points)
-            for i, (line, chain) in enumerate(zip(lines, chains)):
-                line.set_data(points[index, list(chain), 0], points[index, list(chain), 1])
-                line.set_color(ENDED_COLOUR if ended else CHAIN_COLOURS[i % len(CHAIN_COLOURS)])
-            down = [] if ended else [foot for foot, on in zip(feet, planted_feet[index]) if on]
-            marks.set_offsets(points[index, down] if down else np.empty((0, 2)))
-            changed += lines + [marks]
-        return changed
+    def draw(panel: int, frame: int) -> list:
+        """Panel `panel`'s figure at `frame`: its artists, set."""
+        lines, marks, points, planted_feet = bones[panel], planted[panel], projected[panel], contacts[panel]
+        index = min(frame, len(points) - 1)
+        ended = frame >= len(points)
+        for i, (line, chain) in enumerate(zip(lines, chains)):
+            line.set_data(points[index, list(chain), 0], points[index, list(chain), 1])
+            line.set_color(ENDED_COLOUR if ended else CHAIN_COLOURS[i % len(CHAIN_COLOURS)])
+        down = [] if ended else [foot for foot, on in zip(feet, planted_feet[index]) if on]
+        marks.set_offsets(points[index, down] if down else np.empty((0, 2)))
+        return lines + [marks]
 
     def pictures():
-        """[H, W, 3] uint8 per frame: the still floor, paths and captions drawn once, the figures over them."""
+        """[H, W, 4] uint8 RGBA per frame: the still floor, paths and captions drawn once, the figures over them
+        (the canvas copied whole: slicing RGB out of it here took a fifth of a GIF's time). A panel whose clip has
+        ended (its greyed last pose drawn) is left as it is: its pixels cannot change."""
         canvas = figure.canvas
         canvas.draw()  # everything but the animated artists
-        background = canvas.copy_from_bbox(figure.bbox)
+        backgrounds = [canvas.copy_from_bbox(axis.bbox) for axis in axes[0]]
         for frame in range(frames):
-            canvas.restore_region(background)
-            for artist in draw(frame):
-                artist.axes.draw_artist(artist)
-            yield np.asarray(canvas.buffer_rgba())[..., :3].copy()
+            for panel, background in enumerate(backgrounds):
+                if frame > len(projected[panel]):
+                    continue
+                canvas.restore_region(background)
+                for artist in draw(panel, frame):
+                    artist.axes.draw_artist(artist)
+            yield np.array(canvas.buffer_rgba())
 
     try:  # the temporary file keeps the output's suffix
         if suffix == ".gif":
@@ -174,22 +178,23 @@ def _write_gif(pictures, path: Path, fps: float) -> None:
     # One palette for every frame, by median cut over the first, middle and last frames (the floor, the paths, every
     # bone colour, the greyed figures of ended clips): Pillow quantizing each frame on its own takes most of a GIF's
     # time. Undithered, so that lines stay crisp.
-    frames = list(pictures)
-    sheet = Image.fromarray(np.concatenate([frames[0], frames[len(frames) // 2], frames[-1]]))
+    frames = [Image.fromarray(picture, "RGBA").convert("RGB") for picture in pictures]
+    sheet = Image.fromarray(np.concatenate([np.asarray(frames[i]) for i in (0, len(frames) // 2, -1)]))
     palette = sheet.quantize(colors=255, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
-    images = [Image.fromarray(frame).quantize(palette=palette, dither=Image.Dither.NONE) for frame in frames]
+    images = [frame.quantize(palette=palette, dither=Image.Dither.NONE) for frame in frames]
     images[0].save(path, save_all=True, append_images=images[1:], duration=int(1000 / fps), loop=0)
 
 
 def _write_mp4(pictures, path: Path, fps: float, imageio_ffmpeg) -> None:
-    first = next(pictures)
+    rgb = (np.ascontiguousarray(picture[..., :3]) for picture in pictures)
+    first = next(rgb)
     writer = imageio_ffmpeg.write_frames(
         str(path), (first.shape[1], first.shape[0]), fps=fps, macro_block_size=1, quality=7
     )
     writer.send(None)  # start ffmpeg
     try:
         writer.send(first)
-        for picture in pictures:
+        for picture in rgb:
             writer.send(picture)
     finally:
         writer.close()
