@@ -246,3 +246,25 @@ def test_eval_steering_sweeps_each_dial_into_figures_and_curves(tiny: Path, clip
     made = {p: p.stat().st_mtime_ns for p in outputs.rglob("*.npy")}
     evaluate_steering(runtime, [trio], motions, "test", out, tmp_path / "cache", sweep)
     assert {p: p.stat().st_mtime_ns for p in made} == made, "a second run keeps every output"
+
+
+def test_transfer_steps_sample_the_transfer_on_fewer_steps_from_the_same_inversions(tiny: Path, clips: Path) -> None:
+    """The leader and follower stay inverted at every step (one cache entry each); the transfer walks 20 of them."""
+    _transfer(tiny, "--follower", "chicken.npy", "-o", "every.npy", "--cache", "c")
+    cached = sorted(Path("c").glob("*.h5"))
+    _transfer(tiny, "--follower", "chicken.npy", "-o", "fewer.npy", "--cache", "c", "--transfer-steps", "20")
+    assert sorted(Path("c").glob("*.h5")) == cached, "no inversion at 20 steps"
+    every, fewer = np.load("every.npy"), np.load("fewer.npy")
+    assert fewer.shape == every.shape and np.isfinite(fewer).all() and not np.array_equal(fewer, every)
+    window = json.loads(Path("fewer.json").read_text())["window"]
+    assert (
+        window["sampling_steps"] == 20 and "sampling_steps" not in json.loads(Path("every.json").read_text())["window"]
+    )
+    again = _led_by_walk(tiny, "--follower", "chicken.npy", "-o", "fewer.npy", "--cache", "c", "--transfer-steps", "20")
+    assert again.exit_code == 0 and "kept" in again.output
+    for bad, problem in (
+        (["--transfer-steps", "1"], "--transfer-steps 1"),
+        (["--transfer-steps", "20", "--sampling-steps", "50"], "not both"),
+    ):
+        refused = _led_by_walk(tiny, "--follower", "chicken.npy", "-o", "x.npy", *bad)
+        assert refused.exit_code != 0 and problem in refused.output and not Path("x.npy").exists()

@@ -225,6 +225,10 @@ def steering(
             metavar="B;...", help="--mix values swept, ';' between them (empty: none), beside self-attention."
         ),
     ] = "cross-attention;feed-forward;cross-attention,feed-forward",
+    transfer_steps: Annotated[
+        str,
+        typer.Option(metavar="N,...", help="--transfer-steps values swept beside every step (empty: none)."),
+    ] = "",
     attention: Annotated[
         bool,
         typer.Option(
@@ -250,12 +254,14 @@ def steering(
     with reported("eval", quiet):
         part_sets = tuple(value.strip() for value in parts.split(";") if value.strip())
         mixes = tuple(value.strip() for value in mix.split(";") if value.strip())
+        fewer_steps = tuple(int(v) if v.is_integer() else v for v in _values(transfer_steps, "--transfer-steps"))
         sweep = SteeringSweep(
             *sweep_values[:2],
             takes,
             sweep_values[2],
             part_sets,
             mixes,
+            fewer_steps,
             attention,
             limit,  # type: ignore[arg-type]
         )

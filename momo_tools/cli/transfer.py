@@ -127,6 +127,14 @@ def transfer(
             "none, the paper's).",
         ),
     ] = 0.75,
+    transfer_steps: Annotated[
+        Optional[int],
+        typer.Option(
+            metavar="N",
+            help="Sample the transfer on N of the model's trained DDIM steps, the leader and follower still inverted "
+            "at every one (unlike --sampling-steps, which respaces both).",
+        ),
+    ] = None,
     seed: Annotated[
         int, typer.Option(metavar="N", help="Seed of generated members and of the first take (--takes).")
     ] = 0,
@@ -151,6 +159,8 @@ def transfer(
     if manifest is None and (leader is None or not follower or out is None):
         raise typer.BadParameter("give --leader, --follower and -o (or --manifest)")
     layer_range, step_range = parse_range(layers, "--layers"), parse_range(steps, "--steps")
+    if transfer_steps is not None and runtime.sampling_steps is not None:
+        raise typer.BadParameter("give --transfer-steps or --sampling-steps, not both", param_hint="--transfer-steps")
     if manifest is not None and steer.follower_weight:
         raise typer.BadParameter("a manifest line gives its own follower_weight", param_hint="--follower-weight")
     shared = reading.load_options()
@@ -171,6 +181,7 @@ def transfer(
             plant=plant,
             lock_by=lock_by,
             smooth=smooth,
+            transfer_steps=transfer_steps,
         )
         settings = TransferSettings(method, extras.files(), shared, caching.folder(), batch)
         window_given = (layers, steps) != ("1:-1", "10:-10")

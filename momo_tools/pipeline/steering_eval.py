@@ -21,6 +21,8 @@ transfer`'s code with its defaults (path, feet planted, smoothed) and one dial s
 - `--mix B`: the fidelity figures of outputs that mix blocks beyond self-attention (their followers' cross-attention
   or feed-forward results routed to them), beside the default outputs' (self-attention alone): the paper's open
   question, whether other layers carry style.
+- `--transfer-steps N`: the default outputs sampled on N DDIM steps (the members inverted at every step), beside
+  the same at every step: whether the transfer's figures hold with fewer network passes.
 - `--attention`: how near each output frame's pose lies to the follower frame it attends most (root-relative
   joints, cm), against its nearest follower frame and the mean over all follower frames (chance), and how often their
   foot contacts agree: whether the record says where a pose came from.
@@ -57,7 +59,7 @@ from momo_tools.pipeline.runtime import Runtime
 from momo_tools.pipeline.transfer.jobs import MemberSpec, TransferJob, with_takes
 from momo_tools.pipeline.transfer.manifest import mix_of
 from momo_tools.pipeline.transfer.run import run_missing
-from momo_tools.pipeline.transfer.settings import ATTENTION_SUFFIX, OutputFiles, TransferSettings
+from momo_tools.pipeline.transfer.settings import ATTENTION_SUFFIX, OutputFiles, TransferMethod, TransferSettings
 from momo_tools.pipeline.transfer.steering import PARTS_STRENGTH, Steering
 from momo_tools.transfer.attention_record import AttentionRecord, read_attention
 
@@ -110,6 +112,7 @@ class SteeringSweep:
     weights: tuple[float, ...] = (0.0, 0.25, 0.5, 0.75, 1.0)  # the first follower's; the second gets 1 - w
     parts: tuple[str, ...] = ("arms", "legs", "upper", "left_arm")  # each a --parts value (names, comma-separated)
     mixes: tuple[str, ...] = ("cross-attention", "feed-forward", "cross-attention,feed-forward")  # --mix values
+    transfer_steps: tuple[int, ...] = ()  # --transfer-steps values, beside the default outputs (every trained step)
     attention: bool = True  # the default outputs again with --attention, and how well the records explain them
     limit: int | None = None  # at most this many pairs (a quick look)
 
@@ -127,6 +130,8 @@ class SteeringSweep:
             Steering(parts=tuple(value.split(",")))
         for value in self.mixes:
             Steering(mix=mix_of(value))
+        for steps in self.transfer_steps:
+            TransferMethod(transfer_steps=steps)
 
 
 @dataclass(frozen=True)
@@ -192,7 +197,7 @@ def evaluate_steering(
     # the takes' reference: the deterministic output of each pair (only made when variations are swept)
     deterministic = (
         _outputs(runtime, trios, clips, out / "outputs" / "default", Steering(), settings)
-        if sweep.variations or sweep.mixes
+        if sweep.variations or sweep.mixes or sweep.transfer_steps
         else []
     )
     for variation in sweep.variations:
@@ -242,6 +247,16 @@ def evaluate_steering(
         paths = _outputs(runtime, trios, clips, out / "outputs" / f"mix-{'+'.join(steering.mix)}", steering, settings)
         for trio, path in zip(trios, paths):
             rows.append({"dial": "mix", "value": mix, **_pair(trio), **fidelity(np.load(path), trio, features)})
+    if sweep.transfer_steps:
+        for trio, path in zip(trios, deterministic):
+            rows.append({"dial": "steps", "value": "every", **_pair(trio), **fidelity(np.load(path), trio, features)})
+    for steps in sweep.transfer_steps:
+        fewer = replace(settings, method=replace(settings.method, transfer_steps=steps))
+        paths = _outputs(runtime, trios, clips, out / "outputs" / f"steps-{steps}", Steering(), fewer)
+        for trio, path in zip(trios, paths):
+            rows.append(
+                {"dial": "steps", "value": str(steps), **_pair(trio), **fidelity(np.load(path), trio, features)}
+            )
     if sweep.attention:
         folder = out / "outputs" / "attention"
         recording = replace(settings, files=OutputFiles(attention=True))
@@ -282,6 +297,7 @@ _TITLES = {
     "blend": "--follower-weight w (first) and 1 - w (second)",
     "parts": "--parts P: the follower's style on P, the leader's motion elsewhere",
     "mix": "--mix B: mixing blocks beyond self-attention",
+    "steps": "--transfer-steps N: the transfer sampled on fewer DDIM steps (inverted at every one)",
     "attention": "--attention: does the most attended follower frame explain the output's pose",
 }
 _DIALS = (
@@ -290,6 +306,7 @@ _DIALS = (
     ("blend", BLEND),
     ("parts", PARTS),
     ("mix", FIDELITY),
+    ("steps", FIDELITY),
     ("attention", ATTENTION),
 )
 

@@ -30,7 +30,8 @@ class TransferRecord:
     follower: dict
     prompt: str
     guidance: float
-    window: dict  # {"layers": [...], "steps": [...]}: the mixing window's layers and timesteps
+    window: dict  # {"layers": [...], "steps": [...]}: the mixing window's layers and timesteps (and the transfer's
+    # own DDIM steps, where they are not the model's: "sampling_steps")
     direction: str
     planted: str | bool  # what planting did (False: not planted)
     root_from: str | None
@@ -62,7 +63,8 @@ def method_fields(runtime: Runtime, job: TransferJob, method: TransferMethod) ->
     """The sidecar fields that the method and the job alone decide: an output is only kept where they agree."""
     window = job.steering.window_of(runtime.model, method.window)
     return {
-        "window": {"layers": sorted(window.layers), "steps": sorted(window.timesteps)},
+        "window": {"layers": sorted(window.layers), "steps": sorted(window.timesteps)}
+        | ({} if method.transfer_steps is None else {"sampling_steps": method.transfer_steps}),
         "direction": method.direction,
         "planted": planting_record(method, job.leader),
         "rotations": list(method.bend_rates),

@@ -5,11 +5,14 @@ leader's channels outside those parts at the last steps (motion inpainting)."""
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import replace
 
 import numpy as np
 import torch
 
+from momo_tools.errors import SettingError
 from momo_tools.model.attention import KeyDropout
+from momo_tools.model.motion_model import MotionModel
 from momo_tools.motion.body_parts import leader_channels
 from momo_tools.motion.features import CONTACTS
 from momo_tools.motion.foot_lock import ankle_strides
@@ -59,9 +62,10 @@ def sample_batch(
         else None
     )
     attention: list[AttentionRecord] | None = [] if settings.files.attention else None
-    with progress(f"transferring {len(batch.outputs)} output(s), {name}", runtime.model.schedule.step_count) as advance:
+    model = transfer_model(runtime, settings.method)
+    with progress(f"transferring {len(batch.outputs)} output(s), {name}", model.schedule.step_count) as advance:
         result = sample(
-            runtime.model,
+            model,
             runtime.encoder,
             batch,
             steering.window_of(runtime.model, settings.method.window),
@@ -77,6 +81,21 @@ def sample_batch(
     if not keep:
         features = np.concatenate([np.zeros((len(batch.members),) + features.shape[1:], features.dtype), features])
     return features, attention
+
+
+def transfer_model(runtime: Runtime, method: TransferMethod) -> MotionModel:
+    """The model as the transfer samples it: at `method.transfer_steps` of its trained steps where given (the
+    members having been inverted at the runtime's)."""
+    if method.transfer_steps is None:
+        return runtime.model
+    if runtime.model.schedule.timesteps is not None:
+        raise SettingError(
+            "transfer_steps", method.transfer_steps, "needs the model at every trained step (no --sampling-steps)"
+        )
+    try:
+        return replace(runtime.model, schedule=runtime.model.schedule.respaced(method.transfer_steps))
+    except ValueError as error:
+        raise SettingError("transfer_steps", method.transfer_steps, str(error)) from None
 
 
 def stances_of(leader: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

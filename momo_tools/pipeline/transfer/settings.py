@@ -46,6 +46,8 @@ class TransferMethod:
     plant: bool = True  # feet planted in the output's x0 while denoising (motion/planting.py), by `lock_by`'s contacts
     lock_by: LockBy = "leader"
     smooth: float = 0.75  # a Gaussian of this many frames over the output's body (motion/smoothing.py), feet replanted
+    transfer_steps: int | None = None  # DDIM steps of the transfer itself, of the trained ones (None: the runtime's);
+    # the members are inverted at the runtime's steps all the same
 
     def __post_init__(self) -> None:
         _number("guidance", self.guidance)
@@ -66,6 +68,10 @@ class TransferMethod:
             raise SettingError("plant", self.plant, "must be true or false")
         _choice("lock_by", self.lock_by, LockBy)
         _number("smooth", self.smooth, 0, "must be 0 (none) or more frames")
+        if self.transfer_steps is not None and (
+            isinstance(self.transfer_steps, bool) or not isinstance(self.transfer_steps, int) or self.transfer_steps < 2
+        ):
+            raise SettingError("transfer_steps", self.transfer_steps, "must be a whole number of steps, 2 or more")
 
 
 ATTENTION_SUFFIX = ".attention.npz"
