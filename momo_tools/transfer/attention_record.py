@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -93,25 +94,45 @@ class AttentionRecorder:
         """[O_w, H, S, S_k] maps of the output windows -> [O, T, F] weights of each output frame over its followers'
         frames (F: their frames one after another)."""
         maps = maps.float().mean(dim=1)
-        row_frames = self.plan.frames if self.plan.is_identity else self.plan.size  # frames per attention row
-        lead = maps.shape[1] - row_frames  # a leading token (time or text) before the frames, when the model has one
-        frames = max(self.lengths[self.members + j] for j in range(len(self.followers)))
-        width = max(sum(self.lengths[row] for row in group) for group in self.followers)
+        lead = (
+            maps.shape[1] - self._row_frames
+        )  # a leading token (time or text) before the frames, if the model has one
+        frames, width = self._shape
         total = torch.zeros(len(self.followers), frames, width)
         count = torch.zeros(len(self.followers), frames, 1)
-        for i, (window, key_windows) in enumerate(zip(self.inner.outs, self.inner.followers)):
-            j = self.plan.owner[window] - self.members
-            first, valid = self.plan.start[window], self.plan.length[window]
-            offsets = _offsets(self.followers[j], self.lengths)
-            for n, key_window in enumerate(key_windows):
-                key_first, key_valid = self.plan.start[key_window], self.plan.length[key_window]
-                column = offsets[self.plan.owner[key_window]] + key_first
-                tokens = n * (row_frames + lead) + lead
+        for i, (j, first, valid, keys) in enumerate(self._layout):
+            for n, (column, key_valid) in enumerate(keys):
+                tokens = n * (self._row_frames + lead) + lead
                 total[j, first : first + valid, column : column + key_valid] += maps[
                     i, lead : lead + valid, tokens : tokens + key_valid
                 ]
             count[j, first : first + valid] += 1
         return total / count.clamp_min(1)
+
+    @cached_property
+    def _row_frames(self) -> int:
+        """Frames per attention row (a window's, or the whole batch's)."""
+        return self.plan.frames if self.plan.is_identity else self.plan.size
+
+    @cached_property
+    def _shape(self) -> tuple[int, int]:
+        """(the longest output's frames, the most follower frames of an output)."""
+        frames = max(self.lengths[self.members + j] for j in range(len(self.followers)))
+        return frames, max(sum(self.lengths[row] for row in group) for group in self.followers)
+
+    @cached_property
+    def _layout(self) -> list[tuple[int, int, int, list[tuple[int, int]]]]:
+        """Per output window (the mixed attention's order): its output, first frame and valid frames, and per key
+        window its first column among the output's follower frames and its valid frames; the same at every call."""
+        layout = []
+        for window, key_windows in zip(self.inner.outs, self.inner.followers):
+            j = self.plan.owner[window] - self.members
+            offsets = _offsets(self.followers[j], self.lengths)
+            keys = [
+                (offsets[self.plan.owner[key]] + self.plan.start[key], self.plan.length[key]) for key in key_windows
+            ]
+            layout.append((j, self.plan.start[window], self.plan.length[window], keys))
+        return layout
 
     def records(self, timesteps: Sequence[int]) -> list[AttentionRecord]:
         """One record per output, the calls labelled by `layers` within each of `timesteps` (the mixed timesteps in
