@@ -186,6 +186,11 @@ def _values(text: str, option: str) -> tuple[float, ...]:
         raise typer.BadParameter(f"comma-separated numbers, got {text!r}", param_hint=option) from None
 
 
+def _settings_list(text: str) -> tuple[str, ...]:
+    """A ';'-separated list of option values, each maybe comma-separated itself ("" for none)."""
+    return tuple(value.strip() for value in text.split(";") if value.strip())
+
+
 @eval_app.command("steering", cls=PlainHelpCommand)
 @with_groups(runtime=RuntimeChoice, caching=Caching)
 def steering(
@@ -252,8 +257,7 @@ def steering(
         positive_count(limit, "--limit")
     sweep_values = (_values(strength, "--strength"), _values(variation, "--variation"), _values(weight, "--weight"))
     with reported("eval", quiet):
-        part_sets = tuple(value.strip() for value in parts.split(";") if value.strip())
-        mixes = tuple(value.strip() for value in mix.split(";") if value.strip())
+        part_sets, mixes = _settings_list(parts), _settings_list(mix)
         fewer_steps = tuple(int(v) if v.is_integer() else v for v in _values(transfer_steps, "--transfer-steps"))
         sweep = SteeringSweep(
             *sweep_values[:2],

@@ -194,10 +194,15 @@ def evaluate_steering(
             rows.append(
                 {"dial": "strength", "value": strength, **_pair(trio), **fidelity(np.load(path), trio, features)}
             )
-    # the takes' reference: the deterministic output of each pair (only made when variations are swept)
+    # the default output of each pair: the takes' reference, and the row beside the mixed blocks and the fewer steps
     deterministic = (
         _outputs(runtime, trios, clips, out / "outputs" / "default", Steering(), settings)
         if sweep.variations or sweep.mixes or sweep.transfer_steps
+        else []
+    )
+    default_rows = (
+        [_pair(trio) | fidelity(np.load(path), trio, features) for trio, path in zip(trios, deterministic)]
+        if sweep.mixes or sweep.transfer_steps
         else []
     )
     for variation in sweep.variations:
@@ -238,18 +243,14 @@ def evaluate_steering(
             figures = part_figures(np.load(path), np.load(whole), trio, features, steering.parts)
             rows.append({"dial": "parts", "value": parts, **_pair(trio), **figures})
     if sweep.mixes:
-        for trio, path in zip(trios, deterministic):
-            rows.append(
-                {"dial": "mix", "value": "self-attention", **_pair(trio), **fidelity(np.load(path), trio, features)}
-            )
+        rows += [{"dial": "mix", "value": "self-attention", **row} for row in default_rows]
     for mix in sweep.mixes:
         steering = Steering(mix=mix_of(mix))
         paths = _outputs(runtime, trios, clips, out / "outputs" / f"mix-{'+'.join(steering.mix)}", steering, settings)
         for trio, path in zip(trios, paths):
             rows.append({"dial": "mix", "value": mix, **_pair(trio), **fidelity(np.load(path), trio, features)})
     if sweep.transfer_steps:
-        for trio, path in zip(trios, deterministic):
-            rows.append({"dial": "steps", "value": "every", **_pair(trio), **fidelity(np.load(path), trio, features)})
+        rows += [{"dial": "steps", "value": "every", **row} for row in default_rows]
     for steps in sweep.transfer_steps:
         fewer = replace(settings, method=replace(settings.method, transfer_steps=steps))
         paths = _outputs(runtime, trios, clips, out / "outputs" / f"steps-{steps}", Steering(), fewer)

@@ -22,7 +22,7 @@ from momo_tools.pipeline.runtime import Runtime
 from momo_tools.pipeline.transfer.plan import PlannedBatch
 from momo_tools.pipeline.transfer.resolve import Members
 from momo_tools.pipeline.transfer.settings import TransferMethod, TransferSettings
-from momo_tools.pipeline.transfer.steering import Steering
+from momo_tools.pipeline.transfer.steering import Steering, parts_held_below
 from momo_tools.progress import progress
 from momo_tools.transfer.attention_record import AttentionRecord
 from momo_tools.transfer.direction import direction_channels
@@ -115,7 +115,7 @@ def _imposition(
     leader's file for `path`, else the denoised leader's, as the copy afterwards takes them), and its feet planted
     on that path by the contacts of `lock_by` (the leader's: its file's, else its x0 of the same step; or the
     output's own), the leader's swings setting the pace of the output's. With parts, the leader's channels
-    outside them are set too at the last timesteps (`Steering.parts_held_below`; from its file, else from its x0 of
+    outside them are set too at the last timesteps (`steering.parts_held_below`; from its file, else from its x0 of
     the same step)."""
     if not method.plant and not steering.parts:
         return None
@@ -123,7 +123,7 @@ def _imposition(
     leaders = {target.output: members[target.job.leader] for target in planned.targets}
     channels = direction_channels(method.direction) if method.plant else direction_channels("none")
     late = torch.as_tensor(leader_channels(steering.parts)) & ~channels if steering.parts else None
-    below = steering.parts_held_below(runtime.model)
+    below = parts_held_below(runtime.model)
     values = {
         j: normaliser.normalise(torch.as_tensor(leader.features, dtype=torch.float32))
         for j, leader in leaders.items()

@@ -74,10 +74,6 @@ class Steering:
         """Whether the job's followers make one output together."""
         return bool(self.weights)
 
-    def parts_held_below(self, model: MotionModel) -> int:
-        """The timestep below which the leader's channels outside the parts are held."""
-        return round(PARTS_HELD_SHARE * model.schedule.trained_step_count)
-
     def shares(self) -> tuple[float, ...]:
         """The blend's weights normalised to sum to 1."""
         total = sum(self.weights)
@@ -107,3 +103,9 @@ class Steering:
         }
         parts = {"parts": list(self.parts), "parts_held_share": PARTS_HELD_SHARE} if self.parts else {}
         return record | parts | ({"mix": list(self.mix)} if self.mix else {})
+
+
+def parts_held_below(model: MotionModel) -> int:
+    """The timestep below which the leader's channels outside the parts are held (`PARTS_HELD_SHARE` of `model`'s
+    trained steps)."""
+    return round(PARTS_HELD_SHARE * model.schedule.trained_step_count)
